@@ -1,0 +1,225 @@
+//! The validated scene: plain data, the contract of `../shared/scene-format.md` after every
+//! check has passed. Nothing downstream re-validates; everything downstream may assume
+//! finite, non-negative coefficients, `-1 < g < 1`, non-zero image sizes and resolved names.
+
+use std::fmt;
+use std::path::PathBuf;
+
+use crate::math::{Aabb, Rgb, Vec3};
+
+mod mesh;
+mod parse;
+
+pub use parse::{load, parse_str, Override};
+
+/// A whole scene, as the renderer sees it.
+#[derive(Clone, Debug)]
+pub struct Scene {
+    /// The file the scene came from (for messages and relative paths); empty when built in memory.
+    pub source: PathBuf,
+    pub render: RenderSettings,
+    pub camera: CameraDesc,
+    pub integrator: IntegratorSettings,
+    /// Every `[[medium]]`, in file order.
+    pub media: Vec<MediumDesc>,
+    /// Index into `media` of the medium named by `[scene] medium` (fills all space outside the
+    /// bounded media).
+    pub global_medium: Option<usize>,
+    pub materials: Vec<MaterialDesc>,
+    pub shapes: Vec<ShapeDesc>,
+    pub lights: Vec<LightDesc>,
+}
+
+/// `[render]`.
+#[derive(Clone, Debug, PartialEq)]
+pub struct RenderSettings {
+    pub width: u32,
+    pub height: u32,
+    /// Camera samples per pixel (`path` uses `integrator.path_spp` instead).
+    pub spp: u32,
+    pub seed: u64,
+    /// Scattering events on a light path, counting every surface and medium interaction
+    /// (specular ones included); 1 = direct light only.
+    pub max_depth: u32,
+}
+
+/// `[camera]`, perspective only in version 1.
+#[derive(Clone, Debug, PartialEq)]
+pub struct CameraDesc {
+    pub from: Vec3,
+    pub to: Vec3,
+    pub up: Vec3,
+    /// Vertical field of view, degrees, in (0, 180).
+    pub fov_deg: f32,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum EstimatorKind {
+    /// The beam radiance estimate (the default).
+    Beam,
+    /// Ray marching with a volume radiance estimate at each step.
+    Conventional,
+    /// Unbiased volumetric path tracing: the reference.
+    Path,
+}
+
+impl EstimatorKind {
+    pub fn name(self) -> &'static str {
+        match self {
+            EstimatorKind::Beam => "beam",
+            EstimatorKind::Conventional => "conventional",
+            EstimatorKind::Path => "path",
+        }
+    }
+}
+
+/// Traversal that gathers photon discs along a ray (beam estimator only).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Backend {
+    /// Pure-Rust bounding-box hierarchy over the photon kD-tree.
+    Bbh,
+    /// Embree BVH with one user-geometry primitive per photon disc.
+    Embree,
+    /// O(n) loop over every photon: the oracle (an extension; slow).
+    Brute,
+}
+
+impl Backend {
+    pub fn name(self) -> &'static str {
+        match self {
+            Backend::Bbh => "bbh",
+            Backend::Embree => "embree",
+            Backend::Brute => "brute",
+        }
+    }
+}
+
+/// 2D kernel over a photon disc (extension key `integrator.kernel`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Kernel {
+    /// `1 / (pi r^2)`.
+    Constant,
+    /// `(3 / pi) (1 - s^2)^2 / r^2`, `s = d / r`.
+    Biweight,
+}
+
+/// `[integrator]`.
+#[derive(Clone, Debug, PartialEq)]
+pub struct IntegratorSettings {
+    pub estimator: EstimatorKind,
+    /// Photons to store in the volume map.
+    pub volume_photons: usize,
+    /// Photons to store on diffuse surfaces; 0 = no surface map.
+    pub surface_photons: usize,
+    /// Nearest neighbours for adaptive radii and the conventional estimate (>= 1).
+    pub k: usize,
+    /// > 0: fixed radius for every photon; 0: adaptive from the k-th nearest neighbour.
+    pub radius: f32,
+    /// Ray-marching step of the conventional estimator (> 0).
+    pub step: f32,
+    pub backend: Backend,
+    /// Samples per pixel of the `path` estimator.
+    pub path_spp: u32,
+    pub kernel: Kernel,
+}
+
+impl Default for IntegratorSettings {
+    fn default() -> Self {
+        IntegratorSettings {
+            estimator: EstimatorKind::Beam,
+            volume_photons: 1_000_000,
+            surface_photons: 200_000,
+            k: 50,
+            radius: 0.0,
+            step: 0.1,
+            backend: Backend::Bbh,
+            path_spp: 64,
+            kernel: Kernel::Constant,
+        }
+    }
+}
+
+/// `[[medium]]`: a homogeneous medium.
+#[derive(Clone, Debug, PartialEq)]
+pub struct MediumDesc {
+    pub name: String,
+    pub sigma_a: Rgb,
+    pub sigma_s: Rgb,
+    /// Henyey-Greenstein asymmetry in (-1, 1).
+    pub g: f32,
+    /// The box the medium fills; `None`: present only when `[scene] medium` names it.
+    pub bounds: Option<Aabb>,
+}
+
+#[derive(Clone, Debug, PartialEq)]
+pub enum MaterialKind {
+    Diffuse { reflectance: Rgb },
+    Mirror { reflectance: Rgb },
+    Dielectric { ior: f32 },
+}
+
+/// `[[material]]`.
+#[derive(Clone, Debug, PartialEq)]
+pub struct MaterialDesc {
+    pub name: String,
+    pub kind: MaterialKind,
+}
+
+#[derive(Clone, Debug, PartialEq)]
+pub enum Geometry {
+    /// Parallelogram `origin + a edge_u + b edge_v`, `a, b in [0, 1]`, normal `edge_u x edge_v`.
+    Quad { origin: Vec3, edge_u: Vec3, edge_v: Vec3 },
+    /// Axis-aligned box, normals outwards.
+    Box { min: Vec3, max: Vec3 },
+    /// Sphere, normals outwards.
+    Sphere { center: Vec3, radius: f32 },
+    /// Triangle mesh with its transform already applied.
+    Mesh { positions: Vec<Vec3>, indices: Vec<[u32; 3]>, file: PathBuf },
+}
+
+/// `[[shape]]`.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ShapeDesc {
+    pub geometry: Geometry,
+    /// Index into `Scene::materials`; `None`: black (a pure emitter or absorber).
+    pub material: Option<usize>,
+    /// One-sided emitted radiance along the normal; non-zero makes the shape an area light.
+    pub emission: Rgb,
+}
+
+/// `[[light]]`.
+#[derive(Clone, Debug, PartialEq)]
+pub enum LightDesc {
+    /// Isotropic point light, `intensity` in W/sr.
+    Point { position: Vec3, intensity: Rgb },
+    /// Spot light aimed at `to`: full intensity inside `falloff_start_deg`, smooth falloff to
+    /// zero at `cone_deg` (half-angles).
+    Spot { position: Vec3, to: Vec3, intensity: Rgb, cone_deg: f32, falloff_start_deg: f32 },
+}
+
+/// A scene that cannot be used, with where and why.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct SceneError {
+    pub file: PathBuf,
+    /// 1-based line and column, where the parser knows them.
+    pub location: Option<(usize, usize)>,
+    /// Dotted key path, e.g. `medium.0.g` or `render.width`.
+    pub key: String,
+    pub reason: String,
+}
+
+impl fmt::Display for SceneError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "{}", self.file.display())?;
+        if let Some((line, col)) = self.location {
+            write!(f, ":{line}:{col}")?;
+        }
+        if self.key.is_empty() {
+            write!(f, ": {}", self.reason)
+        } else {
+            write!(f, ": `{}`: {}", self.key, self.reason)
+        }
+    }
+}
+
+impl std::error::Error for SceneError {}
