@@ -4,8 +4,14 @@
 //! Data flows one way: scene file -> [`scene::Scene`] (validated plain data) -> photon maps ->
 //! estimators -> [`image::Image`].
 
+pub mod camera;
+pub mod embree;
+pub mod geometry;
+pub mod image;
+pub mod light;
+pub mod material;
 pub mod math;
+pub mod medium;
+pub mod phase;
 pub mod rng;
 pub mod scene;
-pub mod embree;
-pub mod image;

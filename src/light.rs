@@ -1,0 +1,385 @@
+//! Lights: point, spot (smooth falloff) and emissive shapes (area lights).
+//!
+//! Units: point and spot `intensity` in W/sr; area `emission` is radiance (W/m^2/sr), emitted
+//! one-sided along the triangle normal `(b - a) x (c - a)`.
+
+use std::f32::consts::PI;
+
+use crate::geometry::TriMesh;
+use crate::math::{Frame, Ray, Rgb, Vec3};
+use crate::rng::Rng;
+use crate::scene::LightDesc;
+
+/// An emissive shape: its triangles with an area cdf for uniform area sampling.
+#[derive(Clone, Debug)]
+pub struct AreaLight {
+    pub shape: u32,
+    pub emission: Rgb,
+    pub triangles: Vec<[Vec3; 3]>,
+    /// Inclusive prefix sums of triangle areas; the last entry is the total area.
+    cdf: Vec<f32>,
+}
+
+#[derive(Clone, Debug)]
+pub enum Light {
+    Point {
+        position: Vec3,
+        intensity: Rgb,
+    },
+    Spot {
+        position: Vec3,
+        axis: Vec3,
+        intensity: Rgb,
+        cos_cone: f32,
+        cos_start: f32,
+    },
+    Area(AreaLight),
+}
+
+/// A light sample seen from a reference point.
+#[derive(Clone, Copy, Debug)]
+pub struct LightSample {
+    /// Unit direction from the reference point towards the light.
+    pub wi: Vec3,
+    /// Distance to the sampled point.
+    pub dist: f32,
+    /// The sampled light point (for shadow rays).
+    pub point: Vec3,
+    /// Incident radiance divided by the solid-angle pdf (for delta lights: `I / d^2`).
+    pub weight: Rgb,
+    /// Solid-angle pdf of the sample (0 for delta lights: no MIS).
+    pub pdf: f32,
+}
+
+/// An emitted photon: a ray and the power it carries (before the 1/paths scaling).
+#[derive(Clone, Copy, Debug)]
+pub struct Emission {
+    pub ray: Ray,
+    pub power: Rgb,
+}
+
+/// Smooth spot falloff: 1 inside `cos_start`, 0 outside `cos_cone`, smoothstep between.
+pub fn spot_falloff(cos: f32, cos_cone: f32, cos_start: f32) -> f32 {
+    if cos >= cos_start {
+        return 1.0;
+    }
+    if cos <= cos_cone {
+        return 0.0;
+    }
+    let x = ((cos - cos_cone) / (cos_start - cos_cone)).clamp(0.0, 1.0);
+    x * x * (3.0 - 2.0 * x)
+}
+
+fn uniform_sphere(u: (f32, f32)) -> Vec3 {
+    let z = 1.0 - 2.0 * u.0;
+    let r = (1.0 - z * z).max(0.0).sqrt();
+    let phi = 2.0 * PI * u.1;
+    Vec3::new(r * phi.cos(), r * phi.sin(), z)
+}
+
+impl AreaLight {
+    pub fn new(shape: u32, mesh: &TriMesh, emission: Rgb) -> Option<AreaLight> {
+        let mut triangles = Vec::new();
+        let mut cdf = Vec::new();
+        let mut total = 0.0f64;
+        for i in 0..mesh.indices.len() {
+            let a = mesh.triangle_area(i);
+            if a > 0.0 && a.is_finite() {
+                total += a as f64;
+                triangles.push(mesh.triangle(i));
+                cdf.push(total as f32);
+            }
+        }
+        (total > 0.0).then_some(AreaLight {
+            shape,
+            emission,
+            triangles,
+            cdf,
+        })
+    }
+
+    pub fn area(&self) -> f32 {
+        *self.cdf.last().unwrap_or(&0.0)
+    }
+
+    /// A uniformly distributed point on the shape and its unit normal.
+    pub fn sample_point(&self, u: (f32, f32, f32)) -> (Vec3, Vec3) {
+        let target = u.0 * self.area();
+        let i = self
+            .cdf
+            .partition_point(|&c| c <= target)
+            .min(self.triangles.len() - 1);
+        let [a, b, c] = self.triangles[i];
+        // Uniform triangle sampling (square-root parametrisation).
+        let s = u.1.sqrt();
+        let (b0, b1) = (1.0 - s, u.2 * s);
+        let p = a * b0 + b * b1 + c * (1.0 - b0 - b1);
+        let n = (b - a).cross(c - a).normalize();
+        (p, n)
+    }
+}
+
+impl Light {
+    pub fn from_desc(desc: &LightDesc) -> Light {
+        match *desc {
+            LightDesc::Point {
+                position,
+                intensity,
+            } => Light::Point {
+                position,
+                intensity,
+            },
+            LightDesc::Spot {
+                position,
+                to,
+                intensity,
+                cone_deg,
+                falloff_start_deg,
+            } => Light::Spot {
+                position,
+                axis: (to - position).normalize(),
+                intensity,
+                cos_cone: cone_deg.to_radians().cos(),
+                cos_start: falloff_start_deg.min(cone_deg).to_radians().cos(),
+            },
+        }
+    }
+
+    pub fn is_delta(&self) -> bool {
+        !matches!(self, Light::Area(_))
+    }
+
+    /// Total emitted power (W): `4 pi I` for a point light; for a spot,
+    /// `2 pi I [(1 - cos_start) + (cos_start - cos_cone) / 2]` (the smoothstep integrates to
+    /// one half over its range of cosines); `pi Le A` for a one-sided Lambertian emitter.
+    pub fn power(&self) -> Rgb {
+        match self {
+            Light::Point { intensity, .. } => *intensity * (4.0 * PI),
+            Light::Spot {
+                intensity,
+                cos_cone,
+                cos_start,
+                ..
+            } => *intensity * (2.0 * PI * ((1.0 - cos_start) + 0.5 * (cos_start - cos_cone))),
+            Light::Area(a) => a.emission * (PI * a.area()),
+        }
+    }
+
+    /// Samples incident light at `p` (next-event estimation).
+    pub fn sample_li(&self, p: Vec3, u: (f32, f32, f32)) -> Option<LightSample> {
+        match self {
+            Light::Point {
+                position,
+                intensity,
+            } => {
+                let d = *position - p;
+                let dist2 = d.length_squared();
+                if !(dist2 > 0.0) {
+                    return None;
+                }
+                let dist = dist2.sqrt();
+                Some(LightSample {
+                    wi: d / dist,
+                    dist,
+                    point: *position,
+                    weight: *intensity / dist2,
+                    pdf: 0.0,
+                })
+            }
+            Light::Spot {
+                position,
+                axis,
+                intensity,
+                cos_cone,
+                cos_start,
+            } => {
+                let d = *position - p;
+                let dist2 = d.length_squared();
+                if !(dist2 > 0.0) {
+                    return None;
+                }
+                let dist = dist2.sqrt();
+                let wi = d / dist;
+                let f = spot_falloff((-wi).dot(*axis), *cos_cone, *cos_start);
+                if f <= 0.0 {
+                    return None;
+                }
+                Some(LightSample {
+                    wi,
+                    dist,
+                    point: *position,
+                    weight: *intensity * (f / dist2),
+                    pdf: 0.0,
+                })
+            }
+            Light::Area(a) => {
+                let (q, n) = a.sample_point(u);
+                let d = q - p;
+                let dist2 = d.length_squared();
+                if !(dist2 > 0.0) {
+                    return None;
+                }
+                let dist = dist2.sqrt();
+                let wi = d / dist;
+                let cos_l = -wi.dot(n);
+                if cos_l <= 0.0 {
+                    return None;
+                }
+                let pdf = dist2 / (cos_l * a.area());
+                if !(pdf.is_finite() && pdf > 0.0) {
+                    return None;
+                }
+                Some(LightSample {
+                    wi,
+                    dist,
+                    point: q,
+                    weight: a.emission / pdf,
+                    pdf,
+                })
+            }
+        }
+    }
+
+    /// Solid-angle pdf with which [`sample_li`](Self::sample_li) would pick the light point
+    /// `q` (normal `n`) seen from `p`; 0 for delta lights.
+    pub fn pdf_li(&self, p: Vec3, q: Vec3, n: Vec3) -> f32 {
+        match self {
+            Light::Area(a) => {
+                let d = q - p;
+                let dist2 = d.length_squared();
+                let cos_l = (-d.normalize_or_zero()).dot(n);
+                if cos_l <= 0.0 {
+                    return 0.0;
+                }
+                dist2 / (cos_l * a.area())
+            }
+            _ => 0.0,
+        }
+    }
+
+    /// Emits a photon: origin and direction sampled in proportion to emitted power, with
+    /// `power = Le cos / (pdf_pos pdf_dir)` so that its expectation is [`power`](Self::power).
+    pub fn sample_emission(&self, rng: &mut Rng) -> Option<Emission> {
+        match self {
+            Light::Point {
+                position,
+                intensity,
+            } => {
+                let dir = uniform_sphere(rng.next_2d());
+                Some(Emission {
+                    ray: Ray::new(*position, dir),
+                    power: *intensity * (4.0 * PI),
+                })
+            }
+            Light::Spot {
+                position,
+                axis,
+                intensity,
+                cos_cone,
+                cos_start,
+            } => {
+                // Uniform in the cone's solid angle, weighted by the falloff.
+                let cos = 1.0 - rng.next_f32() * (1.0 - cos_cone);
+                let sin = (1.0 - cos * cos).max(0.0).sqrt();
+                let phi = 2.0 * PI * rng.next_f32();
+                let local = Vec3::new(sin * phi.cos(), sin * phi.sin(), cos);
+                let dir = Frame::from_normal(*axis).to_world(local).normalize();
+                let solid_angle = 2.0 * PI * (1.0 - cos_cone);
+                let f = spot_falloff(cos, *cos_cone, *cos_start);
+                Some(Emission {
+                    ray: Ray::new(*position, dir),
+                    power: *intensity * (f * solid_angle),
+                })
+            }
+            Light::Area(a) => {
+                let (p, n) = a.sample_point((rng.next_f32(), rng.next_f32(), rng.next_f32()));
+                // Cosine-weighted direction: Le cos / (1/A * cos/pi) = pi A Le.
+                let (u1, u2) = rng.next_2d();
+                let r = u1.sqrt();
+                let phi = 2.0 * PI * u2;
+                let local = Vec3::new(r * phi.cos(), r * phi.sin(), (1.0 - u1).max(0.0).sqrt());
+                let dir = Frame::from_normal(n).to_world(local).normalize();
+                Some(Emission {
+                    ray: Ray::new(p, dir),
+                    power: a.emission * (PI * a.area()),
+                })
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::rng::Domain;
+    use crate::scene::Geometry;
+
+    #[test]
+    fn spot_power_matches_integrated_intensity() {
+        let l = Light::from_desc(&LightDesc::Spot {
+            position: Vec3::ZERO,
+            to: Vec3::Z,
+            intensity: Rgb::ONE,
+            cone_deg: 30.0,
+            falloff_start_deg: 20.0,
+        });
+        // Integrate I(theta) over the sphere numerically.
+        let (cos_cone, cos_start) = (30f32.to_radians().cos(), 20f32.to_radians().cos());
+        let n = 100_000;
+        let mut sum = 0.0f64;
+        for i in 0..n {
+            let c = -1.0 + 2.0 * (i as f64 + 0.5) / n as f64;
+            sum += spot_falloff(c as f32, cos_cone, cos_start) as f64
+                * 2.0
+                * std::f64::consts::PI
+                * 2.0
+                / n as f64;
+        }
+        assert!((l.power().x as f64 / sum - 1.0).abs() < 1e-3);
+        // Emission sampling averages to the same power.
+        let mut rng = Rng::new(0, Domain::Test, 0);
+        let m = 200_000;
+        let mean: f64 = (0..m)
+            .map(|_| l.sample_emission(&mut rng).unwrap().power.x as f64)
+            .sum::<f64>()
+            / m as f64;
+        assert!((mean / sum - 1.0).abs() < 5e-3, "{mean} vs {sum}");
+    }
+
+    #[test]
+    fn area_light_sampling_estimates_irradiance_of_a_disc_like_quad() {
+        // A unit square emitter facing down at height h over the origin: irradiance at the
+        // origin by numerical integration over the square vs the light-sampling estimator.
+        let h = 0.5f32;
+        let quad = TriMesh::from_geometry(&Geometry::Quad {
+            origin: Vec3::new(-0.5, h, -0.5),
+            edge_u: Vec3::X,
+            edge_v: Vec3::Z,
+        });
+        let a = AreaLight::new(0, &quad, Rgb::ONE).unwrap();
+        assert!((a.area() - 1.0).abs() < 1e-6);
+        let l = Light::Area(a);
+        let mut rng = Rng::new(0, Domain::Test, 1);
+        let m = 200_000;
+        let mut est = 0.0f64;
+        for _ in 0..m {
+            if let Some(s) =
+                l.sample_li(Vec3::ZERO, (rng.next_f32(), rng.next_f32(), rng.next_f32()))
+            {
+                est += (s.weight.x * s.wi.y) as f64;
+            }
+        }
+        est /= m as f64;
+        let k = 400;
+        let mut exact = 0.0f64;
+        for i in 0..k {
+            for j in 0..k {
+                let x = -0.5 + (i as f64 + 0.5) / k as f64;
+                let z = -0.5 + (j as f64 + 0.5) / k as f64;
+                let d2 = x * x + z * z + (h as f64).powi(2);
+                exact += (h as f64 / d2.sqrt()).powi(2) / d2 / (k * k) as f64;
+            }
+        }
+        assert!((est / exact - 1.0).abs() < 5e-3, "{est} vs {exact}");
+    }
+}

@@ -1,0 +1,257 @@
+//! Surface scattering: diffuse (Lambert), mirror and smooth dielectric.
+//!
+//! Directions point away from the surface: `wo` towards where the light goes (the camera side
+//! for a camera path), `wi` towards where it comes from. `n` is the unit shading normal; for
+//! diffuse and mirror surfaces both sides reflect (the normal is flipped towards `wo`), a
+//! dielectric uses `n`'s orientation to tell outside (the side `n` points to) from inside.
+
+use std::f32::consts::{FRAC_1_PI, PI};
+
+use crate::math::{Frame, Rgb, Vec3};
+use crate::scene::MaterialKind;
+
+/// The scattering function of a surface.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Bsdf {
+    /// Absorbs everything (a shape without material).
+    Black,
+    /// `f = reflectance / pi`.
+    Diffuse { reflectance: Rgb },
+    /// Perfect specular reflection scaled by `reflectance`.
+    Mirror { reflectance: Rgb },
+    /// Smooth glass of index `ior` (outside: 1), Fresnel-weighted reflection and refraction.
+    Dielectric { ior: f32 },
+}
+
+/// A sampled incident direction; `weight = f cos / pdf` (for specular lobes the delta
+/// cancels, `pdf` is then 0 by convention and MIS is not applied).
+#[derive(Clone, Copy, Debug)]
+pub struct BsdfSample {
+    pub wi: Vec3,
+    pub weight: Rgb,
+    pub pdf: f32,
+    pub specular: bool,
+}
+
+/// What the path carries: radiance (camera paths) or power (photon paths). Only refraction
+/// differs: radiance scales by `1/eta^2` across an interface (radiance/n^2 is invariant),
+/// power does not.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Transport {
+    Radiance,
+    Power,
+}
+
+/// Unpolarised Fresnel reflectance of a smooth dielectric for `cos_i` on the incident side,
+/// with `eta = n_transmitted / n_incident`. Returns 1 under total internal reflection.
+pub fn fresnel_dielectric(cos_i: f32, eta: f32) -> f32 {
+    let cos_i = cos_i.clamp(0.0, 1.0);
+    let sin2_t = (1.0 - cos_i * cos_i) / (eta * eta);
+    if sin2_t >= 1.0 {
+        return 1.0;
+    }
+    let cos_t = (1.0 - sin2_t).sqrt();
+    let rs = (cos_i - eta * cos_t) / (cos_i + eta * cos_t);
+    let rp = (eta * cos_i - cos_t) / (eta * cos_i + cos_t);
+    (0.5 * (rs * rs + rp * rp)).clamp(0.0, 1.0)
+}
+
+impl Bsdf {
+    pub fn from_kind(kind: Option<&MaterialKind>) -> Bsdf {
+        match kind {
+            None => Bsdf::Black,
+            Some(MaterialKind::Diffuse { reflectance }) => Bsdf::Diffuse {
+                reflectance: *reflectance,
+            },
+            Some(MaterialKind::Mirror { reflectance }) => Bsdf::Mirror {
+                reflectance: *reflectance,
+            },
+            Some(MaterialKind::Dielectric { ior }) => Bsdf::Dielectric { ior: *ior },
+        }
+    }
+
+    /// True for purely specular surfaces (followed, never shaded by density estimation).
+    pub fn is_specular(&self) -> bool {
+        matches!(self, Bsdf::Mirror { .. } | Bsdf::Dielectric { .. })
+    }
+
+    /// True for surfaces that store photons and take next-event estimation.
+    pub fn is_diffuse(&self) -> bool {
+        matches!(self, Bsdf::Diffuse { .. })
+    }
+
+    /// `f(wo, wi)` for the non-delta part (diffuse only): `R/pi` when both are on one side.
+    pub fn eval(&self, wo: Vec3, wi: Vec3, n: Vec3) -> Rgb {
+        match self {
+            Bsdf::Diffuse { reflectance } if wo.dot(n) * wi.dot(n) > 0.0 => {
+                *reflectance * FRAC_1_PI
+            }
+            _ => Rgb::ZERO,
+        }
+    }
+
+    /// Solid-angle pdf of [`sample`](Self::sample) for `wi` (cosine-weighted, diffuse only).
+    pub fn pdf(&self, wo: Vec3, wi: Vec3, n: Vec3) -> f32 {
+        match self {
+            Bsdf::Diffuse { .. } if wo.dot(n) * wi.dot(n) > 0.0 => wi.dot(n).abs() * FRAC_1_PI,
+            _ => 0.0,
+        }
+    }
+
+    /// Samples `wi` given `wo` from `u` in [0, 1)^3 (the third number picks reflection or
+    /// refraction on a dielectric).
+    pub fn sample(
+        &self,
+        wo: Vec3,
+        n: Vec3,
+        u: (f32, f32, f32),
+        mode: Transport,
+    ) -> Option<BsdfSample> {
+        match *self {
+            Bsdf::Black => None,
+            Bsdf::Diffuse { reflectance } => {
+                let n = if wo.dot(n) < 0.0 { -n } else { n };
+                // Cosine-weighted hemisphere (Malley): weight = R/pi cos / (cos/pi) = R.
+                let r = u.0.sqrt();
+                let phi = 2.0 * PI * u.1;
+                let z = (1.0 - u.0).max(0.0).sqrt();
+                let local = Vec3::new(r * phi.cos(), r * phi.sin(), z);
+                let wi = Frame::from_normal(n).to_world(local).normalize();
+                let pdf = z * FRAC_1_PI;
+                if !(pdf > 0.0) {
+                    return None;
+                }
+                Some(BsdfSample {
+                    wi,
+                    weight: reflectance,
+                    pdf,
+                    specular: false,
+                })
+            }
+            Bsdf::Mirror { reflectance } => {
+                let wi = reflect(wo, n);
+                Some(BsdfSample {
+                    wi,
+                    weight: reflectance,
+                    pdf: 0.0,
+                    specular: true,
+                })
+            }
+            Bsdf::Dielectric { ior } => {
+                let cos_o = wo.dot(n);
+                // Entering when wo is on the outside (n's side): eta = ior / 1.
+                let (eta, nn) = if cos_o >= 0.0 {
+                    (ior, n)
+                } else {
+                    (1.0 / ior, -n)
+                };
+                let cos_i = cos_o.abs();
+                let f = fresnel_dielectric(cos_i, eta);
+                if u.2 < f {
+                    Some(BsdfSample {
+                        wi: reflect(wo, nn),
+                        weight: Rgb::ONE,
+                        pdf: 0.0,
+                        specular: true,
+                    })
+                } else {
+                    let wi = refract(wo, nn, eta)?;
+                    let scale = match mode {
+                        Transport::Radiance => 1.0 / (eta * eta),
+                        Transport::Power => 1.0,
+                    };
+                    Some(BsdfSample {
+                        wi,
+                        weight: Rgb::splat(scale),
+                        pdf: 0.0,
+                        specular: true,
+                    })
+                }
+            }
+        }
+    }
+}
+
+/// Mirror `wo` about `n`.
+pub fn reflect(wo: Vec3, n: Vec3) -> Vec3 {
+    (2.0 * wo.dot(n) * n - wo).normalize()
+}
+
+/// Refracts `wo` (on `n`'s side) into the other side with `eta = n_other / n_this`;
+/// `None` under total internal reflection.
+pub fn refract(wo: Vec3, n: Vec3, eta: f32) -> Option<Vec3> {
+    let cos_o = wo.dot(n);
+    let sin2_t = (1.0 - cos_o * cos_o).max(0.0) / (eta * eta);
+    if sin2_t >= 1.0 {
+        return None;
+    }
+    let cos_t = (1.0 - sin2_t).sqrt();
+    Some((-wo / eta + (cos_o / eta - cos_t) * n).normalize())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::rng::{Domain, Rng};
+
+    #[test]
+    fn diffuse_sampling_is_normalised_and_matches_pdf() {
+        let b = Bsdf::Diffuse {
+            reflectance: Rgb::splat(0.5),
+        };
+        let n = Vec3::new(0.2, 0.9, -0.1).normalize();
+        let wo = Vec3::new(0.0, 1.0, 0.3).normalize();
+        let mut rng = Rng::new(0, Domain::Test, 0);
+        // Estimate the albedo by sampling and by the eval/pdf ratio: both must give R.
+        let mut sum = 0.0f64;
+        let n_samples = 20_000;
+        for _ in 0..n_samples {
+            let s = b
+                .sample(
+                    wo,
+                    n,
+                    (rng.next_f32(), rng.next_f32(), rng.next_f32()),
+                    Transport::Radiance,
+                )
+                .unwrap();
+            assert!(s.wi.dot(n) > 0.0);
+            let ratio = b.eval(wo, s.wi, n) * s.wi.dot(n) / b.pdf(wo, s.wi, n);
+            assert!((ratio - s.weight).abs().max_element() < 1e-4);
+            sum += s.weight.x as f64;
+        }
+        assert!((sum / n_samples as f64 - 0.5).abs() < 1e-6);
+    }
+
+    #[test]
+    fn fresnel_known_values() {
+        // Normal incidence: ((eta - 1)/(eta + 1))^2 = 0.04 for eta = 1.5.
+        assert!((fresnel_dielectric(1.0, 1.5) - 0.04).abs() < 1e-6);
+        // Grazing: 1.
+        assert!((fresnel_dielectric(0.0, 1.5) - 1.0).abs() < 1e-6);
+        // Total internal reflection from inside glass beyond the critical angle (41.8 deg).
+        let cos = 45f32.to_radians().cos();
+        assert_eq!(fresnel_dielectric(cos, 1.0 / 1.5), 1.0);
+    }
+
+    #[test]
+    fn refraction_obeys_snell() {
+        let n = Vec3::Y;
+        let theta_o = 30f32.to_radians();
+        let wo = Vec3::new(theta_o.sin(), theta_o.cos(), 0.0);
+        let wi = refract(wo, n, 1.5).unwrap();
+        let sin_t = wi.x.abs();
+        assert!((sin_t - theta_o.sin() / 1.5).abs() < 1e-6);
+        assert!(wi.y < 0.0);
+    }
+
+    #[test]
+    fn mirror_reflects() {
+        let wo = Vec3::new(1.0, 1.0, 0.0).normalize();
+        let s = Bsdf::Mirror {
+            reflectance: Rgb::ONE,
+        }
+        .sample(wo, Vec3::Y, (0.1, 0.2, 0.3), Transport::Radiance)
+        .unwrap();
+        assert!((s.wi - Vec3::new(-1.0, 1.0, 0.0).normalize()).length() < 1e-6);
+    }
+}

@@ -1,0 +1,365 @@
+//! Homogeneous media, where they are, and transmittance along rays.
+//!
+//! A medium is a function of position only (the contract's "invisible boundaries"): inside a
+//! bounded medium's box that medium, elsewhere the unbounded `[scene] medium` if any. Along a
+//! ray the medium is therefore piecewise constant, and every integral below is a sum over
+//! those pieces.
+//!
+//! Numerics: optical depths are f32 per piece (sigma_t * length), summed in f32: the pieces are
+//! few and each is exact to f32 precision. A zero coefficient over an infinite length counts
+//! as zero optical depth (not `0 * inf = NaN`), so transmittance is always in [0, 1].
+
+use smallvec::SmallVec;
+
+use crate::math::{Aabb, Ray, Rgb, Vec3};
+use crate::phase::HenyeyGreenstein;
+use crate::rng::Rng;
+use crate::scene::Scene;
+
+/// One homogeneous medium.
+#[derive(Clone, Debug)]
+pub struct Medium {
+    pub sigma_a: Rgb,
+    pub sigma_s: Rgb,
+    /// `sigma_a + sigma_s`.
+    pub sigma_t: Rgb,
+    pub phase: HenyeyGreenstein,
+    pub bounds: Option<Aabb>,
+}
+
+/// A piece of a ray inside one medium: `[t0, t1]` in `media[medium]`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Interval {
+    pub t0: f32,
+    pub t1: f32,
+    pub medium: u32,
+}
+
+/// The pieces of a ray segment, in increasing `t`; gaps are vacuum.
+pub type Intervals = SmallVec<[Interval; 4]>;
+
+/// Result of free-flight distance sampling on a segment.
+#[derive(Clone, Copy, Debug)]
+pub enum FreeFlight {
+    /// A real scattering event at `t` in `medium`; `weight = sigma_s(t) Tr(t) / pdf(t)`.
+    Scatter { t: f32, medium: u32, weight: Rgb },
+    /// The segment was crossed; `weight = Tr(segment) / P(crossing)`.
+    Pass { weight: Rgb },
+}
+
+/// Every medium of a scene.
+#[derive(Clone, Debug, Default)]
+pub struct Media {
+    pub media: Vec<Medium>,
+    /// Indices of media with bounds.
+    bounded: Vec<u32>,
+    global: Option<u32>,
+}
+
+/// Optical depth `sigma_t * len` with `0 * inf = 0`.
+#[inline]
+fn optical_depth(sigma_t: Rgb, len: f32) -> Rgb {
+    Rgb::new(
+        if sigma_t.x > 0.0 {
+            sigma_t.x * len
+        } else {
+            0.0
+        },
+        if sigma_t.y > 0.0 {
+            sigma_t.y * len
+        } else {
+            0.0
+        },
+        if sigma_t.z > 0.0 {
+            sigma_t.z * len
+        } else {
+            0.0
+        },
+    )
+}
+
+/// `exp(-tau)` per channel, in [0, 1] for every non-negative `tau` (including inf).
+#[inline]
+pub fn exp_neg(tau: Rgb) -> Rgb {
+    Rgb::new((-tau.x).exp(), (-tau.y).exp(), (-tau.z).exp())
+}
+
+impl Media {
+    /// The media of a validated scene; a bounded medium is present whether or not it is
+    /// named, an unbounded one only when `[scene] medium` names it.
+    pub fn from_scene(scene: &Scene) -> Media {
+        let media: Vec<Medium> = scene
+            .media
+            .iter()
+            .map(|m| Medium {
+                sigma_a: m.sigma_a,
+                sigma_s: m.sigma_s,
+                sigma_t: m.sigma_a + m.sigma_s,
+                phase: HenyeyGreenstein::new(m.g as f64),
+                bounds: m.bounds,
+            })
+            .collect();
+        let bounded = (0..media.len() as u32)
+            .filter(|&i| media[i as usize].bounds.is_some())
+            .collect();
+        let global = scene
+            .global_medium
+            .filter(|&i| scene.media[i].bounds.is_none())
+            .map(|i| i as u32);
+        Media {
+            media,
+            bounded,
+            global,
+        }
+    }
+
+    /// True when no ray can meet a medium.
+    pub fn is_empty(&self) -> bool {
+        self.bounded.is_empty() && self.global.is_none()
+    }
+
+    /// True when some medium scatters (a volume photon map is worth building).
+    pub fn scatters(&self) -> bool {
+        self.bounded
+            .iter()
+            .copied()
+            .chain(self.global)
+            .any(|i| self.media[i as usize].sigma_s.max_element() > 0.0)
+    }
+
+    /// The medium at `p`, if any.
+    pub fn at(&self, p: Vec3) -> Option<u32> {
+        for &i in &self.bounded {
+            if self.media[i as usize].bounds.is_some_and(|b| b.contains(p)) {
+                return Some(i);
+            }
+        }
+        self.global
+    }
+
+    pub fn get(&self, i: u32) -> &Medium {
+        &self.media[i as usize]
+    }
+
+    /// The medium pieces of the segment `[tmin, tmax]` of `ray`, sorted by `t`.
+    pub fn intervals(&self, ray: &Ray, tmin: f32, tmax: f32) -> Intervals {
+        let mut out = Intervals::new();
+        if !(tmin < tmax) {
+            return out;
+        }
+        let inv = ray.dir.recip();
+        let mut boxes: SmallVec<[Interval; 4]> = SmallVec::new();
+        for &i in &self.bounded {
+            let b = self.media[i as usize]
+                .bounds
+                .expect("bounded medium has bounds");
+            if let Some((t0, t1)) = b.clip(ray, inv, tmin, tmax) {
+                if t0 < t1 {
+                    boxes.push(Interval { t0, t1, medium: i });
+                }
+            }
+        }
+        // Boxes do not overlap (validated), so sorting by entry orders them completely.
+        boxes.sort_by(|a, b| a.t0.total_cmp(&b.t0));
+        let Some(global) = self.global else {
+            return boxes;
+        };
+        let mut t = tmin;
+        for b in boxes {
+            if b.t0 > t {
+                out.push(Interval {
+                    t0: t,
+                    t1: b.t0,
+                    medium: global,
+                });
+            }
+            t = t.max(b.t1);
+            out.push(b);
+        }
+        if t < tmax {
+            out.push(Interval {
+                t0: t,
+                t1: tmax,
+                medium: global,
+            });
+        }
+        out
+    }
+
+    /// Optical depth `integral sigma_t dt` over `[tmin, tmax]` (unit-length `ray.dir`).
+    pub fn optical_depth(&self, ray: &Ray, tmin: f32, tmax: f32) -> Rgb {
+        let mut tau = Rgb::ZERO;
+        for iv in self.intervals(ray, tmin, tmax) {
+            tau += optical_depth(self.media[iv.medium as usize].sigma_t, iv.t1 - iv.t0);
+        }
+        tau
+    }
+
+    /// Transmittance `Tr = exp(-integral sigma_t dt)` over `[tmin, tmax]`, in [0, 1].
+    pub fn transmittance(&self, ray: &Ray, tmin: f32, tmax: f32) -> Rgb {
+        if self.is_empty() {
+            return Rgb::ONE;
+        }
+        exp_neg(self.optical_depth(ray, tmin, tmax))
+    }
+
+    /// Free-flight sampling on `[tmin, tmax]` (unit-length `ray.dir`) with spectral MIS:
+    /// a channel `c` is picked uniformly and a distance drawn with pdf
+    /// `sigma_t,c(t) Tr_c(t)`; the weights use the channel-averaged ("hero", one-sample MIS)
+    /// pdf `p(t) = mean_c sigma_t,c(t) Tr_c(t)` and `P(cross) = mean_c Tr_c(tmax)`, so chromatic
+    /// media stay unbiased and every weight is finite.
+    pub fn sample_free_flight(&self, ray: &Ray, tmin: f32, tmax: f32, rng: &mut Rng) -> FreeFlight {
+        if self.is_empty() {
+            return FreeFlight::Pass { weight: Rgb::ONE };
+        }
+        let intervals = self.intervals(ray, tmin, tmax);
+        let channel = ((rng.next_f32() * 3.0) as usize).min(2);
+        // Target optical depth in the chosen channel; 1 - u in (0, 1] keeps ln finite.
+        let mut remaining = -(1.0 - rng.next_f32()).ln();
+        let mut tau = Rgb::ZERO;
+        for iv in &intervals {
+            let m = &self.media[iv.medium as usize];
+            let st = m.sigma_t[channel];
+            let len = iv.t1 - iv.t0;
+            let piece = if st > 0.0 { st * len } else { 0.0 };
+            if piece > remaining {
+                let dt = remaining / st;
+                let t = (iv.t0 + dt).min(iv.t1);
+                let tr = exp_neg(tau + optical_depth(m.sigma_t, dt));
+                let pdf = (m.sigma_t * tr).dot(Rgb::splat(1.0 / 3.0));
+                if !(pdf > 0.0) {
+                    break;
+                }
+                return FreeFlight::Scatter {
+                    t,
+                    medium: iv.medium,
+                    weight: m.sigma_s * tr / pdf,
+                };
+            }
+            remaining -= piece;
+            tau += optical_depth(m.sigma_t, len);
+        }
+        let tr = exp_neg(tau);
+        let p_cross = (tr.x + tr.y + tr.z) / 3.0;
+        if p_cross > 0.0 {
+            FreeFlight::Pass {
+                weight: tr / p_cross,
+            }
+        } else {
+            FreeFlight::Pass { weight: Rgb::ZERO }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::rng::Domain;
+
+    fn medium(sa: f32, ss: f32, bounds: Option<Aabb>) -> Medium {
+        Medium {
+            sigma_a: Rgb::splat(sa),
+            sigma_s: Rgb::splat(ss),
+            sigma_t: Rgb::splat(sa + ss),
+            phase: HenyeyGreenstein::new(0.0),
+            bounds,
+        }
+    }
+
+    fn media(list: Vec<Medium>, global: Option<u32>) -> Media {
+        let bounded = (0..list.len() as u32)
+            .filter(|&i| list[i as usize].bounds.is_some())
+            .collect();
+        Media {
+            media: list,
+            bounded,
+            global,
+        }
+    }
+
+    #[test]
+    fn transmittance_of_a_box_and_global_medium() {
+        let b = Aabb::new(Vec3::new(-1.0, -1.0, 2.0), Vec3::new(1.0, 1.0, 4.0));
+        let m = media(
+            vec![medium(0.5, 0.5, Some(b)), medium(0.1, 0.0, None)],
+            Some(1),
+        );
+        let ray = Ray::new(Vec3::ZERO, Vec3::Z);
+        let iv = m.intervals(&ray, 0.0, 10.0);
+        assert_eq!(iv.len(), 3);
+        assert_eq!((iv[1].t0, iv[1].t1, iv[1].medium), (2.0, 4.0, 0));
+        let tr = m.transmittance(&ray, 0.0, 10.0);
+        let expect = (-(0.1f32 * 8.0 + 1.0 * 2.0)).exp();
+        assert!((tr.x - expect).abs() < 1e-6);
+    }
+
+    #[test]
+    fn dense_thin_and_infinite_stay_in_range() {
+        let m = media(vec![medium(200.0, 0.0, None)], Some(0));
+        let ray = Ray::new(Vec3::ZERO, Vec3::X);
+        let tr = m.transmittance(&ray, 0.0, 1.0);
+        assert!(tr.x >= 0.0 && tr.x < 1e-80_f32.max(f32::MIN_POSITIVE) && !tr.x.is_nan());
+        let thin = media(vec![medium(1e-8, 0.0, None)], Some(0));
+        let tr = thin.transmittance(&ray, 0.0, 1.0);
+        assert!((tr.x - (1.0 - 1e-8)).abs() < 1e-7);
+        let vacuum_channel = media(vec![medium(0.0, 0.0, None)], Some(0));
+        assert_eq!(
+            vacuum_channel.transmittance(&ray, 0.0, f32::INFINITY),
+            Rgb::ONE
+        );
+        let dense_inf = m.transmittance(&ray, 0.0, f32::INFINITY);
+        assert_eq!(dense_inf, Rgb::ZERO);
+    }
+
+    #[test]
+    fn free_flight_is_unbiased_for_transmittance() {
+        // E[weight of Pass] over all samples (Scatter counting 0) equals Tr: a chromatic medium.
+        let mut med = medium(0.0, 0.0, None);
+        med.sigma_a = Rgb::new(0.2, 1.0, 3.0);
+        med.sigma_t = med.sigma_a;
+        let m = media(vec![med], Some(0));
+        let ray = Ray::new(Vec3::ZERO, Vec3::X);
+        let mut rng = Rng::new(0, Domain::Test, 9);
+        let n = 200_000;
+        let mut sum = Rgb::ZERO.as_dvec3();
+        for _ in 0..n {
+            if let FreeFlight::Pass { weight } = m.sample_free_flight(&ray, 0.0, 1.5, &mut rng) {
+                sum += weight.as_dvec3();
+            }
+        }
+        let est = sum / n as f64;
+        let exact = exp_neg(Rgb::new(0.2, 1.0, 3.0) * 1.5).as_dvec3();
+        for c in 0..3 {
+            assert!(
+                (est[c] - exact[c]).abs() < 0.01 * exact[c] + 2e-3,
+                "channel {c}: {} vs {}",
+                est[c],
+                exact[c]
+            );
+        }
+    }
+
+    #[test]
+    fn free_flight_scatter_weight_integrates_single_scattering() {
+        // E[sum over Scatter of weight] = integral sigma_s Tr dt = (sigma_s/sigma_t)(1 - e^{-sigma_t L}).
+        let m = media(vec![medium(0.3, 0.7, None)], Some(0));
+        let ray = Ray::new(Vec3::ZERO, Vec3::Y);
+        let mut rng = Rng::new(0, Domain::Test, 10);
+        let n = 200_000;
+        let mut sum = 0.0f64;
+        for _ in 0..n {
+            if let FreeFlight::Scatter { weight, t, .. } =
+                m.sample_free_flight(&ray, 0.0, 2.0, &mut rng)
+            {
+                assert!((0.0..=2.0).contains(&t));
+                sum += weight.x as f64;
+            }
+        }
+        let exact = 0.7 * (1.0 - (-2.0f64).exp());
+        assert!(
+            (sum / n as f64 - exact).abs() < 5e-3,
+            "{} vs {exact}",
+            sum / n as f64
+        );
+    }
+}
