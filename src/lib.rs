@@ -5,7 +5,9 @@
 //! estimators -> [`image::Image`].
 
 pub mod camera;
+pub mod compare;
 pub mod embree;
+pub mod estimate;
 pub mod geometry;
 pub mod image;
 pub mod light;
@@ -13,5 +15,9 @@ pub mod material;
 pub mod math;
 pub mod medium;
 pub mod phase;
+pub mod plan;
+pub mod render;
 pub mod rng;
 pub mod scene;
+pub mod stats;
+pub mod world;

@@ -1,0 +1,31 @@
+//! Radiance estimators: `path` (the reference), and the photon-map estimators.
+
+pub mod path;
+
+/// Work counted per pixel sample and summed per render (deterministic: no shared atomics).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct Counters {
+    /// Rays sent to Embree (intersection and shadow queries).
+    pub rays: u64,
+    /// Photon discs gathered (beam) or photons used (conventional).
+    pub photons_gathered: u64,
+    /// Hierarchy nodes or Embree callbacks visited.
+    pub nodes_visited: u64,
+    /// Camera ray segments that gathered photons.
+    pub gather_segments: u64,
+    /// The largest number of discs gathered on one segment.
+    pub max_gathered: u64,
+    /// Samples that came out non-finite and were dropped (should stay 0).
+    pub non_finite_samples: u64,
+}
+
+impl std::ops::AddAssign for Counters {
+    fn add_assign(&mut self, o: Counters) {
+        self.rays += o.rays;
+        self.photons_gathered += o.photons_gathered;
+        self.nodes_visited += o.nodes_visited;
+        self.gather_segments += o.gather_segments;
+        self.max_gathered = self.max_gathered.max(o.max_gathered);
+        self.non_finite_samples += o.non_finite_samples;
+    }
+}

@@ -1,0 +1,186 @@
+//! The pipeline plan: which stages a scene needs, decided once before any work starts.
+//!
+//! A stage is left out when the scene cannot use it: no scattering medium means no volume
+//! photons (and no marching or gathering), no diffuse surface or `surface_photons = 0` or
+//! `max_depth = 1` means no surface photon map, the `path` estimator uses no photon maps.
+
+use crate::scene::{EstimatorKind, MaterialKind, Scene};
+
+/// One stage of the pipeline and whether it runs.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct PlannedStage {
+    pub name: &'static str,
+    pub run: bool,
+    /// Why it runs or why it is left out.
+    pub reason: String,
+}
+
+/// What a render of a scene will do.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct Plan {
+    pub estimator: EstimatorKind,
+    pub stages: Vec<PlannedStage>,
+    /// Photons to store in the volume map (0 when it is left out).
+    pub volume_photons: usize,
+    /// Photons to store in the surface map (0 when it is left out).
+    pub surface_photons: usize,
+    /// Estimated peak memory of photon maps, hierarchy and image, in bytes.
+    pub estimated_bytes: u64,
+}
+
+/// Bytes per stored photon: position (12), direction (12), power (12), radius (4), depth and
+/// padding (4); the kD-tree is implicit in the storage order.
+pub const BYTES_PER_PHOTON: u64 = 44;
+/// Bytes per photon of the photon-disc hierarchy (a box per node).
+pub const BYTES_PER_DISC_NODE: u64 = 24;
+/// Bytes per pixel of the image (f32 RGB) plus its f64 accumulation row.
+pub const BYTES_PER_PIXEL: u64 = 12;
+
+impl Plan {
+    pub fn new(scene: &Scene) -> Plan {
+        let est = scene.integrator.estimator;
+        let photon_based = est != EstimatorKind::Path;
+        let scattering = scene
+            .media
+            .iter()
+            .enumerate()
+            .filter(|(i, m)| m.bounds.is_some() || scene.global_medium == Some(*i))
+            .any(|(_, m)| m.sigma_s.max_element() > 0.0);
+        let diffuse = scene.shapes.iter().any(|s| {
+            matches!(s.material.map(|m| &scene.materials[m].kind), Some(MaterialKind::Diffuse { reflectance }) if reflectance.max_element() > 0.0)
+        });
+
+        let volume = if !photon_based {
+            Err(format!("the {} estimator uses no photon maps", est.name()))
+        } else if !scattering {
+            Err("no medium scatters light".to_string())
+        } else if scene.integrator.volume_photons == 0 {
+            Err("integrator.volume_photons = 0".to_string())
+        } else {
+            Ok(format!(
+                "{} photons in the medium",
+                scene.integrator.volume_photons
+            ))
+        };
+        let surface = if !photon_based {
+            Err(format!("the {} estimator uses no photon maps", est.name()))
+        } else if scene.render.max_depth < 2 {
+            Err("max_depth = 1: surfaces are lit directly only".to_string())
+        } else if !diffuse {
+            Err("no diffuse surface to hold photons".to_string())
+        } else if scene.integrator.surface_photons == 0 {
+            Err("integrator.surface_photons = 0".to_string())
+        } else {
+            Ok(format!(
+                "{} photons on diffuse surfaces for indirect light",
+                scene.integrator.surface_photons
+            ))
+        };
+        let any_map = volume.is_ok() || surface.is_ok();
+        let stage = |name: &'static str, r: Result<String, String>| match r {
+            Ok(reason) => PlannedStage {
+                name,
+                run: true,
+                reason,
+            },
+            Err(reason) => PlannedStage {
+                name,
+                run: false,
+                reason,
+            },
+        };
+        let photon_trace = if any_map {
+            Ok("volume and/or surface map needed".into())
+        } else {
+            Err("no photon map needed".into())
+        };
+        let kdtree = if any_map {
+            Ok("balanced kD-tree over each photon map".into())
+        } else {
+            Err("no photon map".into())
+        };
+        let radii = match (&volume, est) {
+            (Ok(_), EstimatorKind::Beam) if scene.integrator.radius > 0.0 => {
+                Ok(format!("fixed radius {}", scene.integrator.radius))
+            }
+            (Ok(_), EstimatorKind::Beam) => Ok(format!(
+                "adaptive radius from the k = {} nearest photons",
+                scene.integrator.k
+            )),
+            (Ok(_), _) => Err("the conventional estimate searches neighbours at each step".into()),
+            (Err(_), _) => Err("no volume photon map".into()),
+        };
+        let hierarchy = match (&volume, est) {
+            (Ok(_), EstimatorKind::Beam) => Ok(format!(
+                "photon-disc hierarchy ({})",
+                scene.integrator.backend.name()
+            )),
+            (Ok(_), _) => Err("only the beam estimate gathers photon discs".into()),
+            (Err(_), _) => Err("no volume photon map".into()),
+        };
+        let vol_n = if volume.is_ok() {
+            scene.integrator.volume_photons
+        } else {
+            0
+        };
+        let surf_n = if surface.is_ok() {
+            scene.integrator.surface_photons
+        } else {
+            0
+        };
+        let pixels = scene.render.width as u64 * scene.render.height as u64;
+        let hier = if hierarchy.is_ok() {
+            vol_n as u64 * BYTES_PER_DISC_NODE
+        } else {
+            0
+        };
+        let estimated_bytes =
+            (vol_n as u64 + surf_n as u64) * BYTES_PER_PHOTON + hier + pixels * BYTES_PER_PIXEL;
+        let stages = vec![
+            stage("photon_trace", photon_trace),
+            stage("volume_map", volume),
+            stage("surface_map", surface),
+            stage("kdtree", kdtree),
+            stage("radii", radii),
+            stage("hierarchy", hierarchy),
+            PlannedStage {
+                name: "render",
+                run: true,
+                reason: format!("{} estimator", est.name()),
+            },
+        ];
+        Plan {
+            estimator: est,
+            stages,
+            volume_photons: vol_n,
+            surface_photons: surf_n,
+            estimated_bytes,
+        }
+    }
+
+    pub fn runs(&self, name: &str) -> bool {
+        self.stages.iter().any(|s| s.name == name && s.run)
+    }
+
+    /// Refuses a render whose estimated memory exceeds what this machine has, before anything
+    /// is allocated.
+    pub fn check_memory(&self) -> Result<(), String> {
+        let available = available_memory_bytes();
+        match available {
+            Some(avail) if self.estimated_bytes > avail => Err(format!(
+                "the render needs about {:.1} GiB (photon maps, hierarchy, image) but only {:.1} GiB of memory is available",
+                self.estimated_bytes as f64 / (1u64 << 30) as f64,
+                avail as f64 / (1u64 << 30) as f64
+            )),
+            _ => Ok(()),
+        }
+    }
+}
+
+/// `MemAvailable` from /proc/meminfo, if readable.
+pub fn available_memory_bytes() -> Option<u64> {
+    let text = std::fs::read_to_string("/proc/meminfo").ok()?;
+    let line = text.lines().find(|l| l.starts_with("MemAvailable:"))?;
+    let kib: u64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kib * 1024)
+}

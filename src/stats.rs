@@ -1,0 +1,124 @@
+//! What a render did, for `--stats`: every stage run or left out (with the reason), wall
+//! seconds per stage, photon counts per map, rays and photon discs.
+
+use std::collections::BTreeMap;
+
+use serde::Serialize;
+
+use crate::estimate::Counters;
+use crate::plan::Plan;
+use crate::scene::{EstimatorKind, Scene};
+
+#[derive(Clone, Debug, Serialize)]
+pub struct StageStats {
+    pub ran: bool,
+    pub reason: String,
+    pub seconds: f64,
+}
+
+#[derive(Clone, Debug, Default, Serialize)]
+pub struct MapStats {
+    pub photons_stored: u64,
+    pub paths_emitted: u64,
+    pub bytes: u64,
+}
+
+#[derive(Clone, Debug, Serialize)]
+pub struct Stats {
+    pub estimator: String,
+    /// The disc-gathering backend (beam estimator only).
+    pub backend: Option<String>,
+    pub threads: usize,
+    pub width: u32,
+    pub height: u32,
+    /// Samples per pixel actually used (`path_spp` for the path estimator).
+    pub spp: u32,
+    pub seed: u64,
+    pub stages: BTreeMap<String, StageStats>,
+    /// Wall seconds per stage, plus `total`.
+    pub seconds: BTreeMap<String, f64>,
+    pub maps: BTreeMap<String, MapStats>,
+    pub rays_traced: u64,
+    pub photon_discs_gathered: u64,
+    pub camera_samples: u64,
+    /// Gather statistics per ray segment (beam estimator).
+    pub discs_per_segment_mean: f64,
+    pub discs_per_segment_max: u64,
+    pub nodes_visited_per_segment_mean: f64,
+    pub non_finite_samples: u64,
+    pub estimated_bytes: u64,
+}
+
+impl Stats {
+    pub fn new(scene: &Scene, plan: &Plan, threads: usize) -> Stats {
+        let stages = plan
+            .stages
+            .iter()
+            .map(|s| {
+                (
+                    s.name.to_string(),
+                    StageStats {
+                        ran: s.run,
+                        reason: s.reason.clone(),
+                        seconds: 0.0,
+                    },
+                )
+            })
+            .collect();
+        let seconds = [
+            "photon_trace",
+            "kdtree",
+            "radii",
+            "hierarchy",
+            "render",
+            "total",
+        ]
+        .iter()
+        .map(|s| (s.to_string(), 0.0))
+        .collect();
+        Stats {
+            estimator: scene.integrator.estimator.name().to_string(),
+            backend: (scene.integrator.estimator == EstimatorKind::Beam)
+                .then(|| scene.integrator.backend.name().to_string()),
+            threads,
+            width: scene.render.width,
+            height: scene.render.height,
+            spp: scene.render.spp,
+            seed: scene.render.seed,
+            stages,
+            seconds,
+            maps: BTreeMap::new(),
+            rays_traced: 0,
+            photon_discs_gathered: 0,
+            camera_samples: 0,
+            discs_per_segment_mean: 0.0,
+            discs_per_segment_max: 0,
+            nodes_visited_per_segment_mean: 0.0,
+            non_finite_samples: 0,
+            estimated_bytes: plan.estimated_bytes,
+        }
+    }
+
+    /// Adds `seconds` to stage `name` (and its entry in `stages`, if planned).
+    pub fn record_seconds(&mut self, name: &str, seconds: f64) {
+        *self.seconds.entry(name.to_string()).or_insert(0.0) += seconds;
+        if let Some(s) = self.stages.get_mut(name) {
+            s.seconds += seconds;
+        }
+    }
+
+    pub fn set_counters(&mut self, c: &Counters, camera_samples: u64) {
+        self.rays_traced = c.rays;
+        self.photon_discs_gathered = c.photons_gathered;
+        self.camera_samples = camera_samples;
+        let segs = c.gather_segments.max(1) as f64;
+        self.discs_per_segment_mean = c.photons_gathered as f64 / segs;
+        self.discs_per_segment_max = c.max_gathered;
+        self.nodes_visited_per_segment_mean = c.nodes_visited as f64 / segs;
+        self.non_finite_samples = c.non_finite_samples;
+    }
+
+    pub fn to_json(&self) -> String {
+        serde_json::to_string_pretty(self).unwrap_or_else(|_| "{}".into())
+    }
+}

@@ -1,0 +1,197 @@
+//! The renderable world: a validated [`Scene`] turned into what the estimators query —
+//! Embree surfaces, per-shape materials and emission, lights, media and the camera.
+//! Built once; read-only and shared by every thread afterwards.
+
+use crate::camera::Camera;
+use crate::embree::{Device, EmbreeError, SurfaceScene, TriangleMesh};
+use crate::geometry::TriMesh;
+use crate::light::{AreaLight, Light};
+use crate::material::Bsdf;
+use crate::math::{Aabb, Ray, Rgb, Vec3};
+use crate::medium::Media;
+use crate::scene::Scene;
+
+/// A ray's first surface hit, in world terms.
+#[derive(Clone, Copy, Debug)]
+pub struct SurfaceHit {
+    pub t: f32,
+    pub p: Vec3,
+    /// Unit geometric normal, oriented as the triangle is wound (outwards for closed shapes).
+    pub ng: Vec3,
+    /// Unit shading normal on the same side as `ng` (the true normal for spheres).
+    pub ns: Vec3,
+    pub shape: u32,
+}
+
+pub struct World {
+    pub camera: Camera,
+    pub media: Media,
+    /// Point and spot lights, then one area light per emissive shape.
+    pub lights: Vec<Light>,
+    pub meshes: Vec<TriMesh>,
+    /// Per shape.
+    pub bsdfs: Vec<Bsdf>,
+    /// Per shape: one-sided emitted radiance.
+    pub emission: Vec<Rgb>,
+    /// Per shape: its index in `lights` when emissive.
+    pub light_of_shape: Vec<Option<u32>>,
+    /// Everything that matters for scale: shapes, lights, media boxes and the camera.
+    pub bounds: Aabb,
+    /// Offset along normals for rays leaving a surface, relative to the scene's extent.
+    epsilon: f32,
+    surfaces: SurfaceScene,
+}
+
+impl World {
+    pub fn new(scene: &Scene, device: &Device) -> Result<World, EmbreeError> {
+        let camera = Camera::new(&scene.camera, scene.render.width, scene.render.height);
+        let media = Media::from_scene(scene);
+        let meshes: Vec<TriMesh> = scene
+            .shapes
+            .iter()
+            .map(|s| TriMesh::from_geometry(&s.geometry))
+            .collect();
+        let mut lights: Vec<Light> = scene.lights.iter().map(Light::from_desc).collect();
+        let mut light_of_shape = vec![None; meshes.len()];
+        for (i, (shape, mesh)) in scene.shapes.iter().zip(&meshes).enumerate() {
+            if shape.emission.max_element() > 0.0 {
+                if let Some(a) = AreaLight::new(i as u32, mesh, shape.emission) {
+                    light_of_shape[i] = Some(lights.len() as u32);
+                    lights.push(Light::Area(a));
+                }
+            }
+        }
+        let bsdfs = scene
+            .shapes
+            .iter()
+            .map(|s| Bsdf::from_kind(s.material.map(|m| &scene.materials[m].kind)))
+            .collect();
+        let emission = scene.shapes.iter().map(|s| s.emission).collect();
+
+        let mut bounds = Aabb::EMPTY;
+        for m in &meshes {
+            bounds = bounds.union(&m.bounds());
+        }
+        for l in &lights {
+            match l {
+                Light::Point { position, .. } | Light::Spot { position, .. } => {
+                    bounds.grow_point(*position)
+                }
+                Light::Area(_) => {}
+            }
+        }
+        for m in &media.media {
+            if let Some(b) = m.bounds {
+                bounds = bounds.union(&b);
+            }
+        }
+        bounds.grow_point(scene.camera.from);
+        let extent = bounds.diagonal().max_element().max(f32::MIN_POSITIVE);
+
+        let tri: Vec<TriangleMesh> = meshes
+            .iter()
+            .map(|m| TriangleMesh {
+                positions: &m.positions,
+                indices: &m.indices,
+            })
+            .collect();
+        let surfaces = SurfaceScene::new(device, &tri)?;
+        Ok(World {
+            camera,
+            media,
+            lights,
+            meshes,
+            bsdfs,
+            emission,
+            light_of_shape,
+            bounds,
+            epsilon: 1e-5 * extent,
+            surfaces,
+        })
+    }
+
+    /// The first surface along `ray` in `(0, tmax)`; a ray Embree would refuse (non-finite,
+    /// astronomically far) is treated as escaping.
+    pub fn intersect(&self, ray: &Ray, tmax: f32) -> Option<SurfaceHit> {
+        let hit = self.surfaces.intersect(ray, 0.0, tmax).ok()??;
+        let p = ray.at(hit.t);
+        let ng = hit.ng.normalize_or_zero();
+        if ng == Vec3::ZERO {
+            return None;
+        }
+        let shape = hit.geom_id;
+        let ns = match self.meshes[shape as usize].sphere_center {
+            Some(c) => {
+                let n = (p - c).normalize_or_zero();
+                if n.dot(ng) > 0.0 {
+                    n
+                } else {
+                    ng
+                }
+            }
+            None => ng,
+        };
+        Some(SurfaceHit {
+            t: hit.t,
+            p,
+            ng,
+            ns,
+            shape,
+        })
+    }
+
+    /// A ray origin just off the surface at `p` on the side of `dir`, so the new ray does not
+    /// hit the surface it leaves. The offset scales with the scene and with `|p|` (f32
+    /// spacing grows with magnitude).
+    pub fn offset(&self, p: Vec3, ng: Vec3, dir: Vec3) -> Vec3 {
+        let eps = self.epsilon + 4.0 * f32::EPSILON * p.abs().max_element();
+        if dir.dot(ng) >= 0.0 {
+            p + ng * eps
+        } else {
+            p - ng * eps
+        }
+    }
+
+    /// True when nothing blocks the straight segment from `from` to `to` (both already off
+    /// any surface they lie on; the far end is shortened by the surface offset).
+    pub fn unoccluded(&self, from: Vec3, to: Vec3) -> bool {
+        let d = to - from;
+        let dist = d.length();
+        if !(dist > 0.0) {
+            return true;
+        }
+        let dir = d / dist;
+        let tmax = dist - self.epsilon - 4.0 * f32::EPSILON * to.abs().max_element();
+        if tmax <= 0.0 {
+            return true;
+        }
+        matches!(
+            self.surfaces.occluded(&Ray::new(from, dir), 0.0, tmax),
+            Ok(false)
+        )
+    }
+
+    /// Transmittance along the straight segment from `from` to `to`.
+    pub fn transmittance(&self, from: Vec3, to: Vec3) -> Rgb {
+        if self.media.is_empty() {
+            return Rgb::ONE;
+        }
+        let d = to - from;
+        let dist = d.length();
+        if !(dist > 0.0) {
+            return Rgb::ONE;
+        }
+        self.media
+            .transmittance(&Ray::new(from, d / dist), 0.0, dist)
+    }
+
+    /// Power of every light, for choosing lights in proportion to power.
+    pub fn light_powers(&self) -> Vec<Rgb> {
+        self.lights.iter().map(Light::power).collect()
+    }
+
+    /// True when some surface is diffuse (can hold photons / receive density estimates).
+    pub fn has_diffuse_surfaces(&self) -> bool {
+        self.bsdfs.iter().any(Bsdf::is_diffuse)
+    }
+}
