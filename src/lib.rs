@@ -21,3 +21,4 @@ pub mod rng;
 pub mod scene;
 pub mod stats;
 pub mod world;
+pub mod info;

@@ -1,4 +1,270 @@
-fn main() {
-    eprintln!("beamrad: the command line is being written");
-    std::process::exit(1);
+//! `beamrad`: the command line, a thin shell over the library (flags, progress, exit codes).
+//! Exit codes: 0 success, 2 bad usage or bad input, 1 internal failure.
+
+use std::io::IsTerminal;
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+use std::sync::Mutex;
+
+use clap::{Parser, Subcommand};
+
+use beamrad::compare::{compare, Crop};
+use beamrad::image::{Image, ImageFormat};
+use beamrad::plan::Plan;
+use beamrad::render::{render, RenderError, RenderOptions};
+use beamrad::scene::{self, Override, Scene};
+
+#[derive(Parser)]
+#[command(name = "beamrad", version, about = "Volumetric photon mapping with the beam radiance estimate")]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Render a scene to an image.
+    #[command(after_help = "Examples:\n  beamrad render scenes/smoky-box.toml -o box.exr\n  beamrad render scenes/smoky-box.toml --estimator path --spp 16 -o ref.exr --stats s.json\n  beamrad render scene.toml --set integrator.volume_photons=200000 --set medium.0.g=0.8 -o out.png")]
+    Render {
+        /// The scene file (TOML).
+        scene: PathBuf,
+        /// Output image; the extension picks the format (.exr, .pfm, .hdr, .png, .jpg). Repeat
+        /// to write several formats of one render. Default: the scene's name with .exr, in the
+        /// current folder.
+        #[arg(short = 'o', long = "output")]
+        output: Vec<PathBuf>,
+        /// Override integrator.estimator.
+        #[arg(long, value_parser = ["beam", "conventional", "path"])]
+        estimator: Option<String>,
+        /// Override any scene key by its dotted path, e.g. medium.0.g=0.8 (repeatable).
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        set: Vec<String>,
+        /// Override render.spp.
+        #[arg(long)]
+        spp: Option<u32>,
+        /// Override render.seed.
+        #[arg(long)]
+        seed: Option<u64>,
+        /// Worker threads (default: all cores). The image does not depend on it.
+        #[arg(long)]
+        threads: Option<usize>,
+        /// Write render statistics as JSON.
+        #[arg(long)]
+        stats: Option<PathBuf>,
+        /// Print nothing but errors.
+        #[arg(long, short = 'q')]
+        quiet: bool,
+    },
+    /// Validate a scene and print what a render would do.
+    #[command(after_help = "Example:\n  beamrad info scenes/smoky-box.toml")]
+    Info {
+        scene: PathBuf,
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        set: Vec<String>,
+    },
+    /// Print the error of TEST against REFERENCE (RMSE, relMSE, MAE, max absolute error).
+    #[command(after_help = "Examples:\n  beamrad compare beam.exr reference.exr\n  beamrad compare beam.exr reference.exr --json --crop 0,0,64,64")]
+    Compare {
+        test: PathBuf,
+        reference: PathBuf,
+        /// Print one JSON object.
+        #[arg(long)]
+        json: bool,
+        /// Compare only the pixels [X0, X1) x [Y0, Y1).
+        #[arg(long, value_name = "X0,Y0,X1,Y1")]
+        crop: Option<String>,
+    },
+}
+
+/// A failure with its exit code.
+struct Failure {
+    code: u8,
+    message: String,
+}
+
+fn usage(message: impl Into<String>) -> Failure {
+    Failure { code: 2, message: message.into() }
+}
+
+fn internal(message: impl Into<String>) -> Failure {
+    Failure { code: 1, message: message.into() }
+}
+
+fn main() -> ExitCode {
+    let cli = match Cli::try_parse() {
+        Ok(c) => c,
+        Err(e) => {
+            let code = if e.use_stderr() { 2 } else { 0 };
+            let _ = e.print();
+            return ExitCode::from(code);
+        }
+    };
+    let result = match cli.command {
+        Command::Render { scene, output, estimator, set, spp, seed, threads, stats, quiet } => {
+            render_overrides(&set, estimator, spp, seed).and_then(|o| cmd_render(&scene, &o, output, threads, stats, quiet))
+        }
+        Command::Info { scene, set } => parse_overrides(&set).and_then(|o| cmd_info(&scene, &o)),
+        Command::Compare { test, reference, json, crop } => cmd_compare(&test, &reference, json, crop.as_deref()),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(f) => {
+            eprintln!("error: {}", f.message);
+            ExitCode::from(f.code)
+        }
+    }
+}
+
+/// `--set` values, then the dedicated flags (which win, being more specific).
+fn render_overrides(set: &[String], estimator: Option<String>, spp: Option<u32>, seed: Option<u64>) -> Result<Vec<Override>, Failure> {
+    let mut overrides = parse_overrides(set)?;
+    if let Some(e) = estimator {
+        overrides.push(Override { key: "integrator.estimator".into(), value: format!("\"{e}\"") });
+    }
+    if let Some(s) = spp {
+        overrides.push(Override { key: "render.spp".into(), value: s.to_string() });
+    }
+    if let Some(s) = seed {
+        overrides.push(Override { key: "render.seed".into(), value: s.to_string() });
+    }
+    Ok(overrides)
+}
+
+fn parse_overrides(set: &[String]) -> Result<Vec<Override>, Failure> {
+    set.iter()
+        .map(|s| match s.split_once('=') {
+            Some((k, v)) if !k.trim().is_empty() => Ok(Override { key: k.trim().to_string(), value: v.to_string() }),
+            _ => Err(usage(format!("--set {s}: expected KEY=VALUE, e.g. --set integrator.k=32"))),
+        })
+        .collect()
+}
+
+fn load_scene(path: &Path, overrides: &[Override]) -> Result<Scene, Failure> {
+    scene::load(path, overrides).map_err(|e| usage(e.to_string()))
+}
+
+/// A progress bar on stderr while a terminal is attached and not `--quiet`.
+fn progress_bar(quiet: bool) -> Option<indicatif::ProgressBar> {
+    if quiet || !std::io::stderr().is_terminal() {
+        return None;
+    }
+    let bar = indicatif::ProgressBar::new(1);
+    bar.set_style(
+        indicatif::ProgressStyle::with_template("{prefix:>12} [{bar:40}] {percent:>3}% {elapsed_precise} eta {eta}")
+            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar())
+            .progress_chars("=> "),
+    );
+    Some(bar)
+}
+
+fn cmd_render(
+    scene_path: &Path,
+    overrides: &[Override],
+    mut outputs: Vec<PathBuf>,
+    threads: Option<usize>,
+    stats_path: Option<PathBuf>,
+    quiet: bool,
+) -> Result<(), Failure> {
+    let scene = load_scene(scene_path, overrides)?;
+    if outputs.is_empty() {
+        let stem = scene_path.file_stem().map_or_else(|| "out".into(), |s| s.to_os_string());
+        outputs.push(PathBuf::from(stem).with_extension("exr"));
+    }
+    for o in &outputs {
+        ImageFormat::from_path(o).map_err(|e| usage(e.to_string()))?;
+    }
+    for p in outputs.iter().chain(stats_path.as_ref()) {
+        let dir = p.parent().filter(|d| !d.as_os_str().is_empty()).unwrap_or(Path::new("."));
+        if !dir.is_dir() {
+            return Err(usage(format!("{}: the folder {} does not exist", p.display(), dir.display())));
+        }
+    }
+    if threads == Some(0) {
+        return Err(usage("--threads must be at least 1"));
+    }
+    let bar = progress_bar(quiet);
+    let stage = Mutex::new(String::new());
+    let progress = |name: &str, done: u64, total: u64| {
+        if let Some(b) = &bar {
+            if let Ok(mut s) = stage.lock() {
+                if *s != name {
+                    *s = name.to_string();
+                    b.set_prefix(name.to_string());
+                    b.reset();
+                }
+            }
+            b.set_length(total);
+            b.set_position(done);
+        }
+    };
+    let options = RenderOptions { threads, progress: Some(&progress), cancel: None };
+    let out = render(&scene, &options).map_err(|e| match e {
+        RenderError::EstimatorUnavailable(_) | RenderError::TooLarge(_) => usage(format!("{}: {e}", scene_path.display())),
+        other => internal(other.to_string()),
+    })?;
+    if let Some(b) = &bar {
+        b.finish_and_clear();
+    }
+    for o in &outputs {
+        out.image.write(o).map_err(|e| internal(e.to_string()))?;
+    }
+    if let Some(p) = &stats_path {
+        write_atomically(p, out.stats.to_json().as_bytes()).map_err(|e| internal(format!("{}: {e}", p.display())))?;
+    }
+    if !quiet {
+        eprintln!(
+            "wrote {} ({}x{}, {} estimator, {:.2} s)",
+            outputs.iter().map(|o| o.display().to_string()).collect::<Vec<_>>().join(", "),
+            out.image.width,
+            out.image.height,
+            out.stats.estimator,
+            out.stats.seconds.get("total").copied().unwrap_or(0.0)
+        );
+    }
+    Ok(())
+}
+
+/// Writes `bytes` to a temporary name beside `path`, then renames it over `path`.
+fn write_atomically(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
+    let name = path.file_name().map_or_else(|| "out".into(), |n| n.to_string_lossy().into_owned());
+    let tmp = path.with_file_name(format!(".{name}.tmp-{}", std::process::id()));
+    std::fs::write(&tmp, bytes).and_then(|_| std::fs::rename(&tmp, path)).inspect_err(|_| {
+        let _ = std::fs::remove_file(&tmp);
+    })
+}
+
+fn cmd_info(scene_path: &Path, overrides: &[Override]) -> Result<(), Failure> {
+    let scene = load_scene(scene_path, overrides)?;
+    let plan = Plan::new(&scene);
+    print!("{}", beamrad::info::describe(&scene, &plan));
+    Ok(())
+}
+
+fn parse_crop(s: &str) -> Result<Crop, Failure> {
+    let v: Vec<u32> = s
+        .split(',')
+        .map(|x| x.trim().parse::<u32>())
+        .collect::<Result<_, _>>()
+        .map_err(|_| usage(format!("--crop {s}: expected four non-negative integers X0,Y0,X1,Y1")))?;
+    match v[..] {
+        [x0, y0, x1, y1] => Ok(Crop { x0, y0, x1, y1 }),
+        _ => Err(usage(format!("--crop {s}: expected four numbers X0,Y0,X1,Y1"))),
+    }
+}
+
+fn cmd_compare(test: &Path, reference: &Path, json: bool, crop: Option<&str>) -> Result<(), Failure> {
+    let crop = crop.map(parse_crop).transpose()?;
+    let t = Image::read(test).map_err(|e| usage(e.to_string()))?;
+    let r = Image::read(reference).map_err(|e| usage(e.to_string()))?;
+    let e = compare(&t, &r, crop).map_err(|e| usage(format!("{} vs {}: {e}", test.display(), reference.display())))?;
+    if json {
+        println!("{}", serde_json::to_string(&e).map_err(|e| internal(e.to_string()))?);
+    } else {
+        println!("rmse     {:.6e}", e.rmse);
+        println!("relmse   {:.6e}", e.relmse);
+        println!("mae      {:.6e}", e.mae);
+        println!("max_abs  {:.6e}", e.max_abs);
+        println!("bias     {:+.4}%", 100.0 * e.relative_bias);
+    }
+    Ok(())
 }

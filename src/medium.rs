@@ -213,6 +213,15 @@ impl Media {
             return FreeFlight::Pass { weight: Rgb::ONE };
         }
         let intervals = self.intervals(ray, tmin, tmax);
+        if intervals.iter().all(|iv| self.media[iv.medium as usize].sigma_s == Rgb::ZERO) {
+            // Nothing can scatter here: the expected weight of crossing is Tr itself, so take it
+            // exactly instead of sampling a collision that would only absorb.
+            let mut tau = Rgb::ZERO;
+            for iv in &intervals {
+                tau += optical_depth(self.media[iv.medium as usize].sigma_t, iv.t1 - iv.t0);
+            }
+            return FreeFlight::Pass { weight: exp_neg(tau) };
+        }
         let channel = ((rng.next_f32() * 3.0) as usize).min(2);
         // Target optical depth in the chosen channel; 1 - u in (0, 1] keeps ln finite.
         let mut remaining = -(1.0 - rng.next_f32()).ln();
@@ -316,7 +325,8 @@ mod tests {
         // E[weight of Pass] over all samples (Scatter counting 0) equals Tr: a chromatic medium.
         let mut med = medium(0.0, 0.0, None);
         med.sigma_a = Rgb::new(0.2, 1.0, 3.0);
-        med.sigma_t = med.sigma_a;
+        med.sigma_s = Rgb::new(0.0, 0.0, 1e-3);
+        med.sigma_t = med.sigma_a + med.sigma_s;
         let m = media(vec![med], Some(0));
         let ray = Ray::new(Vec3::ZERO, Vec3::X);
         let mut rng = Rng::new(0, Domain::Test, 9);
@@ -328,7 +338,7 @@ mod tests {
             }
         }
         let est = sum / n as f64;
-        let exact = exp_neg(Rgb::new(0.2, 1.0, 3.0) * 1.5).as_dvec3();
+        let exact = exp_neg(Rgb::new(0.2, 1.0, 3.001) * 1.5).as_dvec3();
         for c in 0..3 {
             assert!(
                 (est[c] - exact[c]).abs() < 0.01 * exact[c] + 2e-3,

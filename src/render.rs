@@ -11,6 +11,10 @@ use std::time::Instant;
 use rayon::prelude::*;
 
 use crate::embree::{Device, EmbreeError};
+use crate::estimate::beam::Beam;
+use crate::estimate::conventional::Conventional;
+use crate::estimate::maps::PhotonMaps;
+use crate::estimate::photon_path::photon_path_radiance;
 use crate::estimate::{path, Counters};
 use crate::image::Image;
 use crate::math::Rgb;
@@ -73,19 +77,40 @@ fn render_in_pool(
     let mut stats = Stats::new(scene, &plan, threads);
     let device = Device::new()?;
     let world = World::new(scene, &device)?;
-    let spp;
-    let render_start = Instant::now();
-    let (image, counters) = match scene.integrator.estimator {
-        EstimatorKind::Path => {
-            spp = scene.integrator.path_spp;
-            let max_depth = scene.render.max_depth;
-            render_pixels(scene, spp, options, |ray, rng, c| {
-                path::path_radiance(&world, ray, max_depth, rng, c)
-            })?
+    let progress = |name: &str, done: u64, total: u64| {
+        if let Some(p) = options.progress {
+            p(name, done, total);
         }
-        other => return Err(RenderError::EstimatorUnavailable(other.name())),
     };
-    stats.record_seconds("render", render_start.elapsed().as_secs_f64());
+    let progress = |name: &str, done: u64, total: u64| {
+        if let Some(p) = options.progress {
+            p(name, done, total);
+        }
+    };
+    let max_depth = scene.render.max_depth;
+    let k = scene.integrator.k;
+    let (spp, render_seconds, (image, counters)) = match scene.integrator.estimator {
+        EstimatorKind::Path => {
+            let spp = scene.integrator.path_spp;
+            let t = Instant::now();
+            let out = render_pixels(scene, spp, options, |ray, rng, c| path::path_radiance(&world, ray, max_depth, rng, c))?;
+            (spp, t.elapsed().as_secs_f64(), out)
+        }
+        estimator => {
+            let maps = PhotonMaps::build(scene, &world, &plan, &device, &mut stats, &progress)?;
+            let spp = scene.render.spp;
+            let t = Instant::now();
+            let out = if estimator == EstimatorKind::Conventional {
+                let est = Conventional { step: scene.integrator.step, k, radius: scene.integrator.radius };
+                render_pixels(scene, spp, options, |ray, rng, c| photon_path_radiance(&world, &maps, &est, ray, max_depth, k, rng, c))?
+            } else {
+                let est = Beam { kernel: scene.integrator.kernel };
+                render_pixels(scene, spp, options, |ray, rng, c| photon_path_radiance(&world, &maps, &est, ray, max_depth, k, rng, c))?
+            };
+            (spp, t.elapsed().as_secs_f64(), out)
+        }
+    };
+    stats.record_seconds("render", render_seconds);
     stats.spp = spp;
     stats.set_counters(
         &counters,

@@ -1,7 +1,12 @@
-//! Radiance estimators: `path` (the reference), and the photon-map estimators.
+//! Radiance estimators: `path` (the reference), and the photon-map estimators `conventional`
+//! (ray marching) and `beam` (the beam radiance estimate).
 
+pub mod beam;
+pub mod conventional;
+pub mod maps;
 pub mod path;
-
+pub mod photon_path;
+pub mod surface;
 /// Work counted per pixel sample and summed per render (deterministic: no shared atomics).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub struct Counters {

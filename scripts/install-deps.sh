@@ -1,0 +1,27 @@
+#!/usr/bin/env bash
+# Installs what beamrad needs on Debian 12 when it is missing: the C/C++ libraries (Embree 3,
+# OpenImageIO), libclang for bindgen, pkg-config and a C++ compiler, then checks for cargo.
+set -euo pipefail
+pkgs=(libembree-dev libopenimageio-dev libclang-dev pkg-config g++)
+missing=()
+for p in "${pkgs[@]}"; do
+  dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
+done
+if [ ${#missing[@]} -gt 0 ]; then
+  echo "installing: ${missing[*]}" >&2
+  sudo=""; [ "$(id -u)" -eq 0 ] || sudo="sudo"
+  $sudo apt-get update -qq
+  DEBIAN_FRONTEND=noninteractive $sudo apt-get install -y -qq --no-install-recommends "${missing[@]}" >/dev/null
+fi
+if ! command -v cargo >/dev/null 2>&1; then
+  if [ -x "$HOME/.cargo/bin/cargo" ]; then
+    echo "cargo is in ~/.cargo/bin but not on PATH: add it (export PATH=\$HOME/.cargo/bin:\$PATH)" >&2
+    exit 1
+  elif command -v rustup >/dev/null 2>&1; then
+    rustup default stable
+  else
+    echo "no cargo found: installing Debian's (it may be older than beamrad's minimum, Rust 1.80)" >&2
+    sudo=""; [ "$(id -u)" -eq 0 ] || sudo="sudo"
+    DEBIAN_FRONTEND=noninteractive $sudo apt-get install -y -qq --no-install-recommends cargo >/dev/null
+  fi
+fi

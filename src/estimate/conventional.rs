@@ -1,0 +1,94 @@
+//! The conventional volume radiance estimate (Jensen & Christensen 1998): ray marching with
+//! step `integrator.step` and one random offset per ray; at each step the in-scattered
+//! radiance from the k nearest volume photons (or those within a fixed radius),
+//! `sigma_s L_i(x, w) ~ sum_j p(w_j, -w) Phi_j / ((4/3) pi r^3)`,
+//! times the transmittance back to the camera. The baseline the beam estimate must beat.
+//!
+//! With `t_k = t0 + (k + u) step` and `u` uniform per ray, `sum_k f(t_k) step` is an unbiased
+//! estimate of `integral f dt` over each medium interval (a randomly shifted quadrature); the
+//! estimate's bias is the density estimate's blur alone.
+//!
+//! Marching is clipped to the bounds of the volume photons grown by the search radius: with
+//! a fixed radius nothing lies beyond; with k-NN, a point farther than that from every photon
+//! would find a density of nearly zero anyway.
+
+use std::f64::consts::PI;
+
+use crate::math::{Ray, Rgb};
+use crate::medium::exp_neg;
+use crate::rng::Rng;
+use crate::world::World;
+
+use super::maps::PhotonMaps;
+use super::photon_path::VolumeEstimate;
+use super::surface::NEIGHBORS;
+use super::Counters;
+
+/// Settings of the conventional estimate.
+#[derive(Clone, Copy, Debug)]
+pub struct Conventional {
+    /// Marching step (> 0).
+    pub step: f32,
+    /// Nearest photons per estimate (when `radius == 0`).
+    pub k: usize,
+    /// Fixed search radius; 0 = k nearest.
+    pub radius: f32,
+}
+
+impl VolumeEstimate for Conventional {
+    fn segment(&self, world: &World, maps: &PhotonMaps, ray: &Ray, tmax: f32, max_photon_depth: u32, rng: &mut Rng, c: &mut Counters) -> Rgb {
+        let u = rng.next_f32();
+        let Some((a, b)) = maps.volume_bounds.clip(ray, ray.dir.recip(), 0.0, tmax) else { return Rgb::ZERO };
+        let map = &maps.volume;
+        let mut sum = glam::DVec3::ZERO;
+        let mut range = Vec::new();
+        for iv in world.media.intervals(ray, a, b) {
+            let medium = world.media.get(iv.medium);
+            let tau0 = world.media.optical_depth(ray, 0.0, iv.t0);
+            let steps = ((iv.t1 - iv.t0) / self.step).ceil() as u64;
+            for s in 0..steps {
+                let t = iv.t0 + (s as f32 + u) * self.step;
+                if t >= iv.t1 {
+                    break;
+                }
+                let x = ray.at(t);
+                let tr = exp_neg(tau0 + medium.sigma_t * (t - iv.t0));
+                if tr.max_element() <= 0.0 {
+                    break;
+                }
+                let mut inscatter = glam::DVec3::ZERO;
+                let mut add = |i: usize| {
+                    if map.depths[i] as u32 <= max_photon_depth {
+                        let p = medium.phase.eval(map.directions[i], -ray.dir) as f64;
+                        inscatter += map.powers[i].as_dvec3() * p;
+                    }
+                };
+                let volume = if self.radius > 0.0 {
+                    map.tree.within_radius(x, self.radius, &mut range);
+                    c.photons_gathered += range.len() as u64;
+                    for &i in &range {
+                        add(i as usize);
+                    }
+                    4.0 / 3.0 * PI * (self.radius as f64).powi(3)
+                } else {
+                    let r2 = NEIGHBORS.with(|buf| {
+                        let mut nb = buf.borrow_mut();
+                        map.tree.k_nearest(x, self.k, &mut nb);
+                        c.photons_gathered += nb.len() as u64;
+                        for n in nb.iter() {
+                            add(n.index as usize);
+                        }
+                        nb.iter().map(|n| n.dist2).fold(0.0f32, f32::max)
+                    });
+                    4.0 / 3.0 * PI * (r2 as f64).powf(1.5)
+                };
+                c.nodes_visited += 1;
+                if volume > 0.0 {
+                    sum += tr.as_dvec3() * inscatter * (self.step as f64 / volume);
+                }
+            }
+        }
+        c.gather_segments += 1;
+        sum.as_vec3()
+    }
+}

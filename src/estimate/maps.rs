@@ -1,0 +1,168 @@
+//! The photon-map stages of a render: trace the maps, build their kD-trees, assign radii and
+//! build the photon-disc hierarchy of the chosen backend. Plain data in, plain data out.
+
+use std::time::Instant;
+
+use crate::embree::{Device, DiscScene, EmbreeError};
+use crate::math::{Aabb, Ray, Vec3};
+use crate::photon::bbh::Bbh;
+use crate::photon::disc::{disc_hit, DiscHit};
+use crate::photon::map::PhotonMap;
+use crate::photon::radius::{adaptive_radii, fixed_radii};
+use crate::photon::trace::{trace_photons, MapKind, TraceSettings};
+use crate::plan::Plan;
+use crate::scene::{Backend, Scene};
+use crate::stats::{MapStats, Stats};
+use crate::world::World;
+
+/// Smallest photon radius, relative to the scene's extent: coincident photons get this
+/// instead of zero so every density stays finite.
+pub const MIN_RADIUS_RELATIVE: f32 = 1e-6;
+
+/// The photon-disc index a beam gather traverses.
+pub enum DiscIndex {
+    /// Pure-Rust bounding-box hierarchy on the kD-tree's nodes.
+    Bbh(Bbh),
+    /// Embree BVH over user-geometry discs (one primitive per photon, id = tree slot).
+    Embree(DiscScene),
+    /// Every photon tested: the oracle.
+    Brute,
+}
+
+/// Photon discs: the volume map's positions with a radius each, and an index to find the
+/// ones a ray crosses.
+pub struct PhotonDiscs {
+    pub radii: Vec<f32>,
+    pub radii2: Vec<f32>,
+    pub index: DiscIndex,
+}
+
+/// Everything the photon-map estimators read.
+pub struct PhotonMaps {
+    pub volume: PhotonMap,
+    pub surface: PhotonMap,
+    /// Built for the beam estimator only.
+    pub discs: Option<PhotonDiscs>,
+    /// Bounds of the volume photons grown by their largest radius (empty when none).
+    pub volume_bounds: Aabb,
+}
+
+impl PhotonDiscs {
+    /// Builds the radii (fixed when `radius > 0`, else adaptive from the k-th nearest
+    /// neighbour) and the index of `backend` over `map`.
+    pub fn build(map: &PhotonMap, radius: f32, k: usize, extent: f32, backend: Backend, device: &Device, stats: Option<&mut Stats>) -> Result<PhotonDiscs, EmbreeError> {
+        let t = Instant::now();
+        let radii = if radius > 0.0 {
+            fixed_radii(map.len(), radius)
+        } else {
+            adaptive_radii(&map.tree, k, MIN_RADIUS_RELATIVE * extent, 0.1 * extent)
+        };
+        let radii2 = radii.iter().map(|r| r * r).collect();
+        let radii_s = t.elapsed().as_secs_f64();
+        let t = Instant::now();
+        let index = match backend {
+            Backend::Bbh => DiscIndex::Bbh(Bbh::build(&map.tree, &radii)),
+            Backend::Embree => {
+                let bounds: Vec<Aabb> = map
+                    .positions()
+                    .iter()
+                    .zip(&radii)
+                    .map(|(&p, &r)| Aabb::new(p - Vec3::splat(r), p + Vec3::splat(r)))
+                    .collect();
+                DiscIndex::Embree(DiscScene::new(device, &bounds)?)
+            }
+            Backend::Brute => DiscIndex::Brute,
+        };
+        if let Some(s) = stats {
+            s.record_seconds("radii", radii_s);
+            s.record_seconds("hierarchy", t.elapsed().as_secs_f64());
+        }
+        Ok(PhotonDiscs { radii, radii2, index })
+    }
+
+    /// Calls `f(slot, hit)` once for every photon disc the segment `[tmin, tmax]` of `ray`
+    /// (unit direction) gathers; returns the nodes (BBH), callbacks (Embree) or photons
+    /// (brute force) visited.
+    pub fn gather(&self, map: &PhotonMap, ray: &Ray, tmin: f32, tmax: f32, mut f: impl FnMut(u32, DiscHit)) -> u64 {
+        let pos = map.positions();
+        let (o, w) = (ray.origin, ray.dir);
+        let mut test = |slot: u32| {
+            if let Some(h) = disc_hit(o, w, tmin, tmax, pos[slot as usize], self.radii2[slot as usize]) {
+                f(slot, h);
+            }
+        };
+        match &self.index {
+            DiscIndex::Bbh(b) => b.visit_segment(ray, tmin, tmax, test),
+            DiscIndex::Embree(scene) => match scene.visit(ray, tmin, tmax, &mut test) {
+                Ok(s) => s.callbacks,
+                // A segment Embree would refuse (non-finite or astronomically far) gathers
+                // nothing, exactly as the open-interval rule does for degenerate segments.
+                Err(_) => 0,
+            },
+            DiscIndex::Brute => {
+                for slot in 0..pos.len() as u32 {
+                    test(slot);
+                }
+                pos.len() as u64
+            }
+        }
+    }
+}
+
+impl PhotonMaps {
+    /// Runs the planned photon stages for `scene`, recording their times and counts.
+    pub fn build(scene: &Scene, world: &World, plan: &Plan, device: &Device, stats: &mut Stats, progress: &(dyn Fn(&str, u64, u64) + Sync)) -> Result<PhotonMaps, EmbreeError> {
+        let extent = world.bounds.diagonal().max_element().max(f32::MIN_POSITIVE);
+        let trace = |kind: MapKind, target: usize, name: &'static str| {
+            let settings = TraceSettings {
+                kind,
+                target,
+                max_depth: scene.render.max_depth,
+                seed: scene.render.seed,
+                // Enough for any scene that stores photons at all; one that stores almost
+                // none ends with a small map instead of tracing forever.
+                max_paths: (target as u64).saturating_mul(1000).max(1 << 20),
+            };
+            trace_photons(world, &settings, &|done, total| progress(name, done, total))
+        };
+        let t = Instant::now();
+        let volume_trace = if plan.volume_photons > 0 { trace(MapKind::Volume, plan.volume_photons, "volume photons") } else { Default::default() };
+        let surface_trace = if plan.surface_photons > 0 { trace(MapKind::Surface, plan.surface_photons, "surface photons") } else { Default::default() };
+        stats.record_seconds("photon_trace", t.elapsed().as_secs_f64());
+
+        let t = Instant::now();
+        let volume = PhotonMap::build(&volume_trace.photons, volume_trace.paths_emitted);
+        let surface = PhotonMap::build(&surface_trace.photons, surface_trace.paths_emitted);
+        drop((volume_trace, surface_trace));
+        stats.record_seconds("kdtree", t.elapsed().as_secs_f64());
+        for (name, map, planned) in [("volume", &volume, plan.volume_photons), ("surface", &surface, plan.surface_photons)] {
+            if planned > 0 {
+                stats.maps.insert(
+                    name.to_string(),
+                    MapStats { photons_stored: map.len() as u64, paths_emitted: map.paths_emitted, bytes: map.bytes() },
+                );
+            }
+        }
+
+        let discs = if plan.runs("hierarchy") && !volume.is_empty() {
+            progress("photon discs", 0, 1);
+            let d = PhotonDiscs::build(&volume, scene.integrator.radius, scene.integrator.k, extent, scene.integrator.backend, device, Some(stats))?;
+            progress("photon discs", 1, 1);
+            Some(d)
+        } else {
+            None
+        };
+        let mut volume_bounds = Aabb::EMPTY;
+        for &p in volume.positions() {
+            volume_bounds.grow_point(p);
+        }
+        let grow = match &discs {
+            Some(d) => d.radii.iter().copied().fold(0.0f32, f32::max),
+            None => scene.integrator.radius,
+        };
+        if !volume_bounds.is_empty() {
+            volume_bounds = Aabb::new(volume_bounds.min - Vec3::splat(grow), volume_bounds.max + Vec3::splat(grow));
+        }
+        Ok(PhotonMaps { volume, surface, discs, volume_bounds })
+    }
+}

@@ -1,0 +1,69 @@
+//! Surface shading shared by the photon-map estimators (conventional and beam): direct light
+//! by next-event estimation with transmittance, indirect light from the surface photon map.
+
+use std::cell::RefCell;
+use std::f32::consts::PI;
+
+use crate::material::Bsdf;
+use crate::math::{Rgb, Vec3};
+use crate::photon::kdtree::Neighbor;
+use crate::photon::map::PhotonMap;
+use crate::rng::Rng;
+use crate::world::World;
+
+use super::Counters;
+
+thread_local! {
+    /// k-NN result buffer, reused by every query on this thread.
+    pub(crate) static NEIGHBORS: RefCell<Vec<Neighbor>> = const { RefCell::new(Vec::new()) };
+}
+
+/// Direct light at a diffuse point: `sum_lights f Li cos Tr V / pdf`, one sample per light.
+pub fn direct_light(world: &World, p: Vec3, ng: Vec3, ns: Vec3, wo: Vec3, bsdf: &Bsdf, rng: &mut Rng, c: &mut Counters) -> Rgb {
+    let mut sum = Rgb::ZERO;
+    for light in &world.lights {
+        let u = (rng.next_f32(), rng.next_f32(), rng.next_f32());
+        let Some(ls) = light.sample_li(p, u) else { continue };
+        let f = bsdf.eval(wo, ls.wi, ns);
+        if f == Rgb::ZERO || ls.wi.dot(ng) * wo.dot(ng) <= 0.0 {
+            continue;
+        }
+        let from = world.offset(p, ng, ls.wi);
+        c.rays += 1;
+        if !world.unoccluded(from, ls.point) {
+            continue;
+        }
+        sum += f * ls.weight * world.transmittance(from, ls.point) * ls.wi.dot(ns).abs();
+    }
+    sum
+}
+
+/// Indirect light from the surface photon map (Jensen's radiance estimate):
+/// `L = sum_j f(wo, -w_j) Phi_j / (pi r^2)` over the k nearest photons, `r` the distance of
+/// the k-th; photons arriving from the other side of the surface, or stored deeper than
+/// `max_photon_depth`, are not counted.
+pub fn indirect_from_photons(map: &PhotonMap, p: Vec3, ns: Vec3, wo: Vec3, bsdf: &Bsdf, k: usize, max_photon_depth: u32, c: &mut Counters) -> Rgb {
+    if map.is_empty() || max_photon_depth < 2 {
+        return Rgb::ZERO;
+    }
+    let n = if wo.dot(ns) < 0.0 { -ns } else { ns };
+    NEIGHBORS.with(|buf| {
+        let mut nb = buf.borrow_mut();
+        map.tree.k_nearest(p, k, &mut nb);
+        let Some(r2) = nb.iter().map(|x| x.dist2).reduce(f32::max) else { return Rgb::ZERO };
+        if !(r2 > 0.0) {
+            return Rgb::ZERO;
+        }
+        let mut sum = glam::DVec3::ZERO;
+        for x in nb.iter() {
+            let i = x.index as usize;
+            let w = map.directions[i];
+            if w.dot(n) >= 0.0 || map.depths[i] as u32 > max_photon_depth {
+                continue;
+            }
+            sum += (bsdf.eval(wo, -w, n) * map.powers[i]).as_dvec3();
+        }
+        c.photons_gathered += nb.len() as u64;
+        (sum / (PI as f64 * r2 as f64)).as_vec3()
+    })
+}

@@ -1,0 +1,73 @@
+//! The text of `beamrad info`: what a scene holds and what a render of it will do.
+
+use std::fmt::Write;
+
+use crate::plan::Plan;
+use crate::scene::{Geometry, LightDesc, MaterialKind, Scene};
+
+/// A human-readable description of `scene` and its pipeline `plan`.
+pub fn describe(scene: &Scene, plan: &Plan) -> String {
+    let mut s = String::new();
+    let r = &scene.render;
+    let i = &scene.integrator;
+    let _ = writeln!(s, "scene      {}", scene.source.display());
+    let _ = writeln!(s, "image      {}x{}, spp {}, seed {}, max_depth {}", r.width, r.height, r.spp, r.seed, r.max_depth);
+    let _ = writeln!(
+        s,
+        "estimator  {} (backend {}, k {}, radius {}, step {}, kernel {:?}, path_spp {})",
+        i.estimator.name(),
+        i.backend.name(),
+        i.k,
+        if i.radius > 0.0 { i.radius.to_string() } else { "adaptive".into() },
+        i.step,
+        i.kernel,
+        i.path_spp
+    );
+    let _ = writeln!(s, "lights     {}", scene.lights.len() + scene.shapes.iter().filter(|x| x.emission.max_element() > 0.0).count());
+    for l in &scene.lights {
+        let _ = match l {
+            LightDesc::Point { position, intensity } => writeln!(s, "  point    at {position} intensity {intensity}"),
+            LightDesc::Spot { position, to, intensity, cone_deg, falloff_start_deg } => writeln!(
+                s,
+                "  spot     at {position} -> {to} intensity {intensity} cone {cone_deg} deg (falloff from {falloff_start_deg})"
+            ),
+        };
+    }
+    for (k, sh) in scene.shapes.iter().enumerate().filter(|(_, x)| x.emission.max_element() > 0.0) {
+        let _ = writeln!(s, "  area     shape {k} emission {}", sh.emission);
+    }
+    let _ = writeln!(s, "media      {}", scene.media.len());
+    for (k, m) in scene.media.iter().enumerate() {
+        let place = match (m.bounds, scene.global_medium == Some(k)) {
+            (Some(b), _) => format!("in box {} .. {}", b.min, b.max),
+            (None, true) => "fills all space".to_string(),
+            (None, false) => "unused (unbounded and not named by [scene] medium)".to_string(),
+        };
+        let _ = writeln!(s, "  {:<8} sigma_a {} sigma_s {} g {} {place}", m.name, m.sigma_a, m.sigma_s, m.g);
+    }
+    let _ = writeln!(s, "shapes     {}", scene.shapes.len());
+    for (k, sh) in scene.shapes.iter().enumerate() {
+        let kind = match &sh.geometry {
+            Geometry::Quad { .. } => "quad".to_string(),
+            Geometry::Box { .. } => "box".to_string(),
+            Geometry::Sphere { .. } => "sphere".to_string(),
+            Geometry::Mesh { indices, file, .. } => format!("mesh {} ({} triangles)", file.display(), indices.len()),
+        };
+        let mat = match sh.material.map(|m| &scene.materials[m]) {
+            None => "black".to_string(),
+            Some(m) => match m.kind {
+                MaterialKind::Diffuse { .. } => format!("{} (diffuse)", m.name),
+                MaterialKind::Mirror { .. } => format!("{} (mirror)", m.name),
+                MaterialKind::Dielectric { ior } => format!("{} (dielectric, ior {ior})", m.name),
+            },
+        };
+        let _ = writeln!(s, "  {k:<3} {kind}, material {mat}");
+    }
+    let _ = writeln!(s, "stages");
+    for st in &plan.stages {
+        let _ = writeln!(s, "  {:<13} {:<8} {}", st.name, if st.run { "run" } else { "left out" }, st.reason);
+    }
+    let _ = writeln!(s, "photons    volume {}, surface {}", plan.volume_photons, plan.surface_photons);
+    let _ = writeln!(s, "memory     about {:.1} MiB", plan.estimated_bytes as f64 / (1u64 << 20) as f64);
+    s
+}

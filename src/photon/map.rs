@@ -1,0 +1,77 @@
+//! A photon map: photons reordered into kD-tree order and stored as flat arrays (structure of
+//! arrays), so the tree, the radii and the disc hierarchy all index photons by tree slot.
+//!
+//! Convention for `sigma_s` (kept by every estimator): the stored power already contains it.
+//! For volume photons, `sum_i power_i delta(x - x_i) delta(w - w_i)` estimates
+//! `sigma_s(x) L(x, w)` (W/m^3/sr after the density estimate), so in-scattered radiance is
+//! `sigma_s L_i(x, w) ~ sum_i p(w_i, w) power_i K(x - x_i)` with no further `sigma_s`.
+//! For surface photons, the power is the flux arriving at the surface.
+
+use crate::math::{Rgb, Vec3};
+use crate::photon::kdtree::KdTree;
+
+/// One photon as the tracer stores it (before tree ordering).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Photon {
+    pub position: Vec3,
+    /// Unit direction the photon was travelling when stored (propagation direction).
+    pub direction: Vec3,
+    /// Power (W), not yet divided by the number of paths emitted.
+    pub power: Rgb,
+    /// Index of the interaction at which it was stored (1 = first), <= max_depth.
+    pub depth: u8,
+}
+
+/// Photons in kD-tree order.
+#[derive(Clone, Debug)]
+pub struct PhotonMap {
+    pub tree: KdTree,
+    pub directions: Vec<Vec3>,
+    /// Power per photon, already scaled by `1 / paths_emitted`.
+    pub powers: Vec<Rgb>,
+    pub depths: Vec<u8>,
+    pub paths_emitted: u64,
+}
+
+impl PhotonMap {
+    /// Builds the balanced kD-tree and permutes the attributes into its order; powers are
+    /// scaled by `1 / paths_emitted` here, once.
+    pub fn build(photons: &[Photon], paths_emitted: u64) -> PhotonMap {
+        let positions: Vec<Vec3> = photons.iter().map(|p| p.position).collect();
+        let tree = KdTree::build(&positions);
+        let scale = if paths_emitted > 0 { 1.0 / paths_emitted as f64 } else { 0.0 };
+        let order = tree.order();
+        let directions = order.iter().map(|&i| photons[i as usize].direction).collect();
+        let powers = order.iter().map(|&i| (photons[i as usize].power.as_dvec3() * scale).as_vec3()).collect();
+        let depths = order.iter().map(|&i| photons[i as usize].depth).collect();
+        PhotonMap { tree, directions, powers, depths, paths_emitted }
+    }
+
+    /// An empty map (a stage left out).
+    pub fn empty() -> PhotonMap {
+        PhotonMap::build(&[], 0)
+    }
+
+    pub fn len(&self) -> usize {
+        self.tree.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.tree.is_empty()
+    }
+
+    /// Positions in tree order.
+    pub fn positions(&self) -> &[Vec3] {
+        self.tree.points()
+    }
+
+    /// Memory held by the map, in bytes.
+    pub fn bytes(&self) -> u64 {
+        (self.len() * (12 + 12 + 12 + 1 + 4)) as u64
+    }
+
+    /// Total stored power (f64 sum).
+    pub fn total_power(&self) -> glam::DVec3 {
+        self.powers.iter().map(|p| p.as_dvec3()).sum()
+    }
+}

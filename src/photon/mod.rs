@@ -1,0 +1,3 @@
+//! TEMPORARY (merged with the kdtree branch's module).
+pub mod map;
+pub mod trace;

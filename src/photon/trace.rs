@@ -1,0 +1,199 @@
+//! Photon tracing: emit from every light in proportion to its power, follow photons through
+//! media (free-flight sampling, HG scattering, absorption as weight plus Russian roulette) and
+//! specular surfaces, and store volume photons at every medium scattering event and surface
+//! photons on diffuse surfaces after at least one interaction.
+//!
+//! Determinism: path `j` always draws stream `(seed, domain, j)`, paths run in fixed-size
+//! batches whose results are concatenated in path order, and tracing stops at the first path
+//! whose photons bring the count to the target. The map is therefore identical for every
+//! thread count. Stored count >= target (the last path keeps all its photons, so no path is
+//! cut short and the 1/paths scaling stays exact).
+
+use rayon::prelude::*;
+
+use crate::light::Light;
+use crate::material::Transport;
+use crate::math::{average, Ray, Rgb};
+use crate::medium::FreeFlight;
+use crate::photon::map::Photon;
+use crate::rng::{Domain, Rng};
+use crate::world::World;
+
+/// Which photons a pass stores.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum MapKind {
+    Volume,
+    Surface,
+}
+
+/// Settings of one photon pass.
+#[derive(Clone, Copy, Debug)]
+pub struct TraceSettings {
+    pub kind: MapKind,
+    /// Photons to store.
+    pub target: usize,
+    pub max_depth: u32,
+    pub seed: u64,
+    /// Give up after this many paths (a scene where photons almost never land).
+    pub max_paths: u64,
+}
+
+/// Stored photons and the number of paths emitted to get them.
+#[derive(Clone, Debug, Default)]
+pub struct TraceResult {
+    pub photons: Vec<Photon>,
+    pub paths_emitted: u64,
+}
+
+/// Paths per batch: large enough to amortise scheduling, small enough to overshoot little.
+const BATCH: u64 = 1024;
+
+/// Chooses lights in proportion to their average power.
+struct LightChooser {
+    cdf: Vec<f32>,
+    probs: Vec<f32>,
+}
+
+impl LightChooser {
+    fn new(lights: &[Light]) -> Option<LightChooser> {
+        let w: Vec<f64> = lights.iter().map(|l| average(l.power()).max(0.0) as f64).collect();
+        let total: f64 = w.iter().sum();
+        if !(total > 0.0 && total.is_finite()) {
+            return None;
+        }
+        let mut acc = 0.0;
+        let cdf = w
+            .iter()
+            .map(|x| {
+                acc += x / total;
+                acc as f32
+            })
+            .collect();
+        let probs = w.iter().map(|x| (x / total) as f32).collect();
+        Some(LightChooser { cdf, probs })
+    }
+
+    fn choose(&self, u: f32) -> usize {
+        let i = self.cdf.partition_point(|&c| c <= u).min(self.cdf.len() - 1);
+        // Skip zero-probability lights that a u exactly on a cdf step could land on.
+        (i..self.cdf.len()).find(|&j| self.probs[j] > 0.0).unwrap_or(i)
+    }
+}
+
+/// Traces one photon path, appending the photons it stores.
+fn trace_path(world: &World, chooser: &LightChooser, s: &TraceSettings, rng: &mut Rng, out: &mut Vec<Photon>) {
+    let li = chooser.choose(rng.next_f32());
+    let Some(em) = world.lights[li].sample_emission(rng) else { return };
+    let mut beta = em.power / chooser.probs[li];
+    let start = beta.max_element();
+    if !(start > 0.0 && start.is_finite()) {
+        return;
+    }
+    // Start just off the emitter so an area light does not shadow its own photons.
+    let mut ray = Ray::new(world.offset(em.ray.origin, em.ray.dir, em.ray.dir), em.ray.dir);
+    let mut depth = 0u32;
+    loop {
+        let hit = world.intersect(&ray, f32::INFINITY);
+        let tmax = hit.map_or(f32::INFINITY, |h| h.t);
+        match world.media.sample_free_flight(&ray, 0.0, tmax, rng) {
+            FreeFlight::Scatter { t, medium, weight } => {
+                beta *= weight;
+                depth += 1;
+                if depth > s.max_depth {
+                    return;
+                }
+                let p = ray.at(t);
+                if s.kind == MapKind::Volume && beta.max_element() > 0.0 {
+                    out.push(Photon { position: p, direction: ray.dir, power: beta, depth: depth.min(255) as u8 });
+                }
+                let ps = world.media.get(medium).phase.sample(ray.dir, rng.next_2d());
+                ray = Ray::new(p, ps.dir);
+            }
+            FreeFlight::Pass { weight } => {
+                beta *= weight;
+                let Some(h) = hit else { return };
+                depth += 1;
+                if depth > s.max_depth {
+                    return;
+                }
+                let bsdf = world.bsdfs[h.shape as usize];
+                if s.kind == MapKind::Surface && depth >= 2 && bsdf.is_diffuse() && beta.max_element() > 0.0 {
+                    out.push(Photon { position: h.p, direction: ray.dir, power: beta, depth: depth.min(255) as u8 });
+                }
+                let u = (rng.next_f32(), rng.next_f32(), rng.next_f32());
+                let Some(bs) = bsdf.sample(-ray.dir, h.ns, u, Transport::Power) else { return };
+                beta *= bs.weight;
+                ray = Ray::new(world.offset(h.p, h.ng, bs.wi), bs.wi);
+            }
+        }
+        // Russian roulette that keeps photon powers near their emitted value (equal-power
+        // photons make the best density estimates): survive with beta / start.
+        let q = (beta.max_element() / start).min(1.0);
+        if !(q > 0.0) {
+            return;
+        }
+        if q < 1.0 {
+            if rng.next_f32() >= q {
+                return;
+            }
+            beta /= q;
+        }
+    }
+}
+
+/// Traces paths until `settings.target` photons are stored (or `max_paths` is reached).
+/// `progress(stored, target)` is called between rounds.
+pub fn trace_photons(world: &World, settings: &TraceSettings, progress: &(dyn Fn(u64, u64) + Sync)) -> TraceResult {
+    let mut result = TraceResult::default();
+    if settings.target == 0 || settings.max_depth == 0 {
+        return result;
+    }
+    let Some(chooser) = LightChooser::new(&world.lights) else { return result };
+    let domain = match settings.kind {
+        MapKind::Volume => Domain::VolumePhoton,
+        MapKind::Surface => Domain::SurfacePhoton,
+    };
+    let mut next_path = 0u64;
+    // The first round is small; later rounds are sized from the yield so far. Both depend only
+    // on results, never on timing, so the schedule is the same for any thread count.
+    let mut round_paths = BATCH * 16;
+    while result.photons.len() < settings.target && next_path < settings.max_paths {
+        let round_paths_now = round_paths.min(settings.max_paths - next_path);
+        let batches = round_paths_now.div_ceil(BATCH);
+        let outputs: Vec<(Vec<Photon>, Vec<u32>)> = (0..batches)
+            .into_par_iter()
+            .map(|b| {
+                let first = next_path + b * BATCH;
+                let last = (first + BATCH).min(next_path + round_paths_now);
+                let mut photons = Vec::new();
+                let mut per_path = Vec::with_capacity((last - first) as usize);
+                for j in first..last {
+                    let before = photons.len();
+                    let mut rng = Rng::new(settings.seed, domain, j);
+                    trace_path(world, &chooser, settings, &mut rng, &mut photons);
+                    per_path.push((photons.len() - before) as u32);
+                }
+                (photons, per_path)
+            })
+            .collect();
+        'merge: for (photons, per_path) in outputs {
+            let mut offset = 0usize;
+            for n in per_path {
+                let n = n as usize;
+                result.photons.extend_from_slice(&photons[offset..offset + n]);
+                offset += n;
+                next_path += 1;
+                if result.photons.len() >= settings.target {
+                    break 'merge;
+                }
+            }
+        }
+        progress(result.photons.len().min(settings.target) as u64, settings.target as u64);
+        let stored = result.photons.len().max(1) as f64;
+        let needed = settings.target.saturating_sub(result.photons.len()) as f64;
+        let estimate = (needed * next_path as f64 / stored * 1.05) as u64 + BATCH;
+        round_paths = estimate.clamp(BATCH, BATCH * 1024);
+    }
+    result.paths_emitted = next_path;
+    result
+}

@@ -1,0 +1,94 @@
+//! The `path` reference against analytic answers.
+
+mod common;
+
+use beamrad::embree::Device;
+use beamrad::estimate::path::path_radiance;
+use beamrad::estimate::Counters;
+use beamrad::math::{Ray, Vec3};
+use beamrad::rng::{Domain, Rng};
+use beamrad::world::World;
+use common::*;
+
+fn estimate(world: &World, ray: Ray, max_depth: u32, n: usize, stream: u64) -> Vec<f64> {
+    let mut c = Counters::default();
+    (0..n)
+        .map(|i| {
+            let mut rng = Rng::new(stream, Domain::Test, i as u64);
+            path_radiance(world, ray, max_depth, &mut rng, &mut c).x as f64
+        })
+        .collect()
+}
+
+#[test]
+fn diffuse_plane_lit_by_point_light() {
+    let scene = load("lit-plane.toml", &[]);
+    let device = Device::new().unwrap();
+    let world = World::new(&scene, &device).unwrap();
+    let light = Vec3::new(0.5, 1.5, 0.3);
+    let cam = Vec3::new(0.0, 2.0, -2.0);
+    for target in [Vec3::ZERO, Vec3::new(1.0, 0.0, 1.0), Vec3::new(-2.0, 0.0, 0.5), Vec3::new(0.5, 0.0, -1.0)] {
+        let ray = Ray::new(cam, (target - cam).normalize());
+        let l = estimate(&world, ray, 1, 4, 1);
+        let d = light - target;
+        let expect = 0.5 / std::f64::consts::PI * 4.0 * (d.y / d.length()) as f64 / d.length_squared() as f64;
+        // Next-event estimation to a point light is deterministic: agreement to f32 precision.
+        for v in l {
+            assert!((v / expect - 1.0).abs() < 1e-4, "at {target}: {v} vs {expect}");
+        }
+    }
+}
+
+#[test]
+fn absorbing_medium_in_front_of_an_emitter() {
+    let device = Device::new().unwrap();
+    // sigma_a d over the channels (d = 2 from the camera to the quad).
+    for (sigma, label) in [("[0.5, 1.0, 2.0]", "moderate"), ("[100, 100, 100]", "dense: tau = 200"), ("[5e-9, 5e-9, 5e-9]", "thin: tau = 1e-8")] {
+        let scene = load("absorbing-slab.toml", &[("medium.0.sigma_a", sigma)]);
+        let world = World::new(&scene, &device).unwrap();
+        let ray = Ray::new(Vec3::new(0.0, 0.0, -1.0), Vec3::Z);
+        let sa = scene.media[0].sigma_a;
+        let mut c = Counters::default();
+        let mut rng = Rng::new(0, Domain::Test, 0);
+        let l = path_radiance(&world, ray, 4, &mut rng, &mut c);
+        for ch in 0..3 {
+            let expect = 2.0 * (-(sa[ch] as f64) * 2.0).exp();
+            let got = l[ch] as f64;
+            assert!(got.is_finite() && got >= 0.0, "{label}: {got}");
+            assert!((got - expect).abs() <= 1e-5 * expect + 1e-30, "{label} channel {ch}: {got} vs {expect}");
+        }
+    }
+}
+
+#[test]
+fn single_scattering_matches_quadrature() {
+    let device = Device::new().unwrap();
+    for (g, label) in [("0.0", "isotropic"), ("0.7", "forward"), ("-0.6", "backward")] {
+        let scene = load("single-scatter.toml", &[("medium.0.g", g)]);
+        let world = World::new(&scene, &device).unwrap();
+        let m = &scene.media[0];
+        let light = Vec3::new(0.3, 0.2, 0.5);
+        let camera = Vec3::new(0.0, 0.0, -3.0);
+        let mut worst = 0.0f64;
+        for (k, target) in [
+            Vec3::new(0.0, 0.0, 0.0),
+            Vec3::new(0.3, 0.25, 0.0),
+            Vec3::new(-0.8, 0.4, 0.0),
+            Vec3::new(0.9, -0.9, 0.0),
+            Vec3::new(0.31, 0.2, 0.0),
+            Vec3::new(-0.2, -0.6, 0.0),
+        ]
+        .into_iter()
+        .enumerate()
+        {
+            let ray = Ray::new(camera, (target - camera).normalize());
+            let samples = estimate(&world, ray, 1, 40_000, 100 + k as u64);
+            let (mean, se) = mean_and_stderr(&samples);
+            let exact = single_scatter_quadrature(&ray, light, 1.0, m.sigma_s.x as f64, (m.sigma_s.x + m.sigma_a.x) as f64, m.g as f64);
+            let z = (mean - exact) / se;
+            worst = worst.max(z.abs());
+            assert!(z.abs() < 3.0, "{label} ray {k}: path {mean} +- {se} vs quadrature {exact} ({z:.2} sigma)");
+        }
+        eprintln!("{label}: worst deviation {worst:.2} standard errors");
+    }
+}
