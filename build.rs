@@ -1,1 +1,115 @@
-fn main() {}
+//! Build script: Embree 3 bindings (bindgen) and the OpenImageIO C++ shim (cc + pkg-config).
+//!
+//! Everything that can fail here fails with a message naming the Debian package to install,
+//! because the usual cause is a missing `-dev` package, not a bug.
+
+use std::env;
+use std::path::{Path, PathBuf};
+
+fn main() {
+    println!("cargo:rerun-if-changed=build.rs");
+    println!("cargo:rerun-if-changed=ffi/oiio_shim.cpp");
+    println!("cargo:rerun-if-changed=ffi/oiio_shim.h");
+    println!("cargo:rerun-if-env-changed=EMBREE_DIR");
+
+    let out_dir = PathBuf::from(env::var_os("OUT_DIR").expect("cargo sets OUT_DIR"));
+    embree_bindings(&out_dir);
+    oiio_shim();
+}
+
+/// Generates `$OUT_DIR/embree_sys.rs` from `<embree3/rtcore.h>` and links `libembree3`.
+fn embree_bindings(out_dir: &Path) {
+    // Debian ships no embree3.pc, so: $EMBREE_DIR when given, else the compiler's default paths.
+    let include_dirs: Vec<PathBuf> = match env::var_os("EMBREE_DIR") {
+        Some(dir) => {
+            let dir = PathBuf::from(dir);
+            println!(
+                "cargo:rustc-link-search=native={}",
+                dir.join("lib").display()
+            );
+            vec![dir.join("include")]
+        }
+        None => vec![
+            PathBuf::from("/usr/include"),
+            PathBuf::from("/usr/local/include"),
+        ],
+    };
+    let header = include_dirs
+        .iter()
+        .map(|d| d.join("embree3").join("rtcore.h"))
+        .find(|h| h.is_file())
+        .unwrap_or_else(|| {
+            panic!(
+                "beamrad: <embree3/rtcore.h> not found in {include_dirs:?}. Install Embree 3 \
+                 (`apt-get install libembree-dev`) or set EMBREE_DIR to an Embree 3 install \
+                 prefix containing include/embree3/rtcore.h and lib/libembree3.so"
+            )
+        });
+    println!("cargo:rerun-if-changed={}", header.display());
+    println!("cargo:rustc-link-lib=dylib=embree3");
+
+    let mut builder = bindgen::Builder::default()
+        .header(header.to_string_lossy())
+        .allowlist_function("rtc.*")
+        .allowlist_type("RTC.*")
+        .allowlist_var("RTC.*")
+        // Enum values become plain constants named as in the C header (RTC_ERROR_NONE, ...).
+        .prepend_enum_name(false)
+        .derive_default(true)
+        .derive_copy(true)
+        .derive_debug(true)
+        .layout_tests(false)
+        .generate_comments(false)
+        .parse_callbacks(Box::new(bindgen::CargoCallbacks::new()));
+    for dir in &include_dirs {
+        builder = builder.clang_arg(format!("-I{}", dir.display()));
+    }
+    let bindings = builder.generate().unwrap_or_else(|e| {
+        panic!(
+            "beamrad: bindgen failed on {}: {e}. bindgen needs libclang \
+             (`apt-get install libclang-dev`) and the Embree 3 headers \
+             (`apt-get install libembree-dev`)",
+            header.display()
+        )
+    });
+    bindings
+        .write_to_file(out_dir.join("embree_sys.rs"))
+        .expect("beamrad: could not write the Embree bindings into OUT_DIR");
+}
+
+/// Compiles `ffi/oiio_shim.cpp` against OpenImageIO and links shim, OIIO, OIIO_Util, libstdc++
+/// in that order (static archives must precede the shared libraries they use).
+fn oiio_shim() {
+    let oiio = pkg_config::Config::new()
+        .atleast_version("2.0")
+        // We print the link lines ourselves to fix their order after the shim.
+        .cargo_metadata(false)
+        .probe("OpenImageIO")
+        .unwrap_or_else(|e| {
+            panic!(
+                "beamrad: pkg-config could not find OpenImageIO ({e}). Install it with \
+                 `apt-get install libopenimageio-dev pkg-config`"
+            )
+        });
+    let mut build = cc::Build::new();
+    build
+        .cpp(true)
+        .std("c++17")
+        .file("ffi/oiio_shim.cpp")
+        .include("ffi")
+        .warnings(true);
+    for dir in &oiio.include_paths {
+        build.include(dir);
+    }
+    for (name, value) in &oiio.defines {
+        build.define(name, value.as_deref());
+    }
+    // cc prints `rustc-link-lib=static=oiio_shim` first, so the order below holds.
+    build.cpp_link_stdlib(None).compile("oiio_shim");
+    for dir in &oiio.link_paths {
+        println!("cargo:rustc-link-search=native={}", dir.display());
+    }
+    println!("cargo:rustc-link-lib=dylib=OpenImageIO");
+    println!("cargo:rustc-link-lib=dylib=OpenImageIO_Util");
+    println!("cargo:rustc-link-lib=dylib=stdc++");
+}

@@ -1,0 +1,213 @@
+//! Photon discs as Embree user geometry: Embree's BVH finds every disc whose bounding box a
+//! query segment may touch, and the caller's visitor does the exact ray-disc test (the beam
+//! radiance estimate's gather, Jarosz et al. 2008, Sec. 4).
+
+use std::any::Any;
+use std::ffi::c_void;
+use std::panic::{self, AssertUnwindSafe};
+use std::ptr;
+
+use crate::math::{Aabb, Ray};
+
+use super::device::Device;
+use super::error::{EmbreeError, RayError};
+use super::ray::{self, MAX_COORDINATE};
+use super::scene::OwnedScene;
+use super::sys;
+
+/// Counters from one [`DiscScene::visit`] query.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct VisitStats {
+    /// How many times Embree called the intersect callback (= visitor calls).
+    pub callbacks: u64,
+}
+
+/// An Embree BVH over photon-disc bounding boxes (one user primitive per box, prim id = index);
+/// committed, immutable, queried from any number of threads.
+pub struct DiscScene {
+    scene: OwnedScene,
+    /// The boxes the bounds callback reads through `geometryUserPtr`. Boxed so that their heap
+    /// address stays fixed when the `DiscScene` moves; declared after `scene` so the scene is
+    /// released first.
+    bounds: Box<[Aabb]>,
+}
+
+// SAFETY: committed before it is handed out and never modified; Embree allows concurrent
+// rtcIntersect1 on a committed scene; the per-query state lives in each call's own context.
+unsafe impl Send for DiscScene {}
+// SAFETY: as above.
+unsafe impl Sync for DiscScene {}
+
+impl std::fmt::Debug for DiscScene {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("DiscScene")
+            .field("discs", &self.bounds.len())
+            .finish_non_exhaustive()
+    }
+}
+
+/// `RTCIntersectContext` extended with the per-query state the intersect callback needs.
+/// `repr(C)` with the Embree context FIRST, so the `*mut RTCIntersectContext` Embree hands the
+/// callback is also a pointer to this whole struct.
+#[repr(C)]
+struct VisitContext<'v, 'f> {
+    base: sys::RTCIntersectContext,
+    /// A thin pointer to the caller's fat `&mut dyn FnMut`.
+    visitor: *mut &'v mut (dyn FnMut(u32) + 'f),
+    callbacks: u64,
+    /// A panic caught in the visitor, re-raised after `rtcIntersect1` returns.
+    panic: Option<Box<dyn Any + Send + 'static>>,
+}
+
+/// Embree's bounds callback: copies box `primID` out of the array at `geometryUserPtr`.
+/// (In Embree 3.13.5 `RTCBoundsFunctionArguments` has no separate `userPtr`.)
+unsafe extern "C" fn disc_bounds(args: *const sys::RTCBoundsFunctionArguments) {
+    // SAFETY: Embree passes valid arguments for the duration of the call; `geometryUserPtr`
+    // is `DiscScene::bounds.as_ptr()` (set in `DiscScene::new`, alive while the scene is), and
+    // Embree only asks for prim ids below the primitive count, which is `bounds.len()`.
+    unsafe {
+        let args = &*args;
+        let b = *(args.geometryUserPtr as *const Aabb).add(args.primID as usize);
+        *args.bounds_o = sys::RTCBounds {
+            lower_x: b.min.x,
+            lower_y: b.min.y,
+            lower_z: b.min.z,
+            upper_x: b.max.x,
+            upper_y: b.max.y,
+            upper_z: b.max.z,
+            ..Default::default()
+        };
+    }
+}
+
+/// Embree's intersect callback: calls the visitor and reports NO hit (tfar and the hit record
+/// stay untouched), so traversal goes on and reaches every overlapping primitive.
+unsafe extern "C" fn disc_intersect(args: *const sys::RTCIntersectFunctionNArguments) {
+    // SAFETY: Embree passes valid arguments; `valid` has `N` lanes.
+    let args = unsafe { &*args };
+    // Only `rtcIntersect1` is used, so N == 1; anything else is not a query of ours.
+    // SAFETY: for N == 1, `valid` points at one int.
+    if args.N != 1 || unsafe { *args.valid } == 0 {
+        return;
+    }
+    // SAFETY: every rtcIntersect1 on a DiscScene passes a `VisitContext` (see `visit`), whose
+    // first field is the RTCIntersectContext Embree hands back here; nothing else accesses it
+    // while rtcIntersect1 runs.
+    let context = unsafe { &mut *(args.context as *mut VisitContext) };
+    if context.panic.is_some() {
+        // The visitor already panicked for this query; do not call it again.
+        return;
+    }
+    context.callbacks += 1;
+    let prim_id = args.primID;
+    // SAFETY: `visitor` points at the `&mut dyn FnMut` borrowed by `visit`, which outlives the
+    // rtcIntersect1 call this callback runs inside.
+    let visitor = unsafe { &mut **context.visitor };
+    // A panic must not unwind through Embree's C++ frames: catch it and re-raise it later.
+    if let Err(payload) = panic::catch_unwind(AssertUnwindSafe(|| visitor(prim_id))) {
+        context.panic = Some(payload);
+    }
+}
+
+/// Occlusion callback: never used by `DiscScene` queries; it reports nothing.
+unsafe extern "C" fn disc_occluded(_args: *const sys::RTCOccludedFunctionNArguments) {}
+
+fn check_bounds(bounds: &[Aabb]) -> Result<(), EmbreeError> {
+    for (index, b) in bounds.iter().enumerate() {
+        for value in b.min.to_array().into_iter().chain(b.max.to_array()) {
+            if !(value.abs() <= MAX_COORDINATE) {
+                let what = format!("disc bounds {index}");
+                return Err(EmbreeError::BadCoordinate { what, value });
+            }
+        }
+        if b.is_empty() {
+            return Err(EmbreeError::EmptyBounds { index });
+        }
+    }
+    Ok(())
+}
+
+impl DiscScene {
+    /// Builds the BVH with one user primitive per box; the prim id of a box is its index.
+    /// Boxes must be finite (magnitude at most 1e18) and non-empty; an empty list is valid.
+    pub fn new(device: &Device, bounds: &[Aabb]) -> Result<DiscScene, EmbreeError> {
+        let count = u32::try_from(bounds.len()).map_err(|_| EmbreeError::TooMany {
+            what: String::from("disc bounds"),
+            count: bounds.len(),
+        })?;
+        check_bounds(bounds)?;
+        let bounds: Box<[Aabb]> = bounds.into();
+        let scene = OwnedScene::new(device)?;
+        if count > 0 {
+            // SAFETY: live device; USER is a valid geometry type.
+            let geometry =
+                unsafe { sys::rtcNewGeometry(device.raw(), sys::RTC_GEOMETRY_TYPE_USER) };
+            device.check_new("rtcNewGeometry", geometry)?;
+            // SAFETY: live, unattached geometry. The user pointer is the boxed slice, whose heap
+            // address is stable and which lives as long as the scene (field order of DiscScene).
+            unsafe {
+                sys::rtcSetGeometryUserPrimitiveCount(geometry, count);
+                sys::rtcSetGeometryUserData(geometry, bounds.as_ptr() as *mut c_void);
+                sys::rtcSetGeometryBoundsFunction(geometry, Some(disc_bounds), ptr::null_mut());
+                sys::rtcSetGeometryIntersectFunction(geometry, Some(disc_intersect));
+                sys::rtcSetGeometryOccludedFunction(geometry, Some(disc_occluded));
+            }
+            if let Err(e) = device.check("rtcSetGeometryUserPrimitiveCount") {
+                // SAFETY: the only reference to the unattached geometry.
+                unsafe { sys::rtcReleaseGeometry(geometry) };
+                return Err(e);
+            }
+            scene.attach(geometry, 0)?;
+        }
+        scene.commit()?;
+        Ok(DiscScene { scene, bounds })
+    }
+
+    /// Number of discs (boxes) in the scene.
+    pub fn len(&self) -> usize {
+        self.bounds.len()
+    }
+
+    /// Whether the scene has no discs.
+    pub fn is_empty(&self) -> bool {
+        self.bounds.is_empty()
+    }
+
+    /// Calls `visit(prim_id)` once for every primitive whose bounds Embree's traversal reaches
+    /// for the segment `[tmin, tmax]` of `ray`: a superset of the boxes the segment overlaps.
+    /// The visitor does the exact disc test itself. A panic in the visitor is re-raised here,
+    /// after Embree has returned.
+    pub fn visit(
+        &self,
+        ray: &Ray,
+        tmin: f32,
+        tmax: f32,
+        visit: &mut dyn FnMut(u32),
+    ) -> Result<VisitStats, RayError> {
+        ray::validate(ray, tmin, tmax)?;
+        let mut visitor = visit;
+        let mut context = VisitContext {
+            base: sys::rtcInitIntersectContext(),
+            visitor: &mut visitor,
+            callbacks: 0,
+            panic: None,
+        };
+        let mut ray_hit = ray::to_rtc_ray_hit(ray, tmin, tmax);
+        // SAFETY: committed scene; validated ray; `context` is a VisitContext whose first field
+        // is the RTCIntersectContext, as the callback expects, and it and `visitor` outlive the
+        // call. The callback never unwinds.
+        unsafe {
+            sys::rtcIntersect1(
+                self.scene.raw,
+                &mut context as *mut VisitContext as *mut sys::RTCIntersectContext,
+                &mut ray_hit,
+            )
+        };
+        if let Some(payload) = context.panic.take() {
+            panic::resume_unwind(payload);
+        }
+        Ok(VisitStats {
+            callbacks: context.callbacks,
+        })
+    }
+}
