@@ -211,3 +211,206 @@ impl DiscScene {
         })
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::math::Vec3;
+
+    /// A small PCG-free LCG so the test does not depend on the rng module's API.
+    struct Lcg(u64);
+    impl Lcg {
+        fn next(&mut self) -> f32 {
+            self.0 = self
+                .0
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (self.0 >> 40) as f32 / (1u64 << 24) as f32
+        }
+        fn vec(&mut self) -> Vec3 {
+            Vec3::new(self.next(), self.next(), self.next())
+        }
+    }
+
+    fn random_boxes(n: usize, rng: &mut Lcg) -> Vec<Aabb> {
+        (0..n)
+            .map(|_| {
+                let c = rng.vec() * 10.0;
+                let r = 0.05 + 0.3 * rng.next();
+                Aabb::new(c - Vec3::splat(r), c + Vec3::splat(r))
+            })
+            .collect()
+    }
+
+    #[test]
+    fn visits_a_superset_of_overlapped_boxes_each_once() {
+        let mut rng = Lcg(7);
+        let boxes = random_boxes(1000, &mut rng);
+        let device = Device::new().unwrap();
+        let scene = DiscScene::new(&device, &boxes).unwrap();
+        assert_eq!(scene.len(), 1000);
+        let mut total_true = 0;
+        for query in 0..300 {
+            let origin = rng.vec() * 12.0 - Vec3::ONE;
+            let mut dir = rng.vec() * 2.0 - Vec3::ONE;
+            if query % 10 == 0 {
+                dir.y = 0.0; // axis-parallel rays exercise the slab test's special case
+            }
+            let ray = Ray::new(origin, dir);
+            let (tmin, tmax) = if query % 3 == 0 {
+                (0.0, f32::INFINITY)
+            } else {
+                (0.5 * rng.next(), 0.5 + 4.0 * rng.next())
+            };
+            let mut counts = vec![0u32; boxes.len()];
+            let stats = scene
+                .visit(&ray, tmin, tmax, &mut |id| counts[id as usize] += 1)
+                .unwrap();
+            assert_eq!(
+                stats.callbacks,
+                counts.iter().map(|&c| u64::from(c)).sum::<u64>()
+            );
+            assert!(
+                counts.iter().all(|&c| c <= 1),
+                "a primitive was visited twice"
+            );
+            let inv = ray.dir.recip();
+            for (id, b) in boxes.iter().enumerate() {
+                if b.clip(&ray, inv, tmin, tmax).is_some() {
+                    total_true += 1;
+                    assert_eq!(
+                        counts[id], 1,
+                        "query {query}: box {id} overlaps but was not visited"
+                    );
+                }
+            }
+        }
+        assert!(
+            total_true > 100,
+            "the test rays should overlap many boxes ({total_true})"
+        );
+    }
+
+    #[test]
+    fn empty_disc_scene_visits_nothing() {
+        let device = Device::new().unwrap();
+        let scene = DiscScene::new(&device, &[]).unwrap();
+        assert!(scene.is_empty());
+        let stats = scene
+            .visit(
+                &Ray::new(Vec3::ZERO, Vec3::X),
+                0.0,
+                f32::INFINITY,
+                &mut |_| panic!("no discs"),
+            )
+            .unwrap();
+        assert_eq!(stats.callbacks, 0);
+    }
+
+    #[test]
+    fn bad_boxes_are_refused() {
+        let device = Device::new().unwrap();
+        assert!(matches!(
+            DiscScene::new(&device, &[Aabb::EMPTY]),
+            Err(EmbreeError::BadCoordinate { .. })
+        ));
+        let inverted = Aabb::new(Vec3::ONE, Vec3::ZERO);
+        assert!(matches!(
+            DiscScene::new(&device, &[inverted]),
+            Err(EmbreeError::EmptyBounds { index: 0 })
+        ));
+        let nan = Aabb::new(Vec3::ZERO, Vec3::new(1.0, f32::NAN, 1.0));
+        assert!(matches!(
+            DiscScene::new(&device, &[nan]),
+            Err(EmbreeError::BadCoordinate { .. })
+        ));
+    }
+
+    #[test]
+    fn visitor_panic_is_reraised_in_rust() {
+        let device = Device::new().unwrap();
+        let boxes = [
+            Aabb::new(Vec3::ZERO, Vec3::ONE),
+            Aabb::new(Vec3::splat(2.0), Vec3::splat(3.0)),
+        ];
+        let scene = DiscScene::new(&device, &boxes).unwrap();
+        let ray = Ray::new(Vec3::splat(-1.0), Vec3::ONE);
+        let mut calls = 0;
+        let caught = panic::catch_unwind(AssertUnwindSafe(|| {
+            scene.visit(&ray, 0.0, f32::INFINITY, &mut |id| {
+                calls += 1;
+                panic!("visitor failed on {id}");
+            })
+        }));
+        let payload = caught.unwrap_err();
+        let message = payload.downcast_ref::<String>().unwrap();
+        assert!(message.starts_with("visitor failed on"), "{message}");
+        assert_eq!(
+            calls, 1,
+            "the visitor is not called again after it panicked"
+        );
+        // The scene is still usable afterwards.
+        let mut seen = Vec::new();
+        scene
+            .visit(&ray, 0.0, f32::INFINITY, &mut |id| seen.push(id))
+            .unwrap();
+        seen.sort_unstable();
+        assert_eq!(seen, [0, 1]);
+    }
+
+    #[test]
+    fn bad_rays_are_refused_without_aborting() {
+        let device = Device::new().unwrap();
+        let scene = DiscScene::new(&device, &[Aabb::new(Vec3::ZERO, Vec3::ONE)]).unwrap();
+        let mut never = |_: u32| panic!("must not be called");
+        let nan = Ray::new(Vec3::splat(f32::NAN), Vec3::X);
+        assert_eq!(
+            scene.visit(&nan, 0.0, 1.0, &mut never),
+            Err(RayError::NonFinite)
+        );
+        let inf = Ray::new(Vec3::ZERO, Vec3::new(f32::NEG_INFINITY, 0.0, 0.0));
+        assert_eq!(
+            scene.visit(&inf, 0.0, 1.0, &mut never),
+            Err(RayError::NonFinite)
+        );
+        let huge = Ray::new(Vec3::new(1e19, 0.0, 0.0), Vec3::X);
+        assert!(matches!(
+            scene.visit(&huge, 0.0, 1.0, &mut never),
+            Err(RayError::HugeCoordinate { .. })
+        ));
+        let ok = Ray::new(Vec3::ZERO, Vec3::X);
+        assert!(matches!(
+            scene.visit(&ok, -0.5, 1.0, &mut never),
+            Err(RayError::BadInterval { .. })
+        ));
+    }
+
+    #[test]
+    fn concurrent_visits_agree() {
+        let mut rng = Lcg(99);
+        let boxes = random_boxes(500, &mut rng);
+        let device = Device::new().unwrap();
+        let scene = DiscScene::new(&device, &boxes).unwrap();
+        let rays: Vec<Ray> = (0..200)
+            .map(|_| Ray::new(rng.vec() * 10.0, rng.vec() - Vec3::splat(0.5)))
+            .collect();
+        let run = || {
+            rays.iter()
+                .map(|r| {
+                    let mut ids = Vec::new();
+                    scene
+                        .visit(r, 0.0, f32::INFINITY, &mut |id| ids.push(id))
+                        .unwrap();
+                    ids.sort_unstable();
+                    ids
+                })
+                .collect::<Vec<_>>()
+        };
+        let (a, b) = std::thread::scope(|s| {
+            let a = s.spawn(run);
+            let b = s.spawn(run);
+            (a.join().unwrap(), b.join().unwrap())
+        });
+        assert_eq!(a, b);
+    }
+}

@@ -266,3 +266,185 @@ fn attach_mesh(
     }
     scene.attach(geometry, id)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Two unit right triangles in the z = 0 plane (mesh 0) and one at z = 2 (mesh 1).
+    fn scene() -> SurfaceScene {
+        let quad = [
+            Vec3::new(0.0, 0.0, 0.0),
+            Vec3::new(1.0, 0.0, 0.0),
+            Vec3::new(1.0, 1.0, 0.0),
+            Vec3::new(0.0, 1.0, 0.0),
+        ];
+        let quad_indices = [[0, 1, 2], [0, 2, 3]];
+        let far = [
+            Vec3::new(0.0, 0.0, 2.0),
+            Vec3::new(4.0, 0.0, 2.0),
+            Vec3::new(0.0, 4.0, 2.0),
+        ];
+        let far_indices = [[0, 1, 2]];
+        let device = Device::new().unwrap();
+        let meshes = [
+            TriangleMesh {
+                positions: &quad,
+                indices: &quad_indices,
+            },
+            TriangleMesh {
+                positions: &far,
+                indices: &far_indices,
+            },
+        ];
+        SurfaceScene::new(&device, &meshes).unwrap()
+    }
+
+    #[test]
+    fn hits_report_t_ids_barycentrics_and_normal() {
+        let s = scene();
+        // Down onto the lower-right triangle (prim 0 of mesh 0) from z = 5 through z = 2 first.
+        let r = Ray::new(Vec3::new(0.75, 0.25, 5.0), Vec3::new(0.0, 0.0, -1.0));
+        let hit = s.intersect(&r, 0.0, f32::INFINITY).unwrap().unwrap();
+        assert_eq!((hit.geom_id, hit.prim_id), (1, 0));
+        assert!((hit.t - 3.0).abs() < 1e-6);
+        // Past the far triangle: the near plane's prim 0, with p = p0 + u (p1 - p0) + v (p2 - p0).
+        let hit = s.intersect(&r, 3.5, f32::INFINITY).unwrap().unwrap();
+        assert_eq!((hit.geom_id, hit.prim_id), (0, 0));
+        assert!((hit.t - 5.0).abs() < 1e-6);
+        assert!(
+            (hit.u - 0.5).abs() < 1e-6 && (hit.v - 0.25).abs() < 1e-6,
+            "{hit:?}"
+        );
+        // (p1 - p0) x (p2 - p0) = x * (x + y) = +z, unnormalised (length = twice the area = 1).
+        assert!((hit.ng - Vec3::Z).length() < 1e-6, "{:?}", hit.ng);
+        let r = Ray::new(Vec3::new(0.25, 0.75, 1.0), Vec3::new(0.0, 0.0, -2.0));
+        let hit = s.intersect(&r, 0.0, 10.0).unwrap().unwrap();
+        assert_eq!((hit.geom_id, hit.prim_id), (0, 1));
+        assert!((hit.t - 0.5).abs() < 1e-6);
+    }
+
+    #[test]
+    fn misses_outside_geometry_and_interval() {
+        let s = scene();
+        let r = Ray::new(Vec3::new(0.5, 0.5, 1.0), Vec3::new(0.0, 0.0, -1.0));
+        assert!(s.intersect(&r, 0.0, 0.99).unwrap().is_none());
+        let away = Ray::new(Vec3::new(0.5, 0.5, 1.0), Vec3::Z);
+        assert!(s.intersect(&away, 0.0, 0.5).unwrap().is_none());
+        let beside = Ray::new(Vec3::new(5.0, 5.0, 5.0), Vec3::new(0.0, 0.0, -1.0));
+        assert!(s.intersect(&beside, 0.0, f32::INFINITY).unwrap().is_none());
+    }
+
+    #[test]
+    fn occlusion_respects_the_segment() {
+        let s = scene();
+        let r = Ray::new(Vec3::new(0.5, 0.5, 1.0), Vec3::new(0.0, 0.0, -1.0));
+        assert!(s.occluded(&r, 0.0, 2.0).unwrap());
+        assert!(!s.occluded(&r, 0.0, 0.5).unwrap());
+        assert!(!s.occluded(&r, 1.5, f32::INFINITY).unwrap());
+    }
+
+    #[test]
+    fn empty_scene_misses_everything() {
+        let device = Device::new().unwrap();
+        let s = SurfaceScene::new(&device, &[]).unwrap();
+        let r = Ray::new(Vec3::ZERO, Vec3::X);
+        assert_eq!(s.intersect(&r, 0.0, f32::INFINITY), Ok(None));
+        assert_eq!(s.occluded(&r, 0.0, f32::INFINITY), Ok(false));
+        let empty_mesh = TriangleMesh {
+            positions: &[],
+            indices: &[],
+        };
+        let s = SurfaceScene::new(&device, &[empty_mesh]).unwrap();
+        assert_eq!(s.intersect(&r, 0.0, f32::INFINITY), Ok(None));
+    }
+
+    #[test]
+    fn bad_meshes_are_refused() {
+        let device = Device::new().unwrap();
+        let p = [Vec3::ZERO, Vec3::X, Vec3::Y];
+        let bad_index = TriangleMesh {
+            positions: &p,
+            indices: &[[0, 1, 3]],
+        };
+        assert!(matches!(
+            SurfaceScene::new(&device, &[bad_index]),
+            Err(EmbreeError::IndexOutOfRange {
+                mesh: 0,
+                triangle: 0,
+                index: 3,
+                vertex_count: 3
+            })
+        ));
+        let nan = [Vec3::ZERO, Vec3::X, Vec3::new(0.0, f32::NAN, 0.0)];
+        let nan_mesh = TriangleMesh {
+            positions: &nan,
+            indices: &[[0, 1, 2]],
+        };
+        assert!(matches!(
+            SurfaceScene::new(&device, &[nan_mesh]),
+            Err(EmbreeError::BadCoordinate { .. })
+        ));
+    }
+
+    #[test]
+    fn bad_rays_are_refused_without_aborting() {
+        let s = scene();
+        let down = Vec3::new(0.0, 0.0, -1.0);
+        let cases = [
+            (Ray::new(Vec3::new(f32::NAN, 0.5, 1.0), down), 0.0, 1.0),
+            (
+                Ray::new(
+                    Vec3::new(0.5, 0.5, 1.0),
+                    Vec3::new(0.0, f32::INFINITY, -1.0),
+                ),
+                0.0,
+                1.0,
+            ),
+            (Ray::new(Vec3::new(1e19, 0.5, 1.0), down), 0.0, 1.0),
+            (
+                Ray::new(Vec3::new(0.5, 0.5, 1.0), Vec3::new(0.0, 0.0, -1e19)),
+                0.0,
+                1.0,
+            ),
+            (Ray::new(Vec3::new(0.5, 0.5, 1.0), Vec3::ZERO), 0.0, 1.0),
+            (Ray::new(Vec3::new(0.5, 0.5, 1.0), down), -1.0, 1.0),
+            (Ray::new(Vec3::new(0.5, 0.5, 1.0), down), f32::NAN, 1.0),
+            (Ray::new(Vec3::new(0.5, 0.5, 1.0), down), 0.0, f32::NAN),
+        ];
+        for (ray, tmin, tmax) in cases {
+            assert!(
+                s.intersect(&ray, tmin, tmax).is_err(),
+                "{ray:?} [{tmin}, {tmax}]"
+            );
+            assert!(
+                s.occluded(&ray, tmin, tmax).is_err(),
+                "{ray:?} [{tmin}, {tmax}]"
+            );
+        }
+    }
+
+    #[test]
+    fn concurrent_queries_agree() {
+        let s = scene();
+        let rays: Vec<Ray> = (0..2000)
+            .map(|i| {
+                let x = (i % 50) as f32 / 40.0 - 0.1;
+                let y = (i / 50) as f32 / 30.0 - 0.1;
+                Ray::new(Vec3::new(x, y, 3.0), Vec3::new(0.01, -0.02, -1.0))
+            })
+            .collect();
+        let run = || {
+            rays.iter()
+                .map(|r| s.intersect(r, 0.0, f32::INFINITY).unwrap())
+                .collect::<Vec<_>>()
+        };
+        let (a, b) = std::thread::scope(|scope| {
+            let a = scope.spawn(run);
+            let b = scope.spawn(run);
+            (a.join().unwrap(), b.join().unwrap())
+        });
+        assert_eq!(a, b);
+        assert!(a.iter().any(|h| h.is_some()) && a.iter().any(|h| h.is_none()));
+    }
+}
