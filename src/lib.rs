@@ -4,8 +4,8 @@
 //! Data flows one way: scene file -> [`scene::Scene`] (validated plain data) -> photon maps ->
 //! estimators -> [`image::Image`].
 
+pub mod embree;
+pub mod image;
 pub mod math;
 pub mod rng;
 pub mod scene;
-pub mod embree;
-pub mod image;

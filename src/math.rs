@@ -161,6 +161,8 @@ mod tests {
         let (t0, t1) = b.clip(&r, r.dir.recip(), 0.0, f32::INFINITY).unwrap();
         assert!((t0 - 1.0).abs() < 1e-6 && (t1 - 2.0).abs() < 1e-6);
         let miss = Ray::new(Vec3::new(1.5, 0.5, -1.0), Vec3::Z);
-        assert!(b.clip(&miss, miss.dir.recip(), 0.0, f32::INFINITY).is_none());
+        assert!(b
+            .clip(&miss, miss.dir.recip(), 0.0, f32::INFINITY)
+            .is_none());
     }
 }

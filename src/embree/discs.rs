@@ -11,7 +11,7 @@ use crate::math::{Aabb, Ray};
 
 use super::device::Device;
 use super::error::{EmbreeError, RayError};
-use super::ray::{self, MAX_COORDINATE};
+use super::ray;
 use super::scene::OwnedScene;
 use super::sys;
 
@@ -115,7 +115,7 @@ unsafe extern "C" fn disc_occluded(_args: *const sys::RTCOccludedFunctionNArgume
 fn check_bounds(bounds: &[Aabb]) -> Result<(), EmbreeError> {
     for (index, b) in bounds.iter().enumerate() {
         for value in b.min.to_array().into_iter().chain(b.max.to_array()) {
-            if !(value.abs() <= MAX_COORDINATE) {
+            if !ray::coordinate_in_range(value) {
                 let what = format!("disc bounds {index}");
                 return Err(EmbreeError::BadCoordinate { what, value });
             }

@@ -9,6 +9,12 @@ use super::sys;
 /// Embree's `FLT_LARGE` is 1.844e18; above it its asserting build aborts.
 pub const MAX_COORDINATE: f32 = 1e18;
 
+/// Whether a vertex or box coordinate is safe to hand to Embree: finite, magnitude at most
+/// [`MAX_COORDINATE`].
+pub(super) fn coordinate_in_range(value: f32) -> bool {
+    value.is_finite() && value.abs() <= MAX_COORDINATE
+}
+
 /// Checks what Embree's asserting build checks (and a bit more), so that it never aborts:
 /// finite origin and direction with components of magnitude at most [`MAX_COORDINATE`], a
 /// non-zero direction, and `0 <= tmin <= tmax` with `tmin` finite (`tmax = +inf` is fine).
@@ -50,7 +56,6 @@ pub(super) fn to_rtc_ray(ray: &Ray, tmin: f32, tmax: f32) -> sys::RTCRay {
         mask: u32::MAX,
         id: 0,
         flags: 0,
-        ..Default::default()
     }
 }
 

@@ -7,7 +7,7 @@ use crate::math::{Ray, Vec3};
 
 use super::device::Device;
 use super::error::{EmbreeError, RayError};
-use super::ray::{self, MAX_COORDINATE};
+use super::ray;
 use super::sys;
 
 /// One triangle mesh: vertex positions and counter-clockwise vertex index triples.
@@ -130,7 +130,7 @@ fn check_mesh(mesh_index: usize, mesh: &TriangleMesh) -> Result<(), EmbreeError>
     )?;
     for (vertex, p) in mesh.positions.iter().enumerate() {
         for value in p.to_array() {
-            if !(value.abs() <= MAX_COORDINATE) {
+            if !ray::coordinate_in_range(value) {
                 let what = format!("mesh {mesh_index} vertex {vertex}");
                 return Err(EmbreeError::BadCoordinate { what, value });
             }

@@ -168,13 +168,21 @@ pub struct MaterialDesc {
 #[derive(Clone, Debug, PartialEq)]
 pub enum Geometry {
     /// Parallelogram `origin + a edge_u + b edge_v`, `a, b in [0, 1]`, normal `edge_u x edge_v`.
-    Quad { origin: Vec3, edge_u: Vec3, edge_v: Vec3 },
+    Quad {
+        origin: Vec3,
+        edge_u: Vec3,
+        edge_v: Vec3,
+    },
     /// Axis-aligned box, normals outwards.
     Box { min: Vec3, max: Vec3 },
     /// Sphere, normals outwards.
     Sphere { center: Vec3, radius: f32 },
     /// Triangle mesh with its transform already applied.
-    Mesh { positions: Vec<Vec3>, indices: Vec<[u32; 3]>, file: PathBuf },
+    Mesh {
+        positions: Vec<Vec3>,
+        indices: Vec<[u32; 3]>,
+        file: PathBuf,
+    },
 }
 
 /// `[[shape]]`.
@@ -194,7 +202,13 @@ pub enum LightDesc {
     Point { position: Vec3, intensity: Rgb },
     /// Spot light aimed at `to`: full intensity inside `falloff_start_deg`, smooth falloff to
     /// zero at `cone_deg` (half-angles).
-    Spot { position: Vec3, to: Vec3, intensity: Rgb, cone_deg: f32, falloff_start_deg: f32 },
+    Spot {
+        position: Vec3,
+        to: Vec3,
+        intensity: Rgb,
+        cone_deg: f32,
+        falloff_start_deg: f32,
+    },
 }
 
 /// A scene that cannot be used, with where and why.
