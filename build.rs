@@ -87,8 +87,8 @@ fn oiio_shim() {
         .probe("OpenImageIO")
         .unwrap_or_else(|e| {
             panic!(
-                "beamrad: pkg-config could not find OpenImageIO ({e}). Install it with \
-                 `apt-get install libopenimageio-dev pkg-config`"
+                "beamrad: OpenImageIO 2.x not found through pkg-config. Install it with \
+                 `apt-get install libopenimageio-dev pkg-config`. pkg-config said: {e}"
             )
         });
     let mut build = cc::Build::new();

@@ -5,7 +5,8 @@
  *    status plus a NUL-terminated message in the caller's `err` buffer (truncated to `err_len`,
  *    untouched when `err` is NULL or `err_len` is 0).
  *  - Pixels are row-major, top-left first, RGB interleaved, 3 values per pixel.
- *  - The file format is chosen by OpenImageIO from the path's extension.
+ *  - The file format is chosen by OpenImageIO from the path's extension. (OIIO 2.4 reads
+ *    PFM but has no PFM writer; beamrad writes PFM in Rust.)
  *  - Functions are thread-safe for distinct handles; one handle must not be used from two
  *    threads at once.
  */

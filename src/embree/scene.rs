@@ -389,6 +389,8 @@ mod tests {
 
     #[test]
     fn bad_rays_are_refused_without_aborting() {
+        // Must be a non-empty scene: Embree returns before its ray assertions when the scene
+        // has no geometry, so an empty scene would not prove anything.
         let s = scene();
         let down = Vec3::new(0.0, 0.0, -1.0);
         let cases = [

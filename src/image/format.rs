@@ -11,7 +11,7 @@ pub enum ImageFormat {
     Exr,
     /// OpenEXR, 16-bit half float (`.exr`, via `Image::write_as`).
     ExrHalf,
-    /// Portable float map, 32-bit float (`.pfm`).
+    /// Portable float map, 32-bit float (`.pfm`); written by beamrad, read by OpenImageIO.
     Pfm,
     /// Radiance RGBE (`.hdr`): 8-bit mantissas with a shared exponent.
     Hdr,
