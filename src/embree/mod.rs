@@ -1,64 +1,29 @@
-//! TEMPORARY stub with the agreed API (replaced by the real wrapper from the ffi branch).
-#![allow(dead_code, unused_variables)]
-use crate::math::{Aabb, Ray, Vec3};
+//! The Embree 3 wrapper: the only module that sees Embree (`RTC*`) types.
+//!
+//! Everything here owns its Embree handle and releases it in `Drop`. Scenes are committed on
+//! construction and immutable afterwards, so they are `Send + Sync` and may be queried from
+//! any number of threads. Every ray is validated before it reaches Embree, because Debian's
+//! Embree is built with assertions and aborts the process on NaN, huge or inverted rays.
 
-#[derive(Clone)]
-pub struct Device;
-impl Device {
-    pub fn new() -> Result<Device, EmbreeError> {
-        Err(EmbreeError::Stub)
-    }
+mod device;
+mod discs;
+mod error;
+mod fpu;
+mod ray;
+mod scene;
+mod sys;
+
+pub use device::Device;
+pub use discs::{DiscScene, VisitStats};
+pub use error::{EmbreeError, ErrorCode, RayError};
+pub use fpu::set_flush_denormals;
+pub use ray::{validate as validate_ray, MAX_COORDINATE};
+pub use scene::{Hit, SurfaceScene, TriangleMesh};
+
+/// The Embree version the bindings were generated from, e.g. "3.13.5".
+pub fn embree_version() -> &'static str {
+    // The header's RTC_VERSION_STRING, as bindgen emits it (a NUL-terminated byte string).
+    std::str::from_utf8(sys::RTC_VERSION_STRING)
+        .unwrap_or("unknown")
+        .trim_end_matches('\0')
 }
-#[derive(Debug, thiserror::Error)]
-pub enum EmbreeError {
-    #[error("stub")]
-    Stub,
-}
-#[derive(Debug, thiserror::Error)]
-pub enum RayError {
-    #[error("stub")]
-    Stub,
-}
-pub struct TriangleMesh<'a> {
-    pub positions: &'a [Vec3],
-    pub indices: &'a [[u32; 3]],
-}
-pub struct Hit {
-    pub t: f32,
-    pub geom_id: u32,
-    pub prim_id: u32,
-    pub u: f32,
-    pub v: f32,
-    pub ng: Vec3,
-}
-pub struct SurfaceScene;
-impl SurfaceScene {
-    pub fn new(device: &Device, meshes: &[TriangleMesh]) -> Result<SurfaceScene, EmbreeError> {
-        Err(EmbreeError::Stub)
-    }
-    pub fn intersect(&self, ray: &Ray, tmin: f32, tmax: f32) -> Result<Option<Hit>, RayError> {
-        Err(RayError::Stub)
-    }
-    pub fn occluded(&self, ray: &Ray, tmin: f32, tmax: f32) -> Result<bool, RayError> {
-        Err(RayError::Stub)
-    }
-}
-pub struct VisitStats {
-    pub callbacks: u64,
-}
-pub struct DiscScene;
-impl DiscScene {
-    pub fn new(device: &Device, bounds: &[Aabb]) -> Result<DiscScene, EmbreeError> {
-        Err(EmbreeError::Stub)
-    }
-    pub fn visit(
-        &self,
-        ray: &Ray,
-        tmin: f32,
-        tmax: f32,
-        visit: &mut dyn FnMut(u32),
-    ) -> Result<VisitStats, RayError> {
-        Err(RayError::Stub)
-    }
-}
-pub fn set_flush_denormals() {}
