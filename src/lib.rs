@@ -9,3 +9,4 @@ pub mod rng;
 pub mod scene;
 pub mod embree;
 pub mod image;
+pub mod photon;

@@ -1,0 +1,537 @@
+//! A balanced kD-tree over photon positions, one photon per node (Jensen's photon map layout).
+//!
+//! # Layout
+//! Nodes live in **pre-order**: the root is slot 0, a node's left child (if any) is the next slot
+//! and its right child follows the whole left subtree. So
+//! - every subtree is one contiguous slot range `[node, node + len)`, which makes tree order
+//!   spatially coherent (radius queries in tree order hit warm cache lines) and lets a k-NN query
+//!   prune a subtree on ties by index alone (every slot in it is `>= node`);
+//! - the near-child descent of a query, which takes the left child half the time, reads the very
+//!   next 16-byte node, usually in the same cache line;
+//! - children have larger slots than their parent, so a bottom-up pass (the BBH) is one reverse
+//!   loop over the slots, with no recursion and no stack.
+//!
+//! A node is 16 bytes: the photon position and `len << 2 | axis`. Children are implicit: a node
+//! of subtree length `len` has a left child iff `len >= 2`, of length `len / 2`, and a right
+//! child iff `len >= 3`, of length `len - 1 - len / 2`.
+//!
+//! # Splits
+//! Each node splits at the median along the **widest axis of its points' bounds** rather than
+//! cycling x, y, z: photon maps are anisotropic (beams, caustics, thin media), and on collinear
+//! or planar sets cycling would spend two levels of every three on axes that separate nothing.
+//! Median splits keep the tree balanced whatever the data: depth `<= floor(log2 n) + 1`.
+
+use crate::math::Vec3;
+
+/// Largest photon count a tree can hold: a node packs its subtree length into 30 bits.
+pub const MAX_POINTS: usize = (1 << 30) - 1;
+
+/// Below this subtree size the build stays on the current thread.
+const PARALLEL_BUILD_THRESHOLD: usize = 1 << 14;
+
+/// One k-NN result: the squared distance `|x_index - q|^2` and the tree slot `index`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Neighbor {
+    pub dist2: f32,
+    pub index: u32,
+}
+
+impl Neighbor {
+    /// The total order of k-NN results: by distance, ties by slot.
+    #[inline]
+    fn precedes(&self, other: &Neighbor) -> bool {
+        self.dist2 < other.dist2 || (self.dist2 == other.dist2 && self.index < other.index)
+    }
+}
+
+#[derive(Clone, Copy, Debug, Default)]
+struct Node {
+    p: [f32; 3],
+    /// `len << 2 | axis`, with `len` the subtree length and `axis` the split axis.
+    meta: u32,
+}
+
+impl Node {
+    #[inline]
+    fn len(&self) -> u32 {
+        self.meta >> 2
+    }
+
+    #[inline]
+    fn axis(&self) -> usize {
+        (self.meta & 3) as usize
+    }
+}
+
+/// A balanced kD-tree over a set of points, stored in tree order (see the module doc).
+#[derive(Clone, Debug)]
+pub struct KdTree {
+    nodes: Vec<Node>,
+    points: Vec<Vec3>,
+    order: Vec<u32>,
+}
+
+/// The squared Euclidean distance every query and every oracle uses, so that results compare
+/// bit for bit.
+#[inline]
+pub fn dist2(a: Vec3, b: Vec3) -> f32 {
+    let d = a - b;
+    d.x * d.x + d.y * d.y + d.z * d.z
+}
+
+impl KdTree {
+    /// Builds the tree by recursive median splits on the widest axis: `O(n log n)` time.
+    ///
+    /// The recursion depth is at most `floor(log2 n) + 1` because every split halves the
+    /// subtree, so it cannot overflow the call stack. Subtrees of at least 16 Ki points are built
+    /// in parallel. Points must be finite (NaN coordinates give a valid but useless tree).
+    ///
+    /// # Panics
+    /// When `points.len() > MAX_POINTS`.
+    pub fn build(points: &[Vec3]) -> KdTree {
+        assert!(
+            points.len() <= MAX_POINTS,
+            "kD-tree holds at most {MAX_POINTS} points"
+        );
+        let mut items: Vec<(Vec3, u32)> = points
+            .iter()
+            .enumerate()
+            .map(|(i, &p)| (p, i as u32))
+            .collect();
+        let mut nodes = vec![Node::default(); points.len()];
+        build_subtree(&mut items, &mut nodes);
+        KdTree {
+            nodes,
+            points: items.iter().map(|&(p, _)| p).collect(),
+            order: items.iter().map(|&(_, i)| i).collect(),
+        }
+    }
+
+    /// Number of points (= nodes).
+    pub fn len(&self) -> usize {
+        self.nodes.len()
+    }
+
+    /// Whether the tree holds no point.
+    pub fn is_empty(&self) -> bool {
+        self.nodes.is_empty()
+    }
+
+    /// The points in tree order: slot `i` holds node `i`'s point.
+    pub fn points(&self) -> &[Vec3] {
+        &self.points
+    }
+
+    /// Tree slot -> index into the slice given to [`KdTree::build`]. Permute per-photon
+    /// attributes with `attr_tree[i] = attr_input[order[i]]`.
+    pub fn order(&self) -> &[u32] {
+        &self.order
+    }
+
+    /// The root's slot, `None` for an empty tree.
+    pub fn root(&self) -> Option<u32> {
+        (!self.nodes.is_empty()).then_some(0)
+    }
+
+    /// The left and right children of `node`. The left subtree's points have
+    /// `p[axis] <= split`, the right's `p[axis] >= split`, with `split = points()[node][axis]`.
+    pub fn children(&self, node: u32) -> (Option<u32>, Option<u32>) {
+        let len = self.nodes[node as usize].len();
+        let left = (len >= 2).then_some(node + 1);
+        let right = (len >= 3).then(|| node + 1 + len / 2);
+        (left, right)
+    }
+
+    /// The split axis (0 = x, 1 = y, 2 = z) of `node`.
+    pub fn split_axis(&self, node: u32) -> usize {
+        self.nodes[node as usize].axis()
+    }
+
+    /// The number of nodes in the subtree rooted at `node`: it spans slots
+    /// `node..node + subtree_len(node)`.
+    pub fn subtree_len(&self, node: u32) -> u32 {
+        self.nodes[node as usize].len()
+    }
+
+    /// The `min(k, n)` points nearest to `q`, in increasing `(dist2, index)` order, where
+    /// `dist2 = |x_index - q|^2` (see [`dist2`]): exactly the first `k` of all points sorted by
+    /// that key. `out` is cleared first and used as the max-heap of the search.
+    pub fn k_nearest(&self, q: Vec3, k: usize, out: &mut Vec<Neighbor>) {
+        out.clear();
+        let k = k.min(self.nodes.len());
+        if k == 0 {
+            return;
+        }
+        out.reserve(k);
+        let qa = q.to_array();
+        // `worst` is the heap's largest key once it holds k items; until then nothing prunes.
+        let mut worst = Neighbor {
+            dist2: f32::INFINITY,
+            index: u32::MAX,
+        };
+        // Every key in a subtree is at least (bound, first slot); skip it when that comes after
+        // the worst kept key. Pre-order makes the slot half of that bound free.
+        let prunes = |bound: f32, node: u32, worst: &Neighbor| {
+            bound > worst.dist2 || (bound == worst.dist2 && node > worst.index)
+        };
+        let mut stack: Vec<(u32, f32)> = Vec::with_capacity(64);
+        stack.push((0, 0.0));
+        while let Some((mut node, bound)) = stack.pop() {
+            if prunes(bound, node, &worst) {
+                continue;
+            }
+            loop {
+                let nd = self.nodes[node as usize];
+                let candidate = Neighbor {
+                    dist2: dist2(Vec3::from_array(nd.p), q),
+                    index: node,
+                };
+                if out.len() < k {
+                    heap_push(out, candidate);
+                    if out.len() == k {
+                        worst = out[0];
+                    }
+                } else if candidate.precedes(&worst) {
+                    heap_replace_top(out, candidate);
+                    worst = out[0];
+                }
+                let len = nd.len();
+                if len < 2 {
+                    break;
+                }
+                let axis = nd.axis();
+                let diff = qa[axis] - nd.p[axis];
+                let left = node + 1;
+                let plane = bound.max(diff * diff);
+                if len >= 3 {
+                    let right = node + 1 + len / 2;
+                    // Ties go left first: lower slots, so the index tie-break prunes more.
+                    let (near, far) = if diff <= 0.0 {
+                        (left, right)
+                    } else {
+                        (right, left)
+                    };
+                    if !prunes(plane, far, &worst) {
+                        stack.push((far, plane));
+                    }
+                    node = near;
+                } else if diff <= 0.0 || !prunes(plane, left, &worst) {
+                    node = left;
+                } else {
+                    break;
+                }
+            }
+        }
+        out.sort_unstable_by(|a, b| a.dist2.total_cmp(&b.dist2).then(a.index.cmp(&b.index)));
+    }
+
+    /// The slots of all points in the **closed** ball `dist2(x, q) <= r * r` (with `r * r`
+    /// rounded to f32 once), in traversal order. `out` is cleared first. A negative or NaN `r`
+    /// gives no point.
+    pub fn within_radius(&self, q: Vec3, r: f32, out: &mut Vec<u32>) {
+        out.clear();
+        if self.nodes.is_empty() || !(r >= 0.0) {
+            return;
+        }
+        let r2 = r * r;
+        let qa = q.to_array();
+        let mut stack: Vec<u32> = Vec::with_capacity(64);
+        stack.push(0);
+        while let Some(mut node) = stack.pop() {
+            loop {
+                let nd = self.nodes[node as usize];
+                if dist2(Vec3::from_array(nd.p), q) <= r2 {
+                    out.push(node);
+                }
+                let len = nd.len();
+                if len < 2 {
+                    break;
+                }
+                let axis = nd.axis();
+                let diff = qa[axis] - nd.p[axis];
+                let reaches_other_side = diff * diff <= r2;
+                let left = node + 1;
+                if len >= 3 {
+                    let right = node + 1 + len / 2;
+                    let (near, far) = if diff <= 0.0 {
+                        (left, right)
+                    } else {
+                        (right, left)
+                    };
+                    if reaches_other_side {
+                        stack.push(far);
+                    }
+                    node = near;
+                } else if diff <= 0.0 || reaches_other_side {
+                    node = left;
+                } else {
+                    break;
+                }
+            }
+        }
+    }
+}
+
+/// Builds `items` into the pre-order subtree `nodes` (same length), reordering `items` so that
+/// `items[i]` is node `i`'s point.
+fn build_subtree(items: &mut [(Vec3, u32)], nodes: &mut [Node]) {
+    let len = items.len();
+    if len == 0 {
+        return;
+    }
+    let mut lo = Vec3::splat(f32::INFINITY);
+    let mut hi = Vec3::splat(f32::NEG_INFINITY);
+    for &(p, _) in items.iter() {
+        lo = lo.min(p);
+        hi = hi.max(p);
+    }
+    let extent = hi - lo;
+    let axis = if extent.x >= extent.y && extent.x >= extent.z {
+        0
+    } else if extent.y >= extent.z {
+        1
+    } else {
+        2
+    };
+    let n_left = len / 2;
+    if len >= 2 {
+        items.select_nth_unstable_by(n_left, |a, b| a.0[axis].total_cmp(&b.0[axis]));
+        // Median first (pre-order); the displaced item at 0 is <= median so it joins the left.
+        items.swap(0, n_left);
+    }
+    nodes[0] = Node {
+        p: items[0].0.to_array(),
+        meta: ((len as u32) << 2) | axis as u32,
+    };
+    let (left_items, right_items) = items[1..].split_at_mut(n_left);
+    let (left_nodes, right_nodes) = nodes[1..].split_at_mut(n_left);
+    if len >= PARALLEL_BUILD_THRESHOLD {
+        rayon::join(
+            || build_subtree(left_items, left_nodes),
+            || build_subtree(right_items, right_nodes),
+        );
+    } else {
+        build_subtree(left_items, left_nodes);
+        build_subtree(right_items, right_nodes);
+    }
+}
+
+/// Max-heap by [`Neighbor::precedes`] in `heap[..]`, root at 0.
+#[inline]
+fn heap_push(heap: &mut Vec<Neighbor>, item: Neighbor) {
+    let mut i = heap.len();
+    heap.push(item);
+    while i > 0 {
+        let parent = (i - 1) / 2;
+        if heap[parent].precedes(&item) {
+            heap[i] = heap[parent];
+            i = parent;
+        } else {
+            break;
+        }
+    }
+    heap[i] = item;
+}
+
+/// Replaces the heap's maximum with `item` (which precedes it) and restores the heap.
+#[inline]
+fn heap_replace_top(heap: &mut [Neighbor], item: Neighbor) {
+    let n = heap.len();
+    let mut i = 0;
+    loop {
+        let l = 2 * i + 1;
+        if l >= n {
+            break;
+        }
+        let r = l + 1;
+        let c = if r < n && heap[l].precedes(&heap[r]) {
+            r
+        } else {
+            l
+        };
+        if item.precedes(&heap[c]) {
+            heap[i] = heap[c];
+            i = c;
+        } else {
+            break;
+        }
+    }
+    heap[i] = item;
+}
+
+#[cfg(test)]
+pub(crate) mod tests {
+    use super::*;
+    use crate::rng::{Domain, Rng};
+
+    /// The oracle: all points sorted by `(dist2, slot)`, first `k`.
+    pub(crate) fn brute_k_nearest(points: &[Vec3], q: Vec3, k: usize) -> Vec<Neighbor> {
+        let mut all: Vec<Neighbor> = points
+            .iter()
+            .enumerate()
+            .map(|(i, &p)| Neighbor {
+                dist2: dist2(p, q),
+                index: i as u32,
+            })
+            .collect();
+        all.sort_unstable_by(|a, b| a.dist2.total_cmp(&b.dist2).then(a.index.cmp(&b.index)));
+        all.truncate(k);
+        all
+    }
+
+    fn brute_within(points: &[Vec3], q: Vec3, r: f32) -> Vec<u32> {
+        if !(r >= 0.0) {
+            return Vec::new();
+        }
+        let r2 = r * r;
+        (0..points.len() as u32)
+            .filter(|&i| dist2(points[i as usize], q) <= r2)
+            .collect()
+    }
+
+    pub(crate) fn random_points(n: usize, seed: u64) -> Vec<Vec3> {
+        let mut rng = Rng::new(seed, Domain::Test, 0);
+        (0..n)
+            .map(|_| {
+                Vec3::new(rng.next_f32(), rng.next_f32(), rng.next_f32()) * Vec3::new(4.0, 2.0, 1.0)
+            })
+            .collect()
+    }
+
+    /// Gaussian-ish blobs: a few tight clusters, like caustic photons.
+    fn clustered_points(n: usize, seed: u64) -> Vec<Vec3> {
+        let mut rng = Rng::new(seed, Domain::Test, 1);
+        let centers: Vec<Vec3> = (0..8)
+            .map(|_| Vec3::new(rng.next_f32(), rng.next_f32(), rng.next_f32()) * 10.0)
+            .collect();
+        (0..n)
+            .map(|i| {
+                let s = 0.01 * (1 + i % 3) as f32;
+                let u = Vec3::new(rng.next_f32(), rng.next_f32(), rng.next_f32())
+                    + Vec3::new(rng.next_f32(), rng.next_f32(), rng.next_f32())
+                    - Vec3::ONE;
+                centers[i % centers.len()] + u * s
+            })
+            .collect()
+    }
+
+    fn check_against_brute(points: &[Vec3], queries: &[Vec3], ks: &[usize], radii: &[f32]) {
+        let tree = KdTree::build(points);
+        let tp = tree.points();
+        let mut knn = Vec::new();
+        let mut ball = Vec::new();
+        for (qi, &q) in queries.iter().enumerate() {
+            let k = ks[qi % ks.len()];
+            tree.k_nearest(q, k, &mut knn);
+            assert_eq!(
+                knn,
+                brute_k_nearest(tp, q, k),
+                "k-NN mismatch, q = {q}, k = {k}"
+            );
+            let r = radii[qi % radii.len()];
+            tree.within_radius(q, r, &mut ball);
+            ball.sort_unstable();
+            assert_eq!(
+                ball,
+                brute_within(tp, q, r),
+                "range mismatch, q = {q}, r = {r}"
+            );
+        }
+    }
+
+    fn random_queries(n: usize, seed: u64, scale: Vec3) -> Vec<Vec3> {
+        let mut rng = Rng::new(seed, Domain::Test, 2);
+        (0..n)
+            .map(|_| {
+                (Vec3::new(rng.next_f32(), rng.next_f32(), rng.next_f32()) * 1.2 - 0.1) * scale
+            })
+            .collect()
+    }
+
+    #[test]
+    fn order_and_points_are_a_permutation() {
+        let pts = random_points(1000, 1);
+        let tree = KdTree::build(&pts);
+        let mut seen = vec![false; pts.len()];
+        for (slot, &orig) in tree.order().iter().enumerate() {
+            assert_eq!(tree.points()[slot], pts[orig as usize]);
+            assert!(!std::mem::replace(&mut seen[orig as usize], true));
+        }
+    }
+
+    #[test]
+    fn hierarchy_is_preorder_and_respects_splits() {
+        let pts = clustered_points(777, 3);
+        let tree = KdTree::build(&pts);
+        assert_eq!(tree.root(), Some(0));
+        assert_eq!(tree.subtree_len(0) as usize, pts.len());
+        for node in 0..tree.len() as u32 {
+            let axis = tree.split_axis(node);
+            let split = tree.points()[node as usize][axis];
+            let (l, r) = tree.children(node);
+            let len = tree.subtree_len(node);
+            let child_len =
+                l.map_or(0, |c| tree.subtree_len(c)) + r.map_or(0, |c| tree.subtree_len(c));
+            assert_eq!(child_len + 1, len);
+            if let Some(l) = l {
+                assert_eq!(l, node + 1);
+                for s in l..l + tree.subtree_len(l) {
+                    assert!(tree.points()[s as usize][axis] <= split);
+                }
+            }
+            if let Some(r) = r {
+                assert_eq!(r, node + 1 + l.map_or(0, |c| tree.subtree_len(c)));
+                for s in r..r + tree.subtree_len(r) {
+                    assert!(tree.points()[s as usize][axis] >= split);
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn uniform_points_match_brute_force() {
+        let pts = random_points(5000, 11);
+        let queries = random_queries(10_000, 12, Vec3::new(4.0, 2.0, 1.0));
+        check_against_brute(&pts, &queries, &[1, 2, 7, 32, 64], &[0.0, 0.05, 0.1, 0.3]);
+    }
+
+    #[test]
+    fn clustered_points_match_brute_force() {
+        let pts = clustered_points(5000, 21);
+        let mut queries = random_queries(5000, 22, Vec3::splat(10.0));
+        // Queries on the photons themselves, the hard case for ties and zero distances.
+        queries.extend(pts.iter().step_by(1).take(5000).copied());
+        check_against_brute(&pts, &queries, &[1, 8, 32, 100], &[0.0, 0.01, 0.05, 1.0]);
+    }
+
+    #[test]
+    fn degenerate_sets_match_brute_force() {
+        let qs = random_queries(300, 31, Vec3::splat(2.0));
+        let ks = [0, 1, 3, 10, 1000];
+        let radii = [-1.0, 0.0, 0.5, 5.0];
+        check_against_brute(&[], &qs, &ks, &radii);
+        check_against_brute(&[Vec3::ONE], &qs, &ks, &radii);
+        check_against_brute(&vec![Vec3::new(0.5, 0.5, 0.5); 500], &qs, &ks, &radii);
+        let line: Vec<Vec3> = (0..500)
+            .map(|i| Vec3::new(0.3, (i % 37) as f32 * 0.05, 0.7))
+            .collect();
+        check_against_brute(&line, &qs, &ks, &radii);
+        let diagonal: Vec<Vec3> = (0..500).map(|i| Vec3::splat(i as f32 * 0.004)).collect();
+        check_against_brute(&diagonal, &qs, &ks, &radii);
+        let grid: Vec<Vec3> = (0..512)
+            .map(|i| Vec3::new((i % 8) as f32, (i / 8 % 8) as f32, (i / 64) as f32) * 0.25)
+            .collect();
+        check_against_brute(&grid, &qs, &ks, &radii);
+        // The queries on the photons of a coincident set: every distance ties at zero.
+        check_against_brute(&vec![Vec3::ONE; 300], &[Vec3::ONE; 10], &ks, &radii);
+    }
+
+    #[test]
+    fn many_coincident_points_stay_fast_and_exact() {
+        let pts = vec![Vec3::splat(3.0); 200_000];
+        let tree = KdTree::build(&pts);
+        let mut out = Vec::new();
+        tree.k_nearest(Vec3::splat(3.0), 32, &mut out);
+        assert_eq!(out, brute_k_nearest(tree.points(), Vec3::splat(3.0), 32));
+    }
+}

@@ -1,0 +1,183 @@
+//! Photon radii for the beam radiance estimate (Jarosz et al. 2008, section 4, step 3): each
+//! photon becomes a disc whose radius adapts to the local photon density.
+
+use rayon::prelude::*;
+
+use super::kdtree::{KdTree, Neighbor};
+
+/// Queries per rayon task: consecutive tree slots are spatially close (pre-order subtrees are
+/// contiguous), so a task's queries share cache lines of the tree.
+const CHUNK: usize = 256;
+
+/// The adaptive radius of every photon, in tree order (`radii[i]` belongs to
+/// `tree.points()[i]`).
+///
+/// With `m = n - 1` other photons and `d_j(i)` the distance from photon `i` to its `j`-th
+/// nearest *other* photon (the photon itself is not counted; ties are broken by slot):
+/// - `m >= k`: `r_i = d_k(i)`;
+/// - `0 < m < k`: `r_i = d_m(i) * (k / m)^(1/3)`, the ball that would hold `k` photons if the
+///   density of the `m` (`m` photons in a ball of radius `d_m`) extended further — a 3D
+///   density's count grows as `r^3`;
+/// - `m = 0`: `r_i = fallback_radius`;
+///
+/// and finally `r_i = max(r_i, min_radius)`, so coincident photons never get a zero radius.
+///
+/// Consistency: for a photon density `rho(x)` (photons per unit volume, proportional to `n`),
+/// the expected number of photons in the ball of radius `r` is `rho (4/3) pi r^3`, so
+/// `r_i ~ (3 k / (4 pi rho))^(1/3)`. With `k` fixed and `n -> infinity`, `rho -> infinity`
+/// and `r_i -> 0` like `n^(-1/3)`: the blur (bias) of the estimate vanishes while every disc
+/// still covers `k` photons in expectation, so its noise does not grow.
+///
+/// Each photon's radius depends only on the point set, so the parallel result is
+/// deterministic.
+pub fn adaptive_radii(tree: &KdTree, k: usize, min_radius: f32, fallback_radius: f32) -> Vec<f32> {
+    let n = tree.len();
+    let mut radii = vec![0.0f32; n];
+    radii.par_chunks_mut(CHUNK).enumerate().for_each_init(
+        Vec::new,
+        |neighbors: &mut Vec<Neighbor>, (chunk, out)| {
+            for (j, r) in out.iter_mut().enumerate() {
+                let slot = (chunk * CHUNK + j) as u32;
+                *r = adaptive_radius(tree, slot, k, min_radius, fallback_radius, neighbors);
+            }
+        },
+    );
+    radii
+}
+
+/// The rule of [`adaptive_radii`] for one photon; `neighbors` is scratch space.
+fn adaptive_radius(
+    tree: &KdTree,
+    slot: u32,
+    k: usize,
+    min_radius: f32,
+    fallback_radius: f32,
+    neighbors: &mut Vec<Neighbor>,
+) -> f32 {
+    let others = tree.len() - 1;
+    if others == 0 || k == 0 {
+        let r = if others == 0 { fallback_radius } else { 0.0 };
+        return r.max(min_radius);
+    }
+    let x = tree.points()[slot as usize];
+    tree.k_nearest(x, k + 1, neighbors);
+    // Drop the photon itself. If it is missing, it lost a tie at distance zero to k + 1
+    // coincident photons, and dropping the last (also at zero) gives the same k-th distance.
+    match neighbors.iter().position(|nb| nb.index == slot) {
+        Some(p) => {
+            neighbors.remove(p);
+        }
+        None => {
+            neighbors.pop();
+        }
+    }
+    let m = neighbors.len();
+    let d_far = neighbors[m - 1].dist2.sqrt();
+    let r = if m >= k {
+        d_far
+    } else {
+        d_far * (k as f32 / m as f32).cbrt()
+    };
+    r.max(min_radius)
+}
+
+/// The same radius `r` for all `n` photons (the classic fixed-radius beam estimate).
+pub fn fixed_radii(n: usize, r: f32) -> Vec<f32> {
+    vec![r; n]
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::math::Vec3;
+    use crate::photon::kdtree::dist2;
+    use crate::photon::kdtree::tests::random_points;
+
+    /// The oracle: sort the distances to all other photons, take the k-th.
+    fn brute_radius(points: &[Vec3], i: usize, k: usize, min_r: f32, fallback: f32) -> f32 {
+        let mut d: Vec<f32> = (0..points.len())
+            .filter(|&j| j != i)
+            .map(|j| dist2(points[i], points[j]))
+            .collect();
+        d.sort_unstable_by(f32::total_cmp);
+        let m = d.len();
+        let r = if m == 0 {
+            fallback
+        } else if k == 0 {
+            0.0
+        } else if m >= k {
+            d[k - 1].sqrt()
+        } else {
+            d[m - 1].sqrt() * (k as f32 / m as f32).cbrt()
+        };
+        r.max(min_r)
+    }
+
+    #[test]
+    fn matches_brute_force_oracle() {
+        for (n, k) in [(2000, 1), (2000, 16), (300, 50), (5, 3), (5, 10), (2, 7)] {
+            let tree = KdTree::build(&random_points(n, n as u64 + k as u64));
+            let radii = adaptive_radii(&tree, k, 1e-4, 0.5);
+            for (i, &r) in radii.iter().enumerate() {
+                assert_eq!(
+                    r,
+                    brute_radius(tree.points(), i, k, 1e-4, 0.5),
+                    "n = {n}, k = {k}, i = {i}"
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn regular_grid_gives_the_grid_distance() {
+        let h = 0.25f32;
+        let pts: Vec<Vec3> = (0..1000)
+            .map(|i| Vec3::new((i % 10) as f32, (i / 10 % 10) as f32, (i / 100) as f32) * h)
+            .collect();
+        let tree = KdTree::build(&pts);
+        // An interior grid point has 6 neighbours at h, then 12 at h sqrt 2, then 8 at h sqrt 3.
+        for (k, expect) in [(6, h), (18, h * 2f32.sqrt()), (26, h * 3f32.sqrt())] {
+            let radii = adaptive_radii(&tree, k, 0.0, 1.0);
+            for (slot, &orig) in tree.order().iter().enumerate() {
+                let c = [orig % 10, orig / 10 % 10, orig / 100];
+                if c.iter().all(|&c| (1..9).contains(&c)) {
+                    assert!(
+                        (radii[slot] - expect).abs() < 1e-6,
+                        "k = {k}: {} vs {expect}",
+                        radii[slot]
+                    );
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn k_beyond_n_gives_finite_extrapolated_radii() {
+        let pts = [Vec3::ZERO, Vec3::X, Vec3::new(0.0, 2.0, 0.0)];
+        let tree = KdTree::build(&pts);
+        let radii = adaptive_radii(&tree, 16, 0.0, 1.0);
+        for &r in &radii {
+            assert!(r.is_finite() && r > 0.0);
+        }
+        let single = adaptive_radii(&KdTree::build(&[Vec3::ONE]), 16, 0.01, 0.7);
+        assert_eq!(single, vec![0.7]);
+        assert!(adaptive_radii(&KdTree::build(&[]), 16, 0.01, 0.7).is_empty());
+        // Two photons at distance 1, k = 8: m = 1, r = 1 * 8^(1/3) = 2.
+        let two = adaptive_radii(&KdTree::build(&[Vec3::ZERO, Vec3::X]), 8, 0.0, 1.0);
+        assert_eq!(two, vec![2.0, 2.0]);
+    }
+
+    #[test]
+    fn coincident_photons_get_min_radius() {
+        for n in [2, 10, 100, 5000] {
+            let tree = KdTree::build(&vec![Vec3::splat(0.5); n]);
+            let radii = adaptive_radii(&tree, 32, 1e-3, 1.0);
+            assert!(radii.iter().all(|&r| r == 1e-3), "n = {n}");
+        }
+    }
+
+    #[test]
+    fn fixed_radii_are_fixed() {
+        assert_eq!(fixed_radii(3, 0.2), vec![0.2; 3]);
+    }
+}
