@@ -1,1 +1,385 @@
+//! The bounding-box hierarchy over photon discs (Jarosz et al. 2008, section 4, step 4), built on
+//! the kD-tree's own hierarchy: node `i`'s box encloses photon `i`'s sphere `x_i +- r_i` and
+//! both children's boxes, so a segment that misses a box gathers nothing in that subtree.
+//!
+//! A sphere bounds the disc of every orientation, which is what a beam query needs: the disc
+//! always faces the ray.
 
+use super::kdtree::KdTree;
+use crate::math::{Aabb, Ray, Vec3};
+
+/// Relative slack of the traversal, in units of `f32::EPSILON * (|o| + extent)`. [`disc_hit`]
+/// rounds `x - o`, `t` and `v - w t` (a few ulps of `|x - o|` each), and the slab test rounds
+/// `(min - o) / d`; padding every box and the segment by this much keeps the traversal
+/// conservative, so it never culls a photon that `disc_hit` would gather. 32 is ~4x the sum of
+/// those error bounds; for a scene of size 10 it pads by 4e-5.
+///
+/// [`disc_hit`]: super::disc::disc_hit
+const SLACK_EPSILONS: f32 = 32.0;
+
+/// One box per kD-tree node, in tree order.
+#[derive(Clone, Debug)]
+pub struct Bbh {
+    boxes: Vec<Aabb>,
+    /// `len << 2 | axis` of each node, as in the kD-tree: children are implicit.
+    meta: Vec<u32>,
+    /// `max_i |x_i| + r_i`: the scale of the coordinates the traversal rounds.
+    extent: f32,
+}
+
+impl Bbh {
+    /// Builds the boxes bottom-up: `box_i = [x_i - r_i, x_i + r_i] U box_left U box_right`.
+    ///
+    /// Children have larger slots than their parent (pre-order), so one reverse pass over the
+    /// slots completes every child before its parent: no recursion, no stack. `radii` is in
+    /// tree order (e.g. from [`super::radius::adaptive_radii`]).
+    ///
+    /// # Panics
+    /// When `radii.len() != tree.len()`.
+    pub fn build(tree: &KdTree, radii: &[f32]) -> Bbh {
+        assert_eq!(radii.len(), tree.len(), "one radius per photon");
+        let points = tree.points();
+        let mut boxes: Vec<Aabb> = points
+            .iter()
+            .zip(radii)
+            .map(|(&x, &r)| Aabb::new(x - r, x + r))
+            .collect();
+        let meta: Vec<u32> = (0..tree.len() as u32)
+            .map(|i| (tree.subtree_len(i) << 2) | tree.split_axis(i) as u32)
+            .collect();
+        for node in (0..tree.len() as u32).rev() {
+            let (left, right) = tree.children(node);
+            for child in [left, right].into_iter().flatten() {
+                boxes[node as usize] = boxes[node as usize].union(&boxes[child as usize]);
+            }
+        }
+        let extent = points
+            .iter()
+            .zip(radii)
+            .map(|(x, &r)| x.length() + r)
+            .fold(0.0f32, f32::max);
+        Bbh {
+            boxes,
+            meta,
+            extent,
+        }
+    }
+
+    /// The box of `node` (photon `node`'s sphere and all its descendants' spheres).
+    pub fn node_box(&self, node: u32) -> Aabb {
+        self.boxes[node as usize]
+    }
+
+    /// Number of nodes.
+    pub fn len(&self) -> usize {
+        self.boxes.len()
+    }
+
+    /// Whether the hierarchy holds no node.
+    pub fn is_empty(&self) -> bool {
+        self.boxes.is_empty()
+    }
+
+    /// Visits every node whose box the segment `ray.origin + t ray.dir`, `t in [tmin, tmax]`,
+    /// overlaps (boxes and segment padded by a few ulps, see [`SLACK_EPSILONS`]); calls
+    /// `visit(node)` for each such node (the caller runs `disc_hit` on that node's photon) and
+    /// returns the number of nodes visited. `ray.dir` must be the unit `w` given to `disc_hit`.
+    ///
+    /// Children are visited front to back along the ray (by the split axis and the sign of the
+    /// direction). An explicit growable stack, so there is no depth limit. A segment with
+    /// `tmin >= tmax` (or NaN bounds) gathers nothing under the open-interval rule and visits
+    /// nothing.
+    pub fn visit_segment(
+        &self,
+        ray: &Ray,
+        tmin: f32,
+        tmax: f32,
+        mut visit: impl FnMut(u32),
+    ) -> u64 {
+        if self.boxes.is_empty() || !(tmin < tmax) {
+            return 0;
+        }
+        let inv_dir = ray.dir.recip();
+        let slack = SLACK_EPSILONS * f32::EPSILON * (ray.origin.length() + self.extent);
+        let pad = Vec3::splat(slack);
+        let dir = ray.dir.to_array();
+        let mut visited = 0u64;
+        let mut stack: Vec<u32> = Vec::with_capacity(64);
+        stack.push(0);
+        while let Some(node) = stack.pop() {
+            let b = self.boxes[node as usize];
+            let padded = Aabb::new(b.min - pad, b.max + pad);
+            if padded
+                .clip(ray, inv_dir, tmin - slack, tmax + slack)
+                .is_none()
+            {
+                continue;
+            }
+            visited += 1;
+            visit(node);
+            let meta = self.meta[node as usize];
+            let len = meta >> 2;
+            if len >= 2 {
+                let left = node + 1;
+                if len >= 3 {
+                    let right = node + 1 + len / 2;
+                    // The left child holds the smaller coordinates: it is in front when the
+                    // ray moves up the axis. Push the back child first so the front pops first.
+                    if dir[(meta & 3) as usize] >= 0.0 {
+                        stack.push(right);
+                        stack.push(left);
+                    } else {
+                        stack.push(left);
+                        stack.push(right);
+                    }
+                } else {
+                    stack.push(left);
+                }
+            }
+        }
+        visited
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::photon::disc::disc_hit;
+    use crate::photon::radius::{adaptive_radii, fixed_radii};
+    use crate::rng::{Domain, Rng};
+
+    fn rand3(rng: &mut Rng) -> Vec3 {
+        Vec3::new(rng.next_f32(), rng.next_f32(), rng.next_f32())
+    }
+
+    fn rand_dir(rng: &mut Rng) -> Vec3 {
+        loop {
+            let v = rand3(rng) * 2.0 - 1.0;
+            if v.length_squared() > 1e-4 && v.length_squared() <= 1.0 {
+                return v.normalize();
+            }
+        }
+    }
+
+    /// The oracle: `disc_hit` on every photon.
+    fn gather_brute(points: &[Vec3], radii: &[f32], ray: &Ray, tmin: f32, tmax: f32) -> Vec<u32> {
+        (0..points.len() as u32)
+            .filter(|&i| {
+                let r = radii[i as usize];
+                disc_hit(ray.origin, ray.dir, tmin, tmax, points[i as usize], r * r).is_some()
+            })
+            .collect()
+    }
+
+    fn gather_bbh(
+        bbh: &Bbh,
+        points: &[Vec3],
+        radii: &[f32],
+        ray: &Ray,
+        tmin: f32,
+        tmax: f32,
+    ) -> Vec<u32> {
+        let mut hits = Vec::new();
+        bbh.visit_segment(ray, tmin, tmax, |i| {
+            let r = radii[i as usize];
+            if disc_hit(ray.origin, ray.dir, tmin, tmax, points[i as usize], r * r).is_some() {
+                hits.push(i);
+            }
+        });
+        hits.sort_unstable();
+        hits
+    }
+
+    /// Segments of every awkward kind against one photon set.
+    /// `points` and `radii` are in input order; the check runs in the tree's order.
+    fn check_segments(
+        input: &[Vec3],
+        input_radii: &[f32],
+        center: Vec3,
+        size: f32,
+        seed: u64,
+        count: usize,
+    ) {
+        let tree = KdTree::build(input);
+        let points = tree.points();
+        let radii: Vec<f32> = tree
+            .order()
+            .iter()
+            .map(|&i| input_radii[i as usize])
+            .collect();
+        let radii = &radii[..];
+        let bbh = Bbh::build(&tree, radii);
+        let mut rng = Rng::new(seed, Domain::Test, 7);
+        let mut total_hits = 0usize;
+        for s in 0..count {
+            let (origin, dir, tmin, tmax) = match s % 6 {
+                // Random segment through the cloud.
+                0 => {
+                    let o = center + (rand3(&mut rng) - 0.5) * 2.0 * size;
+                    (o, rand_dir(&mut rng), 0.0, rng.next_f32() * 2.0 * size)
+                }
+                // Starting inside a photon's disc.
+                1 => {
+                    let i = (rng.next_u32() as usize) % points.len();
+                    let o = points[i] + rand_dir(&mut rng) * radii[i] * rng.next_f32();
+                    (o, rand_dir(&mut rng), rng.next_f32() * 0.1 * radii[i], size)
+                }
+                // Grazing: the line passes at ~r from a photon.
+                2 => {
+                    let i = (rng.next_u32() as usize) % points.len();
+                    let d = rand_dir(&mut rng);
+                    let perp = d.any_orthonormal_vector();
+                    let f = 1.0 + (rng.next_f32() - 0.5) * 1e-5;
+                    let o = points[i] + perp * radii[i] * f - d * size;
+                    (o, d, 0.0, f32::INFINITY)
+                }
+                // Axis-aligned, along +-x, +-y, +-z.
+                3 => {
+                    let axis = (rng.next_u32() % 6) as usize;
+                    let mut d = Vec3::ZERO;
+                    d[axis % 3] = if axis < 3 { 1.0 } else { -1.0 };
+                    let o = center + (rand3(&mut rng) - 0.5) * size - d * size;
+                    (o, d, 0.0, 3.0 * size)
+                }
+                // From 1e6 away, aimed at the cloud.
+                4 => {
+                    let far = center + rand_dir(&mut rng) * 1e6;
+                    let target = center + (rand3(&mut rng) - 0.5) * size;
+                    (far, (target - far).normalize(), 0.0, f32::INFINITY)
+                }
+                // Zero-length, inside the cloud.
+                _ => {
+                    let o = center + (rand3(&mut rng) - 0.5) * size;
+                    let t = rng.next_f32() * size;
+                    (o, rand_dir(&mut rng), t, t)
+                }
+            };
+            let ray = Ray::new(origin, dir);
+            let expect = gather_brute(points, radii, &ray, tmin, tmax);
+            let got = gather_bbh(&bbh, points, radii, &ray, tmin, tmax);
+            assert_eq!(got, expect, "segment {s}: {ray:?} [{tmin}, {tmax}]");
+            total_hits += expect.len();
+        }
+        assert!(
+            total_hits > count,
+            "the segments must actually gather photons"
+        );
+    }
+
+    fn random_cloud(n: usize, seed: u64, center: Vec3, size: f32) -> (Vec<Vec3>, Vec<f32>) {
+        let mut rng = Rng::new(seed, Domain::Test, 8);
+        let pts: Vec<Vec3> = (0..n)
+            .map(|_| center + (rand3(&mut rng) - 0.5) * size)
+            .collect();
+        let radii: Vec<f32> = (0..n)
+            .map(|_| size * 0.002 * (1.0 + 20.0 * rng.next_f32()))
+            .collect();
+        (pts, radii)
+    }
+
+    #[test]
+    fn gathers_exactly_the_brute_force_set() {
+        let (pts, radii) = random_cloud(4000, 1, Vec3::ZERO, 2.0);
+        check_segments(&pts, &radii, Vec3::ZERO, 2.0, 2, 12_000);
+    }
+
+    #[test]
+    fn gathers_exactly_with_adaptive_radii_on_clusters() {
+        let mut rng = Rng::new(3, Domain::Test, 9);
+        let pts: Vec<Vec3> = (0..3000)
+            .map(|i| Vec3::new((i % 3) as f32, 0.0, 0.0) + (rand3(&mut rng) - 0.5) * 0.2)
+            .collect();
+        let tree = KdTree::build(&pts);
+        let radii = adaptive_radii(&tree, 16, 1e-4, 0.1);
+        check_segments(
+            tree.points(),
+            &radii,
+            Vec3::new(1.0, 0.0, 0.0),
+            3.0,
+            4,
+            6000,
+        );
+    }
+
+    #[test]
+    fn gathers_exactly_far_from_the_origin() {
+        let center = Vec3::new(1e6, -1e6, 5e5);
+        let (pts, radii) = random_cloud(2000, 5, center, 50.0);
+        check_segments(&pts, &radii, center, 50.0, 6, 6000);
+    }
+
+    #[test]
+    fn every_box_contains_its_photon_sphere_and_its_children() {
+        let (pts, radii) = random_cloud(5000, 7, Vec3::ONE, 3.0);
+        let tree = KdTree::build(&pts);
+        let radii: Vec<f32> = tree.order().iter().map(|&i| radii[i as usize]).collect();
+        let bbh = Bbh::build(&tree, &radii);
+        for node in 0..tree.len() as u32 {
+            let b = bbh.node_box(node);
+            let (x, r) = (tree.points()[node as usize], radii[node as usize]);
+            assert!(
+                b.contains(x - r) && b.contains(x + r),
+                "node {node} leaves out its own photon"
+            );
+            let (l, rt) = tree.children(node);
+            for c in [l, rt].into_iter().flatten() {
+                let cb = bbh.node_box(c);
+                assert!(
+                    b.contains(cb.min) && b.contains(cb.max),
+                    "node {node} leaves out child {c}"
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn million_degenerate_photons_overflow_nothing() {
+        let n = 1_000_000;
+        for pts in [
+            vec![Vec3::splat(0.25); n],
+            (0..n)
+                .map(|i| Vec3::new(i as f32 * 1e-3, 0.5, 0.5))
+                .collect::<Vec<_>>(),
+        ] {
+            let tree = KdTree::build(&pts);
+            let radii = fixed_radii(n, 0.01);
+            let bbh = Bbh::build(&tree, &radii);
+            // Along the set: gathers every photon in range.
+            let ray = Ray::new(Vec3::new(-1.0, 0.25, 0.25), Vec3::X);
+            let mut hits = 0usize;
+            let p = tree.points();
+            bbh.visit_segment(&ray, 0.0, f32::INFINITY, |i| {
+                hits += disc_hit(ray.origin, ray.dir, 0.0, f32::INFINITY, p[i as usize], 1e-4)
+                    .is_some() as usize;
+            });
+            assert_eq!(
+                hits,
+                gather_brute(p, &radii, &ray, 0.0, f32::INFINITY).len()
+            );
+            // Across, missing: prunes at the root.
+            let miss = Ray::new(Vec3::new(0.5, 5.0, 5.0), Vec3::Y);
+            assert_eq!(bbh.visit_segment(&miss, 0.0, f32::INFINITY, |_| {}), 0);
+        }
+    }
+
+    #[test]
+    fn empty_and_zero_length_visit_nothing() {
+        let tree = KdTree::build(&[]);
+        let bbh = Bbh::build(&tree, &[]);
+        assert!(bbh.is_empty());
+        assert_eq!(
+            bbh.visit_segment(&Ray::new(Vec3::ZERO, Vec3::X), 0.0, 1.0, |_| panic!()),
+            0
+        );
+        let tree = KdTree::build(&[Vec3::ZERO]);
+        let bbh = Bbh::build(&tree, &[1.0]);
+        assert_eq!(
+            bbh.visit_segment(&Ray::new(Vec3::ZERO, Vec3::X), 0.5, 0.5, |_| panic!()),
+            0
+        );
+        assert_eq!(
+            bbh.visit_segment(&Ray::new(Vec3::ZERO, Vec3::X), -0.5, 0.5, |_| {}),
+            1
+        );
+    }
+}
