@@ -96,7 +96,7 @@ impl Bbh {
         tmax: f32,
         mut visit: impl FnMut(u32),
     ) -> u64 {
-        if self.boxes.is_empty() || !(tmin < tmax) {
+        if self.boxes.is_empty() || tmin.is_nan() || tmax.is_nan() || tmin >= tmax {
             return 0;
         }
         let inv_dir = ray.dir.recip();

@@ -44,6 +44,14 @@ impl Neighbor {
     }
 }
 
+/// A pending far subtree of a k-NN query: its lower distance bound and cell offsets.
+#[derive(Clone, Copy)]
+struct StackEntry {
+    node: u32,
+    bound: f32,
+    off: [f32; 3],
+}
+
 #[derive(Clone, Copy, Debug, Default)]
 struct Node {
     p: [f32; 3],
@@ -174,9 +182,23 @@ impl KdTree {
         let prunes = |bound: f32, node: u32, worst: &Neighbor| {
             bound > worst.dist2 || (bound == worst.dist2 && node > worst.index)
         };
-        let mut stack: Vec<(u32, f32)> = Vec::with_capacity(64);
-        stack.push((0, 0.0));
-        while let Some((mut node, bound)) = stack.pop() {
+        // Incremental distance (Arya & Mount 1993): `off[a]` is the distance along axis a from
+        // q to the subtree's cell (0 inside), so `|off|^2` bounds every point in the cell,
+        // much tighter than the last plane alone. It is recomputed in the same order as
+        // `dist2` from rounded terms that are each <= the point's, so in f32 too it never
+        // exceeds a point's `dist2`: pruning stays exact.
+        let mut stack: Vec<StackEntry> = Vec::with_capacity(64);
+        stack.push(StackEntry {
+            node: 0,
+            bound: 0.0,
+            off: [0.0; 3],
+        });
+        while let Some(StackEntry {
+            mut node,
+            bound,
+            mut off,
+        }) = stack.pop()
+        {
             if prunes(bound, node, &worst) {
                 continue;
             }
@@ -202,21 +224,28 @@ impl KdTree {
                 let axis = nd.axis();
                 let diff = qa[axis] - nd.p[axis];
                 let left = node + 1;
-                let plane = bound.max(diff * diff);
+                let mut far_off = off;
+                far_off[axis] = diff;
+                let far_bound =
+                    far_off[0] * far_off[0] + far_off[1] * far_off[1] + far_off[2] * far_off[2];
+                // Ties go left first: lower slots, so the index tie-break prunes more.
+                let q_left = diff <= 0.0;
                 if len >= 3 {
                     let right = node + 1 + len / 2;
-                    // Ties go left first: lower slots, so the index tie-break prunes more.
-                    let (near, far) = if diff <= 0.0 {
-                        (left, right)
-                    } else {
-                        (right, left)
-                    };
-                    if !prunes(plane, far, &worst) {
-                        stack.push((far, plane));
+                    let (near, far) = if q_left { (left, right) } else { (right, left) };
+                    if !prunes(far_bound, far, &worst) {
+                        stack.push(StackEntry {
+                            node: far,
+                            bound: far_bound,
+                            off: far_off,
+                        });
                     }
                     node = near;
-                } else if diff <= 0.0 || !prunes(plane, left, &worst) {
+                } else if q_left {
                     node = left;
+                } else if !prunes(far_bound, left, &worst) {
+                    node = left;
+                    off = far_off;
                 } else {
                     break;
                 }
@@ -230,7 +259,7 @@ impl KdTree {
     /// gives no point.
     pub fn within_radius(&self, q: Vec3, r: f32, out: &mut Vec<u32>) {
         out.clear();
-        if self.nodes.is_empty() || !(r >= 0.0) {
+        if self.nodes.is_empty() || r.is_nan() || r < 0.0 {
             return;
         }
         let r2 = r * r;
@@ -380,7 +409,7 @@ pub(crate) mod tests {
     }
 
     fn brute_within(points: &[Vec3], q: Vec3, r: f32) -> Vec<u32> {
-        if !(r >= 0.0) {
+        if r.is_nan() || r < 0.0 {
             return Vec::new();
         }
         let r2 = r * r;
