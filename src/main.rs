@@ -199,7 +199,7 @@ fn cmd_render(
     };
     let options = RenderOptions { threads, progress: Some(&progress), cancel: None };
     let out = render(&scene, &options).map_err(|e| match e {
-        RenderError::EstimatorUnavailable(_) | RenderError::TooLarge(_) => usage(format!("{}: {e}", scene_path.display())),
+        RenderError::TooLarge(_) => usage(format!("{}: {e}", scene_path.display())),
         other => internal(other.to_string()),
     })?;
     if let Some(b) = &bar {

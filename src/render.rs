@@ -39,8 +39,6 @@ pub struct RenderOptions<'a> {
 pub enum RenderError {
     #[error("Embree: {0}")]
     Embree(#[from] EmbreeError),
-    #[error("the `{0}` estimator is not available yet")]
-    EstimatorUnavailable(&'static str),
     #[error("cannot start {0} worker threads: {1}")]
     Threads(usize, String),
     #[error("{0}")]
@@ -77,11 +75,6 @@ fn render_in_pool(
     let mut stats = Stats::new(scene, &plan, threads);
     let device = Device::new()?;
     let world = World::new(scene, &device)?;
-    let progress = |name: &str, done: u64, total: u64| {
-        if let Some(p) = options.progress {
-            p(name, done, total);
-        }
-    };
     let progress = |name: &str, done: u64, total: u64| {
         if let Some(p) = options.progress {
             p(name, done, total);

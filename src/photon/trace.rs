@@ -13,7 +13,7 @@ use rayon::prelude::*;
 
 use crate::light::Light;
 use crate::material::Transport;
-use crate::math::{average, Ray, Rgb};
+use crate::math::{average, Ray};
 use crate::medium::FreeFlight;
 use crate::photon::map::Photon;
 use crate::rng::{Domain, Rng};
