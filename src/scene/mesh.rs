@@ -119,12 +119,11 @@ fn read_obj(path: &Path) -> Result<TriMesh, String> {
         ignore_lines: true,
     };
     // Materials are not used: never open the `.mtl` files an OBJ names.
-    let (models, _materials) = tobj::load_obj_buf(
-        &mut std::io::BufReader::new(file),
-        &options,
-        |_| Err(tobj::LoadError::OpenFileFailed),
-    )
-    .map_err(|e| format!("cannot read mesh `{}`: {e}", path.display()))?;
+    let (models, _materials) =
+        tobj::load_obj_buf(&mut std::io::BufReader::new(file), &options, |_| {
+            Err(tobj::LoadError::OpenFileFailed)
+        })
+        .map_err(|e| format!("cannot read mesh `{}`: {e}", path.display()))?;
 
     let mut mesh = TriMesh::default();
     for model in &models {
@@ -138,9 +137,9 @@ fn read_obj(path: &Path) -> Result<TriMesh, String> {
         );
         for tri in m.indices.chunks_exact(3) {
             let index = |k: usize| {
-                tri[k].checked_add(base).ok_or_else(|| {
-                    format!("mesh `{}`: vertex index out of range", path.display())
-                })
+                tri[k]
+                    .checked_add(base)
+                    .ok_or_else(|| format!("mesh `{}`: vertex index out of range", path.display()))
             };
             mesh.indices.push([index(0)?, index(1)?, index(2)?]);
         }
@@ -341,7 +340,9 @@ impl PlyReader<'_> {
                     .map_err(|_| format!("`{word}` is not a number (in element `{element}`)"))?;
                 let integral = !matches!(ty, Scalar::F32 | Scalar::F64);
                 if integral && value.fract() != 0.0 {
-                    return Err(format!("`{word}` is not an integer (in element `{element}`)"));
+                    return Err(format!(
+                        "`{word}` is not an integer (in element `{element}`)"
+                    ));
                 }
                 Ok(value)
             }

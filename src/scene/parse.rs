@@ -1,18 +1,64 @@
-//! TOML -> [`Scene`], with every check of the contract. (Being written: see the foundation issue.)
+//! TOML -> [`Scene`], with every check of the contract (`shared/scene-format.md`, version 1).
+//!
+//! The document is parsed with `toml_edit`, which keeps the byte span of every key and value,
+//! and walked by hand (one function per table) so that every failure is one [`SceneError`]
+//! with the file, the 1-based line:column where known, the dotted key (`render.width`,
+//! `medium.0.g`, `shape.2.material`, `light.1.cone`) and the reason. Unknown keys are errors
+//! everywhere, with a "did you mean" hint. `--set` overrides ([`Override`]) edit the document
+//! before validation and are checked exactly like the file; errors in their values say so.
+//!
+//! # Extension keys (beyond version 1; all optional, so version-1 files keep working)
+//! - `integrator.kernel = "constant" | "biweight"`: the 2D kernel over a photon disc
+//!   (default `"constant"`).
+//! - `integrator.backend = "brute"`: besides `"bbh"` and `"embree"`, the O(n) oracle loop.
+//!
+//! # Defaults and choices the contract leaves open
+//! - `[render]`: `spp = 1`, `seed = 0`, `max_depth = 16`; `[camera]`: `type = "perspective"`,
+//!   `up = [0, 1, 0]`; `[integrator]`: [`IntegratorSettings::default`]; medium `g = 0`.
+//! - A spot light's `falloff_start` is optional and defaults to `cone` (a hard edge); it must
+//!   lie in `[0, cone]`, and `cone` in (0, 180).
+//! - A shape's `material` is optional (none = black); `emission` defaults to `[0, 0, 0]`.
+//! - `reflectance` must lie in [0, 1] per channel (more would create energy); `ior` > 0.
+//! - Integer keys refuse floats (`spp = 2.0` is an error); float keys accept integers.
+//!   `volume_photons`, `surface_photons` and `k` are at most 2^32 - 1.
+//! - Boxes (`bounds` of a medium, `box` shapes) need `min < max` on every axis.
+//! - `[scene] medium` must name a medium without `bounds` (a bounded medium fills its box).
+//! - The lights must emit: at least one `[[light]]` with a non-zero intensity or one shape with
+//!   a non-zero emission.
+//! - Tables may be written as `[name]` or inline (`name = { ... }`), arrays of tables as
+//!   `[[name]]` or `name = [{ ... }]`.
+
+mod access;
+mod overrides;
 
 use std::path::Path;
 
-use super::{Scene, SceneError};
+use toml_edit::{ImDocument, Item};
+
+use self::access::{suggestion, Context, Field, Result, Tbl};
+use super::mesh::{load_mesh, MeshTransform};
+use super::{
+    Backend, CameraDesc, EstimatorKind, Geometry, IntegratorSettings, Kernel, LightDesc,
+    MaterialDesc, MaterialKind, MediumDesc, RenderSettings, Scene, SceneError, ShapeDesc,
+};
+use crate::math::{Aabb, Vec3};
 
 /// One `--set KEY=VALUE` override, applied to the document before validation.
 #[derive(Clone, Debug, PartialEq, Eq)]
 pub struct Override {
+    /// Dotted key path, e.g. `medium.0.g`; numeric components index arrays of tables.
     pub key: String,
+    /// A TOML value (`0.8`, `"embree"`, `[1, 2, 3]`); anything else is taken as a string.
     pub value: String,
 }
 
+/// Largest image side, in pixels.
+const MAX_IMAGE_SIZE: u32 = 32768;
+/// Largest photon count or neighbour count.
+const MAX_COUNT: usize = u32::MAX as usize;
+
 /// Reads and validates the scene at `path`, with `overrides` applied in order.
-pub fn load(path: &Path, overrides: &[Override]) -> Result<Scene, SceneError> {
+pub fn load(path: &Path, overrides: &[Override]) -> Result<Scene> {
     let text = std::fs::read_to_string(path).map_err(|e| SceneError {
         file: path.to_path_buf(),
         location: None,
@@ -23,11 +69,562 @@ pub fn load(path: &Path, overrides: &[Override]) -> Result<Scene, SceneError> {
 }
 
 /// Validates scene text; `path` names it in errors and anchors relative mesh paths.
-pub fn parse_str(_text: &str, path: &Path, _overrides: &[Override]) -> Result<Scene, SceneError> {
-    Err(SceneError {
-        file: path.to_path_buf(),
-        location: None,
-        key: String::new(),
-        reason: "scene parsing is not implemented yet".into(),
+pub fn parse_str(text: &str, path: &Path, overrides: &[Override]) -> Result<Scene> {
+    let mut cx = Context {
+        file: path,
+        text,
+        overridden: Vec::new(),
+    };
+    let document = ImDocument::parse(text).map_err(|e| {
+        let location = e.span().and_then(|s| cx.line_col(s.start));
+        SceneError {
+            file: path.to_path_buf(),
+            location,
+            key: String::new(),
+            reason: format!("TOML syntax error: {}", e.message().trim_end()),
+        }
+    })?;
+    let mut root = document.into_item();
+    for o in overrides {
+        overrides::apply(&mut root, o).map_err(|reason| SceneError {
+            file: path.to_path_buf(),
+            location: None,
+            key: o.key.clone(),
+            reason: format!("bad `--set {}={}`: {reason}", o.key, o.value),
+        })?;
+        cx.overridden.push(
+            o.key
+                .split('.')
+                .map(str::trim)
+                .collect::<Vec<_>>()
+                .join("."),
+        );
+    }
+    build_scene(&cx, &root)
+}
+
+fn build_scene(cx: &Context<'_>, root: &Item) -> Result<Scene> {
+    let root = Tbl {
+        cx,
+        path: String::new(),
+        table: root
+            .as_table_like()
+            .ok_or_else(|| cx.error("", None, "the document is not a table"))?,
+        span: None,
+    };
+    root.check_keys(&[
+        "render",
+        "camera",
+        "integrator",
+        "scene",
+        "medium",
+        "material",
+        "shape",
+        "light",
+    ])?;
+    let render = parse_render(&root.req("render")?.table()?)?;
+    let camera = parse_camera(&root.req("camera")?.table()?)?;
+    let integrator = match root.get("integrator") {
+        Some(f) => parse_integrator(&f.table()?)?,
+        None => IntegratorSettings::default(),
+    };
+    let media = each_table(&root, "medium", parse_medium)?;
+    check_media(cx, &media, &root)?;
+    let global_medium = match root.get("scene") {
+        Some(f) => parse_scene_table(&f.table()?, &media)?,
+        None => None,
+    };
+    let materials = each_table(&root, "material", parse_material)?;
+    check_unique_names(&root, "material", materials.iter().map(|m| m.name.as_str()))?;
+    let base_dir = cx.file.parent().map(Path::to_path_buf).unwrap_or_default();
+    let shapes = each_table(&root, "shape", |t| parse_shape(t, &materials, &base_dir))?;
+    let lights = each_table(&root, "light", parse_light)?;
+
+    let emits = lights.iter().any(|l| match l {
+        LightDesc::Point { intensity, .. } | LightDesc::Spot { intensity, .. } => {
+            intensity.max_element() > 0.0
+        }
+    }) || shapes.iter().any(|s| s.emission.max_element() > 0.0);
+    if !emits {
+        return Err(cx.error(
+            "light",
+            None,
+            "the scene has no light: add a `[[light]]` with a non-zero `intensity` or a \
+             `[[shape]]` with a non-zero `emission`",
+        ));
+    }
+
+    Ok(Scene {
+        source: cx.file.to_path_buf(),
+        render,
+        camera,
+        integrator,
+        media,
+        global_medium,
+        materials,
+        shapes,
+        lights,
     })
 }
+
+/// Parses every element of the array of tables `key` (none when absent).
+fn each_table<T>(
+    root: &Tbl<'_>,
+    key: &str,
+    mut parse: impl FnMut(&Tbl<'_>) -> Result<T>,
+) -> Result<Vec<T>> {
+    match root.get(key) {
+        Some(field) => field.tables()?.iter().map(&mut parse).collect(),
+        None => Ok(Vec::new()),
+    }
+}
+
+fn parse_render(t: &Tbl<'_>) -> Result<RenderSettings> {
+    t.check_keys(&["width", "height", "spp", "seed", "max_depth"])?;
+    Ok(RenderSettings {
+        width: t.req("width")?.u32_in(1, MAX_IMAGE_SIZE)?,
+        height: t.req("height")?.u32_in(1, MAX_IMAGE_SIZE)?,
+        spp: t.opt("spp", 1, |f| f.u32_in(1, u32::MAX))?,
+        seed: t.opt("seed", 0, Field::u64)?,
+        max_depth: t.opt("max_depth", 16, |f| f.u32_in(1, u32::MAX))?,
+    })
+}
+
+fn parse_camera(t: &Tbl<'_>) -> Result<CameraDesc> {
+    t.check_keys(&["type", "from", "to", "up", "fov"])?;
+    t.opt("type", (), |f| {
+        f.choice("camera type", &[("perspective", ())])
+    })?;
+    let from = t.req("from")?.vec3()?;
+    let to = t.req("to")?.vec3()?;
+    let up = t.opt("up", Vec3::Y, Field::vec3)?;
+    let fov_deg = t
+        .req("fov")?
+        .f32_where(|x| x > 0.0 && x < 180.0, "must be in (0, 180) degrees")?;
+
+    let forward = (to - from).normalize_or_zero();
+    if forward == Vec3::ZERO {
+        return Err(t.error("to", "`to` equals `from`: the camera has no view direction"));
+    }
+    // |f x up| is the sine of the angle between them: below this the right axis is noise.
+    if forward.cross(up.normalize_or_zero()).length() < 1e-4 {
+        return Err(t.error(
+            "up",
+            "`up` is zero or parallel to the view direction `to - from`: the camera's right \
+             axis `f x up` is undefined",
+        ));
+    }
+    Ok(CameraDesc {
+        from,
+        to,
+        up,
+        fov_deg,
+    })
+}
+
+fn parse_integrator(t: &Tbl<'_>) -> Result<IntegratorSettings> {
+    t.check_keys(&[
+        "estimator",
+        "volume_photons",
+        "surface_photons",
+        "k",
+        "radius",
+        "step",
+        "backend",
+        "path_spp",
+        "kernel",
+    ])?;
+    let d = IntegratorSettings::default();
+    Ok(IntegratorSettings {
+        estimator: t.opt("estimator", d.estimator, |f| {
+            f.choice(
+                "estimator",
+                &[
+                    ("beam", EstimatorKind::Beam),
+                    ("conventional", EstimatorKind::Conventional),
+                    ("path", EstimatorKind::Path),
+                ],
+            )
+        })?,
+        volume_photons: t.opt("volume_photons", d.volume_photons, |f| {
+            f.usize_in(0, MAX_COUNT)
+        })?,
+        surface_photons: t.opt("surface_photons", d.surface_photons, |f| {
+            f.usize_in(0, MAX_COUNT)
+        })?,
+        k: t.opt("k", d.k, |f| f.usize_in(1, MAX_COUNT))?,
+        radius: t.opt("radius", d.radius, |f| {
+            f.f32_where(|x| x >= 0.0, "must be >= 0")
+        })?,
+        step: t.opt("step", d.step, |f| f.f32_where(|x| x > 0.0, "must be > 0"))?,
+        backend: t.opt("backend", d.backend, |f| {
+            f.choice(
+                "backend",
+                &[
+                    ("bbh", Backend::Bbh),
+                    ("embree", Backend::Embree),
+                    ("brute", Backend::Brute),
+                ],
+            )
+        })?,
+        path_spp: t.opt("path_spp", d.path_spp, |f| f.u32_in(1, u32::MAX))?,
+        kernel: t.opt("kernel", d.kernel, |f| {
+            f.choice(
+                "kernel",
+                &[
+                    ("constant", Kernel::Constant),
+                    ("biweight", Kernel::Biweight),
+                ],
+            )
+        })?,
+    })
+}
+
+fn parse_scene_table(t: &Tbl<'_>, media: &[MediumDesc]) -> Result<Option<usize>> {
+    t.check_keys(&["medium"])?;
+    let Some(field) = t.get("medium") else {
+        return Ok(None);
+    };
+    let name = field.name()?;
+    let index = resolve_name(
+        &field,
+        name,
+        "medium",
+        media.iter().map(|m| m.name.as_str()),
+    )?;
+    if media[index].bounds.is_some() {
+        return Err(field.error(format!(
+            "medium \"{name}\" has `bounds`: the medium that fills all space must have none \
+             (a bounded medium already fills its box)"
+        )));
+    }
+    Ok(Some(index))
+}
+
+/// `{ min = [..], max = [..] }` with `min < max` on every axis.
+fn parse_box(t: &Tbl<'_>) -> Result<Aabb> {
+    let min = t.req("min")?.vec3()?;
+    let max = t.req("max")?.vec3()?;
+    if !min.cmplt(max).all() {
+        return Err(t.error(
+            "max",
+            format!("`min` must be below `max` on every axis (min = {min}, max = {max})"),
+        ));
+    }
+    Ok(Aabb::new(min, max))
+}
+
+fn parse_medium(t: &Tbl<'_>) -> Result<MediumDesc> {
+    t.check_keys(&["name", "sigma_a", "sigma_s", "g", "bounds"])?;
+    Ok(MediumDesc {
+        name: t.req("name")?.name()?.to_string(),
+        sigma_a: t.req("sigma_a")?.colour()?,
+        sigma_s: t.req("sigma_s")?.colour()?,
+        g: t.opt("g", 0.0, |f| {
+            f.f32_where(|g| g > -1.0 && g < 1.0, "must be in (-1, 1)")
+        })?,
+        bounds: match t.get("bounds") {
+            Some(f) => {
+                let b = f.table()?;
+                b.check_keys(&["min", "max"])?;
+                Some(parse_box(&b)?)
+            }
+            None => None,
+        },
+    })
+}
+
+/// Unique names, and bounded media whose boxes do not overlap.
+fn check_media(cx: &Context<'_>, media: &[MediumDesc], root: &Tbl<'_>) -> Result<()> {
+    check_unique_names(root, "medium", media.iter().map(|m| m.name.as_str()))?;
+    for (j, b) in media.iter().enumerate() {
+        for (i, a) in media[..j].iter().enumerate() {
+            if let (Some(ba), Some(bb)) = (a.bounds, b.bounds) {
+                if ba.overlaps(&bb) {
+                    let key = format!("medium.{j}.bounds");
+                    let span = root
+                        .get("medium")
+                        .and_then(|f| f.item.get(j)?.get("bounds")?.span());
+                    return Err(cx.error(
+                        &key,
+                        span,
+                        format!(
+                            "the bounds of medium \"{}\" overlap those of medium \"{}\" \
+                             (`medium.{i}`): boxes of bounded media must not overlap",
+                            b.name, a.name
+                        ),
+                    ));
+                }
+            }
+        }
+    }
+    Ok(())
+}
+
+/// Refuses a name used twice in the array of tables `key`.
+fn check_unique_names<'n>(
+    root: &Tbl<'_>,
+    key: &str,
+    names: impl Iterator<Item = &'n str>,
+) -> Result<()> {
+    let names: Vec<&str> = names.collect();
+    for (j, name) in names.iter().enumerate() {
+        if let Some(i) = names[..j].iter().position(|n| n == name) {
+            let span = root
+                .get(key)
+                .and_then(|f| f.item.get(j)?.get("name")?.span());
+            return Err(root.cx.error(
+                &format!("{key}.{j}.name"),
+                span,
+                format!("duplicate name \"{name}\" (also `{key}.{i}.name`)"),
+            ));
+        }
+    }
+    Ok(())
+}
+
+/// The index of `name` among `known`, or an error at `field` with a hint.
+fn resolve_name<'n>(
+    field: &Field<'_>,
+    name: &str,
+    what: &str,
+    known: impl Iterator<Item = &'n str> + Clone,
+) -> Result<usize> {
+    known.clone().position(|n| n == name).ok_or_else(|| {
+        let listed: Vec<String> = known.clone().map(|n| format!("\"{n}\"")).collect();
+        let defined = if listed.is_empty() {
+            format!("no `[[{what}]]` is defined")
+        } else {
+            format!("defined: {}", listed.join(", "))
+        };
+        field.error(format!(
+            "unknown {what} \"{name}\"{} ({defined})",
+            suggestion(name, known)
+        ))
+    })
+}
+
+fn parse_material(t: &Tbl<'_>) -> Result<MaterialDesc> {
+    let name = t.req("name")?.name()?.to_string();
+    let ty = t.req("type")?;
+    let reflectance = |t: &Tbl<'_>| {
+        let field = t.req("reflectance")?;
+        let r = field.colour()?;
+        if r.max_element() > 1.0 {
+            return Err(field.error(format!(
+                "must be in [0, 1] per channel (a surface cannot reflect more than it \
+                 receives), found [{}, {}, {}]",
+                r.x, r.y, r.z
+            )));
+        }
+        Ok(r)
+    };
+    let kind = match ty.choice(
+        "material type",
+        &[("diffuse", 0), ("mirror", 1), ("dielectric", 2)],
+    )? {
+        0 => {
+            t.check_keys(&["name", "type", "reflectance"])?;
+            MaterialKind::Diffuse {
+                reflectance: reflectance(t)?,
+            }
+        }
+        1 => {
+            t.check_keys(&["name", "type", "reflectance"])?;
+            MaterialKind::Mirror {
+                reflectance: reflectance(t)?,
+            }
+        }
+        _ => {
+            t.check_keys(&["name", "type", "ior"])?;
+            MaterialKind::Dielectric {
+                ior: t.req("ior")?.f32_where(|x| x > 0.0, "must be > 0")?,
+            }
+        }
+    };
+    Ok(MaterialDesc { name, kind })
+}
+
+#[derive(Clone, Copy)]
+enum ShapeType {
+    Quad,
+    Box,
+    Sphere,
+    Mesh,
+}
+
+fn parse_shape(t: &Tbl<'_>, materials: &[MaterialDesc], base_dir: &Path) -> Result<ShapeDesc> {
+    let ty = t.req("type")?.choice(
+        "shape type",
+        &[
+            ("quad", ShapeType::Quad),
+            ("box", ShapeType::Box),
+            ("sphere", ShapeType::Sphere),
+            ("mesh", ShapeType::Mesh),
+        ],
+    )?;
+    let specific: &[&str] = match ty {
+        ShapeType::Quad => &["origin", "edge_u", "edge_v"],
+        ShapeType::Box => &["min", "max"],
+        ShapeType::Sphere => &["center", "radius"],
+        ShapeType::Mesh => &["file", "transform"],
+    };
+    let known: Vec<&str> = ["type", "material", "emission"]
+        .into_iter()
+        .chain(specific.iter().copied())
+        .collect();
+    t.check_keys(&known)?;
+
+    let geometry = match ty {
+        ShapeType::Quad => {
+            let origin = t.req("origin")?.vec3()?;
+            let edge_u = t.req("edge_u")?.vec3()?;
+            let edge_v = t.req("edge_v")?.vec3()?;
+            if edge_u.cross(edge_v).normalize_or_zero() == Vec3::ZERO {
+                return Err(t.error(
+                    "edge_v",
+                    "`edge_u` and `edge_v` are parallel or zero: the quad has no area and no \
+                     normal",
+                ));
+            }
+            Geometry::Quad {
+                origin,
+                edge_u,
+                edge_v,
+            }
+        }
+        ShapeType::Box => {
+            let b = parse_box(t)?;
+            Geometry::Box {
+                min: b.min,
+                max: b.max,
+            }
+        }
+        ShapeType::Sphere => Geometry::Sphere {
+            center: t.req("center")?.vec3()?,
+            radius: t.req("radius")?.f32_where(|r| r > 0.0, "must be > 0")?,
+        },
+        ShapeType::Mesh => parse_mesh(t, base_dir)?,
+    };
+
+    let material = match t.get("material") {
+        Some(field) => {
+            let name = field.name()?;
+            Some(resolve_name(
+                &field,
+                name,
+                "material",
+                materials.iter().map(|m| m.name.as_str()),
+            )?)
+        }
+        None => None,
+    };
+    Ok(ShapeDesc {
+        geometry,
+        material,
+        emission: t.opt("emission", Vec3::ZERO, Field::colour)?,
+    })
+}
+
+/// `file` (relative to the scene file) and the optional `transform`.
+fn parse_mesh(t: &Tbl<'_>, base_dir: &Path) -> Result<Geometry> {
+    let file_field = t.req("file")?;
+    let file = base_dir.join(file_field.name()?);
+    let transform = match t.get("transform") {
+        Some(f) => parse_transform(&f.table()?)?,
+        None => MeshTransform::default(),
+    };
+    let mesh = load_mesh(&file, &transform).map_err(|reason| file_field.error(reason))?;
+    Ok(Geometry::Mesh {
+        positions: mesh.positions,
+        indices: mesh.indices,
+        file,
+    })
+}
+
+fn parse_transform(t: &Tbl<'_>) -> Result<MeshTransform> {
+    t.check_keys(&["scale", "rotate", "translate"])?;
+    let scale = match t.get("scale") {
+        Some(f) => {
+            let s = if f.item.as_array().is_some() {
+                f.vec3()?
+            } else {
+                Vec3::splat(f.f32()?)
+            };
+            if s.cmpeq(Vec3::ZERO).any() {
+                return Err(f.error("a scale factor is zero: the mesh would collapse"));
+            }
+            s
+        }
+        None => Vec3::ONE,
+    };
+    let rotate = match t.get("rotate") {
+        Some(f) => {
+            let [ax, ay, az, degrees] =
+                f.numbers::<4>("an array of 4 numbers [axis_x, axis_y, axis_z, degrees]")?;
+            let axis = Vec3::new(ax, ay, az).normalize_or_zero();
+            if axis == Vec3::ZERO {
+                return Err(f.error("the rotation axis is zero"));
+            }
+            Some((axis, degrees))
+        }
+        None => None,
+    };
+    Ok(MeshTransform {
+        scale,
+        rotate,
+        translate: t.opt("translate", Vec3::ZERO, Field::vec3)?,
+    })
+}
+
+fn parse_light(t: &Tbl<'_>) -> Result<LightDesc> {
+    let spot = t
+        .req("type")?
+        .choice("light type", &[("point", false), ("spot", true)])?;
+    if !spot {
+        t.check_keys(&["type", "position", "intensity"])?;
+        return Ok(LightDesc::Point {
+            position: t.req("position")?.vec3()?,
+            intensity: t.req("intensity")?.colour()?,
+        });
+    }
+    t.check_keys(&[
+        "type",
+        "position",
+        "to",
+        "intensity",
+        "cone",
+        "falloff_start",
+    ])?;
+    let position = t.req("position")?.vec3()?;
+    let to = t.req("to")?.vec3()?;
+    if (to - position).normalize_or_zero() == Vec3::ZERO {
+        return Err(t.error(
+            "to",
+            "`to` equals `position`: the spot light has no direction",
+        ));
+    }
+    let intensity = t.req("intensity")?.colour()?;
+    let cone_deg = t
+        .req("cone")?
+        .f32_where(|c| c > 0.0 && c < 180.0, "must be in (0, 180) degrees")?;
+    let falloff_start_deg = t.opt("falloff_start", cone_deg, |f| {
+        f.f32_where(|x| x >= 0.0, "must be >= 0 degrees")
+    })?;
+    if falloff_start_deg > cone_deg {
+        return Err(t.error(
+            "falloff_start",
+            format!("must not exceed `cone` ({cone_deg}), found {falloff_start_deg}"),
+        ));
+    }
+    Ok(LightDesc::Spot {
+        position,
+        to,
+        intensity,
+        cone_deg,
+        falloff_start_deg,
+    })
+}
+
+#[cfg(test)]
+mod tests;
