@@ -112,6 +112,11 @@ fn check_mesh(mesh: &TriMesh) -> Result<(), String> {
 fn read_obj(path: &Path) -> Result<TriMesh, String> {
     let file = std::fs::File::open(path)
         .map_err(|e| format!("cannot read mesh `{}`: {e}", path.display()))?;
+    parse_obj(&mut std::io::BufReader::new(file))
+        .map_err(|e| format!("cannot read mesh `{}`: {e}", path.display()))
+}
+
+fn parse_obj(reader: &mut impl std::io::BufRead) -> Result<TriMesh, String> {
     let options = tobj::LoadOptions {
         single_index: true,
         triangulate: true,
@@ -120,15 +125,12 @@ fn read_obj(path: &Path) -> Result<TriMesh, String> {
     };
     // Materials are not used: never open the `.mtl` files an OBJ names.
     let (models, _materials) =
-        tobj::load_obj_buf(&mut std::io::BufReader::new(file), &options, |_| {
-            Err(tobj::LoadError::OpenFileFailed)
-        })
-        .map_err(|e| format!("cannot read mesh `{}`: {e}", path.display()))?;
+        tobj::load_obj_buf(reader, &options, |_| Err(tobj::LoadError::OpenFileFailed))
+            .map_err(|e| e.to_string())?;
 
     let mut mesh = TriMesh::default();
     for model in &models {
-        let base = u32::try_from(mesh.positions.len())
-            .map_err(|_| format!("mesh `{}`: too many vertices", path.display()))?;
+        let base = u32::try_from(mesh.positions.len()).map_err(|_| "too many vertices")?;
         let m = &model.mesh;
         mesh.positions.extend(
             m.positions
@@ -139,7 +141,7 @@ fn read_obj(path: &Path) -> Result<TriMesh, String> {
             let index = |k: usize| {
                 tri[k]
                     .checked_add(base)
-                    .ok_or_else(|| format!("mesh `{}`: vertex index out of range", path.display()))
+                    .ok_or_else(|| "vertex index out of range".to_string())
             };
             mesh.indices.push([index(0)?, index(1)?, index(2)?]);
         }
@@ -236,6 +238,8 @@ fn parse_ply(bytes: &[u8]) -> Result<TriMesh, String> {
         match element.name.as_str() {
             "vertex" => read_vertices(&mut reader, element, &mut mesh)?,
             "face" => read_faces(&mut reader, element, &mut mesh)?,
+            // Nothing to read (and a huge count would only spin).
+            _ if element.properties.is_empty() => {}
             _ => {
                 for _ in 0..element.count {
                     for p in &element.properties {
@@ -551,6 +555,38 @@ mod tests {
         ] {
             assert!(parse_ply(bytes).is_err() || check_mesh(&parse_ply(bytes).unwrap()).is_err());
         }
+    }
+
+    #[test]
+    fn odd_obj_never_panics() {
+        for text in [
+            "",
+            "v 1\nf 1 1 1\n",
+            "v 0 0 0\nf 1\n",
+            "v 0 0 0\nf 0 0 0\n",
+            "v 0 0 0\nf -5 -6 -7\n",
+            "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1/9 2/9 3/9\n",
+            "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1//4 2//4 3//4\n",
+            "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 99999999999\n",
+            "v a b c\nf 1 2 3\n",
+            "mtllib /etc/passwd\nusemtl x\nv 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n",
+            "f 1 2 3\n",
+        ] {
+            if let Ok(mesh) = parse_obj(&mut text.as_bytes()) {
+                let _ = check_mesh(&mesh);
+            }
+        }
+        let mesh = parse_obj(&mut "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n".as_bytes()).unwrap();
+        assert!(check_mesh(&mesh).is_ok());
+    }
+
+    #[test]
+    fn ply_element_with_no_properties_is_skipped() {
+        let bytes = b"ply\nformat ascii 1.0\nelement junk 1000000000000000000\n\
+element vertex 3\nproperty float x\nproperty float y\nproperty float z\n\
+element face 1\nproperty list uchar uint vertex_index\nend_header\n0 0 0 1 0 0 0 1 0 3 0 1 2\n";
+        let mesh = parse_ply(bytes).unwrap();
+        assert_eq!(mesh.indices, vec![[0, 1, 2]]);
     }
 
     #[test]

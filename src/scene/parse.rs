@@ -21,6 +21,9 @@
 //! - `reflectance` must lie in [0, 1] per channel (more would create energy); `ior` > 0.
 //! - Integer keys refuse floats (`spp = 2.0` is an error); float keys accept integers.
 //!   `volume_photons`, `surface_photons` and `k` are at most 2^32 - 1.
+//! - A mesh `transform`: `scale` is a number or `[sx, sy, sz]`, none of them zero (a negative
+//!   factor mirrors the mesh and flips its winding, so its normals); the `rotate` axis is
+//!   non-zero.
 //! - Boxes (`bounds` of a medium, `box` shapes) need `min < max` on every axis.
 //! - `[scene] medium` must name a medium without `bounds` (a bounded medium fills its box).
 //! - The lights must emit: at least one `[[light]]` with a non-zero intensity or one shape with
@@ -52,6 +55,23 @@ pub struct Override {
     pub value: String,
 }
 
+impl std::str::FromStr for Override {
+    type Err = String;
+
+    /// Splits `KEY=VALUE` at the first `=` (for `--set`; usable as a clap value parser).
+    fn from_str(text: &str) -> std::result::Result<Override, String> {
+        match text.split_once('=') {
+            Some((key, value)) if !key.trim().is_empty() => Ok(Override {
+                key: key.trim().to_string(),
+                value: value.trim().to_string(),
+            }),
+            _ => Err(format!(
+                "`{text}` is not KEY=VALUE (e.g. `--set integrator.volume_photons=200000`)"
+            )),
+        }
+    }
+}
+
 /// Largest image side, in pixels.
 const MAX_IMAGE_SIZE: u32 = 32768;
 /// Largest photon count or neighbour count.
@@ -81,7 +101,10 @@ pub fn parse_str(text: &str, path: &Path, overrides: &[Override]) -> Result<Scen
             file: path.to_path_buf(),
             location,
             key: String::new(),
-            reason: format!("TOML syntax error: {}", e.message().trim_end()),
+            reason: format!(
+                "TOML syntax error: {}",
+                e.message().trim().lines().collect::<Vec<_>>().join("; ")
+            ),
         }
     })?;
     let mut root = document.into_item();
@@ -92,13 +115,13 @@ pub fn parse_str(text: &str, path: &Path, overrides: &[Override]) -> Result<Scen
             key: o.key.clone(),
             reason: format!("bad `--set {}={}`: {reason}", o.key, o.value),
         })?;
-        cx.overridden.push(
-            o.key
-                .split('.')
-                .map(str::trim)
-                .collect::<Vec<_>>()
-                .join("."),
-        );
+        let key = o
+            .key
+            .split('.')
+            .map(str::trim)
+            .collect::<Vec<_>>()
+            .join(".");
+        cx.overridden.push((key, o.value.clone()));
     }
     build_scene(&cx, &root)
 }

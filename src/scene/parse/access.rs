@@ -14,8 +14,8 @@ use crate::scene::SceneError;
 pub(super) struct Context<'a> {
     pub file: &'a Path,
     pub text: &'a str,
-    /// Dotted keys given to `--set`, as written.
-    pub overridden: Vec<String>,
+    /// `(key, value)` of every `--set`, the key's components trimmed.
+    pub overridden: Vec<(String, String)>,
 }
 
 impl Context<'_> {
@@ -29,12 +29,11 @@ impl Context<'_> {
     }
 
     /// The `--set` key that produced `key` (the key itself or one of its parents), if any.
-    fn override_of(&self, key: &str) -> Option<&str> {
+    fn override_of(&self, key: &str) -> Option<&(String, String)> {
         self.overridden
             .iter()
             .rev()
-            .find(|o| key == o.as_str() || key.starts_with(&format!("{o}.")))
-            .map(String::as_str)
+            .find(|(o, _)| key == o.as_str() || key.starts_with(&format!("{o}.")))
     }
 
     /// One error at `key`. A value that came from `--set` has no place in the file: the location
@@ -47,8 +46,8 @@ impl Context<'_> {
     ) -> SceneError {
         let mut reason = reason.into();
         let location = match self.override_of(key) {
-            Some(o) => {
-                reason.push_str(&format!(" (value from `--set {o}=...`)"));
+            Some((o, value)) => {
+                reason.push_str(&format!(" (from `--set {o}={value}`)"));
                 None
             }
             None => span.and_then(|s| self.line_col(s.start)),
@@ -382,7 +381,7 @@ impl<'a> Field<'a> {
         match value {
             Value::Integer(i) => Ok(*i.value()),
             Value::Float(f) => Err(self.error(format!(
-                "expected an integer, found the float {}",
+                "expected an integer, found the float {:?}",
                 f.value()
             ))),
             _ => Err(self.expected("an integer")),

@@ -979,7 +979,10 @@ fn overrides_change_values() {
 fn bad_override_values_are_checked_like_the_file() {
     let err = expect_err_with(FULL, &[("medium.0.g", "1.5")], "medium.0.g", "(-1, 1)");
     assert_eq!(err.location, None);
-    assert!(err.reason.contains("--set medium.0.g"), "{err}");
+    assert!(
+        err.reason.contains("(from `--set medium.0.g=1.5`)"),
+        "{err}"
+    );
     expect_err_with(
         FULL,
         &[("integrator.backend", "optix")],
@@ -1055,4 +1058,17 @@ fn errors_never_panic_on_odd_documents() {
         assert!(result.is_err(), "{text}");
         let _ = parse_with(text, &[("render.width", "3"), ("shape.0.x", "1")]);
     }
+}
+
+#[test]
+fn override_from_str() {
+    let o: Override = "medium.0.g=0.8".parse().unwrap();
+    assert_eq!((o.key.as_str(), o.value.as_str()), ("medium.0.g", "0.8"));
+    let o: Override = " shape.0.file = a=b.obj ".parse().unwrap();
+    assert_eq!(
+        (o.key.as_str(), o.value.as_str()),
+        ("shape.0.file", "a=b.obj")
+    );
+    assert!("medium.0.g".parse::<Override>().is_err());
+    assert!("=3".parse::<Override>().is_err());
 }
