@@ -36,6 +36,15 @@ impl Context<'_> {
             .find(|(o, _)| key == o.as_str() || key.starts_with(&format!("{o}.")))
     }
 
+    /// The `--set` that created the key `key` (it or one of its children) when `key` is not
+    /// in the file.
+    fn created_by(&self, key: &str) -> Option<&(String, String)> {
+        self.overridden
+            .iter()
+            .rev()
+            .find(|(o, _)| key == o.as_str() || o.starts_with(&format!("{key}.")))
+    }
+
     /// One error at `key`. A value that came from `--set` has no place in the file: the location
     /// is dropped and the reason says where the value came from.
     pub fn error(
@@ -152,14 +161,21 @@ impl<'a> Tbl<'a> {
                 format!("in `{}`", self.path)
             };
             let hint = suggestion(key, known.iter().copied());
-            return Err(self.cx.error(
-                &join(&self.path, key),
-                span,
-                format!(
-                    "unknown key `{key}` {place}{hint} (known keys: {})",
-                    known.join(", ")
-                ),
-            ));
+            let path = join(&self.path, key);
+            let mut reason = format!(
+                "unknown key `{key}` {place}{hint} (known keys: {})",
+                known.join(", ")
+            );
+            // A key that `--set` created on its way to a deeper key, e.g. `rendr` of
+            // `--set rendr.width=3`: say so (`error` only knows about the key itself).
+            if span.is_none() {
+                if let Some((o, value)) = self.cx.created_by(&path) {
+                    if o != &path {
+                        reason.push_str(&format!(" (from `--set {o}={value}`)"));
+                    }
+                }
+            }
+            return Err(self.cx.error(&path, span, reason));
         }
         Ok(())
     }

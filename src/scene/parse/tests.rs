@@ -1072,3 +1072,36 @@ fn override_from_str() {
     assert!("medium.0.g".parse::<Override>().is_err());
     assert!("=3".parse::<Override>().is_err());
 }
+
+#[test]
+fn load_reads_a_scene_file_with_a_mesh() {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("src/scene/testdata/example.toml");
+    let s = load(&path, &[]).unwrap();
+    assert_eq!(s.source, path);
+    assert_eq!(s.shapes.len(), 2);
+    assert!(
+        matches!(s.shapes[1].geometry, Geometry::Mesh { ref indices, .. } if indices.len() == 2)
+    );
+    let s = load(
+        &path,
+        &[
+            "shape.1.file=quad_ascii.ply".parse().unwrap(),
+            "render.spp=2".parse().unwrap(),
+        ],
+    )
+    .unwrap();
+    assert_eq!(s.render.spp, 2);
+    let err = load(&path, &["shape.1.file=gone.ply".parse().unwrap()]).unwrap_err();
+    assert_eq!(err.key, "shape.1.file");
+    assert!(
+        err.reason.contains("gone.ply") && err.reason.contains("--set"),
+        "{err}"
+    );
+
+    let err = load(Path::new("no/such/scene.toml"), &[]).unwrap_err();
+    assert!(
+        err.to_string()
+            .starts_with("no/such/scene.toml: cannot read"),
+        "{err}"
+    );
+}
