@@ -454,7 +454,7 @@ fn read_faces(
         for (k, prop) in element.properties.iter().enumerate() {
             read_property(reader, &prop.kind, "face", |v| {
                 if k == list {
-                    if !(0.0..=f64::from(u32::MAX)).contains(&v) {
+                    if !(0.0..=f64::from(u32::MAX)).contains(&v) || v.fract() != 0.0 {
                         return Err(format!("face {face} has the vertex index {v}"));
                     }
                     polygon.push(v as u32);
