@@ -23,8 +23,9 @@
 
 use crate::math::Vec3;
 
-/// Largest photon count a tree can hold: a node packs its subtree length into 30 bits.
-pub const MAX_POINTS: usize = (1 << 30) - 1;
+/// Largest photon count a tree can hold. A node packs `len << 2 | axis` into the bits of an f32
+/// lane; keeping it below the NaN exponent means no platform can quiet it in a copy.
+pub const MAX_POINTS: usize = (0x7f80_0000 >> 2) - 1;
 
 /// Below this subtree size the build stays on the current thread.
 const PARALLEL_BUILD_THRESHOLD: usize = 1 << 14;
@@ -49,25 +50,35 @@ impl Neighbor {
 struct StackEntry {
     node: u32,
     bound: f32,
-    off: [f32; 3],
+    off: [f32; 4],
 }
 
 #[derive(Clone, Copy, Debug, Default)]
 struct Node {
-    p: [f32; 3],
-    /// `len << 2 | axis`, with `len` the subtree length and `axis` the split axis.
-    meta: u32,
+    /// x, y, z, then the bits of `meta`: 16 bytes, and `c[axis]` needs no bounds check.
+    c: [f32; 4],
 }
 
 impl Node {
+    /// `len << 2 | axis`, with `len` the subtree length and `axis` the split axis.
+    #[inline]
+    fn meta(&self) -> u32 {
+        self.c[3].to_bits()
+    }
+
     #[inline]
     fn len(&self) -> u32 {
-        self.meta >> 2
+        self.meta() >> 2
     }
 
     #[inline]
     fn axis(&self) -> usize {
-        (self.meta & 3) as usize
+        (self.meta() & 3) as usize
+    }
+
+    #[inline]
+    fn point(&self) -> Vec3 {
+        Vec3::new(self.c[0], self.c[1], self.c[2])
     }
 }
 
@@ -171,7 +182,7 @@ impl KdTree {
             return;
         }
         out.reserve(k);
-        let qa = q.to_array();
+        let qa = q.extend(0.0).to_array();
         // `worst` is the heap's largest key once it holds k items; until then nothing prunes.
         let mut worst = Neighbor {
             dist2: f32::INFINITY,
@@ -191,7 +202,7 @@ impl KdTree {
         stack.push(StackEntry {
             node: 0,
             bound: 0.0,
-            off: [0.0; 3],
+            off: [0.0; 4],
         });
         while let Some(StackEntry {
             mut node,
@@ -205,7 +216,7 @@ impl KdTree {
             loop {
                 let nd = self.nodes[node as usize];
                 let candidate = Neighbor {
-                    dist2: dist2(Vec3::from_array(nd.p), q),
+                    dist2: dist2(nd.point(), q),
                     index: node,
                 };
                 if out.len() < k {
@@ -222,7 +233,7 @@ impl KdTree {
                     break;
                 }
                 let axis = nd.axis();
-                let diff = qa[axis] - nd.p[axis];
+                let diff = qa[axis] - nd.c[axis];
                 let left = node + 1;
                 let mut far_off = off;
                 far_off[axis] = diff;
@@ -263,13 +274,13 @@ impl KdTree {
             return;
         }
         let r2 = r * r;
-        let qa = q.to_array();
+        let qa = q.extend(0.0).to_array();
         let mut stack: Vec<u32> = Vec::with_capacity(64);
         stack.push(0);
         while let Some(mut node) = stack.pop() {
             loop {
                 let nd = self.nodes[node as usize];
-                if dist2(Vec3::from_array(nd.p), q) <= r2 {
+                if dist2(nd.point(), q) <= r2 {
                     out.push(node);
                 }
                 let len = nd.len();
@@ -277,7 +288,7 @@ impl KdTree {
                     break;
                 }
                 let axis = nd.axis();
-                let diff = qa[axis] - nd.p[axis];
+                let diff = qa[axis] - nd.c[axis];
                 let reaches_other_side = diff * diff <= r2;
                 let left = node + 1;
                 if len >= 3 {
@@ -328,9 +339,10 @@ fn build_subtree(items: &mut [(Vec3, u32)], nodes: &mut [Node]) {
         // Median first (pre-order); the displaced item at 0 is <= median so it joins the left.
         items.swap(0, n_left);
     }
+    let p = items[0].0;
+    let meta = ((len as u32) << 2) | axis as u32;
     nodes[0] = Node {
-        p: items[0].0.to_array(),
-        meta: ((len as u32) << 2) | axis as u32,
+        c: [p.x, p.y, p.z, f32::from_bits(meta)],
     };
     let (left_items, right_items) = items[1..].split_at_mut(n_left);
     let (left_nodes, right_nodes) = nodes[1..].split_at_mut(n_left);
