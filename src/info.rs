@@ -11,19 +11,36 @@ pub fn describe(scene: &Scene, plan: &Plan) -> String {
     let r = &scene.render;
     let i = &scene.integrator;
     let _ = writeln!(s, "scene      {}", scene.source.display());
-    let _ = writeln!(s, "image      {}x{}, spp {}, seed {}, max_depth {}", r.width, r.height, r.spp, r.seed, r.max_depth);
+    let _ = writeln!(
+        s,
+        "image      {}x{}, spp {}, seed {}, max_depth {}",
+        r.width, r.height, r.spp, r.seed, r.max_depth
+    );
     let _ = writeln!(
         s,
         "estimator  {} (backend {}, k {}, radius {}, step {}, kernel {:?}, path_spp {})",
         i.estimator.name(),
         i.backend.name(),
         i.k,
-        if i.radius > 0.0 { i.radius.to_string() } else { "adaptive".into() },
+        if i.radius > 0.0 {
+            i.radius.to_string()
+        } else {
+            "adaptive".into()
+        },
         i.step,
         i.kernel,
         i.path_spp
     );
-    let _ = writeln!(s, "lights     {}", scene.lights.len() + scene.shapes.iter().filter(|x| x.emission.max_element() > 0.0).count());
+    let _ = writeln!(
+        s,
+        "lights     {}",
+        scene.lights.len()
+            + scene
+                .shapes
+                .iter()
+                .filter(|x| x.emission.max_element() > 0.0)
+                .count()
+    );
     for l in &scene.lights {
         let _ = match l {
             LightDesc::Point { position, intensity } => writeln!(s, "  point    at {position} intensity {intensity}"),
@@ -33,7 +50,12 @@ pub fn describe(scene: &Scene, plan: &Plan) -> String {
             ),
         };
     }
-    for (k, sh) in scene.shapes.iter().enumerate().filter(|(_, x)| x.emission.max_element() > 0.0) {
+    for (k, sh) in scene
+        .shapes
+        .iter()
+        .enumerate()
+        .filter(|(_, x)| x.emission.max_element() > 0.0)
+    {
         let _ = writeln!(s, "  area     shape {k} emission {}", sh.emission);
     }
     let _ = writeln!(s, "media      {}", scene.media.len());
@@ -43,7 +65,11 @@ pub fn describe(scene: &Scene, plan: &Plan) -> String {
             (None, true) => "fills all space".to_string(),
             (None, false) => "unused (unbounded and not named by [scene] medium)".to_string(),
         };
-        let _ = writeln!(s, "  {:<8} sigma_a {} sigma_s {} g {} {place}", m.name, m.sigma_a, m.sigma_s, m.g);
+        let _ = writeln!(
+            s,
+            "  {:<8} sigma_a {} sigma_s {} g {} {place}",
+            m.name, m.sigma_a, m.sigma_s, m.g
+        );
     }
     let _ = writeln!(s, "shapes     {}", scene.shapes.len());
     for (k, sh) in scene.shapes.iter().enumerate() {
@@ -51,7 +77,9 @@ pub fn describe(scene: &Scene, plan: &Plan) -> String {
             Geometry::Quad { .. } => "quad".to_string(),
             Geometry::Box { .. } => "box".to_string(),
             Geometry::Sphere { .. } => "sphere".to_string(),
-            Geometry::Mesh { indices, file, .. } => format!("mesh {} ({} triangles)", file.display(), indices.len()),
+            Geometry::Mesh { indices, file, .. } => {
+                format!("mesh {} ({} triangles)", file.display(), indices.len())
+            }
         };
         let mat = match sh.material.map(|m| &scene.materials[m]) {
             None => "black".to_string(),
@@ -65,9 +93,23 @@ pub fn describe(scene: &Scene, plan: &Plan) -> String {
     }
     let _ = writeln!(s, "stages");
     for st in &plan.stages {
-        let _ = writeln!(s, "  {:<13} {:<8} {}", st.name, if st.run { "run" } else { "left out" }, st.reason);
+        let _ = writeln!(
+            s,
+            "  {:<13} {:<8} {}",
+            st.name,
+            if st.run { "run" } else { "left out" },
+            st.reason
+        );
     }
-    let _ = writeln!(s, "photons    volume {}, surface {}", plan.volume_photons, plan.surface_photons);
-    let _ = writeln!(s, "memory     about {:.1} MiB", plan.estimated_bytes as f64 / (1u64 << 20) as f64);
+    let _ = writeln!(
+        s,
+        "photons    volume {}, surface {}",
+        plan.volume_photons, plan.surface_photons
+    );
+    let _ = writeln!(
+        s,
+        "memory     about {:.1} MiB",
+        plan.estimated_bytes as f64 / (1u64 << 20) as f64
+    );
     s
 }

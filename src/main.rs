@@ -15,7 +15,11 @@ use beamrad::render::{render, RenderError, RenderOptions};
 use beamrad::scene::{self, Override, Scene};
 
 #[derive(Parser)]
-#[command(name = "beamrad", version, about = "Volumetric photon mapping with the beam radiance estimate")]
+#[command(
+    name = "beamrad",
+    version,
+    about = "Volumetric photon mapping with the beam radiance estimate"
+)]
 struct Cli {
     #[command(subcommand)]
     command: Command,
@@ -24,7 +28,9 @@ struct Cli {
 #[derive(Subcommand)]
 enum Command {
     /// Render a scene to an image.
-    #[command(after_help = "Examples:\n  beamrad render scenes/smoky-box.toml -o box.exr\n  beamrad render scenes/smoky-box.toml --estimator path --spp 16 -o ref.exr --stats s.json\n  beamrad render scene.toml --set integrator.volume_photons=200000 --set medium.0.g=0.8 -o out.png")]
+    #[command(
+        after_help = "Examples:\n  beamrad render scenes/smoky-box.toml -o box.exr\n  beamrad render scenes/smoky-box.toml --estimator path --spp 16 -o ref.exr --stats s.json\n  beamrad render scene.toml --set integrator.volume_photons=200000 --set medium.0.g=0.8 -o out.png"
+    )]
     Render {
         /// The scene file (TOML).
         scene: PathBuf,
@@ -63,7 +69,9 @@ enum Command {
         set: Vec<String>,
     },
     /// Print the error of TEST against REFERENCE (RMSE, relMSE, MAE, max absolute error).
-    #[command(after_help = "Examples:\n  beamrad compare beam.exr reference.exr\n  beamrad compare beam.exr reference.exr --json --crop 0,0,64,64")]
+    #[command(
+        after_help = "Examples:\n  beamrad compare beam.exr reference.exr\n  beamrad compare beam.exr reference.exr --json --crop 0,0,64,64"
+    )]
     Compare {
         test: PathBuf,
         reference: PathBuf,
@@ -83,11 +91,17 @@ struct Failure {
 }
 
 fn usage(message: impl Into<String>) -> Failure {
-    Failure { code: 2, message: message.into() }
+    Failure {
+        code: 2,
+        message: message.into(),
+    }
 }
 
 fn internal(message: impl Into<String>) -> Failure {
-    Failure { code: 1, message: message.into() }
+    Failure {
+        code: 1,
+        message: message.into(),
+    }
 }
 
 fn main() -> ExitCode {
@@ -100,11 +114,25 @@ fn main() -> ExitCode {
         }
     };
     let result = match cli.command {
-        Command::Render { scene, output, estimator, set, spp, seed, threads, stats, quiet } => {
-            render_overrides(&set, estimator, spp, seed).and_then(|o| cmd_render(&scene, &o, output, threads, stats, quiet))
-        }
+        Command::Render {
+            scene,
+            output,
+            estimator,
+            set,
+            spp,
+            seed,
+            threads,
+            stats,
+            quiet,
+        } => render_overrides(&set, estimator, spp, seed)
+            .and_then(|o| cmd_render(&scene, &o, output, threads, stats, quiet)),
         Command::Info { scene, set } => parse_overrides(&set).and_then(|o| cmd_info(&scene, &o)),
-        Command::Compare { test, reference, json, crop } => cmd_compare(&test, &reference, json, crop.as_deref()),
+        Command::Compare {
+            test,
+            reference,
+            json,
+            crop,
+        } => cmd_compare(&test, &reference, json, crop.as_deref()),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
@@ -116,16 +144,30 @@ fn main() -> ExitCode {
 }
 
 /// `--set` values, then the dedicated flags (which win, being more specific).
-fn render_overrides(set: &[String], estimator: Option<String>, spp: Option<u32>, seed: Option<u64>) -> Result<Vec<Override>, Failure> {
+fn render_overrides(
+    set: &[String],
+    estimator: Option<String>,
+    spp: Option<u32>,
+    seed: Option<u64>,
+) -> Result<Vec<Override>, Failure> {
     let mut overrides = parse_overrides(set)?;
     if let Some(e) = estimator {
-        overrides.push(Override { key: "integrator.estimator".into(), value: format!("\"{e}\"") });
+        overrides.push(Override {
+            key: "integrator.estimator".into(),
+            value: format!("\"{e}\""),
+        });
     }
     if let Some(s) = spp {
-        overrides.push(Override { key: "render.spp".into(), value: s.to_string() });
+        overrides.push(Override {
+            key: "render.spp".into(),
+            value: s.to_string(),
+        });
     }
     if let Some(s) = seed {
-        overrides.push(Override { key: "render.seed".into(), value: s.to_string() });
+        overrides.push(Override {
+            key: "render.seed".into(),
+            value: s.to_string(),
+        });
     }
     Ok(overrides)
 }
@@ -133,8 +175,13 @@ fn render_overrides(set: &[String], estimator: Option<String>, spp: Option<u32>,
 fn parse_overrides(set: &[String]) -> Result<Vec<Override>, Failure> {
     set.iter()
         .map(|s| match s.split_once('=') {
-            Some((k, v)) if !k.trim().is_empty() => Ok(Override { key: k.trim().to_string(), value: v.to_string() }),
-            _ => Err(usage(format!("--set {s}: expected KEY=VALUE, e.g. --set integrator.k=32"))),
+            Some((k, v)) if !k.trim().is_empty() => Ok(Override {
+                key: k.trim().to_string(),
+                value: v.to_string(),
+            }),
+            _ => Err(usage(format!(
+                "--set {s}: expected KEY=VALUE, e.g. --set integrator.k=32"
+            ))),
         })
         .collect()
 }
@@ -150,9 +197,11 @@ fn progress_bar(quiet: bool) -> Option<indicatif::ProgressBar> {
     }
     let bar = indicatif::ProgressBar::new(1);
     bar.set_style(
-        indicatif::ProgressStyle::with_template("{prefix:>12} [{bar:40}] {percent:>3}% {elapsed_precise} eta {eta}")
-            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar())
-            .progress_chars("=> "),
+        indicatif::ProgressStyle::with_template(
+            "{prefix:>12} [{bar:40}] {percent:>3}% {elapsed_precise} eta {eta}",
+        )
+        .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar())
+        .progress_chars("=> "),
     );
     Some(bar)
 }
@@ -167,16 +216,25 @@ fn cmd_render(
 ) -> Result<(), Failure> {
     let scene = load_scene(scene_path, overrides)?;
     if outputs.is_empty() {
-        let stem = scene_path.file_stem().map_or_else(|| "out".into(), |s| s.to_os_string());
+        let stem = scene_path
+            .file_stem()
+            .map_or_else(|| "out".into(), |s| s.to_os_string());
         outputs.push(PathBuf::from(stem).with_extension("exr"));
     }
     for o in &outputs {
         ImageFormat::from_path(o).map_err(|e| usage(e.to_string()))?;
     }
     for p in outputs.iter().chain(stats_path.as_ref()) {
-        let dir = p.parent().filter(|d| !d.as_os_str().is_empty()).unwrap_or(Path::new("."));
+        let dir = p
+            .parent()
+            .filter(|d| !d.as_os_str().is_empty())
+            .unwrap_or(Path::new("."));
         if !dir.is_dir() {
-            return Err(usage(format!("{}: the folder {} does not exist", p.display(), dir.display())));
+            return Err(usage(format!(
+                "{}: the folder {} does not exist",
+                p.display(),
+                dir.display()
+            )));
         }
     }
     if threads == Some(0) {
@@ -197,7 +255,11 @@ fn cmd_render(
             b.set_position(done);
         }
     };
-    let options = RenderOptions { threads, progress: Some(&progress), cancel: None };
+    let options = RenderOptions {
+        threads,
+        progress: Some(&progress),
+        cancel: None,
+    };
     let out = render(&scene, &options).map_err(|e| match e {
         RenderError::TooLarge(_) => usage(format!("{}: {e}", scene_path.display())),
         other => internal(other.to_string()),
@@ -209,12 +271,17 @@ fn cmd_render(
         out.image.write(o).map_err(|e| internal(e.to_string()))?;
     }
     if let Some(p) = &stats_path {
-        write_atomically(p, out.stats.to_json().as_bytes()).map_err(|e| internal(format!("{}: {e}", p.display())))?;
+        write_atomically(p, out.stats.to_json().as_bytes())
+            .map_err(|e| internal(format!("{}: {e}", p.display())))?;
     }
     if !quiet {
         eprintln!(
             "wrote {} ({}x{}, {} estimator, {:.2} s)",
-            outputs.iter().map(|o| o.display().to_string()).collect::<Vec<_>>().join(", "),
+            outputs
+                .iter()
+                .map(|o| o.display().to_string())
+                .collect::<Vec<_>>()
+                .join(", "),
             out.image.width,
             out.image.height,
             out.stats.estimator,
@@ -226,11 +293,15 @@ fn cmd_render(
 
 /// Writes `bytes` to a temporary name beside `path`, then renames it over `path`.
 fn write_atomically(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
-    let name = path.file_name().map_or_else(|| "out".into(), |n| n.to_string_lossy().into_owned());
+    let name = path
+        .file_name()
+        .map_or_else(|| "out".into(), |n| n.to_string_lossy().into_owned());
     let tmp = path.with_file_name(format!(".{name}.tmp-{}", std::process::id()));
-    std::fs::write(&tmp, bytes).and_then(|_| std::fs::rename(&tmp, path)).inspect_err(|_| {
-        let _ = std::fs::remove_file(&tmp);
-    })
+    std::fs::write(&tmp, bytes)
+        .and_then(|_| std::fs::rename(&tmp, path))
+        .inspect_err(|_| {
+            let _ = std::fs::remove_file(&tmp);
+        })
 }
 
 fn cmd_info(scene_path: &Path, overrides: &[Override]) -> Result<(), Failure> {
@@ -245,20 +316,40 @@ fn parse_crop(s: &str) -> Result<Crop, Failure> {
         .split(',')
         .map(|x| x.trim().parse::<u32>())
         .collect::<Result<_, _>>()
-        .map_err(|_| usage(format!("--crop {s}: expected four non-negative integers X0,Y0,X1,Y1")))?;
+        .map_err(|_| {
+            usage(format!(
+                "--crop {s}: expected four non-negative integers X0,Y0,X1,Y1"
+            ))
+        })?;
     match v[..] {
         [x0, y0, x1, y1] => Ok(Crop { x0, y0, x1, y1 }),
-        _ => Err(usage(format!("--crop {s}: expected four numbers X0,Y0,X1,Y1"))),
+        _ => Err(usage(format!(
+            "--crop {s}: expected four numbers X0,Y0,X1,Y1"
+        ))),
     }
 }
 
-fn cmd_compare(test: &Path, reference: &Path, json: bool, crop: Option<&str>) -> Result<(), Failure> {
+fn cmd_compare(
+    test: &Path,
+    reference: &Path,
+    json: bool,
+    crop: Option<&str>,
+) -> Result<(), Failure> {
     let crop = crop.map(parse_crop).transpose()?;
     let t = Image::read(test).map_err(|e| usage(e.to_string()))?;
     let r = Image::read(reference).map_err(|e| usage(e.to_string()))?;
-    let e = compare(&t, &r, crop).map_err(|e| usage(format!("{} vs {}: {e}", test.display(), reference.display())))?;
+    let e = compare(&t, &r, crop).map_err(|e| {
+        usage(format!(
+            "{} vs {}: {e}",
+            test.display(),
+            reference.display()
+        ))
+    })?;
     if json {
-        println!("{}", serde_json::to_string(&e).map_err(|e| internal(e.to_string()))?);
+        println!(
+            "{}",
+            serde_json::to_string(&e).map_err(|e| internal(e.to_string()))?
+        );
     } else {
         println!("rmse     {:.6e}", e.rmse);
         println!("relmse   {:.6e}", e.relmse);

@@ -213,14 +213,19 @@ impl Media {
             return FreeFlight::Pass { weight: Rgb::ONE };
         }
         let intervals = self.intervals(ray, tmin, tmax);
-        if intervals.iter().all(|iv| self.media[iv.medium as usize].sigma_s == Rgb::ZERO) {
+        if intervals
+            .iter()
+            .all(|iv| self.media[iv.medium as usize].sigma_s == Rgb::ZERO)
+        {
             // Nothing can scatter here: the expected weight of crossing is Tr itself, so take it
             // exactly instead of sampling a collision that would only absorb.
             let mut tau = Rgb::ZERO;
             for iv in &intervals {
                 tau += optical_depth(self.media[iv.medium as usize].sigma_t, iv.t1 - iv.t0);
             }
-            return FreeFlight::Pass { weight: exp_neg(tau) };
+            return FreeFlight::Pass {
+                weight: exp_neg(tau),
+            };
         }
         let channel = ((rng.next_f32() * 3.0) as usize).min(2);
         // Target optical depth in the chosen channel; 1 - u in (0, 1] keeps ln finite.

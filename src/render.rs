@@ -86,7 +86,9 @@ fn render_in_pool(
         EstimatorKind::Path => {
             let spp = scene.integrator.path_spp;
             let t = Instant::now();
-            let out = render_pixels(scene, spp, options, |ray, rng, c| path::path_radiance(&world, ray, max_depth, rng, c))?;
+            let out = render_pixels(scene, spp, options, |ray, rng, c| {
+                path::path_radiance(&world, ray, max_depth, rng, c)
+            })?;
             (spp, t.elapsed().as_secs_f64(), out)
         }
         estimator => {
@@ -94,11 +96,21 @@ fn render_in_pool(
             let spp = scene.render.spp;
             let t = Instant::now();
             let out = if estimator == EstimatorKind::Conventional {
-                let est = Conventional { step: scene.integrator.step, k, radius: scene.integrator.radius };
-                render_pixels(scene, spp, options, |ray, rng, c| photon_path_radiance(&world, &maps, &est, ray, max_depth, k, rng, c))?
+                let est = Conventional {
+                    step: scene.integrator.step,
+                    k,
+                    radius: scene.integrator.radius,
+                };
+                render_pixels(scene, spp, options, |ray, rng, c| {
+                    photon_path_radiance(&world, &maps, &est, ray, max_depth, k, rng, c)
+                })?
             } else {
-                let est = Beam { kernel: scene.integrator.kernel };
-                render_pixels(scene, spp, options, |ray, rng, c| photon_path_radiance(&world, &maps, &est, ray, max_depth, k, rng, c))?
+                let est = Beam {
+                    kernel: scene.integrator.kernel,
+                };
+                render_pixels(scene, spp, options, |ray, rng, c| {
+                    photon_path_radiance(&world, &maps, &est, ray, max_depth, k, rng, c)
+                })?
             };
             (spp, t.elapsed().as_secs_f64(), out)
         }

@@ -27,14 +27,23 @@ fn diffuse_plane_lit_by_point_light() {
     let world = World::new(&scene, &device).unwrap();
     let light = Vec3::new(0.5, 1.5, 0.3);
     let cam = Vec3::new(0.0, 2.0, -2.0);
-    for target in [Vec3::ZERO, Vec3::new(1.0, 0.0, 1.0), Vec3::new(-2.0, 0.0, 0.5), Vec3::new(0.5, 0.0, -1.0)] {
+    for target in [
+        Vec3::ZERO,
+        Vec3::new(1.0, 0.0, 1.0),
+        Vec3::new(-2.0, 0.0, 0.5),
+        Vec3::new(0.5, 0.0, -1.0),
+    ] {
         let ray = Ray::new(cam, (target - cam).normalize());
         let l = estimate(&world, ray, 1, 4, 1);
         let d = light - target;
-        let expect = 0.5 / std::f64::consts::PI * 4.0 * (d.y / d.length()) as f64 / d.length_squared() as f64;
+        let expect = 0.5 / std::f64::consts::PI * 4.0 * (d.y / d.length()) as f64
+            / d.length_squared() as f64;
         // Next-event estimation to a point light is deterministic: agreement to f32 precision.
         for v in l {
-            assert!((v / expect - 1.0).abs() < 1e-4, "at {target}: {v} vs {expect}");
+            assert!(
+                (v / expect - 1.0).abs() < 1e-4,
+                "at {target}: {v} vs {expect}"
+            );
         }
     }
 }
@@ -43,7 +52,11 @@ fn diffuse_plane_lit_by_point_light() {
 fn absorbing_medium_in_front_of_an_emitter() {
     let device = Device::new().unwrap();
     // sigma_a d over the channels (d = 2 from the camera to the quad).
-    for (sigma, label) in [("[0.5, 1.0, 2.0]", "moderate"), ("[100, 100, 100]", "dense: tau = 200"), ("[5e-9, 5e-9, 5e-9]", "thin: tau = 1e-8")] {
+    for (sigma, label) in [
+        ("[0.5, 1.0, 2.0]", "moderate"),
+        ("[100, 100, 100]", "dense: tau = 200"),
+        ("[5e-9, 5e-9, 5e-9]", "thin: tau = 1e-8"),
+    ] {
         let scene = load("absorbing-slab.toml", &[("medium.0.sigma_a", sigma)]);
         let world = World::new(&scene, &device).unwrap();
         let ray = Ray::new(Vec3::new(0.0, 0.0, -1.0), Vec3::Z);
@@ -55,7 +68,10 @@ fn absorbing_medium_in_front_of_an_emitter() {
             let expect = 2.0 * (-(sa[ch] as f64) * 2.0).exp();
             let got = l[ch] as f64;
             assert!(got.is_finite() && got >= 0.0, "{label}: {got}");
-            assert!((got - expect).abs() <= 1e-5 * expect + 1e-30, "{label} channel {ch}: {got} vs {expect}");
+            assert!(
+                (got - expect).abs() <= 1e-5 * expect + 1e-30,
+                "{label} channel {ch}: {got} vs {expect}"
+            );
         }
     }
 }
@@ -63,7 +79,11 @@ fn absorbing_medium_in_front_of_an_emitter() {
 #[test]
 fn single_scattering_matches_quadrature() {
     let device = Device::new().unwrap();
-    for (g, label) in [("0.0", "isotropic"), ("0.7", "forward"), ("-0.6", "backward")] {
+    for (g, label) in [
+        ("0.0", "isotropic"),
+        ("0.7", "forward"),
+        ("-0.6", "backward"),
+    ] {
         let scene = load("single-scatter.toml", &[("medium.0.g", g)]);
         let world = World::new(&scene, &device).unwrap();
         let m = &scene.media[0];
@@ -84,10 +104,20 @@ fn single_scattering_matches_quadrature() {
             let ray = Ray::new(camera, (target - camera).normalize());
             let samples = estimate(&world, ray, 1, 40_000, 100 + k as u64);
             let (mean, se) = mean_and_stderr(&samples);
-            let exact = single_scatter_quadrature(&ray, light, 1.0, m.sigma_s.x as f64, (m.sigma_s.x + m.sigma_a.x) as f64, m.g as f64);
+            let exact = single_scatter_quadrature(
+                &ray,
+                light,
+                1.0,
+                m.sigma_s.x as f64,
+                (m.sigma_s.x + m.sigma_a.x) as f64,
+                m.g as f64,
+            );
             let z = (mean - exact) / se;
             worst = worst.max(z.abs());
-            assert!(z.abs() < 3.0, "{label} ray {k}: path {mean} +- {se} vs quadrature {exact} ({z:.2} sigma)");
+            assert!(
+                z.abs() < 3.0,
+                "{label} ray {k}: path {mean} +- {se} vs quadrature {exact} ({z:.2} sigma)"
+            );
         }
         eprintln!("{label}: worst deviation {worst:.2} standard errors");
     }

@@ -43,8 +43,19 @@ pub struct Beam {
 }
 
 impl VolumeEstimate for Beam {
-    fn segment(&self, world: &World, maps: &PhotonMaps, ray: &Ray, tmax: f32, max_photon_depth: u32, _rng: &mut Rng, c: &mut Counters) -> Rgb {
-        let Some(discs) = &maps.discs else { return Rgb::ZERO };
+    fn segment(
+        &self,
+        world: &World,
+        maps: &PhotonMaps,
+        ray: &Ray,
+        tmax: f32,
+        max_photon_depth: u32,
+        _rng: &mut Rng,
+        c: &mut Counters,
+    ) -> Rgb {
+        let Some(discs) = &maps.discs else {
+            return Rgb::ZERO;
+        };
         let map = &maps.volume;
         let mut sum = glam::DVec3::ZERO;
         let mut gathered = 0u64;

@@ -36,9 +36,20 @@ pub struct Conventional {
 }
 
 impl VolumeEstimate for Conventional {
-    fn segment(&self, world: &World, maps: &PhotonMaps, ray: &Ray, tmax: f32, max_photon_depth: u32, rng: &mut Rng, c: &mut Counters) -> Rgb {
+    fn segment(
+        &self,
+        world: &World,
+        maps: &PhotonMaps,
+        ray: &Ray,
+        tmax: f32,
+        max_photon_depth: u32,
+        rng: &mut Rng,
+        c: &mut Counters,
+    ) -> Rgb {
         let u = rng.next_f32();
-        let Some((a, b)) = maps.volume_bounds.clip(ray, ray.dir.recip(), 0.0, tmax) else { return Rgb::ZERO };
+        let Some((a, b)) = maps.volume_bounds.clip(ray, ray.dir.recip(), 0.0, tmax) else {
+            return Rgb::ZERO;
+        };
         let map = &maps.volume;
         let mut sum = glam::DVec3::ZERO;
         let mut range = Vec::new();

@@ -50,7 +50,15 @@ pub struct PhotonMaps {
 impl PhotonDiscs {
     /// Builds the radii (fixed when `radius > 0`, else adaptive from the k-th nearest
     /// neighbour) and the index of `backend` over `map`.
-    pub fn build(map: &PhotonMap, radius: f32, k: usize, extent: f32, backend: Backend, device: &Device, stats: Option<&mut Stats>) -> Result<PhotonDiscs, EmbreeError> {
+    pub fn build(
+        map: &PhotonMap,
+        radius: f32,
+        k: usize,
+        extent: f32,
+        backend: Backend,
+        device: &Device,
+        stats: Option<&mut Stats>,
+    ) -> Result<PhotonDiscs, EmbreeError> {
         let t = Instant::now();
         let radii = if radius > 0.0 {
             fixed_radii(map.len(), radius)
@@ -77,17 +85,35 @@ impl PhotonDiscs {
             s.record_seconds("radii", radii_s);
             s.record_seconds("hierarchy", t.elapsed().as_secs_f64());
         }
-        Ok(PhotonDiscs { radii, radii2, index })
+        Ok(PhotonDiscs {
+            radii,
+            radii2,
+            index,
+        })
     }
 
     /// Calls `f(slot, hit)` once for every photon disc the segment `[tmin, tmax]` of `ray`
     /// (unit direction) gathers; returns the nodes (BBH), callbacks (Embree) or photons
     /// (brute force) visited.
-    pub fn gather(&self, map: &PhotonMap, ray: &Ray, tmin: f32, tmax: f32, mut f: impl FnMut(u32, DiscHit)) -> u64 {
+    pub fn gather(
+        &self,
+        map: &PhotonMap,
+        ray: &Ray,
+        tmin: f32,
+        tmax: f32,
+        mut f: impl FnMut(u32, DiscHit),
+    ) -> u64 {
         let pos = map.positions();
         let (o, w) = (ray.origin, ray.dir);
         let mut test = |slot: u32| {
-            if let Some(h) = disc_hit(o, w, tmin, tmax, pos[slot as usize], self.radii2[slot as usize]) {
+            if let Some(h) = disc_hit(
+                o,
+                w,
+                tmin,
+                tmax,
+                pos[slot as usize],
+                self.radii2[slot as usize],
+            ) {
                 f(slot, h);
             }
         };
@@ -111,7 +137,14 @@ impl PhotonDiscs {
 
 impl PhotonMaps {
     /// Runs the planned photon stages for `scene`, recording their times and counts.
-    pub fn build(scene: &Scene, world: &World, plan: &Plan, device: &Device, stats: &mut Stats, progress: &(dyn Fn(&str, u64, u64) + Sync)) -> Result<PhotonMaps, EmbreeError> {
+    pub fn build(
+        scene: &Scene,
+        world: &World,
+        plan: &Plan,
+        device: &Device,
+        stats: &mut Stats,
+        progress: &(dyn Fn(&str, u64, u64) + Sync),
+    ) -> Result<PhotonMaps, EmbreeError> {
         let extent = world.bounds.diagonal().max_element().max(f32::MIN_POSITIVE);
         let trace = |kind: MapKind, target: usize, name: &'static str| {
             let settings = TraceSettings {
@@ -126,8 +159,16 @@ impl PhotonMaps {
             trace_photons(world, &settings, &|done, total| progress(name, done, total))
         };
         let t = Instant::now();
-        let volume_trace = if plan.volume_photons > 0 { trace(MapKind::Volume, plan.volume_photons, "volume photons") } else { Default::default() };
-        let surface_trace = if plan.surface_photons > 0 { trace(MapKind::Surface, plan.surface_photons, "surface photons") } else { Default::default() };
+        let volume_trace = if plan.volume_photons > 0 {
+            trace(MapKind::Volume, plan.volume_photons, "volume photons")
+        } else {
+            Default::default()
+        };
+        let surface_trace = if plan.surface_photons > 0 {
+            trace(MapKind::Surface, plan.surface_photons, "surface photons")
+        } else {
+            Default::default()
+        };
         stats.record_seconds("photon_trace", t.elapsed().as_secs_f64());
 
         let t = Instant::now();
@@ -135,18 +176,33 @@ impl PhotonMaps {
         let surface = PhotonMap::build(&surface_trace.photons, surface_trace.paths_emitted);
         drop((volume_trace, surface_trace));
         stats.record_seconds("kdtree", t.elapsed().as_secs_f64());
-        for (name, map, planned) in [("volume", &volume, plan.volume_photons), ("surface", &surface, plan.surface_photons)] {
+        for (name, map, planned) in [
+            ("volume", &volume, plan.volume_photons),
+            ("surface", &surface, plan.surface_photons),
+        ] {
             if planned > 0 {
                 stats.maps.insert(
                     name.to_string(),
-                    MapStats { photons_stored: map.len() as u64, paths_emitted: map.paths_emitted, bytes: map.bytes() },
+                    MapStats {
+                        photons_stored: map.len() as u64,
+                        paths_emitted: map.paths_emitted,
+                        bytes: map.bytes(),
+                    },
                 );
             }
         }
 
         let discs = if plan.runs("hierarchy") && !volume.is_empty() {
             progress("photon discs", 0, 1);
-            let d = PhotonDiscs::build(&volume, scene.integrator.radius, scene.integrator.k, extent, scene.integrator.backend, device, Some(stats))?;
+            let d = PhotonDiscs::build(
+                &volume,
+                scene.integrator.radius,
+                scene.integrator.k,
+                extent,
+                scene.integrator.backend,
+                device,
+                Some(stats),
+            )?;
             progress("photon discs", 1, 1);
             Some(d)
         } else {
@@ -161,8 +217,16 @@ impl PhotonMaps {
             None => scene.integrator.radius,
         };
         if !volume_bounds.is_empty() {
-            volume_bounds = Aabb::new(volume_bounds.min - Vec3::splat(grow), volume_bounds.max + Vec3::splat(grow));
+            volume_bounds = Aabb::new(
+                volume_bounds.min - Vec3::splat(grow),
+                volume_bounds.max + Vec3::splat(grow),
+            );
         }
-        Ok(PhotonMaps { volume, surface, discs, volume_bounds })
+        Ok(PhotonMaps {
+            volume,
+            surface,
+            discs,
+            volume_bounds,
+        })
     }
 }

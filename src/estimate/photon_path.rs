@@ -21,7 +21,16 @@ use super::Counters;
 pub trait VolumeEstimate: Sync {
     /// `integral_0^tmax Tr(0, t) sigma_s L_i(x_t, -w) dt` along `ray` (unit direction), using
     /// volume photons stored at interactions `<= max_photon_depth`.
-    fn segment(&self, world: &World, maps: &PhotonMaps, ray: &Ray, tmax: f32, max_photon_depth: u32, rng: &mut Rng, c: &mut Counters) -> Rgb;
+    fn segment(
+        &self,
+        world: &World,
+        maps: &PhotonMaps,
+        ray: &Ray,
+        tmax: f32,
+        max_photon_depth: u32,
+        rng: &mut Rng,
+        c: &mut Counters,
+    ) -> Rgb;
 }
 
 /// One radiance sample along a camera ray.
@@ -62,12 +71,23 @@ pub fn photon_path_radiance(
         let wo = -ray.dir;
         if bsdf.is_diffuse() {
             let direct = direct_light(world, h.p, h.ng, h.ns, wo, &bsdf, rng, c);
-            let indirect = indirect_from_photons(&maps.surface, h.p, h.ns, wo, &bsdf, k, max_depth + 1 - events, c);
+            let indirect = indirect_from_photons(
+                &maps.surface,
+                h.p,
+                h.ns,
+                wo,
+                &bsdf,
+                k,
+                max_depth + 1 - events,
+                c,
+            );
             radiance += beta * (direct + indirect);
             break;
         }
         let u = (rng.next_f32(), rng.next_f32(), rng.next_f32());
-        let Some(s) = bsdf.sample(wo, h.ns, u, Transport::Radiance) else { break };
+        let Some(s) = bsdf.sample(wo, h.ns, u, Transport::Radiance) else {
+            break;
+        };
         beta *= s.weight;
         ray = Ray::new(world.offset(h.p, h.ng, s.wi), s.wi);
     }

@@ -19,11 +19,22 @@ thread_local! {
 }
 
 /// Direct light at a diffuse point: `sum_lights f Li cos Tr V / pdf`, one sample per light.
-pub fn direct_light(world: &World, p: Vec3, ng: Vec3, ns: Vec3, wo: Vec3, bsdf: &Bsdf, rng: &mut Rng, c: &mut Counters) -> Rgb {
+pub fn direct_light(
+    world: &World,
+    p: Vec3,
+    ng: Vec3,
+    ns: Vec3,
+    wo: Vec3,
+    bsdf: &Bsdf,
+    rng: &mut Rng,
+    c: &mut Counters,
+) -> Rgb {
     let mut sum = Rgb::ZERO;
     for light in &world.lights {
         let u = (rng.next_f32(), rng.next_f32(), rng.next_f32());
-        let Some(ls) = light.sample_li(p, u) else { continue };
+        let Some(ls) = light.sample_li(p, u) else {
+            continue;
+        };
         let f = bsdf.eval(wo, ls.wi, ns);
         if f == Rgb::ZERO || ls.wi.dot(ng) * wo.dot(ng) <= 0.0 {
             continue;
@@ -42,7 +53,16 @@ pub fn direct_light(world: &World, p: Vec3, ng: Vec3, ns: Vec3, wo: Vec3, bsdf: 
 /// `L = sum_j f(wo, -w_j) Phi_j / (pi r^2)` over the k nearest photons, `r` the distance of
 /// the k-th; photons arriving from the other side of the surface, or stored deeper than
 /// `max_photon_depth`, are not counted.
-pub fn indirect_from_photons(map: &PhotonMap, p: Vec3, ns: Vec3, wo: Vec3, bsdf: &Bsdf, k: usize, max_photon_depth: u32, c: &mut Counters) -> Rgb {
+pub fn indirect_from_photons(
+    map: &PhotonMap,
+    p: Vec3,
+    ns: Vec3,
+    wo: Vec3,
+    bsdf: &Bsdf,
+    k: usize,
+    max_photon_depth: u32,
+    c: &mut Counters,
+) -> Rgb {
     if map.is_empty() || max_photon_depth < 2 {
         return Rgb::ZERO;
     }
@@ -50,7 +70,9 @@ pub fn indirect_from_photons(map: &PhotonMap, p: Vec3, ns: Vec3, wo: Vec3, bsdf:
     NEIGHBORS.with(|buf| {
         let mut nb = buf.borrow_mut();
         map.tree.k_nearest(p, k, &mut nb);
-        let Some(r2) = nb.iter().map(|x| x.dist2).reduce(f32::max) else { return Rgb::ZERO };
+        let Some(r2) = nb.iter().map(|x| x.dist2).reduce(f32::max) else {
+            return Rgb::ZERO;
+        };
         if !(r2 > 0.0) {
             return Rgb::ZERO;
         }

@@ -39,12 +39,28 @@ impl PhotonMap {
     pub fn build(photons: &[Photon], paths_emitted: u64) -> PhotonMap {
         let positions: Vec<Vec3> = photons.iter().map(|p| p.position).collect();
         let tree = KdTree::build(&positions);
-        let scale = if paths_emitted > 0 { 1.0 / paths_emitted as f64 } else { 0.0 };
+        let scale = if paths_emitted > 0 {
+            1.0 / paths_emitted as f64
+        } else {
+            0.0
+        };
         let order = tree.order();
-        let directions = order.iter().map(|&i| photons[i as usize].direction).collect();
-        let powers = order.iter().map(|&i| (photons[i as usize].power.as_dvec3() * scale).as_vec3()).collect();
+        let directions = order
+            .iter()
+            .map(|&i| photons[i as usize].direction)
+            .collect();
+        let powers = order
+            .iter()
+            .map(|&i| (photons[i as usize].power.as_dvec3() * scale).as_vec3())
+            .collect();
         let depths = order.iter().map(|&i| photons[i as usize].depth).collect();
-        PhotonMap { tree, directions, powers, depths, paths_emitted }
+        PhotonMap {
+            tree,
+            directions,
+            powers,
+            depths,
+            paths_emitted,
+        }
     }
 
     /// An empty map (a stage left out).

@@ -56,7 +56,10 @@ struct LightChooser {
 
 impl LightChooser {
     fn new(lights: &[Light]) -> Option<LightChooser> {
-        let w: Vec<f64> = lights.iter().map(|l| average(l.power()).max(0.0) as f64).collect();
+        let w: Vec<f64> = lights
+            .iter()
+            .map(|l| average(l.power()).max(0.0) as f64)
+            .collect();
         let total: f64 = w.iter().sum();
         if !(total > 0.0 && total.is_finite()) {
             return None;
@@ -74,23 +77,39 @@ impl LightChooser {
     }
 
     fn choose(&self, u: f32) -> usize {
-        let i = self.cdf.partition_point(|&c| c <= u).min(self.cdf.len() - 1);
+        let i = self
+            .cdf
+            .partition_point(|&c| c <= u)
+            .min(self.cdf.len() - 1);
         // Skip zero-probability lights that a u exactly on a cdf step could land on.
-        (i..self.cdf.len()).find(|&j| self.probs[j] > 0.0).unwrap_or(i)
+        (i..self.cdf.len())
+            .find(|&j| self.probs[j] > 0.0)
+            .unwrap_or(i)
     }
 }
 
 /// Traces one photon path, appending the photons it stores.
-fn trace_path(world: &World, chooser: &LightChooser, s: &TraceSettings, rng: &mut Rng, out: &mut Vec<Photon>) {
+fn trace_path(
+    world: &World,
+    chooser: &LightChooser,
+    s: &TraceSettings,
+    rng: &mut Rng,
+    out: &mut Vec<Photon>,
+) {
     let li = chooser.choose(rng.next_f32());
-    let Some(em) = world.lights[li].sample_emission(rng) else { return };
+    let Some(em) = world.lights[li].sample_emission(rng) else {
+        return;
+    };
     let mut beta = em.power / chooser.probs[li];
     let start = beta.max_element();
     if !(start > 0.0 && start.is_finite()) {
         return;
     }
     // Start just off the emitter so an area light does not shadow its own photons.
-    let mut ray = Ray::new(world.offset(em.ray.origin, em.ray.dir, em.ray.dir), em.ray.dir);
+    let mut ray = Ray::new(
+        world.offset(em.ray.origin, em.ray.dir, em.ray.dir),
+        em.ray.dir,
+    );
     let mut depth = 0u32;
     loop {
         let hit = world.intersect(&ray, f32::INFINITY);
@@ -104,7 +123,12 @@ fn trace_path(world: &World, chooser: &LightChooser, s: &TraceSettings, rng: &mu
                 }
                 let p = ray.at(t);
                 if s.kind == MapKind::Volume && beta.max_element() > 0.0 {
-                    out.push(Photon { position: p, direction: ray.dir, power: beta, depth: depth.min(255) as u8 });
+                    out.push(Photon {
+                        position: p,
+                        direction: ray.dir,
+                        power: beta,
+                        depth: depth.min(255) as u8,
+                    });
                 }
                 let ps = world.media.get(medium).phase.sample(ray.dir, rng.next_2d());
                 ray = Ray::new(p, ps.dir);
@@ -117,11 +141,22 @@ fn trace_path(world: &World, chooser: &LightChooser, s: &TraceSettings, rng: &mu
                     return;
                 }
                 let bsdf = world.bsdfs[h.shape as usize];
-                if s.kind == MapKind::Surface && depth >= 2 && bsdf.is_diffuse() && beta.max_element() > 0.0 {
-                    out.push(Photon { position: h.p, direction: ray.dir, power: beta, depth: depth.min(255) as u8 });
+                if s.kind == MapKind::Surface
+                    && depth >= 2
+                    && bsdf.is_diffuse()
+                    && beta.max_element() > 0.0
+                {
+                    out.push(Photon {
+                        position: h.p,
+                        direction: ray.dir,
+                        power: beta,
+                        depth: depth.min(255) as u8,
+                    });
                 }
                 let u = (rng.next_f32(), rng.next_f32(), rng.next_f32());
-                let Some(bs) = bsdf.sample(-ray.dir, h.ns, u, Transport::Power) else { return };
+                let Some(bs) = bsdf.sample(-ray.dir, h.ns, u, Transport::Power) else {
+                    return;
+                };
                 beta *= bs.weight;
                 ray = Ray::new(world.offset(h.p, h.ng, bs.wi), bs.wi);
             }
@@ -143,12 +178,18 @@ fn trace_path(world: &World, chooser: &LightChooser, s: &TraceSettings, rng: &mu
 
 /// Traces paths until `settings.target` photons are stored (or `max_paths` is reached).
 /// `progress(stored, target)` is called between rounds.
-pub fn trace_photons(world: &World, settings: &TraceSettings, progress: &(dyn Fn(u64, u64) + Sync)) -> TraceResult {
+pub fn trace_photons(
+    world: &World,
+    settings: &TraceSettings,
+    progress: &(dyn Fn(u64, u64) + Sync),
+) -> TraceResult {
     let mut result = TraceResult::default();
     if settings.target == 0 || settings.max_depth == 0 {
         return result;
     }
-    let Some(chooser) = LightChooser::new(&world.lights) else { return result };
+    let Some(chooser) = LightChooser::new(&world.lights) else {
+        return result;
+    };
     let domain = match settings.kind {
         MapKind::Volume => Domain::VolumePhoton,
         MapKind::Surface => Domain::SurfacePhoton,
@@ -180,7 +221,9 @@ pub fn trace_photons(world: &World, settings: &TraceSettings, progress: &(dyn Fn
             let mut offset = 0usize;
             for n in per_path {
                 let n = n as usize;
-                result.photons.extend_from_slice(&photons[offset..offset + n]);
+                result
+                    .photons
+                    .extend_from_slice(&photons[offset..offset + n]);
                 offset += n;
                 next_path += 1;
                 if result.photons.len() >= settings.target {
@@ -188,7 +231,10 @@ pub fn trace_photons(world: &World, settings: &TraceSettings, progress: &(dyn Fn
                 }
             }
         }
-        progress(result.photons.len().min(settings.target) as u64, settings.target as u64);
+        progress(
+            result.photons.len().min(settings.target) as u64,
+            settings.target as u64,
+        );
         let stored = result.photons.len().max(1) as f64;
         let needed = settings.target.saturating_sub(result.photons.len()) as f64;
         let estimate = (needed * next_path as f64 / stored * 1.05) as u64 + BATCH;

@@ -7,12 +7,20 @@ use beamrad::math::{Ray, Vec3};
 use beamrad::scene::{self, Override, Scene};
 
 pub fn scene_path(name: &str) -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes").join(name)
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("scenes")
+        .join(name)
 }
 
 /// Loads `scenes/<name>` with `--set`-style overrides.
 pub fn load(name: &str, overrides: &[(&str, &str)]) -> Scene {
-    let o: Vec<Override> = overrides.iter().map(|(k, v)| Override { key: k.to_string(), value: v.to_string() }).collect();
+    let o: Vec<Override> = overrides
+        .iter()
+        .map(|(k, v)| Override {
+            key: k.to_string(),
+            value: v.to_string(),
+        })
+        .collect();
     scene::load(&scene_path(name), &o).unwrap_or_else(|e| panic!("{e}"))
 }
 
@@ -26,7 +34,14 @@ pub fn hg(g: f64, cos: f64) -> f64 {
 ///   L = integral_0^inf Tr(t) sigma_s p(cos theta) I Tr(d) / d^2 dt.
 /// Integrated in the angle phi subtended at the light (t = t0 + h tan phi, dt / d^2 = dphi / h,
 /// cos theta = -sin phi), where the integrand is smooth; in t it would peak with a width of h.
-pub fn single_scatter_quadrature(ray: &Ray, light: Vec3, intensity: f64, sigma_s: f64, sigma_t: f64, g: f64) -> f64 {
+pub fn single_scatter_quadrature(
+    ray: &Ray,
+    light: Vec3,
+    intensity: f64,
+    sigma_s: f64,
+    sigma_t: f64,
+    g: f64,
+) -> f64 {
     let o = ray.origin.as_dvec3();
     let w = ray.dir.as_dvec3().normalize();
     let v = light.as_dvec3() - o;
