@@ -4,6 +4,9 @@
 //! Data flows one way: scene file -> [`scene::Scene`] (validated plain data) -> photon maps ->
 //! estimators -> [`image::Image`].
 
+// `!(x > 0.0)` is the NaN-safe test used on purpose throughout: it treats NaN as "not positive".
+#![allow(clippy::neg_cmp_op_on_partial_ord)]
+
 pub mod camera;
 pub mod compare;
 pub mod embree;

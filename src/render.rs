@@ -15,14 +15,18 @@ use crate::estimate::beam::Beam;
 use crate::estimate::conventional::Conventional;
 use crate::estimate::maps::PhotonMaps;
 use crate::estimate::photon_path::photon_path_radiance;
+use crate::estimate::photon_path::VolumeEstimate;
 use crate::estimate::{path, Counters};
 use crate::image::Image;
-use crate::math::Rgb;
+use crate::math::{Ray, Rgb};
 use crate::plan::Plan;
 use crate::rng::{Domain, Rng};
 use crate::scene::{EstimatorKind, Scene};
 use crate::stats::Stats;
 use crate::world::World;
+
+/// A progress report: `(stage, work done, work total)`, called from worker threads.
+pub type ProgressFn<'a> = dyn Fn(&str, u64, u64) + Sync + 'a;
 
 /// How to run a render (not what to render: that is the scene).
 #[derive(Default)]
@@ -30,7 +34,7 @@ pub struct RenderOptions<'a> {
     /// Worker threads; `None` = all cores.
     pub threads: Option<usize>,
     /// Called from worker threads with (work done, work total) of the current stage.
-    pub progress: Option<&'a (dyn Fn(&str, u64, u64) + Sync)>,
+    pub progress: Option<&'a ProgressFn<'a>>,
     /// Set to stop the render early (returns [`RenderError::Cancelled`]).
     pub cancel: Option<&'a AtomicBool>,
 }
@@ -52,77 +56,180 @@ pub struct RenderOutput {
     pub stats: Stats,
 }
 
-/// Renders `scene` with its estimator.
+/// Renders `scene` with its estimator: [`Prepared::new`] then [`Prepared::render`].
 pub fn render(scene: &Scene, options: &RenderOptions) -> Result<RenderOutput, RenderError> {
-    let threads = options
-        .threads
-        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(threads)
-        .build()
-        .map_err(|e| RenderError::Threads(threads, e.to_string()))?;
-    pool.install(|| render_in_pool(scene, options, threads))
+    let start = Instant::now();
+    let prepared = Prepared::new(scene.clone(), options)?;
+    let mut out = prepared.render(options)?;
+    out.stats
+        .seconds
+        .insert("total".into(), start.elapsed().as_secs_f64());
+    Ok(out)
 }
 
-fn render_in_pool(
-    scene: &Scene,
-    options: &RenderOptions,
+/// A scene made ready to render: its world (Embree surfaces, lights, media) and the photon
+/// maps and disc hierarchy its estimator needs. Read-only once built, so any number of
+/// threads may query it ([`radiance`](Self::radiance), [`beam_radiance`](Self::beam_radiance))
+/// or render from it.
+pub struct Prepared {
+    scene: Scene,
+    plan: Plan,
+    world: World,
+    /// `None` for the `path` estimator.
+    maps: Option<PhotonMaps>,
+    /// Build-stage statistics (photon stages); [`render`](Self::render) adds its own.
+    stats: Stats,
+    pool: rayon::ThreadPool,
     threads: usize,
-) -> Result<RenderOutput, RenderError> {
-    let start = Instant::now();
-    let plan = Plan::new(scene);
-    plan.check_memory().map_err(RenderError::TooLarge)?;
-    let mut stats = Stats::new(scene, &plan, threads);
-    let device = Device::new()?;
-    let world = World::new(scene, &device)?;
-    let progress = |name: &str, done: u64, total: u64| {
-        if let Some(p) = options.progress {
-            p(name, done, total);
-        }
-    };
-    let max_depth = scene.render.max_depth;
-    let k = scene.integrator.k;
-    let (spp, render_seconds, (image, counters)) = match scene.integrator.estimator {
-        EstimatorKind::Path => {
-            let spp = scene.integrator.path_spp;
-            let t = Instant::now();
-            let out = render_pixels(scene, spp, options, |ray, rng, c| {
-                path::path_radiance(&world, ray, max_depth, rng, c)
-            })?;
-            (spp, t.elapsed().as_secs_f64(), out)
-        }
-        estimator => {
-            let maps = PhotonMaps::build(scene, &world, &plan, &device, &mut stats, &progress)?;
-            let spp = scene.render.spp;
-            let t = Instant::now();
-            let out = if estimator == EstimatorKind::Conventional {
+    _device: Device,
+}
+
+fn thread_pool(threads: Option<usize>) -> Result<(rayon::ThreadPool, usize), RenderError> {
+    let n = threads.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(n)
+        .build()
+        .map_err(|e| RenderError::Threads(n, e.to_string()))?;
+    Ok((pool, n))
+}
+
+impl Prepared {
+    /// Plans the pipeline, refuses it when it cannot fit in memory, builds the world and runs
+    /// the planned photon stages (tracing, kD-trees, radii, hierarchy).
+    pub fn new(scene: Scene, options: &RenderOptions) -> Result<Prepared, RenderError> {
+        let plan = Plan::new(&scene);
+        plan.check_memory().map_err(RenderError::TooLarge)?;
+        let (pool, threads) = thread_pool(options.threads)?;
+        let mut stats = Stats::new(&scene, &plan, threads);
+        let device = Device::new()?;
+        let world = World::new(&scene, &device)?;
+        let progress = |name: &str, done: u64, total: u64| {
+            if let Some(p) = options.progress {
+                p(name, done, total);
+            }
+        };
+        let maps = if scene.integrator.estimator == EstimatorKind::Path {
+            None
+        } else {
+            Some(pool.install(|| {
+                PhotonMaps::build(&scene, &world, &plan, &device, &mut stats, &progress)
+            })?)
+        };
+        Ok(Prepared {
+            scene,
+            plan,
+            world,
+            maps,
+            stats,
+            pool,
+            threads,
+            _device: device,
+        })
+    }
+
+    pub fn scene(&self) -> &Scene {
+        &self.scene
+    }
+
+    pub fn plan(&self) -> &Plan {
+        &self.plan
+    }
+
+    pub fn world(&self) -> &World {
+        &self.world
+    }
+
+    pub fn maps(&self) -> Option<&PhotonMaps> {
+        self.maps.as_ref()
+    }
+
+    /// One radiance sample of the scene's estimator along `ray` (unit direction), drawing from
+    /// the stream `(seed, Camera, stream)`.
+    pub fn radiance(&self, ray: Ray, stream: u64, counters: &mut Counters) -> Rgb {
+        let mut rng = Rng::new(self.scene.render.seed, Domain::Camera, stream);
+        self.sample(ray, &mut rng, counters)
+    }
+
+    fn sample(&self, ray: Ray, rng: &mut Rng, c: &mut Counters) -> Rgb {
+        let i = &self.scene.integrator;
+        let max_depth = self.scene.render.max_depth;
+        match (&self.maps, i.estimator) {
+            (None, _) | (_, EstimatorKind::Path) => {
+                path::path_radiance(&self.world, ray, max_depth, rng, c)
+            }
+            (Some(maps), EstimatorKind::Conventional) => {
                 let est = Conventional {
-                    step: scene.integrator.step,
-                    k,
-                    radius: scene.integrator.radius,
+                    step: i.step,
+                    k: i.k,
+                    radius: i.radius,
                 };
-                render_pixels(scene, spp, options, |ray, rng, c| {
-                    photon_path_radiance(&world, &maps, &est, ray, max_depth, k, rng, c)
-                })?
-            } else {
-                let est = Beam {
-                    kernel: scene.integrator.kernel,
-                };
-                render_pixels(scene, spp, options, |ray, rng, c| {
-                    photon_path_radiance(&world, &maps, &est, ray, max_depth, k, rng, c)
-                })?
-            };
-            (spp, t.elapsed().as_secs_f64(), out)
+                photon_path_radiance(&self.world, maps, &est, ray, max_depth, i.k, rng, c)
+            }
+            (Some(maps), EstimatorKind::Beam) => {
+                let est = Beam { kernel: i.kernel };
+                photon_path_radiance(&self.world, maps, &est, ray, max_depth, i.k, rng, c)
+            }
         }
-    };
-    stats.record_seconds("render", render_seconds);
-    stats.spp = spp;
-    stats.set_counters(
-        &counters,
-        image.width as u64 * image.height as u64 * spp as u64,
-    );
-    stats.record_seconds("total", start.elapsed().as_secs_f64());
-    Ok(RenderOutput { image, stats })
+    }
+
+    /// The beam radiance estimate of the medium alone along the segment `[tmin, tmax]` of
+    /// `ray` (unit direction): `sum_i K(d_i, r_i) Tr(o, o + t_i w) p(w_i, -w) Phi_i` over the
+    /// photon discs with `t_i` in the segment, every photon depth counted. `None` when the
+    /// scene has no photon-disc hierarchy (not the beam estimator, or no scattering medium).
+    pub fn beam_radiance(
+        &self,
+        ray: &Ray,
+        tmin: f32,
+        tmax: f32,
+        counters: &mut Counters,
+    ) -> Option<Rgb> {
+        let maps = self.maps.as_ref()?;
+        maps.discs.as_ref()?;
+        let est = Beam {
+            kernel: self.scene.integrator.kernel,
+        };
+        let mut rng = Rng::new(0, Domain::Camera, 0);
+        Some(est.segment(
+            &self.world,
+            maps,
+            ray,
+            tmin,
+            tmax,
+            self.scene.render.max_depth,
+            &mut rng,
+            counters,
+        ))
+    }
+
+    /// Renders the image with the scene's estimator from the prepared maps.
+    pub fn render(&self, options: &RenderOptions) -> Result<RenderOutput, RenderError> {
+        let start = Instant::now();
+        let spp = match self.scene.integrator.estimator {
+            EstimatorKind::Path => self.scene.integrator.path_spp,
+            _ => self.scene.render.spp,
+        };
+        let (image, counters) = self.pool.install(|| {
+            render_pixels(&self.scene, spp, options, |ray, rng, c| {
+                self.sample(ray, rng, c)
+            })
+        })?;
+        let mut stats = self.stats.clone();
+        stats.threads = self.threads;
+        stats.record_seconds("render", start.elapsed().as_secs_f64());
+        stats.spp = spp;
+        stats.set_counters(
+            &counters,
+            image.width as u64 * image.height as u64 * spp as u64,
+        );
+        let build: f64 = ["photon_trace", "kdtree", "radii", "hierarchy"]
+            .iter()
+            .filter_map(|k| stats.seconds.get(*k))
+            .sum();
+        stats
+            .seconds
+            .insert("total".into(), build + start.elapsed().as_secs_f64());
+        Ok(RenderOutput { image, stats })
+    }
 }
 
 /// Runs `sample` for every pixel sample (box filter: uniform positions over the pixel) and
@@ -134,7 +241,7 @@ pub fn render_pixels<F>(
     sample: F,
 ) -> Result<(Image, Counters), RenderError>
 where
-    F: Fn(crate::math::Ray, &mut Rng, &mut Counters) -> Rgb + Sync,
+    F: Fn(Ray, &mut Rng, &mut Counters) -> Rgb + Sync,
 {
     let (w, h) = (scene.render.width, scene.render.height);
     let camera = crate::camera::Camera::new(&scene.camera, w, h);

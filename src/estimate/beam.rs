@@ -48,6 +48,7 @@ impl VolumeEstimate for Beam {
         world: &World,
         maps: &PhotonMaps,
         ray: &Ray,
+        tmin: f32,
         tmax: f32,
         max_photon_depth: u32,
         _rng: &mut Rng,
@@ -59,7 +60,7 @@ impl VolumeEstimate for Beam {
         let map = &maps.volume;
         let mut sum = glam::DVec3::ZERO;
         let mut gathered = 0u64;
-        for iv in world.media.intervals(ray, 0.0, tmax) {
+        for iv in world.media.intervals(ray, tmin, tmax) {
             let medium = world.media.get(iv.medium);
             let tau0 = world.media.optical_depth(ray, 0.0, iv.t0).as_dvec3();
             let sigma_t = medium.sigma_t.as_dvec3();

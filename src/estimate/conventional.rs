@@ -41,13 +41,14 @@ impl VolumeEstimate for Conventional {
         world: &World,
         maps: &PhotonMaps,
         ray: &Ray,
+        tmin: f32,
         tmax: f32,
         max_photon_depth: u32,
         rng: &mut Rng,
         c: &mut Counters,
     ) -> Rgb {
         let u = rng.next_f32();
-        let Some((a, b)) = maps.volume_bounds.clip(ray, ray.dir.recip(), 0.0, tmax) else {
+        let Some((a, b)) = maps.volume_bounds.clip(ray, ray.dir.recip(), tmin, tmax) else {
             return Rgb::ZERO;
         };
         let map = &maps.volume;

@@ -19,13 +19,14 @@ use super::Counters;
 
 /// In-scattered radiance of the medium along a camera ray segment.
 pub trait VolumeEstimate: Sync {
-    /// `integral_0^tmax Tr(0, t) sigma_s L_i(x_t, -w) dt` along `ray` (unit direction), using
+    /// `integral_tmin^tmax Tr(0, t) sigma_s L_i(x_t, -w) dt` along `ray` (unit direction), using
     /// volume photons stored at interactions `<= max_photon_depth`.
     fn segment(
         &self,
         world: &World,
         maps: &PhotonMaps,
         ray: &Ray,
+        tmin: f32,
         tmax: f32,
         max_photon_depth: u32,
         rng: &mut Rng,
@@ -52,7 +53,8 @@ pub fn photon_path_radiance(
         let hit = world.intersect(&ray, f32::INFINITY);
         let tmax = hit.map_or(f32::INFINITY, |h| h.t);
         if !maps.volume.is_empty() && events < max_depth {
-            radiance += beta * volume.segment(world, maps, &ray, tmax, max_depth - events, rng, c);
+            radiance +=
+                beta * volume.segment(world, maps, &ray, 0.0, tmax, max_depth - events, rng, c);
         }
         let Some(h) = hit else { break };
         beta *= world.media.transmittance(&ray, 0.0, h.t);
