@@ -87,15 +87,20 @@ fn single_scattering_matches_quadrature() {
         let scene = load("single-scatter.toml", &[("medium.0.g", g)]);
         let world = World::new(&scene, &device).unwrap();
         let m = &scene.media[0];
-        let light = Vec3::new(0.3, 0.2, 0.5);
+        let beamrad::scene::LightDesc::Point {
+            position: light, ..
+        } = scene.lights[0]
+        else {
+            panic!("point light expected")
+        };
         let camera = Vec3::new(0.0, 0.0, -3.0);
         let mut worst = 0.0f64;
         for (k, target) in [
             Vec3::new(0.0, 0.0, 0.0),
-            Vec3::new(0.3, 0.25, 0.0),
+            Vec3::new(0.3, 1.55, 0.0),
             Vec3::new(-0.8, 0.4, 0.0),
             Vec3::new(0.9, -0.9, 0.0),
-            Vec3::new(0.31, 0.2, 0.0),
+            Vec3::new(0.31, 1.6, 0.0),
             Vec3::new(-0.2, -0.6, 0.0),
         ]
         .into_iter()
@@ -107,7 +112,7 @@ fn single_scattering_matches_quadrature() {
             let exact = single_scatter_quadrature(
                 &ray,
                 light,
-                1.0,
+                4.0,
                 m.sigma_s.x as f64,
                 (m.sigma_s.x + m.sigma_a.x) as f64,
                 m.g as f64,

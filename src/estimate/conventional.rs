@@ -8,6 +8,10 @@
 //! estimate of `integral f dt` over each medium interval (a randomly shifted quadrature); the
 //! estimate's bias is the density estimate's blur alone.
 //!
+//! The k-NN density uses the k - 1 photons strictly inside the sphere through the k-th:
+//! for Poisson-distributed photons `E[(k - 1) / V_k] = n rho` exactly, while counting the k-th
+//! photon, which lies on the sphere, biases the estimate up by `k / (k - 1)` (3% at k = 32).
+//!
 //! Marching is clipped to the bounds of the volume photons grown by the search radius: with
 //! a fixed radius nothing lies beyond; with k-NN, a point farther than that from every photon
 //! would find a density of nearly zero anyway.
@@ -87,10 +91,13 @@ impl VolumeEstimate for Conventional {
                         let mut nb = buf.borrow_mut();
                         map.tree.k_nearest(x, self.k, &mut nb);
                         c.photons_gathered += nb.len() as u64;
-                        for n in nb.iter() {
+                        // The k-th photon defines the sphere; it is not inside it (see the
+                        // module doc), so the sum runs over the k - 1 nearer ones.
+                        let inside = nb.len().saturating_sub(1).max(1).min(nb.len());
+                        for n in &nb[..inside] {
                             add(n.index as usize);
                         }
-                        nb.iter().map(|n| n.dist2).fold(0.0f32, f32::max)
+                        nb.last().map_or(0.0, |n| n.dist2)
                     });
                     4.0 / 3.0 * PI * (r2 as f64).powf(1.5)
                 };

@@ -50,8 +50,8 @@ pub fn direct_light(
 }
 
 /// Indirect light from the surface photon map (Jensen's radiance estimate):
-/// `L = sum_j f(wo, -w_j) Phi_j / (pi r^2)` over the k nearest photons, `r` the distance of
-/// the k-th; photons arriving from the other side of the surface, or stored deeper than
+/// `L = sum_j f(wo, -w_j) Phi_j / (pi r^2)` over the k - 1 nearest photons, `r` the distance
+/// of the k-th; photons arriving from the other side of the surface, or stored deeper than
 /// `max_photon_depth`, are not counted.
 pub fn indirect_from_photons(
     map: &PhotonMap,
@@ -70,14 +70,17 @@ pub fn indirect_from_photons(
     NEIGHBORS.with(|buf| {
         let mut nb = buf.borrow_mut();
         map.tree.k_nearest(p, k, &mut nb);
-        let Some(r2) = nb.iter().map(|x| x.dist2).reduce(f32::max) else {
+        let Some(r2) = nb.last().map(|x| x.dist2) else {
             return Rgb::ZERO;
         };
         if !(r2 > 0.0) {
             return Rgb::ZERO;
         }
         let mut sum = glam::DVec3::ZERO;
-        for x in nb.iter() {
+        // The k-th photon sits on the disc's edge: sum the k - 1 inside (unbiased for Poisson
+        // photons, E[(k - 1) / (pi r_k^2)] = n rho; counting it would bias by k / (k - 1)).
+        let inside = nb.len().saturating_sub(1).max(1).min(nb.len());
+        for x in &nb[..inside] {
             let i = x.index as usize;
             let w = map.directions[i];
             if w.dot(n) >= 0.0 || map.depths[i] as u32 > max_photon_depth {
