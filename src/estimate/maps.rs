@@ -75,7 +75,14 @@ impl PhotonDiscs {
                     .positions()
                     .iter()
                     .zip(&radii)
-                    .map(|(&p, &r)| Aabb::new(p - Vec3::splat(r), p + Vec3::splat(r)))
+                    .map(|(&p, &r)| {
+                        // Embree's f32 box tests round at the scale of the coordinates: far
+                        // from the origin a photon's box can be smaller than that rounding, so
+                        // pad by a few ulps of |p| and of the scene (where rays start); the exact
+                        // disc test runs afterwards.
+                        let pad = r + 8.0 * f32::EPSILON * (p.abs().max_element() + extent);
+                        Aabb::new(p - Vec3::splat(pad), p + Vec3::splat(pad))
+                    })
                     .collect();
                 DiscIndex::Embree(DiscScene::new(device, &bounds)?)
             }

@@ -1,0 +1,343 @@
+//! The command line as ../shared/cli.md defines it: exit codes, error lines, outputs, stats.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+fn beamrad(args: &[&str], cwd: &Path) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_beamrad"))
+        .args(args)
+        .current_dir(cwd)
+        .output()
+        .expect("run beamrad")
+}
+
+fn scenes() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes")
+}
+
+fn stderr(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stderr).into_owned()
+}
+
+/// A valid small scene to break one key at a time.
+const GOOD: &str = r#"
+[render]
+width = 8
+height = 8
+
+[camera]
+from = [0, 0, -3]
+to = [0, 0, 0]
+fov = 40
+
+[integrator]
+estimator = "path"
+path_spp = 1
+
+[scene]
+medium = "fog"
+
+[[medium]]
+name = "fog"
+sigma_a = [0.1, 0.1, 0.1]
+sigma_s = [0.2, 0.2, 0.2]
+g = 0.0
+
+[[material]]
+name = "white"
+type = "diffuse"
+reflectance = [0.5, 0.5, 0.5]
+
+[[shape]]
+type = "quad"
+origin = [-1, -1, 1]
+edge_u = [0, 2, 0]
+edge_v = [2, 0, 0]
+material = "white"
+
+[[light]]
+type = "point"
+position = [0, 0.5, 0]
+intensity = [1, 1, 1]
+"#;
+
+#[test]
+fn every_scene_error_case_exits_2_with_one_error_line_and_no_output() {
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::write(dir.path().join("good.toml"), GOOD).unwrap();
+    let ok = beamrad(
+        &["render", "good.toml", "-o", "good.exr", "--quiet"],
+        dir.path(),
+    );
+    assert!(
+        ok.status.success(),
+        "the valid scene must render: {}",
+        stderr(&ok)
+    );
+    // (replacement applied to the valid scene, key the error must name)
+    let cases: &[(&str, &str, &str)] = &[
+        ("width = 8", "widht = 8", "widht"),
+        ("width = 8\n", "", "render.width"),
+        ("fov = 40", "fov = \"wide\"", "camera.fov"),
+        (
+            "sigma_a = [0.1, 0.1, 0.1]",
+            "sigma_a = [0.1, 0.1]",
+            "medium.0.sigma_a",
+        ),
+        (
+            "sigma_a = [0.1, 0.1, 0.1]",
+            "sigma_a = [nan, 0.1, 0.1]",
+            "medium.0.sigma_a",
+        ),
+        (
+            "sigma_s = [0.2, 0.2, 0.2]",
+            "sigma_s = [0.2, -0.2, 0.2]",
+            "medium.0.sigma_s",
+        ),
+        (
+            "reflectance = [0.5, 0.5, 0.5]",
+            "reflectance = [-0.5, 0.5, 0.5]",
+            "material.0.reflectance",
+        ),
+        (
+            "intensity = [1, 1, 1]",
+            "intensity = [1, inf, 1]",
+            "light.0.intensity",
+        ),
+        ("g = 0.0", "g = 1.0", "medium.0.g"),
+        ("g = 0.0", "g = -1.5", "medium.0.g"),
+        ("height = 8", "height = 0", "render.height"),
+        (
+            "material = \"white\"",
+            "material = \"whit\"",
+            "shape.0.material",
+        ),
+        ("medium = \"fog\"", "medium = \"smog\"", "scene.medium"),
+        (
+            "type = \"quad\"\norigin = [-1, -1, 1]\nedge_u = [0, 2, 0]\nedge_v = [2, 0, 0]",
+            "type = \"mesh\"\nfile = \"missing.obj\"",
+            "shape.0.file",
+        ),
+        ("[render]", "[render\n", ""),
+    ];
+    for (from, to, key) in cases {
+        assert!(GOOD.contains(from), "bad test case: {from}");
+        let text = GOOD.replacen(from, to, 1);
+        std::fs::write(dir.path().join("bad.toml"), text).unwrap();
+        let o = beamrad(
+            &["render", "bad.toml", "-o", "bad.exr", "--stats", "bad.json"],
+            dir.path(),
+        );
+        let err = stderr(&o);
+        assert_eq!(o.status.code(), Some(2), "{key}: {err}");
+        let lines: Vec<&str> = err.lines().collect();
+        assert_eq!(lines.len(), 1, "{key}: expected one line, got {err}");
+        assert!(
+            lines[0].starts_with("error: ") && lines[0].contains("bad.toml"),
+            "{key}: {err}"
+        );
+        assert!(
+            lines[0].contains(key),
+            "{key}: the message must name the key: {err}"
+        );
+        assert!(
+            !err.contains("panicked") && !err.contains("RUST_BACKTRACE"),
+            "{err}"
+        );
+        assert!(!dir.path().join("bad.exr").exists() && !dir.path().join("bad.json").exists());
+    }
+}
+
+#[test]
+fn a_failed_render_leaves_the_previous_output_untouched() {
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::write(dir.path().join("out.exr"), b"previous").unwrap();
+    std::fs::write(
+        dir.path().join("bad.toml"),
+        GOOD.replace("g = 0.0", "g = 2.0"),
+    )
+    .unwrap();
+    let o = beamrad(&["render", "bad.toml", "-o", "out.exr"], dir.path());
+    assert_eq!(o.status.code(), Some(2));
+    assert_eq!(
+        std::fs::read(dir.path().join("out.exr")).unwrap(),
+        b"previous"
+    );
+    // Bad flags: unknown estimator, unknown format, missing scene file, bad --set.
+    for args in [
+        &["render", "bad.toml", "--estimator", "magic"][..],
+        &[
+            "render",
+            &scenes().join("lit-plane.toml").to_string_lossy(),
+            "-o",
+            "out.bmpx",
+        ][..],
+        &["render", "missing.toml"][..],
+        &[
+            "render",
+            &scenes().join("lit-plane.toml").to_string_lossy(),
+            "--set",
+            "render.width",
+        ][..],
+        &[
+            "render",
+            &scenes().join("lit-plane.toml").to_string_lossy(),
+            "--set",
+            "render.width=-3",
+        ][..],
+    ] {
+        let o = beamrad(args, dir.path());
+        assert_eq!(o.status.code(), Some(2), "{args:?}: {}", stderr(&o));
+        assert!(!stderr(&o).contains("panicked"));
+    }
+    assert_eq!(
+        std::fs::read(dir.path().join("out.exr")).unwrap(),
+        b"previous"
+    );
+}
+
+#[test]
+fn render_writes_image_and_stats_and_compare_reports_zero_for_identical_images() {
+    let dir = tempfile::tempdir().unwrap();
+    let scene = scenes().join("smoky-box.toml");
+    let scene = scene.to_string_lossy();
+    for est in ["path", "beam", "conventional"] {
+        let o = beamrad(
+            &[
+                "render",
+                &scene,
+                "--estimator",
+                est,
+                "--set",
+                "render.width=16",
+                "--set",
+                "render.height=16",
+                "--set",
+                "integrator.volume_photons=20000",
+                "--set",
+                "integrator.surface_photons=10000",
+                "--set",
+                "integrator.path_spp=2",
+                "--spp",
+                "1",
+                "--stats",
+                "s.json",
+                "-o",
+                "x.exr",
+                "-o",
+                "x.png",
+                "--quiet",
+            ],
+            dir.path(),
+        );
+        assert!(o.status.success(), "{est}: {}", stderr(&o));
+        assert!(
+            o.stderr.is_empty(),
+            "--quiet must print nothing: {}",
+            stderr(&o)
+        );
+        let stats: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(dir.path().join("s.json")).unwrap())
+                .unwrap();
+        for key in [
+            "photon_trace",
+            "kdtree",
+            "radii",
+            "hierarchy",
+            "render",
+            "total",
+        ] {
+            assert!(
+                stats["seconds"][key].as_f64().is_some_and(|s| s >= 0.0),
+                "{est}: seconds.{key}"
+            );
+        }
+        for stage in [
+            "photon_trace",
+            "volume_map",
+            "surface_map",
+            "kdtree",
+            "radii",
+            "hierarchy",
+            "render",
+        ] {
+            assert!(
+                stats["stages"][stage]["ran"].is_boolean(),
+                "{est}: stages.{stage}"
+            );
+            assert!(stats["stages"][stage]["reason"]
+                .as_str()
+                .is_some_and(|r| !r.is_empty()));
+        }
+        assert_eq!(stats["estimator"], est);
+        assert_eq!(stats["threads"].as_u64().map(|t| t >= 1), Some(true));
+        assert!(stats["rays_traced"].as_u64().unwrap() > 0);
+        assert!(stats["photon_discs_gathered"].is_u64());
+        if est == "path" {
+            assert_eq!(stats["stages"]["photon_trace"]["ran"], false);
+            assert!(stats["backend"].is_null());
+        } else {
+            assert_eq!(
+                stats["maps"]["volume"]["photons_stored"]
+                    .as_u64()
+                    .map(|n| n >= 20000),
+                Some(true)
+            );
+            assert!(stats["maps"]["volume"]["paths_emitted"].as_u64().unwrap() > 0);
+            assert!(stats["maps"]["surface"]["paths_emitted"].as_u64().unwrap() > 0);
+            assert_eq!(stats["stages"]["hierarchy"]["ran"], est == "beam");
+        }
+        let c = beamrad(&["compare", "x.exr", "x.exr", "--json"], dir.path());
+        assert!(c.status.success());
+        let e: serde_json::Value = serde_json::from_slice(&c.stdout).unwrap();
+        for k in ["rmse", "relmse", "mae", "max_abs"] {
+            assert_eq!(e[k].as_f64(), Some(0.0), "{k}");
+        }
+        assert!(dir.path().join("x.png").metadata().unwrap().len() > 0);
+    }
+    // Different sizes are an error.
+    let o = beamrad(
+        &[
+            "render",
+            &scenes().join("lit-plane.toml").to_string_lossy(),
+            "-o",
+            "y.exr",
+            "--quiet",
+        ],
+        dir.path(),
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    let c = beamrad(&["compare", "x.exr", "y.exr"], dir.path());
+    assert_eq!(c.status.code(), Some(2));
+}
+
+#[test]
+fn info_shows_volume_stages_left_out_without_media() {
+    let o = beamrad(
+        &[
+            "info",
+            &scenes().join("lit-plane.toml").to_string_lossy(),
+            "--set",
+            "integrator.estimator=\"beam\"",
+        ],
+        Path::new("."),
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    let text = String::from_utf8_lossy(&o.stdout);
+    let line = text
+        .lines()
+        .find(|l| l.trim_start().starts_with("volume_map"))
+        .expect("volume_map line");
+    assert!(
+        line.contains("left out") && line.contains("no medium scatters"),
+        "{line}"
+    );
+    let line = text
+        .lines()
+        .find(|l| l.trim_start().starts_with("surface_map"))
+        .expect("surface_map line");
+    assert!(
+        line.contains("left out") && line.contains("max_depth = 1"),
+        "{line}"
+    );
+}
