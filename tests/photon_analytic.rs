@@ -6,7 +6,7 @@ mod common;
 use beamrad::compare::compare;
 use beamrad::estimate::Counters;
 use beamrad::image::Image;
-use beamrad::math::{Ray, Vec3};
+use beamrad::math::Ray;
 use beamrad::render::{render, Prepared, RenderOptions};
 use beamrad::scene::{LightDesc, Scene};
 use common::*;

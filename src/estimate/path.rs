@@ -13,13 +13,14 @@
 //!
 //! [`Media::sample_free_flight`]: crate::medium::Media::sample_free_flight
 
-use crate::material::{Bsdf, Transport};
+use crate::material::Transport;
 use crate::math::{Ray, Rgb, Vec3};
 use crate::medium::FreeFlight;
 use crate::phase::HenyeyGreenstein;
 use crate::rng::Rng;
 use crate::world::World;
 
+use super::surface::{direct_light, Mis};
 use super::Counters;
 
 /// Power heuristic weight of strategy `a` against `b` (Veach 1997, eq. 9.13, beta = 2).
@@ -78,43 +79,6 @@ fn direct_in_medium(
     sum
 }
 
-/// Next-event estimation from a diffuse surface point.
-fn direct_on_surface(
-    world: &World,
-    p: Vec3,
-    ng: Vec3,
-    ns: Vec3,
-    wo: Vec3,
-    bsdf: &Bsdf,
-    rng: &mut Rng,
-    c: &mut Counters,
-) -> Rgb {
-    let mut sum = Rgb::ZERO;
-    for light in &world.lights {
-        let u = (rng.next_f32(), rng.next_f32(), rng.next_f32());
-        let Some(ls) = light.sample_li(p, u) else {
-            continue;
-        };
-        let f = bsdf.eval(wo, ls.wi, ns);
-        if f == Rgb::ZERO || ls.wi.dot(ng) * wo.dot(ng) <= 0.0 {
-            continue;
-        }
-        let from = world.offset(p, ng, ls.wi);
-        c.rays += 1;
-        if !world.unoccluded(from, ls.point) {
-            continue;
-        }
-        let cos = ls.wi.dot(ns).abs();
-        let w = if ls.pdf > 0.0 {
-            power_heuristic(ls.pdf, bsdf.pdf(wo, ls.wi, ns))
-        } else {
-            1.0
-        };
-        sum += f * ls.weight * world.transmittance(from, ls.point) * (cos * w);
-    }
-    sum
-}
-
 /// One path-traced radiance sample along the camera ray `ray` (unit direction).
 pub fn path_radiance(
     world: &World,
@@ -168,7 +132,18 @@ pub fn path_radiance(
                 let bsdf = world.bsdfs[h.shape as usize];
                 let wo = -ray.dir;
                 if bsdf.is_diffuse() {
-                    radiance += beta * direct_on_surface(world, h.p, h.ng, h.ns, wo, &bsdf, rng, c);
+                    radiance += beta
+                        * direct_light(
+                            world,
+                            h.p,
+                            h.ng,
+                            h.ns,
+                            wo,
+                            &bsdf,
+                            Mis::WithBsdfSampling,
+                            rng,
+                            c,
+                        );
                 }
                 let u = (rng.next_f32(), rng.next_f32(), rng.next_f32());
                 let Some(s) = bsdf.sample(wo, h.ns, u, Transport::Radiance) else {

@@ -14,7 +14,7 @@ use crate::rng::Rng;
 use crate::world::World;
 
 use super::maps::PhotonMaps;
-use super::surface::{direct_light, indirect_from_photons};
+use super::surface::{direct_light, indirect_from_photons, Mis};
 use super::Counters;
 
 /// In-scattered radiance of the medium along a camera ray segment.
@@ -72,7 +72,7 @@ pub fn photon_path_radiance(
         let bsdf = world.bsdfs[h.shape as usize];
         let wo = -ray.dir;
         if bsdf.is_diffuse() {
-            let direct = direct_light(world, h.p, h.ng, h.ns, wo, &bsdf, rng, c);
+            let direct = direct_light(world, h.p, h.ng, h.ns, wo, &bsdf, Mis::Off, rng, c);
             let indirect = indirect_from_photons(
                 &maps.surface,
                 h.p,

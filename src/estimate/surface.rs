@@ -11,6 +11,7 @@ use crate::photon::map::PhotonMap;
 use crate::rng::Rng;
 use crate::world::World;
 
+use super::path::power_heuristic;
 use super::Counters;
 
 thread_local! {
@@ -18,7 +19,17 @@ thread_local! {
     pub(crate) static NEIGHBORS: RefCell<Vec<Neighbor>> = const { RefCell::new(Vec::new()) };
 }
 
-/// Direct light at a diffuse point: `sum_lights f Li cos Tr V / pdf`, one sample per light.
+/// Whether light sampling shares area lights with BSDF sampling (the path tracer) or is the
+/// only strategy that sees them (the photon-map estimators stop at diffuse surfaces).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Mis {
+    Off,
+    /// Power-heuristic weight against the BSDF sampling pdf (Veach 1997, eq. 9.13).
+    WithBsdfSampling,
+}
+
+/// Direct light at a diffuse point: `sum_lights f Li cos Tr V w / pdf`, one sample per light;
+/// `w` is the MIS weight (1 for delta lights or `Mis::Off`).
 pub fn direct_light(
     world: &World,
     p: Vec3,
@@ -26,6 +37,7 @@ pub fn direct_light(
     ns: Vec3,
     wo: Vec3,
     bsdf: &Bsdf,
+    mis: Mis,
     rng: &mut Rng,
     c: &mut Counters,
 ) -> Rgb {
@@ -44,7 +56,13 @@ pub fn direct_light(
         if !world.unoccluded(from, ls.point) {
             continue;
         }
-        sum += f * ls.weight * world.transmittance(from, ls.point) * ls.wi.dot(ns).abs();
+        let w = match mis {
+            Mis::WithBsdfSampling if ls.pdf > 0.0 => {
+                power_heuristic(ls.pdf, bsdf.pdf(wo, ls.wi, ns))
+            }
+            _ => 1.0,
+        };
+        sum += f * ls.weight * world.transmittance(from, ls.point) * (ls.wi.dot(ns).abs() * w);
     }
     sum
 }
