@@ -1,10 +1,11 @@
 //! `beamrad`: the command line, a thin shell over the library (flags, progress, exit codes).
-//! Exit codes: 0 success, 2 bad usage or bad input, 1 internal failure.
+//! Exit codes: 0 success, 2 bad usage or bad input, 1 internal failure, 130 interrupted.
 
 use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
-use std::sync::Mutex;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, Mutex};
 
 use clap::{Parser, Subcommand};
 
@@ -255,15 +256,31 @@ fn cmd_render(
             b.set_position(done);
         }
     };
+    let cancel = Arc::new(AtomicBool::new(false));
+    {
+        let cancel = Arc::clone(&cancel);
+        // Without a handler the default SIGINT kills the process mid-write; with it the render
+        // stops at the next row and nothing is written. If a handler cannot be installed the
+        // default stays, which is still safe for the final name (outputs are renamed into place).
+        let _ = ctrlc::set_handler(move || cancel.store(true, Ordering::Relaxed));
+    }
     let options = RenderOptions {
         threads,
         progress: Some(&progress),
-        cancel: None,
+        cancel: Some(&cancel),
+    };
+    let interrupted = || Failure {
+        code: 130,
+        message: "interrupted: nothing was written".into(),
     };
     let out = render(&scene, &options).map_err(|e| match e {
         RenderError::TooLarge(_) => usage(format!("{}: {e}", scene_path.display())),
+        RenderError::Cancelled => interrupted(),
         other => internal(other.to_string()),
     })?;
+    if cancel.load(Ordering::Relaxed) {
+        return Err(interrupted());
+    }
     if let Some(b) = &bar {
         b.finish_and_clear();
     }
