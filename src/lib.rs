@@ -8,6 +8,7 @@
 #![allow(clippy::neg_cmp_op_on_partial_ord)]
 
 pub mod camera;
+pub mod capi;
 pub mod compare;
 pub mod embree;
 pub mod estimate;

@@ -91,7 +91,7 @@ pub(crate) fn load_mesh(path: &Path, transform: &MeshTransform) -> Result<TriMes
 }
 
 /// At least one triangle, indices in range, finite vertices.
-fn check_mesh(mesh: &TriMesh) -> Result<(), String> {
+pub(crate) fn check_mesh(mesh: &TriMesh) -> Result<(), String> {
     if mesh.indices.is_empty() {
         return Err("the file has no triangles".into());
     }

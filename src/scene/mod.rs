@@ -7,7 +7,7 @@ use std::path::PathBuf;
 
 use crate::math::{Aabb, Rgb, Vec3};
 
-mod mesh;
+pub(crate) mod mesh;
 mod parse;
 
 pub use parse::{load, parse_str, Override};

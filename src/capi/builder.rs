@@ -1,0 +1,348 @@
+//! A scene assembled from the C API's calls, validated by the scene-file parser itself.
+//!
+//! The parser's checks are interleaved with its TOML walk (every check knows its key and span),
+//! so they cannot run on a [`Scene`] struct. Rather than copy them (and let the copy drift), the
+//! builder writes everything but the mesh geometry as a TOML document and hands it to
+//! [`parse_str`]: the same rules, the same messages, keyed as in a file (`medium.0.g`,
+//! `light.1.cone`). A mesh cannot go through TOML (shapes reference files), so each mesh is
+//! written as a placeholder quad that carries its `material` and `emission` (so names resolve,
+//! colours are checked and emissive meshes count as lights exactly as in a file) and its
+//! geometry is swapped in after parsing. The geometry itself is checked with the mesh loader's
+//! own rules ([`check_mesh`]) when it is added.
+
+use std::path::PathBuf;
+
+use toml_edit::{value, Array, ArrayOfTables, DocumentMut, InlineTable, Item, Table};
+
+use crate::embree::MAX_COORDINATE;
+use crate::math::{Rgb, Vec3};
+use crate::scene::mesh::{check_mesh, TriMesh};
+use crate::scene::{
+    parse_str, CameraDesc, Geometry, IntegratorSettings, Kernel, LightDesc, MaterialDesc,
+    MaterialKind, MediumDesc, RenderSettings, Scene, SceneError,
+};
+
+/// What scene errors name as the file of an in-memory scene.
+pub const IN_MEMORY: &str = "<in-memory scene>";
+
+/// A triangle mesh shape as the host handed it over.
+#[derive(Clone, Debug, Default)]
+pub struct MeshShape {
+    pub positions: Vec<Vec3>,
+    pub indices: Vec<[u32; 3]>,
+    /// A material name (resolved by the parser); `None`: black.
+    pub material: Option<String>,
+    pub emission: Rgb,
+}
+
+/// A scene under construction: the library's plain descriptions, not yet validated.
+#[derive(Clone, Debug, Default)]
+pub struct SceneBuilder {
+    pub render: Option<RenderSettings>,
+    pub camera: Option<CameraDesc>,
+    pub integrator: IntegratorSettings,
+    pub media: Vec<MediumDesc>,
+    /// The name of the medium that fills all space.
+    pub global_medium: Option<String>,
+    pub materials: Vec<MaterialDesc>,
+    pub meshes: Vec<MeshShape>,
+    pub lights: Vec<LightDesc>,
+}
+
+fn scene_error(key: String, reason: String) -> SceneError {
+    SceneError {
+        file: PathBuf::from(IN_MEMORY),
+        location: None,
+        key,
+        reason,
+    }
+}
+
+/// Checks a mesh about to become `shape.{index}` with the rules a mesh file obeys, plus the
+/// coordinate bound Embree enforces (so a huge vertex is a scene error, not a runtime one).
+pub fn check_mesh_shape(index: usize, mesh: &MeshShape) -> Result<(), SceneError> {
+    let key = format!("shape.{index}");
+    let tri = TriMesh {
+        positions: mesh.positions.clone(),
+        indices: mesh.indices.clone(),
+    };
+    check_mesh(&tri).map_err(|reason| scene_error(key.clone(), format!("mesh: {reason}")))?;
+    if let Some(i) = mesh
+        .positions
+        .iter()
+        .position(|p| p.abs().max_element() > MAX_COORDINATE)
+    {
+        return Err(scene_error(
+            key,
+            format!("mesh: vertex {i} has a coordinate above {MAX_COORDINATE:e} in magnitude"),
+        ));
+    }
+    Ok(())
+}
+
+fn vec3(v: Vec3) -> Item {
+    value(Array::from_iter(v.to_array().map(f64::from)))
+}
+
+/// A count as a TOML integer; counts beyond `i64` saturate so the parser's range check
+/// reports them (rather than wrapping to a small valid number).
+fn count(n: u64) -> Item {
+    value(i64::try_from(n).unwrap_or(i64::MAX))
+}
+
+impl SceneBuilder {
+    /// The TOML document of everything but the mesh geometry (see the module docs).
+    fn to_toml(&self) -> String {
+        let mut doc = DocumentMut::new();
+        if let Some(r) = &self.render {
+            let mut t = Table::new();
+            t["width"] = count(r.width.into());
+            t["height"] = count(r.height.into());
+            t["spp"] = count(r.spp.into());
+            t["max_depth"] = count(r.max_depth.into());
+            // The seed is any u64 but TOML integers stop at i64::MAX: it needs no validation,
+            // so it is set on the parsed scene instead (see `build`).
+            doc["render"] = Item::Table(t);
+        }
+        if let Some(c) = &self.camera {
+            let mut t = Table::new();
+            t["from"] = vec3(c.from);
+            t["to"] = vec3(c.to);
+            t["up"] = vec3(c.up);
+            t["fov"] = value(f64::from(c.fov_deg));
+            doc["camera"] = Item::Table(t);
+        }
+        let i = &self.integrator;
+        let mut t = Table::new();
+        t["estimator"] = value(i.estimator.name());
+        t["volume_photons"] = count(i.volume_photons as u64);
+        t["surface_photons"] = count(i.surface_photons as u64);
+        t["k"] = count(i.k as u64);
+        t["radius"] = value(f64::from(i.radius));
+        t["step"] = value(f64::from(i.step));
+        t["backend"] = value(i.backend.name());
+        t["path_spp"] = count(i.path_spp.into());
+        t["kernel"] = value(match i.kernel {
+            Kernel::Constant => "constant",
+            Kernel::Biweight => "biweight",
+        });
+        doc["integrator"] = Item::Table(t);
+        if let Some(name) = &self.global_medium {
+            let mut t = Table::new();
+            t["medium"] = value(name.as_str());
+            doc["scene"] = Item::Table(t);
+        }
+
+        let mut media = ArrayOfTables::new();
+        for m in &self.media {
+            let mut t = Table::new();
+            t["name"] = value(m.name.as_str());
+            t["sigma_a"] = vec3(m.sigma_a);
+            t["sigma_s"] = vec3(m.sigma_s);
+            t["g"] = value(f64::from(m.g));
+            if let Some(b) = m.bounds {
+                let mut bounds = InlineTable::new();
+                bounds.insert(
+                    "min",
+                    Array::from_iter(b.min.to_array().map(f64::from)).into(),
+                );
+                bounds.insert(
+                    "max",
+                    Array::from_iter(b.max.to_array().map(f64::from)).into(),
+                );
+                t["bounds"] = value(bounds);
+            }
+            media.push(t);
+        }
+        let mut materials = ArrayOfTables::new();
+        for m in &self.materials {
+            let mut t = Table::new();
+            t["name"] = value(m.name.as_str());
+            match m.kind {
+                MaterialKind::Diffuse { reflectance } => {
+                    t["type"] = value("diffuse");
+                    t["reflectance"] = vec3(reflectance);
+                }
+                MaterialKind::Mirror { reflectance } => {
+                    t["type"] = value("mirror");
+                    t["reflectance"] = vec3(reflectance);
+                }
+                MaterialKind::Dielectric { ior } => {
+                    t["type"] = value("dielectric");
+                    t["ior"] = value(f64::from(ior));
+                }
+            }
+            materials.push(t);
+        }
+        let mut shapes = ArrayOfTables::new();
+        for m in &self.meshes {
+            // The placeholder: any valid quad; its geometry is replaced after parsing.
+            let mut t = Table::new();
+            t["type"] = value("quad");
+            t["origin"] = vec3(Vec3::ZERO);
+            t["edge_u"] = vec3(Vec3::X);
+            t["edge_v"] = vec3(Vec3::Z);
+            if let Some(name) = &m.material {
+                t["material"] = value(name.as_str());
+            }
+            t["emission"] = vec3(m.emission);
+            shapes.push(t);
+        }
+        let mut lights = ArrayOfTables::new();
+        for l in &self.lights {
+            let mut t = Table::new();
+            match l {
+                LightDesc::Point {
+                    position,
+                    intensity,
+                } => {
+                    t["type"] = value("point");
+                    t["position"] = vec3(*position);
+                    t["intensity"] = vec3(*intensity);
+                }
+                LightDesc::Spot {
+                    position,
+                    to,
+                    intensity,
+                    cone_deg,
+                    falloff_start_deg,
+                } => {
+                    t["type"] = value("spot");
+                    t["position"] = vec3(*position);
+                    t["to"] = vec3(*to);
+                    t["intensity"] = vec3(*intensity);
+                    t["cone"] = value(f64::from(*cone_deg));
+                    t["falloff_start"] = value(f64::from(*falloff_start_deg));
+                }
+            }
+            lights.push(t);
+        }
+        for (key, tables) in [
+            ("medium", media),
+            ("material", materials),
+            ("shape", shapes),
+            ("light", lights),
+        ] {
+            if !tables.is_empty() {
+                doc[key] = Item::ArrayOfTables(tables);
+            }
+        }
+        doc.to_string()
+    }
+
+    /// Validates the scene with the scene file's rules. On success the mesh data moves into
+    /// the scene (the builder is spent); on failure the builder is left as it was, so the host
+    /// can fix it and commit again.
+    pub fn build(&mut self) -> Result<Scene, SceneError> {
+        let text = self.to_toml();
+        let mut scene = parse_str(&text, &PathBuf::from(IN_MEMORY), &[]).map_err(|mut e| {
+            // Line and column point into the generated document, which the host never sees.
+            e.location = None;
+            e
+        })?;
+        scene.source = PathBuf::new();
+        if let Some(r) = &self.render {
+            scene.render.seed = r.seed;
+        }
+        debug_assert_eq!(scene.shapes.len(), self.meshes.len());
+        for (shape, mesh) in scene.shapes.iter_mut().zip(&mut self.meshes) {
+            shape.geometry = Geometry::Mesh {
+                positions: std::mem::take(&mut mesh.positions),
+                indices: std::mem::take(&mut mesh.indices),
+                file: PathBuf::new(),
+            };
+        }
+        self.meshes.clear();
+        Ok(scene)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn minimal() -> SceneBuilder {
+        SceneBuilder {
+            render: Some(RenderSettings {
+                width: 8,
+                height: 4,
+                spp: 1,
+                seed: u64::MAX,
+                max_depth: 4,
+            }),
+            camera: Some(CameraDesc {
+                from: Vec3::new(0.0, 1.0, -4.0),
+                to: Vec3::new(0.0, 1.0, 0.0),
+                up: Vec3::Y,
+                fov_deg: 40.0,
+            }),
+            lights: vec![LightDesc::Point {
+                position: Vec3::Y,
+                intensity: Vec3::splat(1.0),
+            }],
+            ..Default::default()
+        }
+    }
+
+    #[test]
+    fn a_minimal_scene_builds_and_keeps_a_full_u64_seed() {
+        let scene = minimal().build().unwrap();
+        assert_eq!(scene.render.seed, u64::MAX);
+        assert_eq!(scene.render.width, 8);
+    }
+
+    #[test]
+    fn errors_are_keyed_like_the_file_without_a_location() {
+        let mut b = minimal();
+        b.media.push(MediumDesc {
+            name: "fog".into(),
+            sigma_a: Vec3::ZERO,
+            sigma_s: Vec3::ONE,
+            g: 1.5,
+            bounds: None,
+        });
+        let e = b.build().unwrap_err();
+        assert_eq!(e.key, "medium.0.g");
+        assert_eq!(e.location, None);
+        let mut b = minimal();
+        b.meshes.push(MeshShape {
+            material: Some("nope".into()),
+            ..Default::default()
+        });
+        assert_eq!(b.build().unwrap_err().key, "shape.0.material");
+    }
+
+    #[test]
+    fn an_emissive_mesh_is_a_light_and_gets_its_geometry() {
+        let mut b = minimal();
+        b.lights.clear();
+        let mesh = MeshShape {
+            positions: vec![Vec3::ZERO, Vec3::X, Vec3::Z],
+            indices: vec![[0, 1, 2]],
+            material: None,
+            emission: Vec3::ONE,
+        };
+        check_mesh_shape(0, &mesh).unwrap();
+        b.meshes.push(mesh);
+        let scene = b.build().unwrap();
+        assert!(
+            matches!(&scene.shapes[0].geometry, Geometry::Mesh { indices, .. } if indices.len() == 1)
+        );
+    }
+
+    #[test]
+    fn bad_meshes_are_refused_with_the_loader_rules() {
+        let bad_index = MeshShape {
+            positions: vec![Vec3::ZERO; 3],
+            indices: vec![[0, 1, 3]],
+            ..Default::default()
+        };
+        assert!(check_mesh_shape(2, &bad_index).unwrap_err().key == "shape.2");
+        let huge = MeshShape {
+            positions: vec![Vec3::splat(1e30); 3],
+            indices: vec![[0, 1, 2]],
+            ..Default::default()
+        };
+        assert!(check_mesh_shape(0, &huge).is_err());
+    }
+}

@@ -1,0 +1,632 @@
+//! `beamrad_scene`: a scene loaded from a file (committed at once) or built from memory
+//! (`beamrad_scene_new`, then `*_set_*` / `*_add_*` calls, then `beamrad_scene_commit`).
+//!
+//! A scene under construction is a [`SceneBuilder`] behind a `Mutex` (edits from several
+//! threads are serialised, in whatever order they arrive); a committed scene is an immutable
+//! `Arc<Scene>` that any number of threads may prepare.
+
+use std::ffi::c_char;
+use std::path::Path;
+use std::sync::{Arc, Mutex, MutexGuard};
+
+use crate::math::{Aabb, Vec3};
+use crate::scene::{
+    parse_str, Backend, CameraDesc, EstimatorKind, IntegratorSettings, Kernel, LightDesc,
+    MaterialDesc, MaterialKind, MediumDesc, Override, RenderSettings, Scene,
+};
+
+use super::builder::{check_mesh_shape, MeshShape, SceneBuilder};
+use super::error::{guard, ApiError, ApiResult, ErrorCode};
+use super::handle::{borrow, new_handle, ref_count, release, retain};
+use super::{c_str, opt_c_str, slice, vec3, vec3_or, write_out};
+
+enum SceneState {
+    Building(Box<SceneBuilder>),
+    Committed(Arc<Scene>),
+}
+
+/// The object behind a `beamrad_scene*`.
+pub struct SceneHandle {
+    state: Mutex<SceneState>,
+}
+
+impl SceneHandle {
+    fn lock(&self) -> MutexGuard<'_, SceneState> {
+        // A panic while holding the lock leaves a builder at worst half-edited; it is still
+        // a well-formed value that commit validates, so poisoning need not spread.
+        self.state.lock().unwrap_or_else(|e| e.into_inner())
+    }
+
+    /// The builder, or an error when the scene is already committed.
+    fn edit<R>(&self, f: impl FnOnce(&mut SceneBuilder) -> ApiResult<R>) -> ApiResult<R> {
+        match &mut *self.lock() {
+            SceneState::Building(b) => f(b),
+            SceneState::Committed(_) => Err(ApiError::wrong_state(
+                "the scene is committed (or was loaded from a file) and can no longer be edited",
+            )),
+        }
+    }
+
+    /// The validated scene, or an error when it is still under construction.
+    pub(crate) fn committed(&self) -> ApiResult<Arc<Scene>> {
+        match &*self.lock() {
+            SceneState::Committed(s) => Ok(s.clone()),
+            SceneState::Building(_) => Err(ApiError::wrong_state(
+                "the scene is not committed: call beamrad_scene_commit first",
+            )),
+        }
+    }
+}
+
+/// `beamrad_render_settings`.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct RenderSettingsC {
+    pub width: u32,
+    pub height: u32,
+    pub spp: u32,
+    pub max_depth: u32,
+    pub seed: u64,
+}
+
+/// `beamrad_integrator_settings`; the enums are C `int`s, range-checked on use.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct IntegratorSettingsC {
+    pub estimator: i32,
+    pub backend: i32,
+    pub kernel: i32,
+    pub path_spp: u32,
+    pub volume_photons: u64,
+    pub surface_photons: u64,
+    pub k: u64,
+    pub radius: f32,
+    pub step: f32,
+}
+
+fn enum_value<T: Copy>(value: i32, what: &str, values: &[(i32, T)]) -> ApiResult<T> {
+    values
+        .iter()
+        .find(|(v, _)| *v == value)
+        .map(|(_, t)| *t)
+        .ok_or_else(|| ApiError::invalid(format!("{value} is not a valid {what}")))
+}
+
+/// A count from C as `usize`; one beyond `usize` saturates so the parser's range check
+/// reports it.
+fn to_usize(n: u64) -> usize {
+    usize::try_from(n).unwrap_or(usize::MAX)
+}
+
+fn get_handle<'a>(scene: *const SceneHandle) -> ApiResult<&'a SceneHandle> {
+    // SAFETY: the header's contract: a scene handle is NULL or live during the call.
+    unsafe { borrow(scene, "scene") }
+}
+
+/// The reference count of a scene handle (for tests of retain/release; not exported to C).
+///
+/// # Safety
+/// `scene` is a live handle.
+#[doc(hidden)]
+pub unsafe fn scene_ref_count(scene: *const SceneHandle) -> usize {
+    // SAFETY: forwarded contract.
+    unsafe { ref_count(scene) }
+}
+
+/// `beamrad_scene_load`: reads and validates a scene file, with optional `--set`-style
+/// overrides (`keys[i] = values[i]`, e.g. `"integrator.volume_photons"`, `"200000"`).
+///
+/// # Safety
+/// `path` is a C string; `keys` and `values` point to `override_count` C strings each (may be
+/// NULL when the count is 0); `out` is writable.
+#[no_mangle]
+pub unsafe extern "C" fn beamrad_scene_load(
+    path: *const c_char,
+    keys: *const *const c_char,
+    values: *const *const c_char,
+    override_count: usize,
+    out: *mut *mut SceneHandle,
+) -> ErrorCode {
+    guard(|| {
+        super::check_ptr(out.cast_const(), "out")?;
+        // SAFETY: the header's contract for `path`.
+        let path = Path::new(unsafe { c_str(path, "path") }?);
+        let mut overrides = Vec::with_capacity(override_count.min(1024));
+        if override_count > 0 {
+            // SAFETY: the header's contract: `override_count` pointers each.
+            let (keys, values) = unsafe {
+                (
+                    slice(keys, override_count, "keys")?,
+                    slice(values, override_count, "values")?,
+                )
+            };
+            for (i, (&k, &v)) in keys.iter().zip(values).enumerate() {
+                // SAFETY: each entry is a C string by the header's contract (NULL refused).
+                let (key, value) = unsafe {
+                    (
+                        c_str(k, &format!("keys[{i}]"))?,
+                        c_str(v, &format!("values[{i}]"))?,
+                    )
+                };
+                if key.trim().is_empty() {
+                    return Err(ApiError::invalid(format!("keys[{i}] is empty")));
+                }
+                overrides.push(Override {
+                    key: key.trim().to_string(),
+                    value: value.trim().to_string(),
+                });
+            }
+        }
+        // Read here rather than in `scene::load` so that an unreadable file is an I/O error
+        // and everything the parser refuses is a scene error.
+        let text = std::fs::read_to_string(path).map_err(|e| {
+            ApiError::new(
+                ErrorCode::Io,
+                format!("{}: cannot read the scene file: {e}", path.display()),
+            )
+        })?;
+        let scene = parse_str(&text, path, &overrides)?;
+        let handle = new_handle(SceneHandle {
+            state: Mutex::new(SceneState::Committed(Arc::new(scene))),
+        });
+        // SAFETY: `out` checked non-NULL and aligned above.
+        unsafe { out.write(handle) };
+        Ok(())
+    })
+}
+
+/// `beamrad_scene_new`: an empty scene under construction.
+///
+/// # Safety
+/// `out` is NULL (an error) or writable.
+#[no_mangle]
+pub unsafe extern "C" fn beamrad_scene_new(out: *mut *mut SceneHandle) -> ErrorCode {
+    guard(|| {
+        super::check_ptr(out.cast_const(), "out")?;
+        let handle = new_handle(SceneHandle {
+            state: Mutex::new(SceneState::Building(Box::default())),
+        });
+        // SAFETY: checked above.
+        unsafe { write_out(out, handle, "out") }
+    })
+}
+
+/// `beamrad_scene_retain`.
+///
+/// # Safety
+/// `scene` is NULL (an error) or a live handle.
+#[no_mangle]
+pub unsafe extern "C" fn beamrad_scene_retain(scene: *mut SceneHandle) -> ErrorCode {
+    // SAFETY: forwarded contract.
+    guard(|| unsafe { retain(scene.cast_const(), "scene") })
+}
+
+/// `beamrad_scene_release`.
+///
+/// # Safety
+/// `scene` is NULL (an error) or a live handle whose reference the caller gives up.
+#[no_mangle]
+pub unsafe extern "C" fn beamrad_scene_release(scene: *mut SceneHandle) -> ErrorCode {
+    // SAFETY: forwarded contract.
+    guard(|| unsafe { release(scene.cast_const(), "scene") })
+}
+
+/// `beamrad_render_settings_default`: `width = height = 0` (to be set), `spp = 1`,
+/// `max_depth = 16`, `seed = 0`.
+///
+/// # Safety
+/// `out` is NULL (an error) or writable.
+#[no_mangle]
+pub unsafe extern "C" fn beamrad_render_settings_default(out: *mut RenderSettingsC) -> ErrorCode {
+    guard(|| {
+        let d = RenderSettingsC {
+            width: 0,
+            height: 0,
+            spp: 1,
+            max_depth: 16,
+            seed: 0,
+        };
+        // SAFETY: forwarded contract.
+        unsafe { write_out(out, d, "out") }
+    })
+}
+
+/// `beamrad_integrator_settings_default`: the scene file's defaults.
+///
+/// # Safety
+/// `out` is NULL (an error) or writable.
+#[no_mangle]
+pub unsafe extern "C" fn beamrad_integrator_settings_default(
+    out: *mut IntegratorSettingsC,
+) -> ErrorCode {
+    guard(|| {
+        let d = IntegratorSettings::default();
+        let c = IntegratorSettingsC {
+            estimator: d.estimator as i32,
+            backend: d.backend as i32,
+            kernel: d.kernel as i32,
+            path_spp: d.path_spp,
+            volume_photons: d.volume_photons as u64,
+            surface_photons: d.surface_photons as u64,
+            k: d.k as u64,
+            radius: d.radius,
+            step: d.step,
+        };
+        // SAFETY: forwarded contract.
+        unsafe { write_out(out, c, "out") }
+    })
+}
+
+/// `beamrad_scene_set_render`.
+///
+/// # Safety
+/// `scene` is NULL or live; `settings` is NULL or readable.
+#[no_mangle]
+pub unsafe extern "C" fn beamrad_scene_set_render(
+    scene: *mut SceneHandle,
+    settings: *const RenderSettingsC,
+) -> ErrorCode {
+    guard(|| {
+        let scene = get_handle(scene)?;
+        // SAFETY: forwarded contract (one struct).
+        let s = unsafe { slice(settings, 1, "settings") }?[0];
+        scene.edit(|b| {
+            b.render = Some(RenderSettings {
+                width: s.width,
+                height: s.height,
+                spp: s.spp,
+                seed: s.seed,
+                max_depth: s.max_depth,
+            });
+            Ok(())
+        })
+    })
+}
+
+/// `beamrad_scene_set_camera`: `up` may be NULL for `[0, 1, 0]`.
+///
+/// # Safety
+/// `scene` is NULL or live; `from`, `to` are `float[3]`; `up` is NULL or `float[3]`.
+#[no_mangle]
+pub unsafe extern "C" fn beamrad_scene_set_camera(
+    scene: *mut SceneHandle,
+    from: *const f32,
+    to: *const f32,
+    up: *const f32,
+    fov_deg: f32,
+) -> ErrorCode {
+    guard(|| {
+        let scene = get_handle(scene)?;
+        // SAFETY: forwarded contract.
+        let camera = unsafe {
+            CameraDesc {
+                from: vec3(from, "from")?,
+                to: vec3(to, "to")?,
+                up: vec3_or(up, Vec3::Y, "up")?,
+                fov_deg,
+            }
+        };
+        scene.edit(|b| {
+            b.camera = Some(camera);
+            Ok(())
+        })
+    })
+}
+
+/// `beamrad_scene_set_integrator`.
+///
+/// # Safety
+/// `scene` is NULL or live; `settings` is NULL or readable.
+#[no_mangle]
+pub unsafe extern "C" fn beamrad_scene_set_integrator(
+    scene: *mut SceneHandle,
+    settings: *const IntegratorSettingsC,
+) -> ErrorCode {
+    guard(|| {
+        let scene = get_handle(scene)?;
+        // SAFETY: forwarded contract (one struct).
+        let s = unsafe { slice(settings, 1, "settings") }?[0];
+        let integrator = IntegratorSettings {
+            estimator: enum_value(
+                s.estimator,
+                "beamrad_estimator",
+                &[
+                    (0, EstimatorKind::Beam),
+                    (1, EstimatorKind::Conventional),
+                    (2, EstimatorKind::Path),
+                ],
+            )?,
+            volume_photons: to_usize(s.volume_photons),
+            surface_photons: to_usize(s.surface_photons),
+            k: to_usize(s.k),
+            radius: s.radius,
+            step: s.step,
+            backend: enum_value(
+                s.backend,
+                "beamrad_backend",
+                &[(0, Backend::Bbh), (1, Backend::Embree), (2, Backend::Brute)],
+            )?,
+            path_spp: s.path_spp,
+            kernel: enum_value(
+                s.kernel,
+                "beamrad_kernel",
+                &[(0, Kernel::Constant), (1, Kernel::Biweight)],
+            )?,
+        };
+        scene.edit(|b| {
+            b.integrator = integrator;
+            Ok(())
+        })
+    })
+}
+
+/// `beamrad_scene_add_material`: `reflectance` for diffuse and mirror (NULL for dielectric),
+/// `ior` for dielectric (ignored otherwise).
+///
+/// # Safety
+/// `scene` is NULL or live; `name` a C string; `reflectance` NULL or `float[3]`.
+#[no_mangle]
+pub unsafe extern "C" fn beamrad_scene_add_material(
+    scene: *mut SceneHandle,
+    name: *const c_char,
+    material_type: i32,
+    reflectance: *const f32,
+    ior: f32,
+) -> ErrorCode {
+    guard(|| {
+        let scene = get_handle(scene)?;
+        // SAFETY: forwarded contract.
+        let name = unsafe { c_str(name, "name") }?.to_string();
+        let ty = enum_value(
+            material_type,
+            "beamrad_material_type",
+            &[(0, 0), (1, 1), (2, 2)],
+        )?;
+        // SAFETY: the header's contract for `reflectance` (NULL is refused by `vec3`).
+        let reflectance = || unsafe { vec3(reflectance, "reflectance") };
+        let kind = match ty {
+            0 => MaterialKind::Diffuse {
+                reflectance: reflectance()?,
+            },
+            1 => MaterialKind::Mirror {
+                reflectance: reflectance()?,
+            },
+            _ => MaterialKind::Dielectric { ior },
+        };
+        scene.edit(|b| {
+            b.materials.push(MaterialDesc { name, kind });
+            Ok(())
+        })
+    })
+}
+
+/// Copies a flat C array of triples into a `Vec` (one `f` per triple), reporting an
+/// allocation failure as out-of-memory rather than aborting.
+fn copy_triples<T: Copy, U>(src: &[T], f: impl Fn(&[T]) -> U, what: &str) -> ApiResult<Vec<U>> {
+    let n = src.len() / 3;
+    let mut v = Vec::new();
+    v.try_reserve_exact(n).map_err(|_| {
+        ApiError::new(
+            ErrorCode::OutOfMemory,
+            format!("cannot allocate a copy of `{what}` ({n} triples)"),
+        )
+    })?;
+    v.extend(src.chunks_exact(3).map(f));
+    Ok(v)
+}
+
+/// `beamrad_scene_add_mesh`: `vertex_count` xyz triples and `triangle_count` index triples,
+/// copied; checked at once with the mesh-file rules.
+///
+/// # Safety
+/// `scene` is NULL or live; `vertices` holds `3 * vertex_count` floats, `indices`
+/// `3 * triangle_count` uint32s; `material` is NULL or a C string; `emission` NULL or
+/// `float[3]`.
+#[no_mangle]
+pub unsafe extern "C" fn beamrad_scene_add_mesh(
+    scene: *mut SceneHandle,
+    vertices: *const f32,
+    vertex_count: usize,
+    indices: *const u32,
+    triangle_count: usize,
+    material: *const c_char,
+    emission: *const f32,
+) -> ErrorCode {
+    guard(|| {
+        let scene = get_handle(scene)?;
+        let triples = |n: usize, what: &str| {
+            n.checked_mul(3)
+                .ok_or_else(|| ApiError::invalid(format!("`{what}` has an impossible count {n}")))
+        };
+        // SAFETY: forwarded contract (the counts are of triples).
+        let (v, i, material, emission) = unsafe {
+            (
+                slice(vertices, triples(vertex_count, "vertices")?, "vertices")?,
+                slice(indices, triples(triangle_count, "indices")?, "indices")?,
+                opt_c_str(material, "material")?.map(str::to_string),
+                vec3_or(emission, Vec3::ZERO, "emission")?,
+            )
+        };
+        let mesh = MeshShape {
+            positions: copy_triples(v, |c| Vec3::new(c[0], c[1], c[2]), "vertices")?,
+            indices: copy_triples(i, |c| [c[0], c[1], c[2]], "indices")?,
+            material,
+            emission,
+        };
+        scene.edit(|b| {
+            check_mesh_shape(b.meshes.len(), &mesh)?;
+            b.meshes.push(mesh);
+            Ok(())
+        })
+    })
+}
+
+/// `beamrad_scene_add_point_light`: intensity in W/sr.
+///
+/// # Safety
+/// `scene` is NULL or live; `position` and `intensity` are `float[3]`.
+#[no_mangle]
+pub unsafe extern "C" fn beamrad_scene_add_point_light(
+    scene: *mut SceneHandle,
+    position: *const f32,
+    intensity: *const f32,
+) -> ErrorCode {
+    guard(|| {
+        let scene = get_handle(scene)?;
+        // SAFETY: forwarded contract.
+        let light = unsafe {
+            LightDesc::Point {
+                position: vec3(position, "position")?,
+                intensity: vec3(intensity, "intensity")?,
+            }
+        };
+        scene.edit(|b| {
+            b.lights.push(light);
+            Ok(())
+        })
+    })
+}
+
+/// `beamrad_scene_add_spot_light`: half-angles in degrees, `falloff_start_deg <= cone_deg`.
+///
+/// # Safety
+/// `scene` is NULL or live; `position`, `to` and `intensity` are `float[3]`.
+#[no_mangle]
+pub unsafe extern "C" fn beamrad_scene_add_spot_light(
+    scene: *mut SceneHandle,
+    position: *const f32,
+    to: *const f32,
+    intensity: *const f32,
+    cone_deg: f32,
+    falloff_start_deg: f32,
+) -> ErrorCode {
+    guard(|| {
+        let scene = get_handle(scene)?;
+        // SAFETY: forwarded contract.
+        let light = unsafe {
+            LightDesc::Spot {
+                position: vec3(position, "position")?,
+                to: vec3(to, "to")?,
+                intensity: vec3(intensity, "intensity")?,
+                cone_deg,
+                falloff_start_deg,
+            }
+        };
+        scene.edit(|b| {
+            b.lights.push(light);
+            Ok(())
+        })
+    })
+}
+
+/// `beamrad_scene_add_medium`: homogeneous; `bounds_min`/`bounds_max` both NULL (unbounded:
+/// present only as the global medium) or both `float[3]`.
+///
+/// # Safety
+/// `scene` is NULL or live; `name` a C string; `sigma_a`, `sigma_s` `float[3]`; the bounds
+/// NULL or `float[3]`.
+#[no_mangle]
+pub unsafe extern "C" fn beamrad_scene_add_medium(
+    scene: *mut SceneHandle,
+    name: *const c_char,
+    sigma_a: *const f32,
+    sigma_s: *const f32,
+    g: f32,
+    bounds_min: *const f32,
+    bounds_max: *const f32,
+) -> ErrorCode {
+    guard(|| {
+        let scene = get_handle(scene)?;
+        let bounds = match (bounds_min.is_null(), bounds_max.is_null()) {
+            (true, true) => None,
+            // SAFETY: forwarded contract.
+            (false, false) => Some(unsafe {
+                Aabb::new(
+                    vec3(bounds_min, "bounds_min")?,
+                    vec3(bounds_max, "bounds_max")?,
+                )
+            }),
+            _ => {
+                return Err(ApiError::invalid(
+                    "`bounds_min` and `bounds_max` must be both NULL (unbounded) or both set",
+                ))
+            }
+        };
+        // SAFETY: forwarded contract.
+        let medium = unsafe {
+            MediumDesc {
+                name: c_str(name, "name")?.to_string(),
+                sigma_a: vec3(sigma_a, "sigma_a")?,
+                sigma_s: vec3(sigma_s, "sigma_s")?,
+                g,
+                bounds,
+            }
+        };
+        scene.edit(|b| {
+            b.media.push(medium);
+            Ok(())
+        })
+    })
+}
+
+/// `beamrad_scene_set_global_medium`: the (unbounded) medium that fills all space; NULL clears.
+///
+/// # Safety
+/// `scene` is NULL or live; `name` NULL or a C string.
+#[no_mangle]
+pub unsafe extern "C" fn beamrad_scene_set_global_medium(
+    scene: *mut SceneHandle,
+    name: *const c_char,
+) -> ErrorCode {
+    guard(|| {
+        let scene = get_handle(scene)?;
+        // SAFETY: forwarded contract.
+        let name = unsafe { opt_c_str(name, "name") }?.map(str::to_string);
+        scene.edit(|b| {
+            b.global_medium = name;
+            Ok(())
+        })
+    })
+}
+
+/// `beamrad_scene_commit`: validates the scene with the scene file's rules; afterwards it is
+/// immutable. On a validation error the scene stays editable.
+///
+/// # Safety
+/// `scene` is NULL or live.
+#[no_mangle]
+pub unsafe extern "C" fn beamrad_scene_commit(scene: *mut SceneHandle) -> ErrorCode {
+    guard(|| {
+        let handle = get_handle(scene)?;
+        let mut state = handle.lock();
+        let built = match &mut *state {
+            SceneState::Building(b) => b.build()?,
+            SceneState::Committed(_) => {
+                return Err(ApiError::wrong_state("the scene is already committed"))
+            }
+        };
+        *state = SceneState::Committed(Arc::new(built));
+        Ok(())
+    })
+}
+
+/// `beamrad_scene_get_image_size`: the committed scene's `render.width` and `render.height`.
+///
+/// # Safety
+/// `scene` is NULL or live; `width` and `height` writable.
+#[no_mangle]
+pub unsafe extern "C" fn beamrad_scene_get_image_size(
+    scene: *const SceneHandle,
+    width: *mut u32,
+    height: *mut u32,
+) -> ErrorCode {
+    guard(|| {
+        let s = get_handle(scene)?.committed()?;
+        super::check_ptr(height.cast_const(), "height")?;
+        // SAFETY: forwarded contract.
+        unsafe {
+            write_out(width, s.render.width, "width")?;
+            write_out(height, s.render.height, "height")
+        }
+    })
+}
