@@ -1,0 +1,296 @@
+/*
+ * beamrad.h: the C API of beamrad, volumetric photon mapping with the beam radiance estimate
+ * (Jarosz, Zwicker & Jensen, EG 2008). C99 and C++ compatible. Hand-written; the test suite
+ * checks that every function declared here is exported by libbeamrad.so and that the structs
+ * match the library's layout.
+ *
+ * USAGE
+ *   Build or load a scene (beamrad_scene), commit it, prepare it (beamrad_prepared: the photon
+ *   maps and the photon-disc hierarchy), then query beam radiance along your rays or render
+ *   images into your buffers. Units and rules are those of the scene file format: lengths in
+ *   scene units, coefficients per unit, angles in degrees, colours linear RGB.
+ *
+ * ERRORS
+ *   Every function returns a beamrad_error (BEAMRAD_OK = 0), except beamrad_last_error_code()
+ *   and beamrad_last_error_message(), which read the error channel. Each call also records its
+ *   outcome as the calling thread's last error: beamrad_last_error_message() returns a
+ *   thread-local, NUL-terminated message ("" after a success) that stays valid until the next
+ *   beamrad_ call on that thread. NULL handles, NULL or misaligned pointers, zero or wrong
+ *   counts, invalid enum values, invalid rays and calls in the wrong order return an error and
+ *   never crash; a bug inside the library (a panic) returns BEAMRAD_ERROR_INTERNAL. On an
+ *   error, out-parameters and output buffers are left untouched unless stated otherwise.
+ *   Scene validation errors name the key as in a scene file; in-memory scenes number their
+ *   arrays in the order of the add calls: "medium.N", "material.N", "shape.N" (meshes),
+ *   "light.N" (point and spot lights share one counter).
+ *
+ * HANDLES
+ *   Handles are opaque and reference-counted: *_new / *_load return a handle with a count of
+ *   1, *_retain adds one, *_release removes one and frees the object at zero. Counting is
+ *   atomic, so handles may be retained and released on any thread. A released handle must not
+ *   be used (this cannot be detected); NULL is BEAMRAD_ERROR_INVALID_HANDLE. A prepared
+ *   handle keeps its own copy of the scene: the scene may be released right after
+ *   beamrad_prepared_new.
+ *
+ * THREAD SAFETY (the only place it is stated)
+ *   - Every function may be called from any thread.
+ *   - A scene under construction may be edited from several threads; the edits are
+ *     serialised by a lock, in whatever order they arrive. Once committed (or loaded from a
+ *     file) a scene is immutable and may be prepared from any number of threads at once.
+ *   - A prepared handle is immutable: any number of threads may call
+ *     beamrad_prepared_beam_radiance and beamrad_prepared_render on it concurrently.
+ *     beam_radiance runs on the calling thread; render and prepare use the library's own
+ *     worker threads.
+ *   - Callbacks receive the caller's `void* user` untouched. They are called from library
+ *     worker threads, one call at a time (never concurrently), and only before the call that
+ *     was given them returns. They must not throw C++ exceptions or longjmp out.
+ *   - Buffers passed in must stay valid and unmodified during the call; output buffers must
+ *     not overlap input buffers.
+ */
+#ifndef BEAMRAD_H
+#define BEAMRAD_H
+
+#include <stddef.h>
+#include <stdint.h>
+
+#ifdef __cplusplus
+extern "C" {
+#endif
+
+/* The version of this header; beamrad_version() reports the library's. */
+#define BEAMRAD_VERSION_MAJOR 0
+#define BEAMRAD_VERSION_MINOR 1
+#define BEAMRAD_VERSION_PATCH 0
+
+/* ---------------------------------------------------------------------------------------- */
+/* Errors                                                                                   */
+
+typedef enum beamrad_error {
+  BEAMRAD_OK = 0,
+  BEAMRAD_ERROR_INVALID_ARGUMENT = 1, /* bad pointer, size, count, enum, string, ray */
+  BEAMRAD_ERROR_INVALID_HANDLE = 2,   /* a NULL handle */
+  BEAMRAD_ERROR_WRONG_STATE = 3,      /* a call in the wrong order (see each function) */
+  BEAMRAD_ERROR_IO = 4,               /* a file that cannot be read or written */
+  BEAMRAD_ERROR_SCENE = 5,            /* the scene fails validation (key and reason given) */
+  BEAMRAD_ERROR_OUT_OF_MEMORY = 6,    /* the photon maps or a copy would not fit */
+  BEAMRAD_ERROR_CANCELLED = 7,        /* a progress callback returned non-zero */
+  BEAMRAD_ERROR_RUNTIME = 8,          /* Embree or the thread pool failed */
+  BEAMRAD_ERROR_INTERNAL = 9          /* a bug in beamrad (a caught panic) */
+} beamrad_error;
+
+/* The result of the last beamrad_ call on this thread (not changed by this call). */
+beamrad_error beamrad_last_error_code(void);
+
+/* The message of the last beamrad_ call on this thread, "" after a success. Thread-local;
+ * valid until the next beamrad_ call on this thread. Never NULL. */
+const char* beamrad_last_error_message(void);
+
+/* The library's version (compare with BEAMRAD_VERSION_*). */
+beamrad_error beamrad_version(uint32_t* major, uint32_t* minor, uint32_t* patch);
+
+/* ---------------------------------------------------------------------------------------- */
+/* Types                                                                                    */
+
+typedef struct beamrad_scene beamrad_scene;
+typedef struct beamrad_prepared beamrad_prepared;
+
+typedef enum beamrad_estimator {
+  BEAMRAD_ESTIMATOR_BEAM = 0,         /* the beam radiance estimate (default) */
+  BEAMRAD_ESTIMATOR_CONVENTIONAL = 1, /* ray marching with a volume radiance estimate */
+  BEAMRAD_ESTIMATOR_PATH = 2          /* unbiased volumetric path tracing (reference) */
+} beamrad_estimator;
+
+typedef enum beamrad_backend {
+  BEAMRAD_BACKEND_BBH = 0,    /* pure-Rust bounding-box hierarchy (default) */
+  BEAMRAD_BACKEND_EMBREE = 1, /* Embree BVH over photon discs */
+  BEAMRAD_BACKEND_BRUTE = 2   /* every photon tested: the oracle (slow) */
+} beamrad_backend;
+
+typedef enum beamrad_kernel {
+  BEAMRAD_KERNEL_CONSTANT = 0, /* 1 / (pi r^2) (default) */
+  BEAMRAD_KERNEL_BIWEIGHT = 1  /* (3 / pi) (1 - d^2/r^2)^2 / r^2 */
+} beamrad_kernel;
+
+typedef enum beamrad_material_type {
+  BEAMRAD_MATERIAL_DIFFUSE = 0,   /* reflectance in [0, 1] */
+  BEAMRAD_MATERIAL_MIRROR = 1,    /* reflectance in [0, 1] */
+  BEAMRAD_MATERIAL_DIELECTRIC = 2 /* smooth glass, ior > 0 */
+} beamrad_material_type;
+
+/* The scene file's [render] table. Start from beamrad_render_settings_default(). */
+typedef struct beamrad_render_settings {
+  uint32_t width;     /* pixels, 1..32768 (default 0: must be set) */
+  uint32_t height;    /* pixels, 1..32768 (default 0: must be set) */
+  uint32_t spp;       /* camera samples per pixel, >= 1 (default 1) */
+  uint32_t max_depth; /* scattering events on a light path, >= 1 (default 16) */
+  uint64_t seed;      /* default 0; same seed and settings = same result, any thread count */
+} beamrad_render_settings;
+
+/* The scene file's [integrator] table. Start from beamrad_integrator_settings_default(). */
+typedef struct beamrad_integrator_settings {
+  beamrad_estimator estimator; /* default BEAM */
+  beamrad_backend backend;     /* beam estimator only; default BBH */
+  beamrad_kernel kernel;       /* beam estimator only; default CONSTANT */
+  uint32_t path_spp;           /* samples per pixel of the PATH estimator (default 64) */
+  uint64_t volume_photons;     /* photons to store in the volume map (default 1000000) */
+  uint64_t surface_photons;    /* photons to store on diffuse surfaces, 0 = none (200000) */
+  uint64_t k;                  /* nearest neighbours, >= 1 (default 50) */
+  float radius;                /* > 0: fixed photon radius; 0: adaptive from k-NN (default) */
+  float step;                  /* ray-marching step, CONVENTIONAL only, > 0 (default 0.1) */
+} beamrad_integrator_settings;
+
+/* A ray segment: origin + t dir for t in [tmin, tmax]. dir need not be unit length (t is
+ * measured in units of |dir|, as in Embree). Valid rays have finite components of magnitude
+ * at most 1e18, a non-zero dir and 0 <= tmin <= tmax, tmin finite (tmax may be INFINITY). */
+typedef struct beamrad_ray {
+  float origin[3];
+  float dir[3];
+  float tmin;
+  float tmax;
+} beamrad_ray;
+
+/* Progress of a long call: `stage` names it ("volume photons", "photon discs", "render"),
+ * `done` of `total` units finished. Return 0 to go on, non-zero to cancel: the call then
+ * returns BEAMRAD_ERROR_CANCELLED (see each function for how soon it stops). */
+typedef int (*beamrad_progress_fn)(void* user, const char* stage, uint64_t done,
+                                   uint64_t total);
+
+/* ---------------------------------------------------------------------------------------- */
+/* Scenes                                                                                   */
+
+/* Reads and validates a scene file (scene format version 1), with optional overrides applied
+ * first, like the CLI's --set: keys[i] = values[i], e.g. "integrator.volume_photons" and
+ * "200000" (keys and values may be NULL when override_count is 0). The scene comes back
+ * committed. BEAMRAD_ERROR_IO: the file cannot be read; BEAMRAD_ERROR_SCENE: it is invalid
+ * (the message gives file:line:column, key and reason). */
+beamrad_error beamrad_scene_load(const char* path, const char* const* keys,
+                                 const char* const* values, size_t override_count,
+                                 beamrad_scene** out);
+
+/* An empty scene under construction. Set render settings and a camera, add lights, then
+ * beamrad_scene_commit(). */
+beamrad_error beamrad_scene_new(beamrad_scene** out);
+beamrad_error beamrad_scene_retain(beamrad_scene* scene);
+beamrad_error beamrad_scene_release(beamrad_scene* scene);
+
+/* Defaults of the two settings structs (the scene file's defaults). */
+beamrad_error beamrad_render_settings_default(beamrad_render_settings* out);
+beamrad_error beamrad_integrator_settings_default(beamrad_integrator_settings* out);
+
+/* The edits below return BEAMRAD_ERROR_WRONG_STATE on a committed scene. Values are checked
+ * by beamrad_scene_commit() with the scene file's rules, except enums and pointers (checked at
+ * once) and mesh geometry (checked at once, BEAMRAD_ERROR_SCENE). */
+
+/* Required. */
+beamrad_error beamrad_scene_set_render(beamrad_scene* scene,
+                                       const beamrad_render_settings* settings);
+
+/* Required. Perspective camera at `from` looking at `to`; `up` may be NULL for (0, 1, 0);
+ * fov_deg is the vertical field of view in (0, 180). */
+beamrad_error beamrad_scene_set_camera(beamrad_scene* scene, const float from[3],
+                                       const float to[3], const float up[3], float fov_deg);
+
+/* Optional (default: beamrad_integrator_settings_default()). */
+beamrad_error beamrad_scene_set_integrator(beamrad_scene* scene,
+                                           const beamrad_integrator_settings* settings);
+
+/* A named material. `reflectance` (float[3]) for DIFFUSE and MIRROR, may be NULL for
+ * DIELECTRIC; `ior` for DIELECTRIC, ignored otherwise. Names are unique. */
+beamrad_error beamrad_scene_add_material(beamrad_scene* scene, const char* name,
+                                         beamrad_material_type type, const float reflectance[3],
+                                         float ior);
+
+/* A triangle mesh, copied: `vertices` holds vertex_count xyz triples (3 * vertex_count
+ * floats), `indices` triangle_count index triples (3 * triangle_count uint32s, each below
+ * vertex_count). `material` names a material (NULL: black); `emission` (float[3] radiance,
+ * one-sided along the normal (v1 - v0) x (v2 - v0)) may be NULL for none: a mesh with a
+ * non-zero emission is an area light. */
+beamrad_error beamrad_scene_add_mesh(beamrad_scene* scene, const float* vertices,
+                                     size_t vertex_count, const uint32_t* indices,
+                                     size_t triangle_count, const char* material,
+                                     const float emission[3]);
+
+/* An isotropic point light; intensity in W/sr. */
+beamrad_error beamrad_scene_add_point_light(beamrad_scene* scene, const float position[3],
+                                            const float intensity[3]);
+
+/* A spot light at `position` aimed at `to`: full intensity (W/sr) inside falloff_start_deg,
+ * smooth falloff to zero at cone_deg (half-angles, 0 <= falloff_start_deg <= cone_deg < 180).
+ */
+beamrad_error beamrad_scene_add_spot_light(beamrad_scene* scene, const float position[3],
+                                           const float to[3], const float intensity[3],
+                                           float cone_deg, float falloff_start_deg);
+
+/* A homogeneous medium: absorption and scattering coefficients (float[3], >= 0) and the
+ * Henyey-Greenstein g in (-1, 1). With bounds (both float[3], min < max) it fills its box;
+ * with both NULL it is present only when named by beamrad_scene_set_global_medium(). Boxes
+ * of bounded media must not overlap. */
+beamrad_error beamrad_scene_add_medium(beamrad_scene* scene, const char* name,
+                                       const float sigma_a[3], const float sigma_s[3], float g,
+                                       const float bounds_min[3], const float bounds_max[3]);
+
+/* The unbounded medium that fills all space (by name; NULL clears). */
+beamrad_error beamrad_scene_set_global_medium(beamrad_scene* scene, const char* name);
+
+/* Validates the scene; afterwards it is immutable. BEAMRAD_ERROR_SCENE names the key and the
+ * reason, and leaves the scene editable; BEAMRAD_ERROR_WRONG_STATE if already committed. */
+beamrad_error beamrad_scene_commit(beamrad_scene* scene);
+
+/* The image size of a committed scene (BEAMRAD_ERROR_WRONG_STATE before the commit). */
+beamrad_error beamrad_scene_get_image_size(const beamrad_scene* scene, uint32_t* width,
+                                           uint32_t* height);
+
+/* ---------------------------------------------------------------------------------------- */
+/* Prepared scenes: photon maps and the photon-disc hierarchy                               */
+
+/* Builds the world, traces the photon maps and builds their hierarchy for a committed scene
+ * (BEAMRAD_ERROR_WRONG_STATE if not committed), on `threads` worker threads (0: all cores),
+ * which renders from the handle also use. `progress` may be NULL. Cancelling takes effect at
+ * the end of the photon stage under way (photon tracing is not interrupted). */
+beamrad_error beamrad_prepared_new(beamrad_scene* scene, uint32_t threads,
+                                   beamrad_progress_fn progress, void* user,
+                                   beamrad_prepared** out);
+beamrad_error beamrad_prepared_retain(beamrad_prepared* prepared);
+beamrad_error beamrad_prepared_release(beamrad_prepared* prepared);
+
+beamrad_error beamrad_prepared_get_image_size(const beamrad_prepared* prepared,
+                                              uint32_t* width, uint32_t* height);
+
+/* The beam radiance estimate of the media alone along each ray's segment (every photon
+ * depth up to max_depth; surfaces neither block nor add): rgb[3 i + c] for ray i, channel c.
+ * ray_count >= 1 and rgb_count == 3 * ray_count. Every ray is checked before any is
+ * evaluated: one invalid ray (NaN, zero direction, bad interval) fails the whole call with
+ * BEAMRAD_ERROR_INVALID_ARGUMENT naming its index, and rgb is left untouched.
+ * BEAMRAD_ERROR_WRONG_STATE when the scene has no photon discs (not the BEAM estimator, or no
+ * medium that stores volume photons). Runs on the calling thread; deterministic. */
+beamrad_error beamrad_prepared_beam_radiance(const beamrad_prepared* prepared,
+                                             const beamrad_ray* rays, size_t ray_count,
+                                             float* rgb, size_t rgb_count);
+
+/* Renders the scene's image with its estimator into `rgb`: linear RGB, row-major from the
+ * top-left pixel, rgb_count == width * height * 3 exactly. `progress` may be NULL; cancelling
+ * stops within a row of pixels (rgb is then left untouched). */
+beamrad_error beamrad_prepared_render(const beamrad_prepared* prepared, float* rgb,
+                                      size_t rgb_count, beamrad_progress_fn progress,
+                                      void* user);
+
+/* ---------------------------------------------------------------------------------------- */
+/* Images                                                                                   */
+
+/* Writes width * height linear RGB pixels (rgb_count == width * height * 3, row-major from
+ * the top) to `path`; the extension picks the format: .exr (float), .pfm, .hdr, .png and .jpg
+ * (sRGB, 8-bit). Non-finite pixels are refused; the file appears whole or not at all. */
+beamrad_error beamrad_image_write(const char* path, const float* rgb, size_t rgb_count,
+                                  uint32_t width, uint32_t height);
+
+/* ---------------------------------------------------------------------------------------- */
+/* For tests only                                                                           */
+
+/* Panics inside the library on purpose; returns BEAMRAD_ERROR_INTERNAL with a message. Lets a
+ * host check that no panic crosses the boundary and the process lives on. */
+beamrad_error beamrad_debug_panic(void);
+
+#ifdef __cplusplus
+}
+#endif
+
+#endif /* BEAMRAD_H */
