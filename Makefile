@@ -6,7 +6,7 @@ CARGO ?= cargo
 SCENE ?= scenes/smoky-box.toml
 OUT ?= out
 
-.PHONY: deps build demo test lint bench clean
+.PHONY: deps build demo test lint bench clean install check-header
 
 deps:
 	@bash scripts/install-deps.sh
@@ -28,6 +28,40 @@ lint: deps
 
 bench: deps
 	$(CARGO) bench --locked
+
+# `make install PREFIX=/opt/beamrad`: the C API (header, libbeamrad.so, libbeamrad.a) and
+# pkg-config files beamrad.pc (shared; --static adds what the archive needs) and
+# beamrad-static.pc (the archive by path). DESTDIR is honoured for packaging; CARGO_PROFILE=dev
+# installs the (faster to build) dev-profile libraries.
+PREFIX ?= /usr/local
+CARGO_PROFILE ?= release
+PROFILE_DIR := $(if $(filter dev,$(CARGO_PROFILE)),debug,$(CARGO_PROFILE))
+VERSION := $(shell sed -n 's/^version = "\(.*\)"/\1/p' Cargo.toml | head -n 1)
+
+install: deps
+	$(CARGO) build --locked --lib --profile $(CARGO_PROFILE)
+	install -d $(DESTDIR)$(PREFIX)/include $(DESTDIR)$(PREFIX)/lib/pkgconfig
+	install -m 644 ffi/include/beamrad.h $(DESTDIR)$(PREFIX)/include/
+	install -m 755 target/$(PROFILE_DIR)/libbeamrad.so $(DESTDIR)$(PREFIX)/lib/
+	install -m 644 target/$(PROFILE_DIR)/libbeamrad.a $(DESTDIR)$(PREFIX)/lib/
+	for pc in beamrad beamrad-static; do \
+	  sed -e 's|@PREFIX@|$(PREFIX)|g' -e 's|@VERSION@|$(VERSION)|g' ffi/$$pc.pc.in \
+	    > $(DESTDIR)$(PREFIX)/lib/pkgconfig/$$pc.pc; \
+	done
+	@echo "installed into $(DESTDIR)$(PREFIX); build with: c++ app.cpp \$$(pkg-config --cflags --libs beamrad)"
+
+# The header's acceptance checks alone (tests/capi.rs runs them too): it compiles as C99 and
+# C++17 with -Wall -Werror -pedantic, and every function it declares is exported.
+check-header:
+	$(CARGO) build --locked --lib
+	printf '#include "beamrad.h"\nint main(void) { return 0; }\n' > target/check-header.c
+	cc -std=c99 -Wall -Wextra -Werror -pedantic -Iffi/include -fsyntax-only target/check-header.c
+	c++ -x c++ -std=c++17 -Wall -Wextra -Werror -pedantic -Iffi/include -fsyntax-only target/check-header.c
+	@missing=$$(comm -23 \
+	  <(grep -o '\bbeamrad_[a-z0-9_]*(' ffi/include/beamrad.h | tr -d '(' | sort -u) \
+	  <(nm -D --defined-only target/debug/libbeamrad.so | awk '{print $$3}' | sort -u)); \
+	if [ -n "$$missing" ]; then echo "declared but not exported: $$missing"; exit 1; fi
+	@echo "check-header: ok"
 
 clean:
 	$(CARGO) clean
