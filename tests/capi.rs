@@ -1,0 +1,1013 @@
+//! The C API (`ffi/include/beamrad.h`, `src/capi/`): the header compiles as C99 and C++17 and
+//! matches the library's exports and layouts; the C++ pipeline example, linked shared and
+//! static, prints the numbers the Rust API gives on the same scene and rays; and misuse (NULL
+//! handles, zero and wrong sizes, NaN rays, bad enums, wrong order, panics) returns errors.
+//!
+//! The misuse tests call the exported functions directly through the rlib: they are the same
+//! symbols a C host calls, and each call is `unsafe` only because it takes raw pointers.
+
+use std::ffi::{c_char, c_int, c_void, CStr, CString};
+use std::path::{Path, PathBuf};
+use std::process::Command;
+use std::ptr::{null, null_mut};
+use std::sync::OnceLock;
+
+use beamrad::capi::prepared::{self, PreparedHandle, RayC};
+use beamrad::capi::scene::{self, IntegratorSettingsC, RenderSettingsC, SceneHandle};
+use beamrad::capi::{self as c, ErrorCode};
+use beamrad::estimate::Counters;
+use beamrad::math::{Aabb, Ray, Vec3};
+use beamrad::render::{Prepared, RenderOptions};
+use beamrad::scene::{
+    CameraDesc, Geometry, IntegratorSettings, LightDesc, MaterialDesc, MaterialKind, MediumDesc,
+    RenderSettings, Scene, ShapeDesc,
+};
+
+const MANIFEST: &str = env!("CARGO_MANIFEST_DIR");
+
+fn header_dir() -> PathBuf {
+    Path::new(MANIFEST).join("ffi/include")
+}
+
+/// The directory holding libbeamrad.so and libbeamrad.a built from this source. `cargo test`
+/// builds the library's cdylib and staticlib next to the test binary, in
+/// `target/<profile>/deps/`, with the test binary's own profile (it does not copy them up to
+/// `target/<profile>/`, as `cargo build` does); failing that, `target/<profile>/`; failing
+/// that, `cargo build --lib` makes them.
+fn lib_dir() -> &'static Path {
+    static DIR: OnceLock<PathBuf> = OnceLock::new();
+    DIR.get_or_init(|| {
+        let exe = std::env::current_exe().expect("test binary path");
+        let deps = exe.parent().expect("target/<profile>/deps").to_path_buf();
+        let has_libs =
+            |d: &Path| d.join("libbeamrad.so").is_file() && d.join("libbeamrad.a").is_file();
+        if has_libs(&deps) {
+            return deps;
+        }
+        let profile_dir = deps.parent().expect("target/<profile>").to_path_buf();
+        if !has_libs(&profile_dir) {
+            let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
+            let status = Command::new(cargo)
+                .args(["build", "--lib"])
+                .current_dir(MANIFEST)
+                .status()
+                .expect("run cargo build --lib");
+            assert!(status.success(), "cargo build --lib failed");
+        }
+        profile_dir
+    })
+}
+
+/// A fresh scratch directory under the target directory.
+fn scratch(name: &str) -> PathBuf {
+    let dir = lib_dir().join("capi-tests").join(name);
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+/// Runs a compiler or program, panicking with its output when it fails.
+fn run(cmd: &mut Command) -> String {
+    let out = cmd
+        .output()
+        .unwrap_or_else(|e| panic!("cannot run {cmd:?}: {e}"));
+    let text = String::from_utf8_lossy(&out.stdout).into_owned();
+    assert!(
+        out.status.success(),
+        "{cmd:?} failed:\n{text}\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    text
+}
+
+const STATIC_LIBS: &[&str] = &[
+    "-lembree3",
+    "-lOpenImageIO",
+    "-lOpenImageIO_Util",
+    "-lstdc++",
+    "-lpthread",
+    "-ldl",
+    "-lm",
+];
+
+/// Compiles `source` (C if it ends in `.c`, else C++17) against the header and links the
+/// shared or the static library.
+fn compile(source: &Path, exe: &Path, shared: bool) {
+    let is_c = source.extension().is_some_and(|e| e == "c");
+    let mut cmd = Command::new(if is_c { "cc" } else { "c++" });
+    cmd.arg(if is_c { "-std=c99" } else { "-std=c++17" })
+        .args(["-Wall", "-Wextra", "-Werror", "-pedantic", "-O1", "-I"])
+        .arg(header_dir())
+        .arg(source)
+        .arg("-o")
+        .arg(exe);
+    if shared {
+        cmd.arg(format!("-L{}", lib_dir().display()))
+            .arg("-lbeamrad")
+            .arg(format!("-Wl,-rpath,{}", lib_dir().display()));
+    } else {
+        cmd.arg(lib_dir().join("libbeamrad.a")).args(STATIC_LIBS);
+    }
+    run(&mut cmd);
+}
+
+#[test]
+fn header_compiles_as_c99_and_cpp17_with_warnings_as_errors() {
+    let dir = scratch("header");
+    let src = dir.join("only_header.c");
+    std::fs::write(&src, "#include <beamrad.h>\nint main(void) { return 0; }\n").unwrap();
+    for (compiler, lang) in [("cc", "-std=c99"), ("c++", "-std=c++17")] {
+        let mut cmd = Command::new(compiler);
+        if compiler == "c++" {
+            cmd.args(["-x", "c++"]);
+        }
+        run(cmd
+            .args([
+                lang,
+                "-Wall",
+                "-Wextra",
+                "-Werror",
+                "-pedantic",
+                "-fsyntax-only",
+                "-I",
+            ])
+            .arg(header_dir())
+            .arg(&src));
+    }
+}
+
+/// The names of the functions the header declares (`beamrad_xxx(`).
+fn declared_functions() -> Vec<String> {
+    let header = std::fs::read_to_string(header_dir().join("beamrad.h")).unwrap();
+    let mut names: Vec<String> = header
+        .match_indices("beamrad_")
+        .filter_map(|(i, _)| {
+            let rest = &header[i..];
+            let end = rest.find(|ch: char| !(ch.is_ascii_alphanumeric() || ch == '_'))?;
+            rest[end..]
+                .starts_with('(')
+                .then(|| rest[..end].to_string())
+        })
+        .collect();
+    names.sort();
+    names.dedup();
+    names
+}
+
+#[test]
+fn every_declared_function_is_exported_by_the_shared_library() {
+    let declared = declared_functions();
+    assert!(
+        declared.len() >= 25,
+        "parsed too few declarations: {declared:?}"
+    );
+    let nm = run(Command::new("nm")
+        .args(["-D", "--defined-only"])
+        .arg(lib_dir().join("libbeamrad.so")));
+    let exported: Vec<&str> = nm
+        .lines()
+        .filter_map(|l| l.split_whitespace().nth(2))
+        .collect();
+    let missing: Vec<&String> = declared
+        .iter()
+        .filter(|d| !exported.contains(&d.as_str()))
+        .collect();
+    assert!(missing.is_empty(), "declared but not exported: {missing:?}");
+}
+
+#[test]
+fn struct_layouts_and_version_agree_between_header_and_library() {
+    let dir = scratch("layout");
+    let src = dir.join("layout.c");
+    std::fs::write(
+        &src,
+        r#"#include <beamrad.h>
+#include <stdio.h>
+#define OFF(T, f) printf(#T "." #f " %zu\n", offsetof(T, f))
+int main(void) {
+  uint32_t major, minor, patch;
+  if (beamrad_version(&major, &minor, &patch) != BEAMRAD_OK) return 1;
+  printf("version %u.%u.%u header %d.%d.%d\n", (unsigned)major, (unsigned)minor,
+         (unsigned)patch, BEAMRAD_VERSION_MAJOR, BEAMRAD_VERSION_MINOR, BEAMRAD_VERSION_PATCH);
+  printf("sizeof ray %zu render %zu integrator %zu enum %zu\n", sizeof(beamrad_ray),
+         sizeof(beamrad_render_settings), sizeof(beamrad_integrator_settings),
+         sizeof(beamrad_error));
+  OFF(beamrad_ray, tmax);
+  OFF(beamrad_render_settings, seed);
+  OFF(beamrad_integrator_settings, volume_photons);
+  OFF(beamrad_integrator_settings, k);
+  OFF(beamrad_integrator_settings, step);
+  return 0;
+}
+"#,
+    )
+    .unwrap();
+    let exe = dir.join("layout");
+    compile(&src, &exe, true);
+    let out = run(&mut Command::new(&exe));
+    let v = env!("CARGO_PKG_VERSION");
+    use std::mem::{offset_of, size_of};
+    let expected = format!(
+        "version {v} header {v}\nsizeof ray {} render {} integrator {} enum {}\n\
+         beamrad_ray.tmax {}\nbeamrad_render_settings.seed {}\n\
+         beamrad_integrator_settings.volume_photons {}\nbeamrad_integrator_settings.k {}\n\
+         beamrad_integrator_settings.step {}\n",
+        size_of::<RayC>(),
+        size_of::<RenderSettingsC>(),
+        size_of::<IntegratorSettingsC>(),
+        size_of::<ErrorCode>(),
+        offset_of!(RayC, tmax),
+        offset_of!(RenderSettingsC, seed),
+        offset_of!(IntegratorSettingsC, volume_photons),
+        offset_of!(IntegratorSettingsC, k),
+        offset_of!(IntegratorSettingsC, step),
+    );
+    assert_eq!(out, expected);
+}
+
+/// The scene of `ffi/examples/pipeline.cpp`, built with the Rust API.
+fn pipeline_scene() -> Scene {
+    let v = Vec3::new;
+    Scene {
+        source: PathBuf::new(),
+        render: RenderSettings {
+            width: 32,
+            height: 32,
+            spp: 4,
+            seed: 7,
+            max_depth: 8,
+        },
+        camera: CameraDesc {
+            from: v(0.0, 1.0, -5.0),
+            to: v(0.0, 1.0, 0.0),
+            up: Vec3::Y,
+            fov_deg: 40.0,
+        },
+        integrator: IntegratorSettings {
+            volume_photons: 20000,
+            surface_photons: 5000,
+            k: 20,
+            ..IntegratorSettings::default()
+        },
+        media: vec![MediumDesc {
+            name: "smoke".into(),
+            sigma_a: Vec3::splat(0.05),
+            sigma_s: v(0.6, 0.5, 0.4),
+            g: 0.3,
+            bounds: Some(Aabb::new(v(-1.0, 0.0, -1.0), v(1.0, 2.0, 1.0))),
+        }],
+        global_medium: None,
+        materials: vec![MaterialDesc {
+            name: "floor".into(),
+            kind: MaterialKind::Diffuse {
+                reflectance: Vec3::splat(0.7),
+            },
+        }],
+        shapes: vec![ShapeDesc {
+            geometry: Geometry::Mesh {
+                positions: vec![
+                    v(-3.0, 0.0, -3.0),
+                    v(-3.0, 0.0, 3.0),
+                    v(3.0, 0.0, 3.0),
+                    v(3.0, 0.0, -3.0),
+                ],
+                indices: vec![[0, 1, 2], [0, 2, 3]],
+                file: PathBuf::new(),
+            },
+            material: Some(0),
+            emission: Vec3::ZERO,
+        }],
+        lights: vec![LightDesc::Spot {
+            position: v(0.0, 2.5, 0.0),
+            to: Vec3::ZERO,
+            intensity: Vec3::splat(8.0),
+            cone_deg: 35.0,
+            falloff_start_deg: 25.0,
+        }],
+    }
+}
+
+/// What the example printed: its rays with their beam radiance, and the image mean.
+#[derive(Debug, PartialEq)]
+struct PipelineOutput {
+    rays: Vec<([f32; 8], [f32; 3])>,
+    image_mean: [f64; 3],
+    beam_vs_render: f64,
+}
+
+fn parse_pipeline(text: &str) -> PipelineOutput {
+    let mut out = PipelineOutput {
+        rays: Vec::new(),
+        image_mean: [0.0; 3],
+        beam_vs_render: 0.0,
+    };
+    for line in text.lines() {
+        let words: Vec<&str> = line.split_whitespace().collect();
+        let f = |i: usize| words[i].parse::<f32>().unwrap();
+        match words.first() {
+            Some(&"ray") => {
+                assert_eq!(words[9], "beam", "{line}");
+                out.rays.push((
+                    std::array::from_fn(|i| f(1 + i)),
+                    std::array::from_fn(|i| f(10 + i)),
+                ));
+            }
+            Some(&"image_mean") => {
+                out.image_mean = std::array::from_fn(|i| words[1 + i].parse().unwrap());
+            }
+            Some(&"beam_vs_render") => out.beam_vs_render = words[1].parse().unwrap(),
+            _ => panic!("unexpected line: {line}"),
+        }
+    }
+    out
+}
+
+#[test]
+fn pipeline_example_linked_shared_and_static_matches_the_rust_api() {
+    let dir = scratch("pipeline");
+    let source = Path::new(MANIFEST).join("ffi/examples/pipeline.cpp");
+    let mut outputs = Vec::new();
+    for shared in [true, false] {
+        let exe = dir.join(if shared {
+            "pipeline_shared"
+        } else {
+            "pipeline_static"
+        });
+        compile(&source, &exe, shared);
+        let image = dir.join(format!("pipeline_{shared}.pfm"));
+        let text = run(Command::new(&exe).arg(&image));
+        outputs.push((parse_pipeline(&text), image));
+    }
+    let (shared, image_path) = &outputs[0];
+    assert_eq!(shared, &outputs[1].0, "shared and static builds disagree");
+    assert_eq!(shared.rays.len(), 12);
+
+    let prepared = Prepared::new(pipeline_scene(), &RenderOptions::default()).unwrap();
+    for (ray, beam) in &shared.rays {
+        // The header's ray contract: any direction length, t in units of |dir|; the library
+        // wants a unit direction, so the C API divides by |dir| and scales t by it.
+        let dir = Vec3::new(ray[3], ray[4], ray[5]);
+        let len = dir.length();
+        let r = Ray::new(Vec3::new(ray[0], ray[1], ray[2]), dir / len);
+        let expected = prepared
+            .beam_radiance(&r, ray[6] * len, ray[7] * len, &mut Counters::default())
+            .unwrap();
+        // %.9g round-trips f32 exactly and both sides are deterministic: equal, not close.
+        assert_eq!(Vec3::from_array(*beam), expected, "ray {ray:?}");
+    }
+    let image = prepared.render(&RenderOptions::default()).unwrap().image;
+    let n = image.pixels.len() as f64;
+    let mut mean = [0.0f64; 3];
+    for p in &image.pixels {
+        for c in 0..3 {
+            mean[c] += p[c] as f64;
+        }
+    }
+    assert_eq!(shared.image_mean, mean.map(|m| m / n));
+    // The written file holds the rendered pixels.
+    let written = beamrad::image::Image::read(image_path).unwrap();
+    assert_eq!(written.pixels, image.pixels);
+    // The example's own comparison: beam radiance along pixel-centre rays against the rendered
+    // pixels (box-filtered, 4 samples) of smoke-only pixels. Not equal, but the same quantity.
+    assert!(
+        (0.8..1.25).contains(&shared.beam_vs_render),
+        "beam/render = {}",
+        shared.beam_vs_render
+    );
+}
+
+// ------------------------------------------------------------------------------------------
+// Misuse, through the exported functions.
+
+fn message() -> String {
+    // SAFETY: the library returns a NUL-terminated thread-local string, valid until the next
+    // call on this thread; it is copied at once.
+    unsafe { CStr::from_ptr(c::beamrad_last_error_message()) }
+        .to_string_lossy()
+        .into_owned()
+}
+
+/// Asserts `code` is `expected` and that the message mentions `needle`.
+#[track_caller]
+fn expect_error(code: ErrorCode, expected: ErrorCode, needle: &str) {
+    let m = message();
+    assert_eq!(code, expected, "message: {m}");
+    assert_eq!(c::beamrad_last_error_code(), expected);
+    assert!(m.contains(needle), "message {m:?} lacks {needle:?}");
+}
+
+#[track_caller]
+fn ok(code: ErrorCode) {
+    assert_eq!(code, ErrorCode::Ok, "{}", message());
+    assert_eq!(message(), "");
+}
+
+/// The pipeline scene through the C API (`estimator` as a `beamrad_estimator`).
+fn capi_scene(estimator: i32) -> *mut SceneHandle {
+    let mut s = null_mut();
+    // SAFETY: every pointer is a live local or a constant array of the documented size.
+    unsafe {
+        ok(scene::beamrad_scene_new(&mut s));
+        let mut render = std::mem::zeroed::<RenderSettingsC>();
+        ok(scene::beamrad_render_settings_default(&mut render));
+        render.width = 32;
+        render.height = 32;
+        render.spp = 4;
+        render.max_depth = 8;
+        render.seed = 7;
+        ok(scene::beamrad_scene_set_render(s, &render));
+        let (from, to) = ([0.0f32, 1.0, -5.0], [0.0f32, 1.0, 0.0]);
+        ok(scene::beamrad_scene_set_camera(
+            s,
+            from.as_ptr(),
+            to.as_ptr(),
+            null(),
+            40.0,
+        ));
+        let mut integrator = std::mem::zeroed::<IntegratorSettingsC>();
+        ok(scene::beamrad_integrator_settings_default(&mut integrator));
+        integrator.estimator = estimator;
+        integrator.volume_photons = 20000;
+        integrator.surface_photons = 5000;
+        integrator.k = 20;
+        ok(scene::beamrad_scene_set_integrator(s, &integrator));
+        let name = CString::new("floor").unwrap();
+        let grey = [0.7f32; 3];
+        ok(scene::beamrad_scene_add_material(
+            s,
+            name.as_ptr(),
+            0,
+            grey.as_ptr(),
+            0.0,
+        ));
+        let vertices = [
+            -3.0f32, 0.0, -3.0, -3.0, 0.0, 3.0, 3.0, 0.0, 3.0, 3.0, 0.0, -3.0,
+        ];
+        let indices = [0u32, 1, 2, 0, 2, 3];
+        ok(scene::beamrad_scene_add_mesh(
+            s,
+            vertices.as_ptr(),
+            4,
+            indices.as_ptr(),
+            2,
+            name.as_ptr(),
+            null(),
+        ));
+        let smoke = CString::new("smoke").unwrap();
+        let (sa, ss) = ([0.05f32; 3], [0.6f32, 0.5, 0.4]);
+        let (lo, hi) = ([-1.0f32, 0.0, -1.0], [1.0f32, 2.0, 1.0]);
+        ok(scene::beamrad_scene_add_medium(
+            s,
+            smoke.as_ptr(),
+            sa.as_ptr(),
+            ss.as_ptr(),
+            0.3,
+            lo.as_ptr(),
+            hi.as_ptr(),
+        ));
+        let (at, aim, power) = ([0.0f32, 2.5, 0.0], [0.0f32; 3], [8.0f32; 3]);
+        ok(scene::beamrad_scene_add_spot_light(
+            s,
+            at.as_ptr(),
+            aim.as_ptr(),
+            power.as_ptr(),
+            35.0,
+            25.0,
+        ));
+        ok(scene::beamrad_scene_commit(s));
+    }
+    s
+}
+
+fn capi_prepared(estimator: i32) -> *mut PreparedHandle {
+    let s = capi_scene(estimator);
+    let mut p = null_mut();
+    // SAFETY: `s` is live; the scene reference is given up after the prepared one holds its
+    // own copy.
+    unsafe {
+        ok(prepared::beamrad_prepared_new(
+            s,
+            1,
+            None,
+            null_mut(),
+            &mut p,
+        ));
+        ok(scene::beamrad_scene_release(s));
+    }
+    p
+}
+
+/// 64 rays across the smoke box, from the camera.
+fn smoke_rays() -> Vec<RayC> {
+    (0..64)
+        .map(|i| {
+            let x = (i % 8) as f32 / 7.0 - 0.5;
+            let y = (i / 8) as f32 / 7.0 - 0.5;
+            RayC {
+                origin: [0.0, 1.0, -5.0],
+                dir: [x * 0.4, y * 0.4, 1.0],
+                tmin: 0.0,
+                tmax: f32::INFINITY,
+            }
+        })
+        .collect()
+}
+
+#[test]
+fn null_handles_and_null_pointers_are_errors() {
+    let mut out = null_mut();
+    let mut rgb = [0.0f32; 3];
+    let ray = smoke_rays()[0];
+    let (mut w, mut h) = (0u32, 0u32);
+    // SAFETY: NULL handles and NULL pointers are what is tested; the rest are live locals.
+    unsafe {
+        use ErrorCode::{InvalidArgument as Arg, InvalidHandle as Handle};
+        expect_error(scene::beamrad_scene_retain(null_mut()), Handle, "scene");
+        expect_error(scene::beamrad_scene_release(null_mut()), Handle, "NULL");
+        expect_error(scene::beamrad_scene_commit(null_mut()), Handle, "NULL");
+        expect_error(
+            scene::beamrad_scene_set_render(null_mut(), null()),
+            Handle,
+            "NULL",
+        );
+        expect_error(
+            scene::beamrad_scene_get_image_size(null(), &mut w, &mut h),
+            Handle,
+            "NULL",
+        );
+        expect_error(
+            prepared::beamrad_prepared_retain(null_mut()),
+            Handle,
+            "prepared",
+        );
+        expect_error(
+            prepared::beamrad_prepared_release(null_mut()),
+            Handle,
+            "NULL",
+        );
+        expect_error(
+            prepared::beamrad_prepared_new(null_mut(), 0, None, null_mut(), &mut out),
+            Handle,
+            "scene",
+        );
+        expect_error(
+            prepared::beamrad_prepared_beam_radiance(null(), &ray, 1, rgb.as_mut_ptr(), 3),
+            Handle,
+            "prepared",
+        );
+        expect_error(
+            prepared::beamrad_prepared_render(null(), rgb.as_mut_ptr(), 3, None, null_mut()),
+            Handle,
+            "prepared",
+        );
+        expect_error(scene::beamrad_scene_new(null_mut()), Arg, "out");
+        expect_error(c::beamrad_version(null_mut(), &mut w, &mut h), Arg, "NULL");
+        expect_error(
+            scene::beamrad_scene_load(null(), null(), null(), 0, &mut null_mut()),
+            Arg,
+            "path",
+        );
+        let s = capi_scene(0);
+        expect_error(
+            scene::beamrad_scene_get_image_size(s, &mut w, null_mut()),
+            Arg,
+            "height",
+        );
+        expect_error(
+            prepared::beamrad_prepared_new(s, 0, None, null_mut(), null_mut()),
+            Arg,
+            "out",
+        );
+        ok(scene::beamrad_scene_release(s));
+    }
+}
+
+#[test]
+fn zero_and_wrong_sizes_nan_rays_and_bad_enums_are_errors() {
+    let p = capi_prepared(0);
+    let mut rays = smoke_rays()[..4].to_vec();
+    let mut rgb = vec![-1.0f32; 12];
+    // SAFETY: `p` is live; buffers are live locals of the sizes passed, except where a wrong
+    // size is what is tested (always smaller than the buffer, so nothing is overrun).
+    unsafe {
+        use ErrorCode::InvalidArgument as Arg;
+        let beam = |rays: &[RayC], n: usize, rgb: &mut [f32], m: usize| {
+            prepared::beamrad_prepared_beam_radiance(p, rays.as_ptr(), n, rgb.as_mut_ptr(), m)
+        };
+        expect_error(beam(&rays, 0, &mut rgb, 0), Arg, "count of 0");
+        expect_error(beam(&rays, 4, &mut rgb, 11), Arg, "need 12");
+        expect_error(
+            prepared::beamrad_prepared_beam_radiance(p, null(), 4, rgb.as_mut_ptr(), 12),
+            Arg,
+            "rays",
+        );
+        // One NaN ray fails the batch, names its index and leaves the output untouched.
+        rays[2].dir[1] = f32::NAN;
+        expect_error(beam(&rays, 4, &mut rgb, 12), Arg, "ray 2");
+        assert!(rgb.iter().all(|&x| x == -1.0));
+        rays[2] = smoke_rays()[2];
+        for bad in [
+            RayC {
+                tmin: f32::NAN,
+                ..rays[0]
+            },
+            RayC {
+                tmax: f32::NAN,
+                ..rays[0]
+            },
+            RayC {
+                tmin: 2.0,
+                tmax: 1.0,
+                ..rays[0]
+            },
+            RayC {
+                dir: [0.0; 3],
+                ..rays[0]
+            },
+            RayC {
+                origin: [f32::INFINITY, 0.0, 0.0],
+                ..rays[0]
+            },
+        ] {
+            rays[3] = bad;
+            expect_error(beam(&rays, 4, &mut rgb, 12), Arg, "ray 3");
+        }
+        rays[3] = smoke_rays()[3];
+        ok(beam(&rays, 4, &mut rgb, 12));
+        assert!(rgb.iter().all(|&x| x >= 0.0) && rgb.iter().any(|&x| x > 0.0));
+
+        let mut image = vec![0.0f32; 32 * 32 * 3];
+        let render = |n: usize, image: &mut [f32]| {
+            prepared::beamrad_prepared_render(p, image.as_mut_ptr(), n, None, null_mut())
+        };
+        expect_error(render(0, &mut image), Arg, "needs 3072");
+        expect_error(render(32 * 32 * 3 - 1, &mut image), Arg, "needs 3072");
+        let path = CString::new(scratch("sizes").join("x.pfm").to_str().unwrap()).unwrap();
+        expect_error(
+            beamrad::capi::image::beamrad_image_write(path.as_ptr(), image.as_ptr(), 0, 0, 32),
+            Arg,
+            "0x32",
+        );
+        expect_error(
+            beamrad::capi::image::beamrad_image_write(path.as_ptr(), image.as_ptr(), 3, 32, 32),
+            Arg,
+            "needs 3072",
+        );
+        ok(prepared::beamrad_prepared_release(p));
+
+        let mut s = null_mut();
+        ok(scene::beamrad_scene_new(&mut s));
+        let mut integrator = std::mem::zeroed::<IntegratorSettingsC>();
+        ok(scene::beamrad_integrator_settings_default(&mut integrator));
+        integrator.backend = 7;
+        expect_error(
+            scene::beamrad_scene_set_integrator(s, &integrator),
+            Arg,
+            "beamrad_backend",
+        );
+        let name = CString::new("m").unwrap();
+        expect_error(
+            scene::beamrad_scene_add_material(s, name.as_ptr(), -1, null(), 1.5),
+            Arg,
+            "beamrad_material_type",
+        );
+        expect_error(
+            scene::beamrad_scene_add_material(s, name.as_ptr(), 0, null(), 0.0),
+            Arg,
+            "reflectance",
+        );
+        let v = [0.0f32; 9];
+        let bad_index = [0u32, 1, 3];
+        expect_error(
+            scene::beamrad_scene_add_mesh(s, v.as_ptr(), 0, bad_index.as_ptr(), 1, null(), null()),
+            Arg,
+            "count of 0",
+        );
+        expect_error(
+            scene::beamrad_scene_add_mesh(s, v.as_ptr(), 3, bad_index.as_ptr(), 1, null(), null()),
+            ErrorCode::Scene,
+            "shape.0",
+        );
+        ok(scene::beamrad_scene_release(s));
+    }
+}
+
+#[test]
+fn scene_errors_name_the_key_and_calls_in_the_wrong_order_are_refused() {
+    // SAFETY: all handles and pointers are live locals.
+    unsafe {
+        let mut s = null_mut();
+        ok(scene::beamrad_scene_new(&mut s));
+        let mut p = null_mut();
+        expect_error(
+            prepared::beamrad_prepared_new(s, 0, None, null_mut(), &mut p),
+            ErrorCode::WrongState,
+            "beamrad_scene_commit",
+        );
+        // A failed commit names the key and leaves the scene editable.
+        expect_error(scene::beamrad_scene_commit(s), ErrorCode::Scene, "render");
+        let mut render = std::mem::zeroed::<RenderSettingsC>();
+        ok(scene::beamrad_render_settings_default(&mut render));
+        ok(scene::beamrad_scene_set_render(s, &render));
+        expect_error(
+            scene::beamrad_scene_commit(s),
+            ErrorCode::Scene,
+            "render.width",
+        );
+        render.width = 8;
+        render.height = 8;
+        ok(scene::beamrad_scene_set_render(s, &render));
+        let (from, to) = ([0.0f32, 1.0, -4.0], [0.0f32, 1.0, 0.0]);
+        ok(scene::beamrad_scene_set_camera(
+            s,
+            from.as_ptr(),
+            to.as_ptr(),
+            null(),
+            40.0,
+        ));
+        let fog = CString::new("fog").unwrap();
+        let (sa, ss) = ([0.0f32; 3], [0.5f32; 3]);
+        ok(scene::beamrad_scene_add_medium(
+            s,
+            fog.as_ptr(),
+            sa.as_ptr(),
+            ss.as_ptr(),
+            1.5,
+            null(),
+            null(),
+        ));
+        expect_error(
+            scene::beamrad_scene_commit(s),
+            ErrorCode::Scene,
+            "medium.0.g",
+        );
+        ok(scene::beamrad_scene_release(s));
+
+        let s = capi_scene(2);
+        let mut w = 0;
+        let mut h = 0;
+        ok(scene::beamrad_scene_get_image_size(s, &mut w, &mut h));
+        assert_eq!((w, h), (32, 32));
+        expect_error(
+            scene::beamrad_scene_commit(s),
+            ErrorCode::WrongState,
+            "already",
+        );
+        expect_error(
+            scene::beamrad_scene_set_global_medium(s, null()),
+            ErrorCode::WrongState,
+            "committed",
+        );
+        // The path estimator builds no photon discs: no beam radiance to ask for.
+        ok(prepared::beamrad_prepared_new(
+            s,
+            1,
+            None,
+            null_mut(),
+            &mut p,
+        ));
+        ok(scene::beamrad_scene_release(s));
+        let ray = smoke_rays()[0];
+        let mut rgb = [0.0f32; 3];
+        expect_error(
+            prepared::beamrad_prepared_beam_radiance(p, &ray, 1, rgb.as_mut_ptr(), 3),
+            ErrorCode::WrongState,
+            "\"path\"",
+        );
+        ok(prepared::beamrad_prepared_release(p));
+    }
+}
+
+#[test]
+fn scene_files_load_with_overrides_and_report_io_and_scene_errors() {
+    let path = CString::new(format!("{MANIFEST}/scenes/smoky-box.toml")).unwrap();
+    let keys = [
+        c"integrator.volume_photons".as_ptr(),
+        c"render.width".as_ptr(),
+    ];
+    let values = [c"1000".as_ptr(), c"16".as_ptr()];
+    let mut s = null_mut();
+    let (mut w, mut h) = (0, 0);
+    // SAFETY: C strings and arrays are live locals of the counts passed.
+    unsafe {
+        ok(scene::beamrad_scene_load(
+            path.as_ptr(),
+            keys.as_ptr(),
+            values.as_ptr(),
+            2,
+            &mut s,
+        ));
+        ok(scene::beamrad_scene_get_image_size(s, &mut w, &mut h));
+        assert_eq!(w, 16);
+        ok(scene::beamrad_scene_release(s));
+        let bad = [c"2.5".as_ptr(), c"16".as_ptr()];
+        expect_error(
+            scene::beamrad_scene_load(path.as_ptr(), keys.as_ptr(), bad.as_ptr(), 1, &mut s),
+            ErrorCode::Scene,
+            "integrator.volume_photons",
+        );
+        let missing = c"/nonexistent/scene.toml";
+        expect_error(
+            scene::beamrad_scene_load(missing.as_ptr(), null(), null(), 0, &mut s),
+            ErrorCode::Io,
+            "cannot read",
+        );
+    }
+}
+
+#[test]
+fn retain_and_release_count_references() {
+    // SAFETY: the handle stays live until the last release, which is the last use.
+    unsafe {
+        let s = capi_scene(0);
+        assert_eq!(scene::scene_ref_count(s), 1);
+        ok(scene::beamrad_scene_retain(s));
+        ok(scene::beamrad_scene_retain(s));
+        assert_eq!(scene::scene_ref_count(s), 3);
+        ok(scene::beamrad_scene_release(s));
+        ok(scene::beamrad_scene_release(s));
+        assert_eq!(scene::scene_ref_count(s), 1);
+        // Still live after the two extra releases: usable, then gone with the last one.
+        let (mut w, mut h) = (0, 0);
+        ok(scene::beamrad_scene_get_image_size(s, &mut w, &mut h));
+        let mut p = null_mut();
+        ok(prepared::beamrad_prepared_new(
+            s,
+            1,
+            None,
+            null_mut(),
+            &mut p,
+        ));
+        ok(scene::beamrad_scene_release(s));
+        // The prepared handle outlives the scene handle (it holds its own copy).
+        ok(prepared::beamrad_prepared_retain(p));
+        ok(prepared::beamrad_prepared_release(p));
+        let ray = smoke_rays()[9];
+        let mut rgb = [0.0f32; 3];
+        ok(prepared::beamrad_prepared_beam_radiance(
+            p,
+            &ray,
+            1,
+            rgb.as_mut_ptr(),
+            3,
+        ));
+        ok(prepared::beamrad_prepared_release(p));
+    }
+}
+
+/// A prepared handle shared with other threads (the header makes it thread-safe).
+#[derive(Clone, Copy)]
+struct Shared(*const PreparedHandle);
+// SAFETY: the C API documents prepared handles as safe to query from any number of threads.
+unsafe impl Send for Shared {}
+
+fn beam_batch(p: Shared, rays: &[RayC]) -> Vec<f32> {
+    let mut rgb = vec![0.0f32; rays.len() * 3];
+    // SAFETY: `p` is live for the whole test; the buffers are of the sizes passed.
+    let code = unsafe {
+        prepared::beamrad_prepared_beam_radiance(
+            p.0,
+            rays.as_ptr(),
+            rays.len(),
+            rgb.as_mut_ptr(),
+            rgb.len(),
+        )
+    };
+    assert_eq!(code, ErrorCode::Ok, "{}", message());
+    rgb
+}
+
+#[test]
+fn queries_from_four_threads_equal_the_single_threaded_ones() {
+    let p = Shared(capi_prepared(0));
+    let rays = smoke_rays();
+    let single = beam_batch(p, &rays);
+    assert!(single.iter().any(|&x| x > 0.0));
+    let results: Vec<Vec<f32>> = std::thread::scope(|scope| {
+        let handles: Vec<_> = (0..4)
+            .map(|t| {
+                let rays = &rays;
+                scope.spawn(move || {
+                    // Each thread asks several times, in its own order of batches.
+                    let mut out = vec![0.0f32; rays.len() * 3];
+                    for round in 0..8 {
+                        let k = (round + t) % 4;
+                        let chunk = &rays[k * 16..(k + 1) * 16];
+                        out[k * 48..(k + 1) * 48].copy_from_slice(&beam_batch(p, chunk));
+                    }
+                    out
+                })
+            })
+            .collect();
+        handles.into_iter().map(|h| h.join().unwrap()).collect()
+    });
+    for r in results {
+        assert_eq!(r, single);
+    }
+    // SAFETY: every thread has finished with the handle.
+    unsafe { ok(prepared::beamrad_prepared_release(p.0.cast_mut())) };
+}
+
+#[test]
+fn a_panic_comes_back_as_an_internal_error_and_the_host_lives_on() {
+    expect_error(
+        c::beamrad_debug_panic(),
+        ErrorCode::Internal,
+        "deliberate panic",
+    );
+    // The next call works, and clears the message.
+    let (mut a, mut b, mut d) = (0, 0, 0);
+    // SAFETY: live locals.
+    ok(unsafe { c::beamrad_version(&mut a, &mut b, &mut d) });
+    // The last error is per thread: a failure here is not seen on another thread.
+    expect_error(c::beamrad_debug_panic(), ErrorCode::Internal, "panic");
+    let other = std::thread::spawn(|| (c::beamrad_last_error_code(), message()))
+        .join()
+        .unwrap();
+    assert_eq!(other, (ErrorCode::Ok, String::new()));
+    assert_eq!(c::beamrad_last_error_code(), ErrorCode::Internal);
+}
+
+unsafe extern "C" fn cancel_at_once(
+    user: *mut c_void,
+    stage: *const c_char,
+    _done: u64,
+    _total: u64,
+) -> c_int {
+    // SAFETY: `user` is the `Vec<String>` the test passed; calls are never concurrent.
+    let seen = unsafe { &mut *user.cast::<Vec<String>>() };
+    // SAFETY: the library passes a NUL-terminated stage name.
+    seen.push(
+        unsafe { CStr::from_ptr(stage) }
+            .to_string_lossy()
+            .into_owned(),
+    );
+    1
+}
+
+#[test]
+fn a_progress_callback_can_cancel_preparing_and_rendering() {
+    let s = capi_scene(0);
+    let mut seen: Vec<String> = Vec::new();
+    let user = (&mut seen as *mut Vec<String>).cast::<c_void>();
+    let mut p = null_mut();
+    // SAFETY: `s` and `seen` are live for the calls; the callback matches its contract.
+    unsafe {
+        expect_error(
+            prepared::beamrad_prepared_new(s, 1, Some(cancel_at_once), user, &mut p),
+            ErrorCode::Cancelled,
+            "cancelled",
+        );
+        assert!(p.is_null());
+        // Once asked to stop, the library stops reporting.
+        assert_eq!(seen.len(), 1, "{seen:?}");
+        ok(prepared::beamrad_prepared_new(
+            s,
+            1,
+            None,
+            null_mut(),
+            &mut p,
+        ));
+        ok(scene::beamrad_scene_release(s));
+        seen.clear();
+        let mut image = vec![-1.0f32; 32 * 32 * 3];
+        expect_error(
+            prepared::beamrad_prepared_render(
+                p,
+                image.as_mut_ptr(),
+                image.len(),
+                Some(cancel_at_once),
+                user,
+            ),
+            ErrorCode::Cancelled,
+            "cancelled",
+        );
+        assert_eq!(seen, ["render"]);
+        assert!(image.iter().all(|&x| x == -1.0));
+        ok(prepared::beamrad_prepared_render(
+            p,
+            image.as_mut_ptr(),
+            image.len(),
+            None,
+            null_mut(),
+        ));
+        // Image writing: a good path, an unknown extension, an unwritable folder.
+        let dir = scratch("write");
+        for (name, expected) in [
+            ("ok.exr", ErrorCode::Ok),
+            ("bad.xyz", ErrorCode::InvalidArgument),
+            ("missing/dir/x.pfm", ErrorCode::Io),
+        ] {
+            let path = CString::new(dir.join(name).to_str().unwrap()).unwrap();
+            let code = beamrad::capi::image::beamrad_image_write(
+                path.as_ptr(),
+                image.as_ptr(),
+                image.len(),
+                32,
+                32,
+            );
+            assert_eq!(code, expected, "{name}: {}", message());
+        }
+        ok(prepared::beamrad_prepared_release(p));
+    }
+}
