@@ -123,10 +123,9 @@ pub fn last_error_code() -> ErrorCode {
 /// The message of the last call on this thread; points into the thread-local slot, so it stays
 /// valid until the next call that sets the slot on this thread.
 pub fn last_error_message() -> *const c_char {
-    static EMPTY: &[u8] = b"\0";
     LAST_ERROR
         .try_with(|slot| slot.borrow().message.as_ptr())
-        .unwrap_or(EMPTY.as_ptr().cast())
+        .unwrap_or(c"".as_ptr())
 }
 
 /// The text of a panic payload (`panic!` with a literal or a formatted message).

@@ -171,14 +171,16 @@ pub unsafe extern "C" fn beamrad_version(
 /// `beamrad_last_error_code`: the result of the last call on this thread (does not change it).
 #[no_mangle]
 pub extern "C" fn beamrad_last_error_code() -> ErrorCode {
-    error::last_error_code()
+    // Not through `guard`, which would overwrite what is being read; nothing here can panic,
+    // but no export may unwind into C, so the rule holds here too.
+    std::panic::catch_unwind(error::last_error_code).unwrap_or(ErrorCode::Internal)
 }
 
 /// `beamrad_last_error_message`: the message of the last call on this thread ("" after a
 /// success); valid until the next `beamrad_` call on this thread (other than these two).
 #[no_mangle]
 pub extern "C" fn beamrad_last_error_message() -> *const c_char {
-    error::last_error_message()
+    std::panic::catch_unwind(error::last_error_message).unwrap_or(c"".as_ptr())
 }
 
 /// `beamrad_debug_panic`: for tests only. Panics inside the library so a host can check that
