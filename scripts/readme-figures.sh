@@ -1,0 +1,27 @@
+#!/usr/bin/env bash
+# Regenerates the README's comparison of the default scene: a `path` reference, then the beam
+# and the conventional estimate on the same photon map (same seed and photon settings give the
+# same map), with their times and errors against the reference.
+# Usage: scripts/readme-figures.sh [SIZE] [PATH_SPP]   (defaults 256 and 1024)
+set -euo pipefail
+cd "$(dirname "$0")/.."
+size=${1:-256}
+spp=${2:-1024}
+bin=target/release/beamrad
+out=docs/img
+mkdir -p "$out"
+common=(--set render.width="$size" --set render.height="$size" --quiet)
+"$bin" render scenes/smoky-box.toml --estimator path --set integrator.path_spp="$spp" "${common[@]}" \
+  -o "$out/box-path.exr" -o "$out/box-path.png" --stats "$out/box-path.json"
+for est in beam conventional; do
+  "$bin" render scenes/smoky-box.toml --estimator "$est" "${common[@]}" \
+    -o "$out/box-$est.exr" -o "$out/box-$est.png" --stats "$out/box-$est.json"
+done
+for est in beam conventional path; do
+  secs=$(python3 -c "import json,sys; s=json.load(open('$out/box-$est.json'))['seconds']; print('%.1f s (render %.1f s)' % (s['total'], s['render']))")
+  echo "$est: $secs"
+done
+for est in beam conventional; do
+  echo "$est vs path:"; "$bin" compare "$out/box-$est.exr" "$out/box-path.exr"
+done
+rm -f "$out"/box-*.exr
