@@ -82,6 +82,30 @@ enum Command {
         #[arg(long, value_name = "X0,Y0,X1,Y1")]
         crop: Option<String>,
     },
+    /// Time the photon-disc hierarchy build and the beam gather of each backend.
+    #[command(
+        after_help = "Times each backend on a fixed synthetic workload (volume photons of the built-in smoky box, 64x64 camera rays) and prints one row per backend and photon count. brute runs only up to 200000 photons.\n\nExamples:\n  beamrad bench\n  beamrad bench --photons 200000 --backend bbh --backend embree --json\n  beamrad bench --photons 1000000 --threads 1"
+    )]
+    Bench {
+        /// Volume photons (repeatable; default 1e4, 1e5, 1e6, 1e7).
+        #[arg(long)]
+        photons: Vec<usize>,
+        /// Backend to time (repeatable; default all three).
+        #[arg(long, value_parser = ["bbh", "embree", "brute"])]
+        backend: Vec<String>,
+        /// Worker threads (default: all cores).
+        #[arg(long)]
+        threads: Option<usize>,
+        /// Print the rows as JSON.
+        #[arg(long)]
+        json: bool,
+        /// Camera rays per image side (default 64).
+        #[arg(long, default_value_t = 64)]
+        resolution: u32,
+        /// Print nothing but the result and errors.
+        #[arg(long, short = 'q')]
+        quiet: bool,
+    },
 }
 
 /// A failure with its exit code.
@@ -133,6 +157,14 @@ fn main() -> ExitCode {
             json,
             crop,
         } => cmd_compare(&test, &reference, json, crop.as_deref()),
+        Command::Bench {
+            photons,
+            backend,
+            threads,
+            json,
+            resolution,
+            quiet,
+        } => cmd_bench(photons, &backend, threads, json, resolution, quiet),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
@@ -356,6 +388,60 @@ fn cmd_compare(
         println!("mae      {:.6e}", e.mae);
         println!("max_abs  {:.6e}", e.max_abs);
         println!("bias     {:+.4}%", 100.0 * e.relative_bias);
+    }
+    Ok(())
+}
+
+fn cmd_bench(
+    photons: Vec<usize>,
+    backends: &[String],
+    threads: Option<usize>,
+    json: bool,
+    resolution: u32,
+    quiet: bool,
+) -> Result<(), Failure> {
+    use beamrad::bench::{self, BenchError, BenchSettings};
+    use beamrad::scene::Backend;
+    if threads == Some(0) {
+        return Err(usage("--threads must be at least 1"));
+    }
+    if resolution == 0 {
+        return Err(usage("--resolution must be at least 1"));
+    }
+    let mut settings = BenchSettings {
+        threads,
+        resolution,
+        ..BenchSettings::default()
+    };
+    if !photons.is_empty() {
+        settings.photons = photons;
+    }
+    if !backends.is_empty() {
+        settings.backends = backends
+            .iter()
+            .map(|b| match b.as_str() {
+                "bbh" => Backend::Bbh,
+                "embree" => Backend::Embree,
+                _ => Backend::Brute,
+            })
+            .collect();
+    }
+    let log = |line: &str| {
+        if !quiet {
+            eprintln!("{line}");
+        }
+    };
+    let report = bench::run(&settings, &log).map_err(|e| match e {
+        BenchError::TooLarge(_) | BenchError::BadSettings(_) => usage(e.to_string()),
+        other => internal(other.to_string()),
+    })?;
+    if json {
+        println!(
+            "{}",
+            serde_json::to_string_pretty(&report).map_err(|e| internal(e.to_string()))?
+        );
+    } else {
+        print!("{}", bench::format_table(&report));
     }
     Ok(())
 }

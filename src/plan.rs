@@ -28,11 +28,21 @@ pub struct Plan {
     pub estimated_bytes: u64,
 }
 
-/// Bytes per stored photon: position (12), direction (12), power (12), radius (4), depth and
-/// padding (4); the kD-tree is implicit in the storage order.
-pub const BYTES_PER_PHOTON: u64 = 44;
-/// Bytes per photon of the photon-disc hierarchy (a box per node).
-pub const BYTES_PER_DISC_NODE: u64 = 24;
+/// Bytes per stored photon, as laid out in [`crate::photon::map::PhotonMap`]: the kD-tree
+/// node (position and split, 16), the position again in tree order (12), the tree order (4),
+/// direction (12), power (12) and depth (1).
+pub const BYTES_PER_PHOTON: u64 = 57;
+/// Bytes per traced photon alive while its map is built: the tracer's `Photon` (40) and the
+/// positions copied out for the tree build (12); freed once the map exists.
+pub const BYTES_PER_TRACED_PHOTON: u64 = 52;
+/// Bytes per photon of the BBH box (24) and split (4).
+pub const BYTES_PER_BBH_NODE: u64 = 28;
+/// Bytes per photon of the photon-disc hierarchy: radius and radius squared (8) and a BBH
+/// node. (Embree's BVH needs more, [`BYTES_PER_EMBREE_DISC`].)
+pub const BYTES_PER_DISC_NODE: u64 = 8 + BYTES_PER_BBH_NODE;
+/// Bytes per photon of the Embree backend: the bounds array (24, copied once into the scene)
+/// and Embree's BVH and build buffers, measured as peak RSS (docs/benchmarks.md).
+pub const BYTES_PER_EMBREE_DISC: u64 = 8 + 24 + 96;
 /// Bytes per pixel of the image (f32 RGB) plus its f64 accumulation row.
 pub const BYTES_PER_PIXEL: u64 = 12;
 
@@ -130,12 +140,20 @@ impl Plan {
         };
         let pixels = scene.render.width as u64 * scene.render.height as u64;
         let hier = if hierarchy.is_ok() {
-            vol_n as u64 * BYTES_PER_DISC_NODE
+            let per = match scene.integrator.backend {
+                crate::scene::Backend::Embree => BYTES_PER_EMBREE_DISC,
+                _ => BYTES_PER_DISC_NODE,
+            };
+            vol_n as u64 * per
         } else {
             0
         };
-        let estimated_bytes =
-            (vol_n as u64 + surf_n as u64) * BYTES_PER_PHOTON + hier + pixels * BYTES_PER_PIXEL;
+        // The traced photons of the larger map are alive while its tree is built, before any
+        // hierarchy exists: the peak is whichever of the two is larger.
+        let traced = vol_n.max(surf_n) as u64 * BYTES_PER_TRACED_PHOTON;
+        let estimated_bytes = (vol_n as u64 + surf_n as u64) * BYTES_PER_PHOTON
+            + hier.max(traced)
+            + pixels * BYTES_PER_PIXEL;
         let stages = vec![
             stage("photon_trace", photon_trace),
             stage("volume_map", volume),

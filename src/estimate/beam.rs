@@ -18,7 +18,10 @@ use crate::rng::Rng;
 use crate::scene::Kernel;
 use crate::world::World;
 
-use super::maps::PhotonMaps;
+use crate::photon::disc::DiscHit;
+use crate::photon::map::PhotonMap;
+
+use super::maps::{PhotonDiscs, PhotonMaps};
 use super::photon_path::VolumeEstimate;
 use super::Counters;
 
@@ -42,6 +45,66 @@ pub struct Beam {
     pub kernel: Kernel,
 }
 
+/// The per-segment constants of the beam estimate's per-disc work on one medium interval
+/// `[t0, t1]` of a ray: everything in `K(d_i, r_i) Tr(0, t_i) p(w_i, -w) Phi_i` that does not
+/// depend on the photon. Shared by [`Beam`] and the benchmark's floor (`crate::bench`), so both
+/// time exactly the same arithmetic.
+#[derive(Clone, Copy, Debug)]
+pub struct DiscTerms {
+    /// Optical depth from the ray origin to `t0`.
+    tau0: glam::DVec3,
+    sigma_t: glam::DVec3,
+    t0: f32,
+    phase: crate::phase::HenyeyGreenstein,
+    /// `-w`: the direction the in-scattered light leaves towards the camera.
+    w_out: crate::math::Vec3,
+    kernel: Kernel,
+    max_photon_depth: u32,
+}
+
+impl DiscTerms {
+    /// The constants of the interval `iv` of `ray` in `world`.
+    pub fn new(
+        world: &World,
+        ray: &Ray,
+        iv: &crate::medium::Interval,
+        kernel: Kernel,
+        max_photon_depth: u32,
+    ) -> DiscTerms {
+        let medium = world.media.get(iv.medium);
+        DiscTerms {
+            tau0: world.media.optical_depth(ray, 0.0, iv.t0).as_dvec3(),
+            sigma_t: medium.sigma_t.as_dvec3(),
+            t0: iv.t0,
+            phase: medium.phase,
+            w_out: -ray.dir,
+            kernel,
+            max_photon_depth,
+        }
+    }
+
+    /// Photon `slot`'s term `K(d, r) Tr(0, t) p(w_i, -w) Phi_i` (W/m^2/sr), or `None` when the
+    /// photon is deeper than the path budget allows.
+    #[inline]
+    pub fn contribution(
+        &self,
+        map: &PhotonMap,
+        radii2: &[f32],
+        slot: u32,
+        hit: DiscHit,
+    ) -> Option<glam::DVec3> {
+        let i = slot as usize;
+        if map.depths[i] as u32 > self.max_photon_depth {
+            return None;
+        }
+        let tau = self.tau0 + self.sigma_t * (hit.t - self.t0) as f64;
+        let tr = glam::DVec3::new((-tau.x).exp(), (-tau.y).exp(), (-tau.z).exp());
+        let k = kernel(self.kernel, hit.d2 as f64, radii2[i] as f64);
+        let p = self.phase.eval(map.directions[i], self.w_out) as f64;
+        Some(tr * map.powers[i].as_dvec3() * (k * p))
+    }
+}
+
 impl VolumeEstimate for Beam {
     fn segment(
         &self,
@@ -57,24 +120,44 @@ impl VolumeEstimate for Beam {
         let Some(discs) = &maps.discs else {
             return Rgb::ZERO;
         };
-        let map = &maps.volume;
+        self.gather_segment(
+            world,
+            &maps.volume,
+            discs,
+            ray,
+            tmin,
+            tmax,
+            max_photon_depth,
+            c,
+        )
+    }
+}
+
+impl Beam {
+    /// The beam radiance estimate (eq. 14) along `[tmin, tmax]` of `ray` from the volume
+    /// photon map `map` and its discs: [`VolumeEstimate::segment`] without the surrounding
+    /// [`PhotonMaps`], so the benchmark can gather from several backends over one map.
+    #[allow(clippy::too_many_arguments)]
+    pub fn gather_segment(
+        &self,
+        world: &World,
+        map: &PhotonMap,
+        discs: &PhotonDiscs,
+        ray: &Ray,
+        tmin: f32,
+        tmax: f32,
+        max_photon_depth: u32,
+        c: &mut Counters,
+    ) -> Rgb {
         let mut sum = glam::DVec3::ZERO;
         let mut gathered = 0u64;
         for iv in world.media.intervals(ray, tmin, tmax) {
-            let medium = world.media.get(iv.medium);
-            let tau0 = world.media.optical_depth(ray, 0.0, iv.t0).as_dvec3();
-            let sigma_t = medium.sigma_t.as_dvec3();
+            let terms = DiscTerms::new(world, ray, &iv, self.kernel, max_photon_depth);
             let visited = discs.gather(map, ray, iv.t0, iv.t1, |slot, hit| {
-                let i = slot as usize;
-                if map.depths[i] as u32 > max_photon_depth {
-                    return;
+                if let Some(v) = terms.contribution(map, &discs.radii2, slot, hit) {
+                    gathered += 1;
+                    sum += v;
                 }
-                gathered += 1;
-                let tau = tau0 + sigma_t * (hit.t - iv.t0) as f64;
-                let tr = glam::DVec3::new((-tau.x).exp(), (-tau.y).exp(), (-tau.z).exp());
-                let k = kernel(self.kernel, hit.d2 as f64, discs.radii2[i] as f64);
-                let p = medium.phase.eval(map.directions[i], -ray.dir) as f64;
-                sum += tr * map.powers[i].as_dvec3() * (k * p);
             });
             c.nodes_visited += visited;
         }

@@ -65,9 +65,25 @@ impl PhotonDiscs {
         } else {
             adaptive_radii(&map.tree, k, MIN_RADIUS_RELATIVE * extent, 0.1 * extent)
         };
-        let radii2 = radii.iter().map(|r| r * r).collect();
         let radii_s = t.elapsed().as_secs_f64();
         let t = Instant::now();
+        let discs = PhotonDiscs::from_radii(map, radii, backend, device)?;
+        if let Some(s) = stats {
+            s.record_seconds("radii", radii_s);
+            s.record_seconds("hierarchy", t.elapsed().as_secs_f64());
+        }
+        Ok(discs)
+    }
+
+    /// Builds the index of `backend` over `map` with the given radii (tree order): the
+    /// hierarchy stage alone, which the benchmark times per backend.
+    pub fn from_radii(
+        map: &PhotonMap,
+        radii: Vec<f32>,
+        backend: Backend,
+        device: &Device,
+    ) -> Result<PhotonDiscs, EmbreeError> {
+        let radii2 = radii.iter().map(|r| r * r).collect();
         let index = match backend {
             Backend::Bbh => DiscIndex::Bbh(Bbh::build(&map.tree, &radii)),
             Backend::Embree => {
@@ -81,15 +97,22 @@ impl PhotonDiscs {
             }
             Backend::Brute => DiscIndex::Brute,
         };
-        if let Some(s) = stats {
-            s.record_seconds("radii", radii_s);
-            s.record_seconds("hierarchy", t.elapsed().as_secs_f64());
-        }
         Ok(PhotonDiscs {
             radii,
             radii2,
             index,
         })
+    }
+
+    /// Memory held by the radii and the index, in bytes (Embree: the bounds it reads; the
+    /// BVH Embree allocates itself is not counted).
+    pub fn bytes(&self) -> u64 {
+        let index = match &self.index {
+            DiscIndex::Bbh(b) => b.bytes(),
+            DiscIndex::Embree(s) => (s.len() * std::mem::size_of::<Aabb>()) as u64,
+            DiscIndex::Brute => 0,
+        };
+        (self.radii.len() + self.radii2.len()) as u64 * 4 + index
     }
 
     /// Calls `f(slot, hit)` once for every photon disc the segment `[tmin, tmax]` of `ray`

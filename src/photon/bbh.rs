@@ -70,6 +70,11 @@ impl Bbh {
         self.boxes[node as usize]
     }
 
+    /// Memory held by the hierarchy, in bytes.
+    pub fn bytes(&self) -> u64 {
+        (self.boxes.len() * std::mem::size_of::<Aabb>() + self.meta.len() * 4) as u64
+    }
+
     /// Number of nodes.
     pub fn len(&self) -> usize {
         self.boxes.len()

@@ -126,6 +126,13 @@ impl KdTree {
         }
     }
 
+    /// Memory held by the tree (nodes, points in tree order, order), in bytes.
+    pub fn bytes(&self) -> u64 {
+        (self.nodes.len() * std::mem::size_of::<Node>()
+            + self.points.len() * std::mem::size_of::<Vec3>()
+            + self.order.len() * 4) as u64
+    }
+
     /// Number of points (= nodes).
     pub fn len(&self) -> usize {
         self.nodes.len()

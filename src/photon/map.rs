@@ -83,7 +83,10 @@ impl PhotonMap {
 
     /// Memory held by the map, in bytes.
     pub fn bytes(&self) -> u64 {
-        (self.len() * (12 + 12 + 12 + 1 + 4)) as u64
+        self.tree.bytes()
+            + (self.directions.len() * std::mem::size_of::<Vec3>()
+                + self.powers.len() * std::mem::size_of::<Rgb>()
+                + self.depths.len()) as u64
     }
 
     /// Total stored power (f64 sum).

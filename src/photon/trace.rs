@@ -194,6 +194,11 @@ pub fn trace_photons(
         MapKind::Volume => Domain::VolumePhoton,
         MapKind::Surface => Domain::SurfacePhoton,
     };
+    // Tracing stops at the first path that reaches the target, and a path stores at most
+    // `max_depth` photons, so this never grows: no doubling to 2x the map at 1e8 photons.
+    result
+        .photons
+        .reserve_exact(settings.target.saturating_add(settings.max_depth as usize));
     let mut next_path = 0u64;
     // The first round is small; later rounds are sized from the yield so far. Both depend only
     // on results, never on timing, so the schedule is the same for any thread count.

@@ -1,0 +1,526 @@
+//! `beamrad bench`: times the photon-disc hierarchy build and the beam gather of every backend
+//! on a fixed, deterministic workload, against the floor of the gather.
+//!
+//! # Workload
+//! - Photons: the volume photons of the built-in smoky box (`scenes/smoky-box.toml`, seed 0),
+//!   traced afresh for every requested count, so the density and its anisotropy are those of a
+//!   real render at that budget. Adaptive radii from the `k = 32` nearest photons.
+//! - Rays: the scene's camera at `resolution x resolution` pixel centres, each clipped to its
+//!   first surface hit, in coherent `TILE x TILE` pixel tiles (one rayon task per tile).
+//!
+//! # What is measured
+//! - `build_s`: the backend's hierarchy build alone (BBH boxes or Embree BVH) from the radii.
+//! - `rays_per_s`, `ns_per_disc`: the full beam estimate of every camera ray's first segment
+//!   ([`Beam::gather_segment`]: medium intervals, traversal, disc tests and contributions),
+//!   divided by rays and by gathered discs.
+//! - `candidates_per_disc`: nodes (BBH), callbacks (Embree) or photons (brute) tested per
+//!   gathered disc.
+//! - `floor_ns_per_disc`: the same rays' contributions evaluated from precomputed disc lists
+//!   ([`DiscTerms::contribution`] on every `(slot, hit)`: kernel, transmittance, phase,
+//!   power): the work any method must do, with the search taken away.
+//!
+//! Every timing repeats whole passes over the ray set until [`BenchSettings::min_seconds`]
+//! have passed, after one untimed warm-up pass.
+
+use std::time::Instant;
+
+use rayon::prelude::*;
+use serde::Serialize;
+
+use crate::camera::Camera;
+use crate::embree::{set_flush_denormals, Device, EmbreeError};
+use crate::estimate::beam::{Beam, DiscTerms};
+use crate::estimate::maps::{PhotonDiscs, MIN_RADIUS_RELATIVE};
+use crate::estimate::Counters;
+use crate::math::Ray;
+use crate::photon::disc::DiscHit;
+use crate::photon::map::PhotonMap;
+use crate::photon::radius::adaptive_radii;
+use crate::photon::trace::{trace_photons, MapKind, TraceSettings};
+use crate::plan;
+use crate::scene::{Backend, Scene};
+use crate::world::World;
+
+/// The workload's scene: the default smoky box.
+const SCENE_TEXT: &str = include_str!("../../scenes/smoky-box.toml");
+
+/// Camera rays per tile side: 8 x 8 neighbouring pixels per rayon task share their path
+/// through the hierarchy, so its nodes stay in cache.
+pub const TILE: u32 = 8;
+
+/// The photon counts `beamrad bench` runs without `--photons`.
+pub const DEFAULT_PHOTONS: [usize; 4] = [10_000, 100_000, 1_000_000, 10_000_000];
+
+/// What to run.
+#[derive(Clone, Debug)]
+pub struct BenchSettings {
+    /// Volume photon counts (each traced afresh).
+    pub photons: Vec<usize>,
+    pub backends: Vec<Backend>,
+    /// Worker threads; `None` = all cores.
+    pub threads: Option<usize>,
+    /// Camera rays: `resolution^2` pixel centres.
+    pub resolution: u32,
+    /// Neighbours of the adaptive radius.
+    pub k: usize,
+    /// Brute force is skipped above this many photons (it is O(rays x photons)).
+    pub brute_max_photons: usize,
+    /// Each timing repeats passes over the rays for at least this long.
+    pub min_seconds: f64,
+}
+
+impl Default for BenchSettings {
+    fn default() -> BenchSettings {
+        BenchSettings {
+            photons: DEFAULT_PHOTONS.to_vec(),
+            backends: vec![Backend::Bbh, Backend::Embree, Backend::Brute],
+            threads: None,
+            resolution: 64,
+            k: 32,
+            brute_max_photons: 200_000,
+            min_seconds: 0.5,
+        }
+    }
+}
+
+/// One measured backend at one photon count (the `bench` contract's columns, then extras).
+#[derive(Clone, Debug, Serialize)]
+pub struct BenchRow {
+    pub backend: String,
+    pub photons: usize,
+    pub build_s: f64,
+    pub rays_per_s: f64,
+    pub discs_per_ray: f64,
+    pub ns_per_disc: f64,
+    pub floor_ns_per_disc: f64,
+    /// Nodes, callbacks or photons tested per gathered disc.
+    pub candidates_per_disc: f64,
+    pub threads: usize,
+    /// Photon tracing, kD-tree and k-NN radius pass: shared by the backends of one count.
+    pub trace_s: f64,
+    pub kdtree_s: f64,
+    pub radii_s: f64,
+    /// The mean disc radius (world units): the gather's cost grows with it.
+    pub mean_radius: f64,
+    /// Bytes per photon of the map, radii and this backend's index (Embree: its bounds
+    /// array; Embree's own BVH memory is not visible from here).
+    pub bytes_per_photon: f64,
+    /// Sum of all rays' radiance (all channels): equal across backends up to f64 rounding.
+    pub radiance_sum: f64,
+}
+
+/// The rows, and what was left out and why.
+#[derive(Clone, Debug, Default, Serialize)]
+pub struct BenchReport {
+    pub rows: Vec<BenchRow>,
+    pub notes: Vec<String>,
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum BenchError {
+    #[error("Embree: {0}")]
+    Embree(#[from] EmbreeError),
+    #[error("cannot start {0} worker threads: {1}")]
+    Threads(usize, String),
+    /// A photon count that cannot fit in memory (refused before anything is allocated).
+    #[error("{0}")]
+    TooLarge(String),
+    #[error("{0}")]
+    BadSettings(String),
+}
+
+/// Bytes one volume photon needs at the peak of a bench run with `backends`: the photon map
+/// and radii ([`plan::BYTES_PER_PHOTON`], [`plan::BYTES_PER_DISC_NODE`]) plus the traced
+/// photons still alive while the map is built ([`plan::BYTES_PER_TRACED_PHOTON`]), plus
+/// Embree's BVH when it is among the backends.
+pub fn peak_bytes_per_photon(backends: &[Backend]) -> u64 {
+    let embree = if backends.contains(&Backend::Embree) {
+        plan::BYTES_PER_EMBREE_DISC
+    } else {
+        0
+    };
+    (plan::BYTES_PER_PHOTON + plan::BYTES_PER_TRACED_PHOTON)
+        .max(plan::BYTES_PER_PHOTON + plan::BYTES_PER_DISC_NODE + embree)
+}
+
+/// Refuses settings whose largest photon count cannot fit in the available memory, with the
+/// estimate in the message.
+pub fn check_memory(settings: &BenchSettings) -> Result<(), BenchError> {
+    let Some(&n) = settings.photons.iter().max() else {
+        return Ok(());
+    };
+    let per = peak_bytes_per_photon(&settings.backends);
+    let need = n as u64 * per;
+    let gib = |b: u64| b as f64 / (1u64 << 30) as f64;
+    match plan::available_memory_bytes() {
+        Some(avail) if need > avail => Err(BenchError::TooLarge(format!(
+            "{n} photons need about {:.1} GiB ({per} bytes per photon at the peak) but only \
+             {:.1} GiB of memory is available",
+            gib(need),
+            gib(avail)
+        ))),
+        _ => Ok(()),
+    }
+}
+
+/// A camera ray clipped to its first surface.
+#[derive(Clone, Copy)]
+struct CameraRay {
+    ray: Ray,
+    tmax: f32,
+}
+
+/// The workload shared by every count: the world and its camera rays in tile order.
+struct Workload {
+    scene: Scene,
+    world: World,
+    rays: Vec<CameraRay>,
+    extent: f32,
+}
+
+impl Workload {
+    fn new(device: &Device, resolution: u32) -> Result<Workload, BenchError> {
+        let scene = crate::scene::parse_str(SCENE_TEXT, "smoky-box.toml".as_ref(), &[])
+            .map_err(|e| BenchError::BadSettings(format!("built-in scene: {e}")))?;
+        let world = World::new(&scene, device)?;
+        let camera = Camera::new(&scene.camera, resolution, resolution);
+        let mut rays = Vec::with_capacity((resolution * resolution) as usize);
+        for ty in (0..resolution).step_by(TILE as usize) {
+            for tx in (0..resolution).step_by(TILE as usize) {
+                for j in ty..(ty + TILE).min(resolution) {
+                    for i in tx..(tx + TILE).min(resolution) {
+                        let ray = camera.ray(i as f32 + 0.5, j as f32 + 0.5);
+                        let tmax = world.intersect(&ray, f32::INFINITY).map_or(f32::INFINITY, |h| h.t);
+                        rays.push(CameraRay { ray, tmax });
+                    }
+                }
+            }
+        }
+        let extent = world.bounds.diagonal().max_element().max(f32::MIN_POSITIVE);
+        Ok(Workload {
+            scene,
+            world,
+            rays,
+            extent,
+        })
+    }
+
+    fn trace(&self, photons: usize) -> PhotonMap {
+        let settings = TraceSettings {
+            kind: MapKind::Volume,
+            target: photons,
+            max_depth: self.scene.render.max_depth,
+            seed: 0,
+            max_paths: (photons as u64).saturating_mul(1000).max(1 << 20),
+        };
+        let traced = trace_photons(&self.world, &settings, &|_, _| {});
+        PhotonMap::build(&traced.photons, traced.paths_emitted)
+    }
+
+    fn beam(&self) -> Beam {
+        Beam {
+            kernel: self.scene.integrator.kernel,
+        }
+    }
+}
+
+/// Runs `pass` once untimed, then repeatedly until `min_seconds` have passed; returns the
+/// seconds per pass.
+fn time_passes(min_seconds: f64, mut pass: impl FnMut()) -> f64 {
+    pass();
+    let start = Instant::now();
+    let mut passes = 0u32;
+    loop {
+        pass();
+        passes += 1;
+        let s = start.elapsed().as_secs_f64();
+        if s >= min_seconds {
+            return s / passes as f64;
+        }
+    }
+}
+
+/// The gather of every camera ray, tile by tile in parallel: `(radiance sum, counters)`.
+fn gather_all(w: &Workload, map: &PhotonMap, discs: &PhotonDiscs) -> (f64, Counters) {
+    let beam = w.beam();
+    let max_depth = w.scene.render.max_depth;
+    let tiles: Vec<(f64, Counters)> = w
+        .rays
+        .par_chunks((TILE * TILE) as usize)
+        .map(|tile| {
+            let mut c = Counters::default();
+            let mut sum = 0.0f64;
+            for r in tile {
+                let l = beam.gather_segment(
+                    &w.world, map, discs, &r.ray, 0.0, r.tmax, max_depth, &mut c,
+                );
+                sum += l.as_dvec3().element_sum();
+            }
+            (sum, c)
+        })
+        .collect();
+    let mut total = Counters::default();
+    let mut sum = 0.0;
+    for (s, c) in tiles {
+        sum += s;
+        total += c;
+    }
+    (sum, total)
+}
+
+/// The disc lists of every camera ray's segment intervals, gathered once: the input of the
+/// floor.
+struct DiscLists {
+    /// Per interval: its constants and the range of its hits in `hits`.
+    segments: Vec<(DiscTerms, std::ops::Range<usize>)>,
+    /// Per tile: the range of its intervals in `segments`.
+    tiles: Vec<std::ops::Range<usize>>,
+    hits: Vec<(u32, DiscHit)>,
+}
+
+impl DiscLists {
+    fn gather(w: &Workload, map: &PhotonMap, discs: &PhotonDiscs) -> DiscLists {
+        let kernel = w.scene.integrator.kernel;
+        let max_depth = w.scene.render.max_depth;
+        let mut lists = DiscLists {
+            segments: Vec::new(),
+            tiles: Vec::new(),
+            hits: Vec::new(),
+        };
+        for tile in w.rays.chunks((TILE * TILE) as usize) {
+            let first = lists.segments.len();
+            for r in tile {
+                for iv in w.world.media.intervals(&r.ray, 0.0, r.tmax) {
+                    let terms = DiscTerms::new(&w.world, &r.ray, &iv, kernel, max_depth);
+                    let start = lists.hits.len();
+                    discs.gather(map, &r.ray, iv.t0, iv.t1, |slot, hit| {
+                        lists.hits.push((slot, hit));
+                    });
+                    lists.segments.push((terms, start..lists.hits.len()));
+                }
+            }
+            lists.tiles.push(first..lists.segments.len());
+        }
+        lists
+    }
+
+    /// The contributions of every listed disc, tile by tile in parallel.
+    fn evaluate(&self, map: &PhotonMap, radii2: &[f32]) -> f64 {
+        let tiles: Vec<f64> = self
+            .tiles
+            .par_iter()
+            .map(|range| {
+                let mut sum = 0.0f64;
+                for (terms, hits) in &self.segments[range.clone()] {
+                    let mut s = glam::DVec3::ZERO;
+                    for &(slot, hit) in &self.hits[hits.clone()] {
+                        if let Some(v) = terms.contribution(map, radii2, slot, hit) {
+                            s += v;
+                        }
+                    }
+                    sum += s.as_vec3().as_dvec3().element_sum();
+                }
+                sum
+            })
+            .collect();
+        tiles.iter().sum()
+    }
+}
+
+/// Runs the benchmark: for each photon count, trace, build the tree and radii, build and time
+/// every backend, then the floor. `log` receives one line per finished step (progress).
+pub fn run(settings: &BenchSettings, log: &(dyn Fn(&str) + Sync)) -> Result<BenchReport, BenchError> {
+    if settings.photons.contains(&0) {
+        return Err(BenchError::BadSettings("--photons must be at least 1".into()));
+    }
+    if settings.backends.is_empty() {
+        return Err(BenchError::BadSettings("no backend to run".into()));
+    }
+    check_memory(settings)?;
+    let threads = settings
+        .threads
+        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+    // FTZ/DAZ on every worker (Embree's recommendation): denormal radiance is invisible, and
+    // a denormal operand costs ~100 cycles on the slow path.
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .start_handler(|_| set_flush_denormals())
+        .build()
+        .map_err(|e| BenchError::Threads(threads, e.to_string()))?;
+    pool.install(|| run_in_pool(settings, threads, log))
+}
+
+fn run_in_pool(
+    settings: &BenchSettings,
+    threads: usize,
+    log: &(dyn Fn(&str) + Sync),
+) -> Result<BenchReport, BenchError> {
+    let device = Device::new()?;
+    let w = Workload::new(&device, settings.resolution)?;
+    let mut report = BenchReport::default();
+    for &n in &settings.photons {
+        let t = Instant::now();
+        let map = w.trace(n);
+        let trace_and_tree_s = t.elapsed().as_secs_f64();
+        // The kD-tree alone, rebuilt from the traced positions for its own time.
+        let t = Instant::now();
+        let tree = crate::photon::kdtree::KdTree::build(map.positions());
+        let kdtree_s = t.elapsed().as_secs_f64();
+        drop(tree);
+        let trace_s = (trace_and_tree_s - kdtree_s).max(0.0);
+        let t = Instant::now();
+        let radii = adaptive_radii(
+            &map.tree,
+            settings.k,
+            MIN_RADIUS_RELATIVE * w.extent,
+            0.1 * w.extent,
+        );
+        let radii_s = t.elapsed().as_secs_f64();
+        let mean_radius = radii.iter().map(|&r| r as f64).sum::<f64>() / radii.len().max(1) as f64;
+        log(&format!(
+            "{} photons: trace {trace_s:.2} s, kD-tree {kdtree_s:.2} s, radii {radii_s:.2} s",
+            map.len()
+        ));
+        let mut floor: Option<f64> = None;
+        let mut count_rows = Vec::new();
+        for &backend in &settings.backends {
+            if backend == Backend::Brute && n > settings.brute_max_photons {
+                report.notes.push(format!(
+                    "brute skipped at {n} photons (above {}: O(rays x photons))",
+                    settings.brute_max_photons
+                ));
+                continue;
+            }
+            let t = Instant::now();
+            let discs = PhotonDiscs::from_radii(&map, radii.clone(), backend, &device)?;
+            let build_s = t.elapsed().as_secs_f64();
+            let mut result = (0.0, Counters::default());
+            let pass_s = time_passes(settings.min_seconds, || {
+                result = gather_all(&w, &map, &discs);
+            });
+            let (radiance_sum, c) = result;
+            if floor.is_none() {
+                let lists = DiscLists::gather(&w, &map, &discs);
+                let mut check = 0.0;
+                let floor_pass = time_passes(settings.min_seconds, || {
+                    check = lists.evaluate(&map, &discs.radii2);
+                });
+                let rel = (check - radiance_sum).abs() / radiance_sum.abs().max(f64::MIN_POSITIVE);
+                if rel > 1e-6 {
+                    report.notes.push(format!(
+                        "{n} photons: floor radiance {check} differs from the gather's {radiance_sum}"
+                    ));
+                }
+                floor = Some(floor_pass * 1e9 / c.photons_gathered.max(1) as f64);
+            }
+            let rays = w.rays.len() as f64;
+            let gathered = c.photons_gathered.max(1) as f64;
+            let row = BenchRow {
+                backend: backend.name().to_string(),
+                photons: map.len(),
+                build_s,
+                rays_per_s: rays / pass_s,
+                discs_per_ray: c.photons_gathered as f64 / rays,
+                ns_per_disc: pass_s * 1e9 / gathered,
+                floor_ns_per_disc: 0.0,
+                candidates_per_disc: c.nodes_visited as f64 / gathered,
+                threads,
+                trace_s,
+                kdtree_s,
+                radii_s,
+                mean_radius,
+                bytes_per_photon: (map.bytes() + discs.bytes()) as f64 / map.len() as f64,
+                radiance_sum,
+            };
+            log(&format!(
+                "  {}: build {:.3} s, {:.0} rays/s, {:.1} ns/disc",
+                row.backend, row.build_s, row.rays_per_s, row.ns_per_disc
+            ));
+            count_rows.push(row);
+        }
+        let first_sum = count_rows.first().map(|r| r.radiance_sum);
+        for mut row in count_rows {
+            row.floor_ns_per_disc = floor.unwrap_or(f64::NAN);
+            let first = first_sum.unwrap_or(row.radiance_sum);
+            let rel = (row.radiance_sum - first).abs() / first.abs().max(f64::MIN_POSITIVE);
+            if rel > 1e-9 {
+                report.notes.push(format!(
+                    "{n} photons: {} radiance differs from the first backend's by {rel:e}",
+                    row.backend
+                ));
+            }
+            report.rows.push(row);
+        }
+    }
+    Ok(report)
+}
+
+/// The rows as a plain-text table (the contract's columns, then candidates per disc).
+pub fn format_table(report: &BenchReport) -> String {
+    let mut s = format!(
+        "{:<8} {:>10} {:>9} {:>11} {:>13} {:>11} {:>17} {:>11} {:>7}\n",
+        "backend",
+        "photons",
+        "build_s",
+        "rays_per_s",
+        "discs_per_ray",
+        "ns_per_disc",
+        "floor_ns_per_disc",
+        "cand/disc",
+        "threads"
+    );
+    for r in &report.rows {
+        s += &format!(
+            "{:<8} {:>10} {:>9.4} {:>11.0} {:>13.1} {:>11.2} {:>17.2} {:>11.2} {:>7}\n",
+            r.backend,
+            r.photons,
+            r.build_s,
+            r.rays_per_s,
+            r.discs_per_ray,
+            r.ns_per_disc,
+            r.floor_ns_per_disc,
+            r.candidates_per_disc,
+            r.threads
+        );
+    }
+    for n in &report.notes {
+        s += &format!("note: {n}\n");
+    }
+    s
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn small_bench_runs_and_backends_agree() {
+        let settings = BenchSettings {
+            photons: vec![2000],
+            backends: vec![Backend::Bbh, Backend::Embree, Backend::Brute],
+            threads: Some(2),
+            resolution: 16,
+            min_seconds: 0.0,
+            ..BenchSettings::default()
+        };
+        let report = run(&settings, &|_| {}).unwrap();
+        assert_eq!(report.rows.len(), 3);
+        assert!(report.notes.is_empty(), "{:?}", report.notes);
+        for r in &report.rows {
+            assert!(r.discs_per_ray > 0.0 && r.ns_per_disc > 0.0 && r.floor_ns_per_disc > 0.0);
+            assert!(r.candidates_per_disc >= 1.0);
+        }
+    }
+
+    #[test]
+    fn refuses_counts_that_cannot_fit() {
+        let settings = BenchSettings {
+            photons: vec![usize::MAX / 1024],
+            ..BenchSettings::default()
+        };
+        match check_memory(&settings) {
+            Err(BenchError::TooLarge(m)) => assert!(m.contains("bytes per photon"), "{m}"),
+            other => panic!("expected a refusal, got {other:?}"),
+        }
+    }
+}
