@@ -9,7 +9,7 @@ use std::num::NonZeroUsize;
 use std::time::Duration;
 
 use beamrad::math::Vec3;
-use beamrad::photon::kdtree::{KdTree, Neighbor};
+use beamrad::photon::kdtree::{KdTree, KthScratch, Neighbor};
 use beamrad::rng::{Domain, Rng};
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
 use kiddo::{ImmutableKdTree, SquaredEuclidean};
@@ -138,11 +138,78 @@ fn bench_query_order(c: &mut Criterion) {
     group.finish();
 }
 
+/// The adaptive-radius pass (each photon's distance to its k-th nearest other photon, i.e.
+/// the (k+1)-th over all points), single-threaded, on the same points and the same queries
+/// in the same order (tree order, spatially coherent) for both trees: beamrad's dedicated
+/// k-th-distance query, its sorted k-NN, and kiddo's `nearest_n`.
+fn bench_radius_pass(c: &mut Criterion) {
+    let mut group = c.benchmark_group("radius_pass");
+    let k = 32;
+    let nk = NonZeroUsize::new(k + 1).unwrap();
+    let count = 20_000;
+    for n in [100_000, 1_000_000] {
+        let points = random_points(n, 4);
+        let ours = KdTree::build(&points);
+        let theirs = kiddo_tree(&as_arrays(&points));
+        // Queries spread over the whole tree: every (n / count)-th slot, in tree order.
+        let queries: Vec<Vec3> = ours.points().iter().step_by(n / count).copied().collect();
+        let mut scratch = KthScratch::default();
+        for q in &queries {
+            let kd = theirs
+                .query(&q.to_array())
+                .nearest_n::<SquaredEuclidean<f32>>(nk)
+                .execute();
+            assert_eq!(
+                ours.kth_nearest_dist2(*q, k + 1, &mut scratch),
+                kd.last().unwrap().distance
+            );
+        }
+        group.throughput(Throughput::Elements(queries.len() as u64));
+        group.bench_function(BenchmarkId::new("beamrad_kth", n), |b| {
+            b.iter(|| {
+                let mut acc = 0.0f32;
+                for q in &queries {
+                    acc += ours.kth_nearest_dist2(*q, k + 1, &mut scratch);
+                }
+                black_box(acc)
+            })
+        });
+        group.bench_function(BenchmarkId::new("beamrad_sorted", n), |b| {
+            let mut out: Vec<Neighbor> = Vec::with_capacity(k + 1);
+            b.iter(|| {
+                let mut acc = 0.0f32;
+                for q in &queries {
+                    ours.k_nearest(*q, k + 1, &mut out);
+                    acc += out[k].dist2;
+                }
+                black_box(acc)
+            })
+        });
+        group.bench_function(BenchmarkId::new("kiddo", n), |b| {
+            let mut scratch = theirs.create_scratch::<SquaredEuclidean<f32>>();
+            b.iter(|| {
+                let mut acc = 0.0f32;
+                for q in &queries {
+                    let r = theirs
+                        .query(&q.to_array())
+                        .nearest_n::<SquaredEuclidean<f32>>(nk)
+                        .with_scratch(&mut scratch)
+                        .execute();
+                    acc += r[k].distance;
+                }
+                black_box(acc)
+            })
+        });
+    }
+    group.finish();
+}
+
 fn benches(c: &mut Criterion) {
     let mut c = configure(c);
     bench_build(&mut c);
     bench_knn(&mut c);
     bench_query_order(&mut c);
+    bench_radius_pass(&mut c);
 }
 
 criterion_group!(knn, benches);

@@ -93,6 +93,10 @@ pub struct BenchRow {
     pub discs_per_ray: f64,
     pub ns_per_disc: f64,
     pub floor_ns_per_disc: f64,
+    /// CPU time (all threads) per gathered disc, gather and floor: robust to other processes
+    /// sharing the cores, unlike the wall-clock columns.
+    pub cpu_ns_per_disc: f64,
+    pub floor_cpu_ns_per_disc: f64,
     /// Nodes, callbacks or photons tested per gathered disc.
     pub candidates_per_disc: f64,
     pub threads: usize,
@@ -224,18 +228,48 @@ impl Workload {
     }
 }
 
-/// Runs `pass` once untimed, then repeatedly until `min_seconds` have passed; returns the
-/// seconds per pass.
-fn time_passes(min_seconds: f64, mut pass: impl FnMut()) -> f64 {
+/// CPU seconds used by this process so far (all threads; user + system), from
+/// `/proc/self/stat` (10 ms ticks). On a shared machine wall time counts the time other
+/// processes hold the cores; CPU time does not, so A/B comparisons use it.
+fn process_cpu_seconds() -> f64 {
+    let Ok(stat) = std::fs::read_to_string("/proc/self/stat") else {
+        return f64::NAN;
+    };
+    // The command name (field 2) may hold spaces; fields after its ')' are plain.
+    let Some(rest) = stat.rsplit_once(')').map(|(_, r)| r) else {
+        return f64::NAN;
+    };
+    let fields: Vec<&str> = rest.split_whitespace().collect();
+    // utime and stime are fields 14 and 15 of the whole line, 12 and 13 after the name.
+    let ticks = |i: usize| fields.get(i).and_then(|f| f.parse::<f64>().ok());
+    match (ticks(11), ticks(12)) {
+        (Some(u), Some(s)) => (u + s) / 100.0,
+        _ => f64::NAN,
+    }
+}
+
+/// Seconds per pass of one timing: wall clock and CPU (all threads).
+#[derive(Clone, Copy, Debug)]
+struct PassTime {
+    wall: f64,
+    cpu: f64,
+}
+
+/// Runs `pass` once untimed, then repeatedly until `min_seconds` have passed.
+fn time_passes(min_seconds: f64, mut pass: impl FnMut()) -> PassTime {
     pass();
     let start = Instant::now();
+    let cpu0 = process_cpu_seconds();
     let mut passes = 0u32;
     loop {
         pass();
         passes += 1;
         let s = start.elapsed().as_secs_f64();
         if s >= min_seconds {
-            return s / passes as f64;
+            return PassTime {
+                wall: s / passes as f64,
+                cpu: (process_cpu_seconds() - cpu0) / passes as f64,
+            };
         }
     }
 }
@@ -381,7 +415,7 @@ fn run_in_pool(
             "{} photons: trace {trace_s:.2} s, kD-tree {kdtree_s:.2} s, radii {radii_s:.2} s",
             map.len()
         ));
-        let mut floor: Option<f64> = None;
+        let mut floor: Option<PassTime> = None;
         let mut count_rows = Vec::new();
         for &backend in &settings.backends {
             if backend == Backend::Brute && n > settings.brute_max_photons {
@@ -411,7 +445,7 @@ fn run_in_pool(
                         "{n} photons: floor radiance {check} differs from the gather's {radiance_sum}"
                     ));
                 }
-                floor = Some(floor_pass * 1e9 / c.photons_gathered.max(1) as f64);
+                floor = Some(floor_pass);
             }
             let rays = w.rays.len() as f64;
             let gathered = c.photons_gathered.max(1) as f64;
@@ -419,10 +453,12 @@ fn run_in_pool(
                 backend: backend.name().to_string(),
                 photons: map.len(),
                 build_s,
-                rays_per_s: rays / pass_s,
+                rays_per_s: rays / pass_s.wall,
                 discs_per_ray: c.photons_gathered as f64 / rays,
-                ns_per_disc: pass_s * 1e9 / gathered,
-                floor_ns_per_disc: 0.0,
+                ns_per_disc: pass_s.wall * 1e9 / gathered,
+                floor_ns_per_disc: f64::NAN,
+                cpu_ns_per_disc: pass_s.cpu * 1e9 / gathered,
+                floor_cpu_ns_per_disc: f64::NAN,
                 candidates_per_disc: c.nodes_visited as f64 / gathered,
                 threads,
                 trace_s,
@@ -440,7 +476,11 @@ fn run_in_pool(
         }
         let first_sum = count_rows.first().map(|r| r.radiance_sum);
         for mut row in count_rows {
-            row.floor_ns_per_disc = floor.unwrap_or(f64::NAN);
+            let gathered = (row.discs_per_ray * w.rays.len() as f64).max(1.0);
+            if let Some(f) = floor {
+                row.floor_ns_per_disc = f.wall * 1e9 / gathered;
+                row.floor_cpu_ns_per_disc = f.cpu * 1e9 / gathered;
+            }
             let first = first_sum.unwrap_or(row.radiance_sum);
             let rel = (row.radiance_sum - first).abs() / first.abs().max(f64::MIN_POSITIVE);
             if rel > 1e-9 {
@@ -458,7 +498,7 @@ fn run_in_pool(
 /// The rows as a plain-text table (the contract's columns, then candidates per disc).
 pub fn format_table(report: &BenchReport) -> String {
     let mut s = format!(
-        "{:<8} {:>10} {:>9} {:>11} {:>13} {:>11} {:>17} {:>11} {:>7}\n",
+        "{:<8} {:>10} {:>9} {:>11} {:>13} {:>11} {:>17} {:>11} {:>7} {:>9} {:>9}\n",
         "backend",
         "photons",
         "build_s",
@@ -467,11 +507,13 @@ pub fn format_table(report: &BenchReport) -> String {
         "ns_per_disc",
         "floor_ns_per_disc",
         "cand/disc",
-        "threads"
+        "threads",
+        "cpu_ns",
+        "floor_cpu"
     );
     for r in &report.rows {
         s += &format!(
-            "{:<8} {:>10} {:>9.4} {:>11.0} {:>13.1} {:>11.2} {:>17.2} {:>11.2} {:>7}\n",
+            "{:<8} {:>10} {:>9.4} {:>11.0} {:>13.1} {:>11.2} {:>17.2} {:>11.2} {:>7} {:>9.2} {:>9.2}\n",
             r.backend,
             r.photons,
             r.build_s,
@@ -480,7 +522,9 @@ pub fn format_table(report: &BenchReport) -> String {
             r.ns_per_disc,
             r.floor_ns_per_disc,
             r.candidates_per_disc,
-            r.threads
+            r.threads,
+            r.cpu_ns_per_disc,
+            r.floor_cpu_ns_per_disc
         );
     }
     for n in &report.notes {

@@ -98,7 +98,12 @@ impl DiscTerms {
             return None;
         }
         let tau = self.tau0 + self.sigma_t * (hit.t - self.t0) as f64;
-        let tr = glam::DVec3::new((-tau.x).exp(), (-tau.y).exp(), (-tau.z).exp());
+        // A grey medium (the common case) needs one exp, not three: bit-identical results.
+        let tr = if tau.x == tau.y && tau.y == tau.z {
+            glam::DVec3::splat((-tau.x).exp())
+        } else {
+            glam::DVec3::new((-tau.x).exp(), (-tau.y).exp(), (-tau.z).exp())
+        };
         let k = kernel(self.kernel, hit.d2 as f64, radii2[i] as f64);
         let p = self.phase.eval(map.directions[i], self.w_out) as f64;
         Some(tr * map.powers[i].as_dvec3() * (k * p))

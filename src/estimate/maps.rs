@@ -34,6 +34,9 @@ pub enum DiscIndex {
 pub struct PhotonDiscs {
     pub radii: Vec<f32>,
     pub radii2: Vec<f32>,
+    /// `[x, y, z, r^2]` per photon in tree order: the disc test reads position and radius
+    /// together, one 16-byte load from one cache line instead of two arrays.
+    pub discs: Vec<[f32; 4]>,
     pub index: DiscIndex,
 }
 
@@ -83,7 +86,13 @@ impl PhotonDiscs {
         backend: Backend,
         device: &Device,
     ) -> Result<PhotonDiscs, EmbreeError> {
-        let radii2 = radii.iter().map(|r| r * r).collect();
+        let radii2: Vec<f32> = radii.iter().map(|r| r * r).collect();
+        let discs = map
+            .positions()
+            .iter()
+            .zip(&radii2)
+            .map(|(p, &r2)| [p.x, p.y, p.z, r2])
+            .collect();
         let index = match backend {
             Backend::Bbh => DiscIndex::Bbh(Bbh::build(&map.tree, &radii)),
             Backend::Embree => {
@@ -100,6 +109,7 @@ impl PhotonDiscs {
         Ok(PhotonDiscs {
             radii,
             radii2,
+            discs,
             index,
         })
     }
@@ -112,7 +122,7 @@ impl PhotonDiscs {
             DiscIndex::Embree(s) => (s.len() * std::mem::size_of::<Aabb>()) as u64,
             DiscIndex::Brute => 0,
         };
-        (self.radii.len() + self.radii2.len()) as u64 * 4 + index
+        (self.radii.len() + self.radii2.len() + 4 * self.discs.len()) as u64 * 4 + index
     }
 
     /// Calls `f(slot, hit)` once for every photon disc the segment `[tmin, tmax]` of `ray`
@@ -120,23 +130,17 @@ impl PhotonDiscs {
     /// (brute force) visited.
     pub fn gather(
         &self,
-        map: &PhotonMap,
+        _map: &PhotonMap,
         ray: &Ray,
         tmin: f32,
         tmax: f32,
         mut f: impl FnMut(u32, DiscHit),
     ) -> u64 {
-        let pos = map.positions();
+        let discs = &self.discs[..];
         let (o, w) = (ray.origin, ray.dir);
         let mut test = |slot: u32| {
-            if let Some(h) = disc_hit(
-                o,
-                w,
-                tmin,
-                tmax,
-                pos[slot as usize],
-                self.radii2[slot as usize],
-            ) {
+            let [x, y, z, r2] = discs[slot as usize];
+            if let Some(h) = disc_hit(o, w, tmin, tmax, Vec3::new(x, y, z), r2) {
                 f(slot, h);
             }
         };
@@ -149,10 +153,10 @@ impl PhotonDiscs {
                 Err(_) => 0,
             },
             DiscIndex::Brute => {
-                for slot in 0..pos.len() as u32 {
+                for slot in 0..discs.len() as u32 {
                     test(slot);
                 }
-                pos.len() as u64
+                discs.len() as u64
             }
         }
     }

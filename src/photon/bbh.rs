@@ -17,12 +17,21 @@ use crate::math::{Aabb, Ray, Vec3};
 /// [`disc_hit`]: super::disc::disc_hit
 const SLACK_EPSILONS: f32 = 32.0;
 
+/// One node: its box and the kD-tree's `len << 2 | axis`, 32 bytes (two per cache line), so a
+/// visit reads one line instead of a box array and a split array.
+#[derive(Clone, Copy, Debug)]
+#[repr(C, align(32))]
+struct Node {
+    min: [f32; 3],
+    meta: u32,
+    max: [f32; 3],
+    _pad: u32,
+}
+
 /// One box per kD-tree node, in tree order.
 #[derive(Clone, Debug)]
 pub struct Bbh {
-    boxes: Vec<Aabb>,
-    /// `len << 2 | axis` of each node, as in the kD-tree: children are implicit.
-    meta: Vec<u32>,
+    nodes: Vec<Node>,
     /// `max_i |x_i| + r_i`: the scale of the coordinates the traversal rounds.
     extent: f32,
 }
@@ -39,18 +48,30 @@ impl Bbh {
     pub fn build(tree: &KdTree, radii: &[f32]) -> Bbh {
         assert_eq!(radii.len(), tree.len(), "one radius per photon");
         let points = tree.points();
-        let mut boxes: Vec<Aabb> = points
+        let mut nodes: Vec<Node> = points
             .iter()
             .zip(radii)
-            .map(|(&x, &r)| Aabb::new(x - r, x + r))
+            .enumerate()
+            .map(|(i, (&x, &r))| Node {
+                min: (x - r).to_array(),
+                meta: (tree.subtree_len(i as u32) << 2) | tree.split_axis(i as u32) as u32,
+                max: (x + r).to_array(),
+                _pad: 0,
+            })
             .collect();
-        let meta: Vec<u32> = (0..tree.len() as u32)
-            .map(|i| (tree.subtree_len(i) << 2) | tree.split_axis(i) as u32)
-            .collect();
-        for node in (0..tree.len() as u32).rev() {
-            let (left, right) = tree.children(node);
-            for child in [left, right].into_iter().flatten() {
-                boxes[node as usize] = boxes[node as usize].union(&boxes[child as usize]);
+        for node in (0..tree.len()).rev() {
+            let len = nodes[node].meta >> 2;
+            let children = [
+                (len >= 2).then_some(node + 1),
+                (len >= 3).then(|| node + 1 + (len / 2) as usize),
+            ];
+            for child in children.into_iter().flatten() {
+                let c = nodes[child];
+                let n = &mut nodes[node];
+                for a in 0..3 {
+                    n.min[a] = n.min[a].min(c.min[a]);
+                    n.max[a] = n.max[a].max(c.max[a]);
+                }
             }
         }
         let extent = points
@@ -58,31 +79,28 @@ impl Bbh {
             .zip(radii)
             .map(|(x, &r)| x.length() + r)
             .fold(0.0f32, f32::max);
-        Bbh {
-            boxes,
-            meta,
-            extent,
-        }
+        Bbh { nodes, extent }
     }
 
     /// The box of `node` (photon `node`'s sphere and all its descendants' spheres).
     pub fn node_box(&self, node: u32) -> Aabb {
-        self.boxes[node as usize]
+        let n = &self.nodes[node as usize];
+        Aabb::new(Vec3::from_array(n.min), Vec3::from_array(n.max))
     }
 
     /// Memory held by the hierarchy, in bytes.
     pub fn bytes(&self) -> u64 {
-        (self.boxes.len() * std::mem::size_of::<Aabb>() + self.meta.len() * 4) as u64
+        (self.nodes.len() * std::mem::size_of::<Node>()) as u64
     }
 
     /// Number of nodes.
     pub fn len(&self) -> usize {
-        self.boxes.len()
+        self.nodes.len()
     }
 
     /// Whether the hierarchy holds no node.
     pub fn is_empty(&self) -> bool {
-        self.boxes.is_empty()
+        self.nodes.is_empty()
     }
 
     /// Visits every node whose box the segment `ray.origin + t ray.dir`, `t in [tmin, tmax]`,
@@ -101,45 +119,74 @@ impl Bbh {
         tmax: f32,
         mut visit: impl FnMut(u32),
     ) -> u64 {
-        if self.boxes.is_empty() || tmin.is_nan() || tmax.is_nan() || tmin >= tmax {
+        if self.nodes.is_empty() || tmin.is_nan() || tmax.is_nan() || tmin >= tmax {
             return 0;
         }
-        let inv_dir = ray.dir.recip();
         let slack = SLACK_EPSILONS * f32::EPSILON * (ray.origin.length() + self.extent);
-        let pad = Vec3::splat(slack);
-        let dir = ray.dir.to_array();
+        // The slab test without a branch per axis. Padding a box by `slack` is padding the
+        // origin the other way: `(min - slack) - o ~ min - (o + slack)` (within the slack's
+        // own margin). For `dir[a] == 0`, `inv = +-inf`: a ray outside the slab gives
+        // `-inf..-inf` or `inf..inf` and is culled; on a slab plane `0 * inf = NaN`, which
+        // `f32::max/min` ignore, so that axis never culls (conservative, never wrong).
+        let inv = ray.dir.recip().to_array();
+        let o = ray.origin.to_array();
+        let lo_o = [o[0] + slack, o[1] + slack, o[2] + slack];
+        let hi_o = [o[0] - slack, o[1] - slack, o[2] - slack];
+        let (seg0, seg1) = (tmin - slack, tmax + slack);
+        let overlaps = |n: &Node| {
+            let mut t0 = seg0;
+            let mut t1 = seg1;
+            for a in 0..3 {
+                let ta = (n.min[a] - lo_o[a]) * inv[a];
+                let tb = (n.max[a] - hi_o[a]) * inv[a];
+                t0 = t0.max(ta.min(tb));
+                t1 = t1.min(ta.max(tb));
+            }
+            t0 <= t1
+        };
+        // The left child holds the smaller coordinates: it is in front when the ray moves up
+        // the axis. Only the order of the visits changes; a gather visits every overlap.
+        let left_first = [ray.dir.x >= 0.0, ray.dir.y >= 0.0, ray.dir.z >= 0.0, true];
         let mut visited = 0u64;
         let mut stack: Vec<u32> = Vec::with_capacity(64);
-        stack.push(0);
-        while let Some(node) = stack.pop() {
-            let b = self.boxes[node as usize];
-            let padded = Aabb::new(b.min - pad, b.max + pad);
-            if padded
-                .clip(ray, inv_dir, tmin - slack, tmax + slack)
-                .is_none()
-            {
-                continue;
-            }
+        let mut node = 0u32;
+        if !overlaps(&self.nodes[0]) {
+            return 0;
+        }
+        loop {
+            // `node`'s box overlaps the segment: visit it, then descend into the children
+            // whose boxes overlap too, testing them before they are pushed.
             visited += 1;
             visit(node);
-            let meta = self.meta[node as usize];
-            let len = meta >> 2;
+            let n = &self.nodes[node as usize];
+            let len = n.meta >> 2;
+            let mut next = None;
             if len >= 2 {
                 let left = node + 1;
+                let l_hit = overlaps(&self.nodes[left as usize]);
                 if len >= 3 {
                     let right = node + 1 + len / 2;
-                    // The left child holds the smaller coordinates: it is in front when the
-                    // ray moves up the axis. Push the back child first so the front pops first.
-                    if dir[(meta & 3) as usize] >= 0.0 {
-                        stack.push(right);
-                        stack.push(left);
+                    let r_hit = overlaps(&self.nodes[right as usize]);
+                    let (front, back, f_hit, b_hit) = if left_first[(n.meta & 3) as usize] {
+                        (left, right, l_hit, r_hit)
                     } else {
-                        stack.push(left);
-                        stack.push(right);
+                        (right, left, r_hit, l_hit)
+                    };
+                    if f_hit {
+                        next = Some(front);
+                        if b_hit {
+                            stack.push(back);
+                        }
+                    } else if b_hit {
+                        next = Some(back);
                     }
-                } else {
-                    stack.push(left);
+                } else if l_hit {
+                    next = Some(left);
                 }
+            }
+            match next.or_else(|| stack.pop()) {
+                Some(c) => node = c,
+                None => break,
             }
         }
         visited

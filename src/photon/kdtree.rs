@@ -27,6 +27,10 @@ use crate::math::Vec3;
 /// lane; keeping it below the NaN exponent means no platform can quiet it in a copy.
 pub const MAX_POINTS: usize = (0x7f80_0000 >> 2) - 1;
 
+/// Subtrees of at most this many points are scanned as one bucket by
+/// [`KdTree::kth_nearest_dist2`] (a bucket of contiguous slots, like kiddo's leaves).
+const LEAF_SCAN: u32 = 16;
+
 /// Below this subtree size the build stays on the current thread.
 const PARALLEL_BUILD_THRESHOLD: usize = 1 << 14;
 
@@ -45,8 +49,15 @@ impl Neighbor {
     }
 }
 
+/// Reusable scratch space of [`KdTree::kth_nearest_dist2`] (one per thread).
+#[derive(Clone, Debug, Default)]
+pub struct KthScratch {
+    heap: Vec<f32>,
+    stack: Vec<StackEntry>,
+}
+
 /// A pending far subtree of a k-NN query: its lower distance bound and cell offsets.
-#[derive(Clone, Copy)]
+#[derive(Clone, Copy, Debug)]
 struct StackEntry {
     node: u32,
     bound: f32,
@@ -272,6 +283,122 @@ impl KdTree {
         out.sort_unstable_by(|a, b| a.dist2.total_cmp(&b.dist2).then(a.index.cmp(&b.index)));
     }
 
+    /// The `k`-th smallest squared distance `|x_i - q|^2` over all points (`k = min(k, n)`,
+    /// every point counted once, ties counted with multiplicity): the radius of the k-NN
+    /// ball, without the neighbours themselves. `INFINITY` for `k == 0` or an empty tree.
+    /// Equal to `k_nearest(q, k)`'s last `dist2`, bit for bit.
+    ///
+    /// Faster than [`k_nearest`](Self::k_nearest) for three reasons, each exact:
+    /// - only the value matters, so the max-heap holds bare f32s, starts full of `INFINITY`
+    ///   (no "not yet full" branch), and a subtree prunes when its bound is `>=` the k-th
+    ///   distance (a point at exactly that distance cannot change it);
+    /// - the heap is seeded by a linear scan of the smallest subtree around `q` with more than
+    ///   `2 k` points (contiguous slots in pre-order: a bucket, like kiddo's leaves), so the
+    ///   traversal that follows starts with a tight bound; it skips that subtree, so every
+    ///   point is still counted once;
+    /// - the stack and heap live in `scratch`, allocated once per thread.
+    pub fn kth_nearest_dist2(&self, q: Vec3, k: usize, scratch: &mut KthScratch) -> f32 {
+        let k = k.min(self.nodes.len());
+        if k == 0 {
+            return f32::INFINITY;
+        }
+        let nodes = &self.nodes[..];
+        let KthScratch { heap, stack } = scratch;
+        heap.clear();
+        heap.resize(k, f32::INFINITY);
+        let qa = q.extend(0.0).to_array();
+        // Descend by coordinates to the seed subtree.
+        let seed_max = (2 * k).max(8) as u32;
+        let mut seed = 0u32;
+        loop {
+            let nd = nodes[seed as usize];
+            let len = nd.len();
+            if len <= seed_max || len < 3 {
+                break;
+            }
+            let axis = nd.axis();
+            let left = seed + 1;
+            seed = if qa[axis] <= nd.c[axis] {
+                left
+            } else {
+                left + len / 2
+            };
+        }
+        let seed_end = (seed + nodes[seed as usize].len()) as usize;
+        let mut top = f32::INFINITY;
+        for nd in &nodes[seed as usize..seed_end] {
+            let d = dist2(nd.point(), q);
+            if d < top {
+                top = f32_heap_replace_top(heap, d);
+            }
+        }
+        stack.clear();
+        stack.push(StackEntry {
+            node: 0,
+            bound: 0.0,
+            off: [0.0; 4],
+        });
+        // The incremental cell distance of `k_nearest` (Arya & Mount), exact in f32.
+        while let Some(StackEntry {
+            mut node,
+            bound,
+            mut off,
+        }) = stack.pop()
+        {
+            if bound >= top {
+                continue;
+            }
+            while node != seed {
+                let nd = nodes[node as usize];
+                let len = nd.len();
+                if len <= LEAF_SCAN {
+                    // A small subtree is a bucket of contiguous slots: scan it without the
+                    // per-node descent (the seed, if inside, has been counted already).
+                    let (a, b) = (node as usize, (node + len) as usize);
+                    for (slot, nd) in (a..b).zip(&nodes[a..b]) {
+                        let d = dist2(nd.point(), q);
+                        if d < top && !(seed as usize..seed_end).contains(&slot) {
+                            top = f32_heap_replace_top(heap, d);
+                        }
+                    }
+                    break;
+                }
+                let d = dist2(nd.point(), q);
+                if d < top {
+                    top = f32_heap_replace_top(heap, d);
+                }
+                let axis = nd.axis();
+                let diff = qa[axis] - nd.c[axis];
+                let left = node + 1;
+                let mut far_off = off;
+                far_off[axis] = diff;
+                let far_bound =
+                    far_off[0] * far_off[0] + far_off[1] * far_off[1] + far_off[2] * far_off[2];
+                let q_left = diff <= 0.0;
+                if len >= 3 {
+                    let right = left + len / 2;
+                    let (near, far) = if q_left { (left, right) } else { (right, left) };
+                    if far_bound < top {
+                        stack.push(StackEntry {
+                            node: far,
+                            bound: far_bound,
+                            off: far_off,
+                        });
+                    }
+                    node = near;
+                } else if q_left {
+                    node = left;
+                } else if far_bound < top {
+                    node = left;
+                    off = far_off;
+                } else {
+                    break;
+                }
+            }
+        }
+        top
+    }
+
     /// The slots of all points in the **closed** ball `dist2(x, q) <= r * r` (with `r * r`
     /// rounded to f32 once), in traversal order. `out` is cleared first. A negative or NaN `r`
     /// gives no point.
@@ -407,6 +534,31 @@ fn heap_replace_top(heap: &mut [Neighbor], item: Neighbor) {
     heap[i] = item;
 }
 
+/// Replaces the maximum of the f32 max-heap `heap` (non-empty) by `d` (smaller than it),
+/// restores the heap and returns the new maximum.
+#[inline]
+fn f32_heap_replace_top(heap: &mut [f32], d: f32) -> f32 {
+    let n = heap.len();
+    let mut i = 0;
+    loop {
+        let l = 2 * i + 1;
+        if l >= n {
+            break;
+        }
+        let r = l + 1;
+        // The larger child; `r < n` folded into one comparison the optimiser keeps branchless.
+        let c = if r < n && heap[r] > heap[l] { r } else { l };
+        if heap[c] > d {
+            heap[i] = heap[c];
+            i = c;
+        } else {
+            break;
+        }
+    }
+    heap[i] = d;
+    heap[0]
+}
+
 #[cfg(test)]
 pub(crate) mod tests {
     use super::*;
@@ -468,6 +620,7 @@ pub(crate) mod tests {
         let tp = tree.points();
         let mut knn = Vec::new();
         let mut ball = Vec::new();
+        let mut scratch = KthScratch::default();
         for (qi, &q) in queries.iter().enumerate() {
             let k = ks[qi % ks.len()];
             tree.k_nearest(q, k, &mut knn);
@@ -476,6 +629,9 @@ pub(crate) mod tests {
                 brute_k_nearest(tp, q, k),
                 "k-NN mismatch, q = {q}, k = {k}"
             );
+            let kth = tree.kth_nearest_dist2(q, k, &mut scratch);
+            let expect = knn.last().map_or(f32::INFINITY, |nb| nb.dist2);
+            assert_eq!(kth.to_bits(), expect.to_bits(), "k-th distance, q = {q}, k = {k}");
             let r = radii[qi % radii.len()];
             tree.within_radius(q, r, &mut ball);
             ball.sort_unstable();
@@ -494,6 +650,53 @@ pub(crate) mod tests {
                 (Vec3::new(rng.next_f32(), rng.next_f32(), rng.next_f32()) * 1.2 - 0.1) * scale
             })
             .collect()
+    }
+
+    /// `cargo test --release --lib kth_timing -- --ignored --nocapture`: a quick A/B of the
+    /// radius-pass queries (the criterion bench `knn/radius_pass` is the reference).
+    #[test]
+    #[ignore]
+    fn kth_timing() {
+        let pts = random_points(1_000_000, 4);
+        let tree = KdTree::build(&pts);
+        let qs: Vec<Vec3> = tree.points().iter().step_by(50).copied().collect();
+        let mut scratch = KthScratch::default();
+        let mut out = Vec::new();
+        for round in 0..3 {
+            let t = std::time::Instant::now();
+            let mut a = 0.0;
+            for q in &qs {
+                a += tree.kth_nearest_dist2(*q, 33, &mut scratch);
+            }
+            let kth = t.elapsed().as_secs_f64();
+            let t = std::time::Instant::now();
+            let mut b = 0.0;
+            for q in &qs {
+                tree.k_nearest(*q, 33, &mut out);
+                b += out[32].dist2;
+            }
+            let sorted = t.elapsed().as_secs_f64();
+            assert_eq!(a, b);
+            let arrays: Vec<[f32; 3]> = pts.iter().map(|p| p.to_array()).collect();
+            let kd: kiddo::ImmutableKdTree<f32, 3> =
+                kiddo::ImmutableKdTree::new_from_slice(&arrays).unwrap();
+            let nk = std::num::NonZeroUsize::new(33).unwrap();
+            let t = std::time::Instant::now();
+            let mut c = 0.0;
+            for q in &qs {
+                let r = kd
+                    .query(&q.to_array())
+                    .nearest_n::<kiddo::SquaredEuclidean<f32>>(nk)
+                    .execute();
+                c += r[32].distance;
+            }
+            let kiddo_s = t.elapsed().as_secs_f64();
+            assert_eq!(a, c);
+            println!(
+                "round {round}: kth {kth:.3} s, sorted {sorted:.3} s, kiddo {kiddo_s:.3} s, kth/kiddo {:.2}",
+                kth / kiddo_s
+            );
+        }
     }
 
     #[test]

@@ -3,7 +3,7 @@
 
 use rayon::prelude::*;
 
-use super::kdtree::{KdTree, Neighbor};
+use super::kdtree::{KdTree, KthScratch};
 
 /// Queries per rayon task: consecutive tree slots are spatially close (pre-order subtrees are
 /// contiguous), so a task's queries share cache lines of the tree.
@@ -34,45 +34,38 @@ pub fn adaptive_radii(tree: &KdTree, k: usize, min_radius: f32, fallback_radius:
     let n = tree.len();
     let mut radii = vec![0.0f32; n];
     radii.par_chunks_mut(CHUNK).enumerate().for_each_init(
-        Vec::new,
-        |neighbors: &mut Vec<Neighbor>, (chunk, out)| {
+        KthScratch::default,
+        |scratch: &mut KthScratch, (chunk, out)| {
             for (j, r) in out.iter_mut().enumerate() {
-                let slot = (chunk * CHUNK + j) as u32;
-                *r = adaptive_radius(tree, slot, k, min_radius, fallback_radius, neighbors);
+                let slot = chunk * CHUNK + j;
+                *r = adaptive_radius(tree, slot, k, min_radius, fallback_radius, scratch);
             }
         },
     );
     radii
 }
 
-/// The rule of [`adaptive_radii`] for one photon; `neighbors` is scratch space.
+/// The rule of [`adaptive_radii`] for one photon; `scratch` is the query's scratch space.
+///
+/// Only the k-th distance is needed, never the neighbours: the photon itself is at distance
+/// 0, so with `m >= k` others the k-th nearest *other* photon is at the (k+1)-th smallest
+/// distance over all photons, and with `m < k` the m-th at the n-th, whatever the ties.
 fn adaptive_radius(
     tree: &KdTree,
-    slot: u32,
+    slot: usize,
     k: usize,
     min_radius: f32,
     fallback_radius: f32,
-    neighbors: &mut Vec<Neighbor>,
+    scratch: &mut KthScratch,
 ) -> f32 {
     let others = tree.len() - 1;
     if others == 0 || k == 0 {
         let r = if others == 0 { fallback_radius } else { 0.0 };
         return r.max(min_radius);
     }
-    let x = tree.points()[slot as usize];
-    tree.k_nearest(x, k + 1, neighbors);
-    // Drop the photon itself. If it is missing, it lost a tie at distance zero to k + 1
-    // coincident photons, and dropping the last (also at zero) gives the same k-th distance.
-    match neighbors.iter().position(|nb| nb.index == slot) {
-        Some(p) => {
-            neighbors.remove(p);
-        }
-        None => {
-            neighbors.pop();
-        }
-    }
-    let m = neighbors.len();
-    let d_far = neighbors[m - 1].dist2.sqrt();
+    let x = tree.points()[slot];
+    let m = others.min(k);
+    let d_far = tree.kth_nearest_dist2(x, m + 1, scratch).sqrt();
     let r = if m >= k {
         d_far
     } else {
