@@ -13,6 +13,8 @@
 
 use std::f64::consts::PI;
 
+use smallvec::SmallVec;
+
 use crate::math::{Ray, Rgb};
 use crate::rng::Rng;
 use crate::scene::Kernel;
@@ -156,15 +158,23 @@ impl Beam {
     ) -> Rgb {
         let mut sum = glam::DVec3::ZERO;
         let mut gathered = 0u64;
+        // Two phases: the traversal only collects the discs, then one tight loop evaluates
+        // them. Interleaved, every mispredicted traversal branch also flushed the (long,
+        // exp-bound) contribution in flight; separated, the contributions of consecutive
+        // discs overlap like the benchmark's floor. The sum is the same, in the same order.
+        let mut hits: SmallVec<[(u32, DiscHit); 256]> = SmallVec::new();
         for iv in world.media.intervals(ray, tmin, tmax) {
             let terms = DiscTerms::new(world, ray, &iv, self.kernel, max_photon_depth);
-            let visited = discs.gather(map, ray, iv.t0, iv.t1, |slot, hit| {
+            hits.clear();
+            c.nodes_visited += discs.gather(map, ray, iv.t0, iv.t1, |slot, hit| {
+                hits.push((slot, hit));
+            });
+            for &(slot, hit) in &hits {
                 if let Some(v) = terms.contribution(map, &discs.radii2, slot, hit) {
                     gathered += 1;
                     sum += v;
                 }
-            });
-            c.nodes_visited += visited;
+            }
         }
         c.photons_gathered += gathered;
         c.max_gathered = c.max_gathered.max(gathered);

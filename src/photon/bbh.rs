@@ -17,6 +17,10 @@ use crate::math::{Aabb, Ray, Vec3};
 /// [`disc_hit`]: super::disc::disc_hit
 const SLACK_EPSILONS: f32 = 32.0;
 
+/// Subtrees of at most this many discs are not traversed: all their slots go to the disc
+/// test (measured: see docs/benchmarks.md).
+const LEAF_SCAN: u32 = 16;
+
 /// One node: its box and the kD-tree's `len << 2 | axis`, 32 bytes (two per cache line), so a
 /// visit reads one line instead of a box array and a split array.
 #[derive(Clone, Copy, Debug)]
@@ -104,8 +108,9 @@ impl Bbh {
     }
 
     /// Visits every node whose box the segment `ray.origin + t ray.dir`, `t in [tmin, tmax]`,
-    /// overlaps (boxes and segment padded by a few ulps, see [`SLACK_EPSILONS`]); calls
-    /// `visit(node)` for each such node (the caller runs `disc_hit` on that node's photon) and
+    /// overlaps (boxes and segment padded by a few ulps, see [`SLACK_EPSILONS`]), and every
+    /// node of an overlapped subtree of at most `LEAF_SCAN` nodes; calls `visit(node)` for each
+    /// such node (the caller runs `disc_hit` on that node's photon) and
     /// returns the number of nodes visited. `ray.dir` must be the unit `w` given to `disc_hit`.
     ///
     /// Children are visited front to back along the ray (by the split axis and the sign of the
@@ -156,12 +161,21 @@ impl Bbh {
         loop {
             // `node`'s box overlaps the segment: visit it, then descend into the children
             // whose boxes overlap too, testing them before they are pushed.
-            visited += 1;
-            visit(node);
             let n = &self.nodes[node as usize];
             let len = n.meta >> 2;
             let mut next = None;
-            if len >= 2 {
+            if len <= LEAF_SCAN {
+                // A small subtree's slots are contiguous: hand them all to the disc test, which
+                // is cheaper than the box tests that would cull a few of them.
+                for slot in node..node + len {
+                    visit(slot);
+                }
+                visited += len as u64;
+            } else {
+                visited += 1;
+                visit(node);
+            }
+            if len > LEAF_SCAN {
                 let left = node + 1;
                 let l_hit = overlaps(&self.nodes[left as usize]);
                 if len >= 3 {
