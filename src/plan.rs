@@ -35,14 +35,15 @@ pub const BYTES_PER_PHOTON: u64 = 57;
 /// Bytes per traced photon alive while its map is built: the tracer's `Photon` (40) and the
 /// positions copied out for the tree build (12); freed once the map exists.
 pub const BYTES_PER_TRACED_PHOTON: u64 = 52;
-/// Bytes per photon of the BBH box (24) and split (4).
-pub const BYTES_PER_BBH_NODE: u64 = 28;
-/// Bytes per photon of the photon-disc hierarchy: radius and radius squared (8) and a BBH
-/// node. (Embree's BVH needs more, [`BYTES_PER_EMBREE_DISC`].)
-pub const BYTES_PER_DISC_NODE: u64 = 8 + BYTES_PER_BBH_NODE;
+/// Bytes per photon of the BBH node: box (24) and split (4), padded to 32.
+pub const BYTES_PER_BBH_NODE: u64 = 32;
+/// Bytes per photon of the photon discs: radius and radius squared (8), the packed
+/// `[x, y, z, r^2]` the disc test reads (16), and a BBH node. (Embree's BVH needs more,
+/// [`BYTES_PER_EMBREE_DISC`].) Measured peak RSS at 1e7 photons: docs/benchmarks.md.
+pub const BYTES_PER_DISC_NODE: u64 = 8 + 16 + BYTES_PER_BBH_NODE;
 /// Bytes per photon of the Embree backend: the bounds array (24, copied once into the scene)
 /// and Embree's BVH and build buffers, measured as peak RSS (docs/benchmarks.md).
-pub const BYTES_PER_EMBREE_DISC: u64 = 8 + 24 + 96;
+pub const BYTES_PER_EMBREE_DISC: u64 = 8 + 16 + 24 + 96;
 /// Bytes per pixel of the image (f32 RGB) plus its f64 accumulation row.
 pub const BYTES_PER_PIXEL: u64 = 12;
 

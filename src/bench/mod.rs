@@ -194,7 +194,9 @@ impl Workload {
                 for j in ty..(ty + TILE).min(resolution) {
                     for i in tx..(tx + TILE).min(resolution) {
                         let ray = camera.ray(i as f32 + 0.5, j as f32 + 0.5);
-                        let tmax = world.intersect(&ray, f32::INFINITY).map_or(f32::INFINITY, |h| h.t);
+                        let tmax = world
+                            .intersect(&ray, f32::INFINITY)
+                            .map_or(f32::INFINITY, |h| h.t);
                         rays.push(CameraRay { ray, tmax });
                     }
                 }
@@ -285,9 +287,8 @@ fn gather_all(w: &Workload, map: &PhotonMap, discs: &PhotonDiscs) -> (f64, Count
             let mut c = Counters::default();
             let mut sum = 0.0f64;
             for r in tile {
-                let l = beam.gather_segment(
-                    &w.world, map, discs, &r.ray, 0.0, r.tmax, max_depth, &mut c,
-                );
+                let l = beam
+                    .gather_segment(&w.world, map, discs, &r.ray, 0.0, r.tmax, max_depth, &mut c);
                 sum += l.as_dvec3().element_sum();
             }
             (sum, c)
@@ -363,9 +364,14 @@ impl DiscLists {
 
 /// Runs the benchmark: for each photon count, trace, build the tree and radii, build and time
 /// every backend, then the floor. `log` receives one line per finished step (progress).
-pub fn run(settings: &BenchSettings, log: &(dyn Fn(&str) + Sync)) -> Result<BenchReport, BenchError> {
+pub fn run(
+    settings: &BenchSettings,
+    log: &(dyn Fn(&str) + Sync),
+) -> Result<BenchReport, BenchError> {
     if settings.photons.contains(&0) {
-        return Err(BenchError::BadSettings("--photons must be at least 1".into()));
+        return Err(BenchError::BadSettings(
+            "--photons must be at least 1".into(),
+        ));
     }
     if settings.backends.is_empty() {
         return Err(BenchError::BadSettings("no backend to run".into()));

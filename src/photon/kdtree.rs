@@ -631,7 +631,11 @@ pub(crate) mod tests {
             );
             let kth = tree.kth_nearest_dist2(q, k, &mut scratch);
             let expect = knn.last().map_or(f32::INFINITY, |nb| nb.dist2);
-            assert_eq!(kth.to_bits(), expect.to_bits(), "k-th distance, q = {q}, k = {k}");
+            assert_eq!(
+                kth.to_bits(),
+                expect.to_bits(),
+                "k-th distance, q = {q}, k = {k}"
+            );
             let r = radii[qi % radii.len()];
             tree.within_radius(q, r, &mut ball);
             ball.sort_unstable();
