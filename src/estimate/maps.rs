@@ -34,6 +34,9 @@ pub enum DiscIndex {
 pub struct PhotonDiscs {
     pub radii: Vec<f32>,
     pub radii2: Vec<f32>,
+    /// `[x, y, z, r^2]` per photon in tree order: the disc test reads position and radius
+    /// together, one 16-byte load from one cache line instead of two arrays.
+    pub discs: Vec<[f32; 4]>,
     pub index: DiscIndex,
 }
 
@@ -65,9 +68,31 @@ impl PhotonDiscs {
         } else {
             adaptive_radii(&map.tree, k, MIN_RADIUS_RELATIVE * extent, 0.1 * extent)
         };
-        let radii2 = radii.iter().map(|r| r * r).collect();
         let radii_s = t.elapsed().as_secs_f64();
         let t = Instant::now();
+        let discs = PhotonDiscs::from_radii(map, radii, backend, device)?;
+        if let Some(s) = stats {
+            s.record_seconds("radii", radii_s);
+            s.record_seconds("hierarchy", t.elapsed().as_secs_f64());
+        }
+        Ok(discs)
+    }
+
+    /// Builds the index of `backend` over `map` with the given radii (tree order): the
+    /// hierarchy stage alone, which the benchmark times per backend.
+    pub fn from_radii(
+        map: &PhotonMap,
+        radii: Vec<f32>,
+        backend: Backend,
+        device: &Device,
+    ) -> Result<PhotonDiscs, EmbreeError> {
+        let radii2: Vec<f32> = radii.iter().map(|r| r * r).collect();
+        let discs = map
+            .positions()
+            .iter()
+            .zip(&radii2)
+            .map(|(p, &r2)| [p.x, p.y, p.z, r2])
+            .collect();
         let index = match backend {
             Backend::Bbh => DiscIndex::Bbh(Bbh::build(&map.tree, &radii)),
             Backend::Embree => {
@@ -88,15 +113,23 @@ impl PhotonDiscs {
             }
             Backend::Brute => DiscIndex::Brute,
         };
-        if let Some(s) = stats {
-            s.record_seconds("radii", radii_s);
-            s.record_seconds("hierarchy", t.elapsed().as_secs_f64());
-        }
         Ok(PhotonDiscs {
             radii,
             radii2,
+            discs,
             index,
         })
+    }
+
+    /// Memory held by the radii and the index, in bytes (Embree: the bounds it reads; the
+    /// BVH Embree allocates itself is not counted).
+    pub fn bytes(&self) -> u64 {
+        let index = match &self.index {
+            DiscIndex::Bbh(b) => b.bytes(),
+            DiscIndex::Embree(s) => (s.len() * std::mem::size_of::<Aabb>()) as u64,
+            DiscIndex::Brute => 0,
+        };
+        (self.radii.len() + self.radii2.len() + 4 * self.discs.len()) as u64 * 4 + index
     }
 
     /// Calls `f(slot, hit)` once for every photon disc the segment `[tmin, tmax]` of `ray`
@@ -104,23 +137,17 @@ impl PhotonDiscs {
     /// (brute force) visited.
     pub fn gather(
         &self,
-        map: &PhotonMap,
+        _map: &PhotonMap,
         ray: &Ray,
         tmin: f32,
         tmax: f32,
         mut f: impl FnMut(u32, DiscHit),
     ) -> u64 {
-        let pos = map.positions();
+        let discs = &self.discs[..];
         let (o, w) = (ray.origin, ray.dir);
         let mut test = |slot: u32| {
-            if let Some(h) = disc_hit(
-                o,
-                w,
-                tmin,
-                tmax,
-                pos[slot as usize],
-                self.radii2[slot as usize],
-            ) {
+            let [x, y, z, r2] = discs[slot as usize];
+            if let Some(h) = disc_hit(o, w, tmin, tmax, Vec3::new(x, y, z), r2) {
                 f(slot, h);
             }
         };
@@ -133,10 +160,10 @@ impl PhotonDiscs {
                 Err(_) => 0,
             },
             DiscIndex::Brute => {
-                for slot in 0..pos.len() as u32 {
+                for slot in 0..discs.len() as u32 {
                     test(slot);
                 }
-                pos.len() as u64
+                discs.len() as u64
             }
         }
     }
