@@ -96,6 +96,15 @@ impl PhotonDiscs {
         let index = match backend {
             Backend::Bbh => DiscIndex::Bbh(Bbh::build(&map.tree, &radii)),
             Backend::Embree => {
+                let mut cloud = Aabb::EMPTY;
+                for &p in map.positions() {
+                    cloud.grow_point(p);
+                }
+                let extent = if cloud.is_empty() {
+                    0.0
+                } else {
+                    cloud.diagonal().max_element()
+                };
                 let bounds: Vec<Aabb> = map
                     .positions()
                     .iter()
@@ -103,7 +112,7 @@ impl PhotonDiscs {
                     .map(|(&p, &r)| {
                         // Embree's f32 box tests round at the scale of the coordinates: far
                         // from the origin a photon's box can be smaller than that rounding, so
-                        // pad by a few ulps of |p| and of the scene (where rays start); the exact
+                        // pad by a few ulps of |p| and of the photon cloud (where rays run); the exact
                         // disc test runs afterwards.
                         let pad = r + 8.0 * f32::EPSILON * (p.abs().max_element() + extent);
                         Aabb::new(p - Vec3::splat(pad), p + Vec3::splat(pad))
