@@ -46,8 +46,8 @@ enum Command {
         /// Override any scene key by its dotted path, e.g. medium.0.g=0.8 (repeatable).
         #[arg(long = "set", value_name = "KEY=VALUE")]
         set: Vec<String>,
-        /// Override render.spp.
-        #[arg(long)]
+        /// Override render.spp (>= 1).
+        #[arg(long, value_parser = clap::value_parser!(u32).range(1..))]
         spp: Option<u32>,
         /// Override render.seed.
         #[arg(long)]
