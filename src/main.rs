@@ -237,6 +237,8 @@ fn cmd_render(
                 dir.display()
             )));
         }
+        // Refuse an unwritable output now rather than after a long render.
+        Image::check_writable(p).map_err(|e| usage(e.to_string()))?;
     }
     if threads == Some(0) {
         return Err(usage("--threads must be at least 1"));
@@ -257,12 +259,25 @@ fn cmd_render(
         }
     };
     let cancel = Arc::new(AtomicBool::new(false));
+    // Set once outputs are about to be written: from then on a signal no longer ends the
+    // process early (a temporary file could be left behind).
+    let writing = Arc::new(AtomicBool::new(false));
     {
         let cancel = Arc::clone(&cancel);
+        let writing = Arc::clone(&writing);
         // Without a handler the default SIGINT kills the process mid-write; with it the render
         // stops at the next row and nothing is written. If a handler cannot be installed the
         // default stays, which is still safe for the final name (outputs are renamed into place).
-        let _ = ctrlc::set_handler(move || cancel.store(true, Ordering::Relaxed));
+        let _ = ctrlc::set_handler(move || {
+            cancel.store(true, Ordering::SeqCst);
+            // Photon tracing does not poll the cancel flag: if the render has not stopped on
+            // its own within the grace period and nothing is being written, stop here.
+            std::thread::sleep(std::time::Duration::from_millis(1500));
+            if !writing.load(Ordering::SeqCst) {
+                eprintln!("error: interrupted: nothing was written");
+                std::process::exit(130);
+            }
+        });
     }
     let options = RenderOptions {
         threads,
@@ -278,7 +293,8 @@ fn cmd_render(
         RenderError::Cancelled => interrupted(),
         other => internal(other.to_string()),
     })?;
-    if cancel.load(Ordering::Relaxed) {
+    writing.store(true, Ordering::SeqCst);
+    if cancel.load(Ordering::SeqCst) {
         return Err(interrupted());
     }
     if let Some(b) = &bar {

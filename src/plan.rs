@@ -33,8 +33,9 @@ pub struct Plan {
 pub const BYTES_PER_PHOTON: u64 = 44;
 /// Bytes per photon of the photon-disc hierarchy (a box per node).
 pub const BYTES_PER_DISC_NODE: u64 = 24;
-/// Bytes per pixel of the image (f32 RGB) plus its f64 accumulation row.
-pub const BYTES_PER_PIXEL: u64 = 12;
+/// Bytes per pixel at the peak of a render: the image (f32 RGB, 12) and the interleaved copy
+/// the image writer hands to the encoder (12).
+pub const BYTES_PER_PIXEL: u64 = 24;
 
 impl Plan {
     pub fn new(scene: &Scene) -> Plan {
@@ -177,10 +178,28 @@ impl Plan {
     }
 }
 
-/// `MemAvailable` from /proc/meminfo, if readable.
+/// Caps the memory a render may use, in bytes (e.g. `BEAMRAD_MEMORY_LIMIT=8589934592`), below
+/// what the machine reports: for shared hosts, and for tests of the refusal.
+pub const MEMORY_LIMIT_VAR: &str = "BEAMRAD_MEMORY_LIMIT";
+
+/// The memory a render may use: the least of `MemAvailable` (/proc/meminfo), the cgroup v2
+/// headroom (`memory.max - memory.current`: inside a container /proc/meminfo shows the
+/// host's memory, not the container's) and `BEAMRAD_MEMORY_LIMIT`; `None` when none is known.
 pub fn available_memory_bytes() -> Option<u64> {
-    let text = std::fs::read_to_string("/proc/meminfo").ok()?;
-    let line = text.lines().find(|l| l.starts_with("MemAvailable:"))?;
-    let kib: u64 = line.split_whitespace().nth(1)?.parse().ok()?;
-    Some(kib * 1024)
+    let meminfo = std::fs::read_to_string("/proc/meminfo")
+        .ok()
+        .and_then(|text| {
+            let line = text.lines().find(|l| l.starts_with("MemAvailable:"))?;
+            let kib: u64 = line.split_whitespace().nth(1)?.parse().ok()?;
+            Some(kib.saturating_mul(1024))
+        });
+    let read_u64 =
+        |path: &str| -> Option<u64> { std::fs::read_to_string(path).ok()?.trim().parse().ok() };
+    // "max" (no limit) does not parse, which is what it means.
+    let cgroup = read_u64("/sys/fs/cgroup/memory.max")
+        .map(|max| max.saturating_sub(read_u64("/sys/fs/cgroup/memory.current").unwrap_or(0)));
+    let limit = std::env::var(MEMORY_LIMIT_VAR)
+        .ok()
+        .and_then(|v| v.trim().parse::<u64>().ok());
+    [meminfo, cgroup, limit].into_iter().flatten().min()
 }

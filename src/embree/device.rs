@@ -44,6 +44,10 @@ unsafe extern "C" fn record_error(user: *mut c_void, code: sys::RTCError, messag
     });
 }
 
+/// The environment variable whose value, when set, is passed to `rtcNewDevice` as the Embree
+/// configuration string by [`Device::new`].
+pub const CONFIG_VAR: &str = "BEAMRAD_EMBREE_CONFIG";
+
 /// An Embree device (`RTCDevice`). Cloning retains the same device (`rtcRetainDevice`);
 /// dropping the last clone releases it. Scenes hold a clone, so a device outlives its scenes.
 pub struct Device {
@@ -58,17 +62,43 @@ unsafe impl Send for Device {}
 unsafe impl Sync for Device {}
 
 impl Device {
-    /// Creates a device with Embree's default configuration and installs the error callback
-    /// (once, here).
+    /// Creates a device with Embree's default configuration, or the configuration string in
+    /// the environment variable [`CONFIG_VAR`] when it is set (e.g. `threads=4`), and installs
+    /// the error callback (once, here).
     pub fn new() -> Result<Device, EmbreeError> {
-        // SAFETY: a null config string asks for the default configuration.
-        let raw = unsafe { sys::rtcNewDevice(ptr::null()) };
+        match std::env::var(CONFIG_VAR) {
+            Ok(config) => Device::with_config(&config),
+            Err(_) => Device::create(None),
+        }
+    }
+
+    /// Creates a device with an Embree configuration string (`"threads=4,verbose=1"`); a
+    /// string Embree refuses (`"threads=abc"`) is a [`EmbreeError::DeviceCreation`].
+    pub fn with_config(config: &str) -> Result<Device, EmbreeError> {
+        let c = std::ffi::CString::new(config).map_err(|_| EmbreeError::DeviceCreation {
+            code: ErrorCode::InvalidArgument,
+            message: format!("the configuration {config:?} contains a NUL byte"),
+        })?;
+        Device::create(Some(&c))
+    }
+
+    fn create(config: Option<&std::ffi::CStr>) -> Result<Device, EmbreeError> {
+        // SAFETY: a null config string asks for the default configuration; otherwise a
+        // NUL-terminated string that outlives the call.
+        let raw = unsafe { sys::rtcNewDevice(config.map_or(ptr::null(), |c| c.as_ptr())) };
         if raw.is_null() {
             // SAFETY: with a null device Embree reports the thread-local creation error.
             let code = unsafe { sys::rtcGetDeviceError(ptr::null_mut()) };
             return Err(EmbreeError::DeviceCreation {
                 code: ErrorCode::from_raw(code).unwrap_or(ErrorCode::Unknown),
-                message: String::from("rtcNewDevice returned null"),
+                message: match config {
+                    Some(c) => format!(
+                        "rtcNewDevice refused the configuration {:?} (from {CONFIG_VAR} or \
+                         the caller)",
+                        c.to_string_lossy()
+                    ),
+                    None => String::from("rtcNewDevice returned null"),
+                },
             });
         }
         let log = Arc::new(ErrorLog::default());

@@ -13,7 +13,7 @@ mod ray;
 mod scene;
 mod sys;
 
-pub use device::Device;
+pub use device::{Device, CONFIG_VAR};
 pub use discs::{DiscScene, VisitStats};
 pub use error::{EmbreeError, ErrorCode, RayError};
 pub use fpu::set_flush_denormals;

@@ -75,6 +75,37 @@ fn c_path(path: &Path) -> Result<CString, ImageError> {
     CString::new(bytes).map_err(|_| bad())
 }
 
+/// Makes sure the temporary file `temp` holds the whole image before it replaces `target`:
+/// flushes it to the device (`fsync`, which surfaces a full disk that buffered writes hid) and
+/// decodes it back. Some encoders behind OpenImageIO (PNG, HDR) do not report failed writes,
+/// so on a full disk they leave an empty or truncated file and say nothing; renaming that over
+/// the previous image would lose it.
+fn verify_written(temp: &Path, target: &Path, width: u32, height: u32) -> Result<(), ImageError> {
+    let io_error = |operation, source| ImageError::Io {
+        path: target.to_path_buf(),
+        operation,
+        source,
+    };
+    fs::File::open(temp)
+        .and_then(|f| f.sync_all())
+        .map_err(|e| io_error("flushing the temporary file", e))?;
+    let incomplete = |reason: String| ImageError::Oiio {
+        path: target.to_path_buf(),
+        reason: format!(
+            "the written file is incomplete ({reason}); is the disk full? The previous file, \
+             if any, was kept"
+        ),
+    };
+    match Image::read(temp) {
+        Ok(back) if back.width == width && back.height == height => Ok(()),
+        Ok(back) => Err(incomplete(format!(
+            "it reads back as {}x{}, not {width}x{height}",
+            back.width, back.height
+        ))),
+        Err(e) => Err(incomplete(e.to_string())),
+    }
+}
+
 impl Image {
     /// Writes the image in the format its extension selects (see [`ImageFormat::from_path`]);
     /// `.exr` is written as 32-bit float. See [`Image::write_as`].
@@ -159,11 +190,31 @@ impl Image {
                 })?;
             }
         }
+        verify_written(&temp.path, path, self.width, self.height)?;
         temp.persist(path).map_err(|source| ImageError::Io {
             path: path.to_path_buf(),
             operation: "renaming the temporary file into place",
             source,
         })
+    }
+
+    /// Checks, before any rendering, that an image can be created beside `path` (where
+    /// [`write`](Self::write) puts its temporary file): creates and removes an empty
+    /// temporary file there. A read-only file system, a missing or unwritable folder, or a
+    /// parent that is a file fail here with the system's reason; a full disk shows only when
+    /// the pixels are written.
+    pub fn check_writable(path: &Path) -> Result<(), ImageError> {
+        let temp = TempFile::beside(path);
+        fs::OpenOptions::new()
+            .write(true)
+            .create_new(true)
+            .open(&temp.path)
+            .map(drop)
+            .map_err(|source| ImageError::Io {
+                path: path.to_path_buf(),
+                operation: "creating a file in the output folder",
+                source,
+            })
     }
 
     /// Reads an image as linear RGB: the first three channels, grey replicated, alpha and
