@@ -508,6 +508,7 @@ fn cameras_and_lights_on_and_inside_surfaces() {
         } else {
             // Density estimation blurs across walls (radii and k-NN spheres ignore surfaces):
             // a leak, bounded here and recorded in docs/robustness.md.
+            eprintln!("{label}: leak {:.3e}", mean(&image));
             assert!(mean(&image) < 0.05, "{label}: leak {}", mean(&image));
         }
     }
