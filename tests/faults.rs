@@ -359,9 +359,9 @@ fn truncated_mesh_files_are_refused_with_the_key_and_the_reason() {
 #[test]
 fn embree_device_errors_are_reported() {
     // Embree refuses a malformed configuration: `rtcNewDevice` returns NULL.
-    let e = beamrad::embree::Device::with_config("threads=abc")
-        .err()
-        .expect("an error");
+    let Err(e) = beamrad::embree::Device::with_config("threads=abc") else {
+        panic!("Embree accepted threads=abc");
+    };
     assert!(e.to_string().contains("threads=abc"), "{e}");
     assert!(beamrad::embree::Device::with_config("threads=1").is_ok());
     // Through the CLI (BEAMRAD_EMBREE_CONFIG): an internal failure, exit 1, one line.
