@@ -385,15 +385,11 @@ fn scaled_by_1e_minus_6_matches_the_unit_scene() {
 
 #[test]
 fn offset_by_1e6_path_reference_and_every_estimator() {
-    // `path` is checked against the quadrature inside; the beam errors are in the ignored
-    // test below until the photon tracer's emission offset is fixed.
+    // `path` is checked against the quadrature inside; the beam errors in the test below.
     shifted_scene_errors(1e6, 1.0);
 }
 
 #[test]
-#[ignore = "src/photon/trace.rs offsets every photon's start by world.offset (8 ulps of |p|, \
-            0.48 at 1e6) even for point and spot lights: the beam estimate is 12% off; see \
-            docs/robustness.md"]
 fn offset_by_1e6_beam_matches_the_unshifted_scene() {
     for (backend, e, e0) in shifted_scene_errors(1e6, 1.0) {
         for (k, (e, e0)) in e.iter().zip(&e0).enumerate() {

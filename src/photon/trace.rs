@@ -105,11 +105,14 @@ fn trace_path(
     if !(start > 0.0 && start.is_finite()) {
         return;
     }
-    // Start just off the emitter so an area light does not shadow its own photons.
-    let mut ray = Ray::new(
-        world.offset(em.ray.origin, em.ray.dir, em.ray.dir),
-        em.ray.dir,
-    );
+    // Photons of an area light start just off its surface so the emitter does not shadow
+    // them; point and spot lights are not on a surface and start exactly at the light (an
+    // offset there would shift every photon by f32 rounding of the light's position).
+    let origin = match world.lights[li] {
+        Light::Area(_) => world.offset(em.ray.origin, em.ray.dir, em.ray.dir),
+        _ => em.ray.origin,
+    };
+    let mut ray = Ray::new(origin, em.ray.dir);
     let mut depth = 0u32;
     loop {
         let hit = world.intersect(&ray, f32::INFINITY);
