@@ -321,7 +321,9 @@ fn cmd_render(
         message: "interrupted: nothing was written".into(),
     };
     let out = render(&scene, &options).map_err(|e| match e {
-        RenderError::TooLarge(_) => usage(format!("{}: {e}", scene_path.display())),
+        RenderError::TooLarge(_) | RenderError::Settings(_) => {
+            usage(format!("{}: {e}", scene_path.display()))
+        }
         RenderError::Cancelled => interrupted(),
         other => internal(other.to_string()),
     })?;

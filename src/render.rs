@@ -49,6 +49,10 @@ pub enum RenderError {
     TooLarge(String),
     #[error("cancelled")]
     Cancelled,
+    /// Settings that are valid alone but unusable for this scene (e.g. a marching step that
+    /// would take millions of steps per ray through the photons' extent).
+    #[error("{0}")]
+    Settings(String),
 }
 
 pub struct RenderOutput {
@@ -93,6 +97,27 @@ fn thread_pool(threads: Option<usize>) -> Result<(rayon::ThreadPool, usize), Ren
     Ok((pool, n))
 }
 
+/// Most marching steps one camera ray may take through the volume photons' extent.
+pub const MAX_MARCH_STEPS: f64 = 1e6;
+
+/// Refuses a conventional estimate whose step would take more than [`MAX_MARCH_STEPS`] steps
+/// across the photons' extent (a render that would never finish), before rendering.
+fn check_march(scene: &Scene, maps: &PhotonMaps) -> Result<(), RenderError> {
+    if scene.integrator.estimator != EstimatorKind::Conventional || maps.volume_bounds.is_empty() {
+        return Ok(());
+    }
+    let extent = maps.volume_bounds.diagonal().length() as f64;
+    let step = scene.integrator.step as f64;
+    let steps = extent / step;
+    if steps > MAX_MARCH_STEPS {
+        return Err(RenderError::Settings(format!(
+            "`integrator.step` = {step:e} would march up to {steps:.1e} steps per ray across the volume photons' extent of {extent:.3e} (at most {MAX_MARCH_STEPS:e}): use a step of at least {:.3e}",
+            extent / MAX_MARCH_STEPS
+        )));
+    }
+    Ok(())
+}
+
 impl Prepared {
     /// Plans the pipeline, refuses it when it cannot fit in memory, builds the world and runs
     /// the planned photon stages (tracing, kD-trees, radii, hierarchy).
@@ -115,6 +140,9 @@ impl Prepared {
                 PhotonMaps::build(&scene, &world, &plan, &device, &mut stats, &progress)
             })?)
         };
+        if let Some(m) = &maps {
+            check_march(&scene, m)?;
+        }
         Ok(Prepared {
             scene,
             plan,

@@ -72,6 +72,7 @@ impl From<RenderError> for ApiError {
         let code = match e {
             RenderError::Cancelled => ErrorCode::Cancelled,
             RenderError::TooLarge(_) => ErrorCode::OutOfMemory,
+            RenderError::Settings(_) => ErrorCode::Scene,
             RenderError::Embree(_) | RenderError::Threads(..) => ErrorCode::Runtime,
         };
         ApiError::new(code, e.to_string())
