@@ -25,4 +25,5 @@ pub mod render;
 pub mod rng;
 pub mod scene;
 pub mod stats;
+pub mod sweep;
 pub mod world;

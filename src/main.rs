@@ -82,6 +82,33 @@ enum Command {
         #[arg(long, value_name = "X0,Y0,X1,Y1")]
         crop: Option<String>,
     },
+    /// Render a scene over a sweep of estimators, backends and settings; report error
+    /// against run time (sweep.csv, sweep.md, sweep.png in the output folder).
+    #[command(
+        after_help = "Without --reference, a `path` reference is rendered in two halves (to estimate its own noise) and cached in the output folder.\n\nExamples:\n  beamrad sweep scenes/lighthouse.toml --preset quick --out sweep-lighthouse\n  beamrad sweep scenes/smoky-box.toml --preset full --seeds 4 --out sweep-box\n  beamrad sweep scenes/smoky-box.toml --reference ref.exr --out sweep-box"
+    )]
+    Sweep {
+        /// The scene file (TOML).
+        scene: PathBuf,
+        /// Reference image (EXR/PFM/HDR) to compare with; its size sets the renders' size.
+        #[arg(long)]
+        reference: Option<PathBuf>,
+        /// quick: 160 pixels wide, 2 seeds; full: 320 wide, 3 seeds, more settings.
+        #[arg(long, default_value = "quick", value_parser = ["quick", "full"])]
+        preset: String,
+        /// Output folder (created). Default: sweep-<scene name>.
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Seeds per configuration (default: 2 for quick, 3 for full).
+        #[arg(long)]
+        seeds: Option<u32>,
+        /// Worker threads (default: all cores).
+        #[arg(long)]
+        threads: Option<usize>,
+        /// Print nothing but errors.
+        #[arg(long, short = 'q')]
+        quiet: bool,
+    },
 }
 
 /// A failure with its exit code.
@@ -133,6 +160,15 @@ fn main() -> ExitCode {
             json,
             crop,
         } => cmd_compare(&test, &reference, json, crop.as_deref()),
+        Command::Sweep {
+            scene,
+            reference,
+            preset,
+            out,
+            seeds,
+            threads,
+            quiet,
+        } => cmd_sweep(&scene, reference, &preset, out, seeds, threads, quiet),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
@@ -356,6 +392,91 @@ fn cmd_compare(
         println!("mae      {:.6e}", e.mae);
         println!("max_abs  {:.6e}", e.max_abs);
         println!("bias     {:+.4}%", 100.0 * e.relative_bias);
+    }
+    Ok(())
+}
+
+fn cmd_sweep(
+    scene_path: &Path,
+    reference: Option<PathBuf>,
+    preset: &str,
+    out: Option<PathBuf>,
+    seeds: Option<u32>,
+    threads: Option<usize>,
+    quiet: bool,
+) -> Result<(), Failure> {
+    use beamrad::sweep::{self, Preset, SceneSource, SweepError, SweepOptions};
+    let to_failure = |e: SweepError| match e {
+        SweepError::Scene(_) | SweepError::Image(_) | SweepError::Compare(_) => {
+            usage(e.to_string())
+        }
+        other => internal(other.to_string()),
+    };
+    let preset: Preset = preset.parse().map_err(usage)?;
+    if seeds == Some(0) {
+        return Err(usage("--seeds must be at least 1"));
+    }
+    if threads == Some(0) {
+        return Err(usage("--threads must be at least 1"));
+    }
+    if let Some(r) = &reference {
+        if !r.is_file() {
+            return Err(usage(format!("--reference {}: no such file", r.display())));
+        }
+    }
+    let source = SceneSource::load(scene_path).map_err(to_failure)?;
+    let scene = source.scene(&[]).map_err(|e| usage(e.to_string()))?;
+    let out = out.unwrap_or_else(|| {
+        let stem = scene_path
+            .file_stem()
+            .map_or_else(|| "scene".into(), |s| s.to_string_lossy().into_owned());
+        PathBuf::from(format!("sweep-{stem}"))
+    });
+    let chatty = !quiet && std::io::stderr().is_terminal();
+    let log = |s: &str| {
+        if chatty {
+            eprintln!("{s}");
+        }
+    };
+    let radius = sweep::typical_radius(&source, threads).map_err(to_failure)?;
+    let configs = preset.configs(&scene, seeds.unwrap_or(preset.default_seeds()), radius);
+    let (width, height) = preset.size(&scene);
+    let on_row = |r: &sweep::Row, i: usize, n: usize| {
+        if chatty {
+            eprintln!(
+                "[{i}/{n}] {} seed {}: {:.2} s, relMSE {:.3e}, {}",
+                r.group(),
+                r.seed,
+                r.seconds_total,
+                r.relmse,
+                r.status
+            );
+        }
+    };
+    let options = SweepOptions {
+        out_dir: out,
+        width,
+        height,
+        reference_spp: preset.reference_spp(&scene),
+        reference,
+        threads,
+        preset: preset.name().to_string(),
+        keep_renders: true,
+        on_row: Some(&on_row),
+        log: Some(&log),
+    };
+    let start = std::time::Instant::now();
+    let outcome = sweep::run(&source, &configs, &options).map_err(to_failure)?;
+    if !quiet {
+        let failed = outcome.rows.iter().filter(|r| !r.ok()).count();
+        eprintln!(
+            "sweep: {} renders ({failed} failed) in {:.1} s; wrote {}, {} and {}",
+            outcome.rows.len(),
+            start.elapsed().as_secs_f64(),
+            outcome.csv.display(),
+            outcome.markdown.display(),
+            outcome.plot.display()
+        );
     }
     Ok(())
 }

@@ -1,0 +1,260 @@
+//! One point of a sweep ([`Config`]) and the presets that generate a list of them.
+
+use std::fmt;
+
+use crate::scene::{Backend, EstimatorKind, Override, Scene};
+
+/// One render of a sweep: the settings that differ from the scene file.
+///
+/// Every value is applied to the scene as a `--set` override, so it is validated exactly as
+/// the scene file is: an invalid value (e.g. `step = 0`) fails that configuration alone,
+/// with the parser's message in its `status`.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Config {
+    /// `beam` or `conventional` (`path` is the reference, not a sweep point).
+    pub estimator: EstimatorKind,
+    /// Disc-gathering backend; meaningful for the beam estimator only.
+    pub backend: Backend,
+    /// Photons stored in the volume map.
+    pub volume_photons: usize,
+    /// Nearest neighbours: adaptive radii (beam) or the density estimate (conventional).
+    pub k: usize,
+    /// Fixed photon radius (> 0) or 0 for adaptive radii from the k nearest neighbours.
+    pub radius: f32,
+    /// Ray-marching step; meaningful for the conventional estimator only.
+    pub step: f32,
+    /// `render.seed`: photon tracing and camera samples.
+    pub seed: u64,
+}
+
+impl Config {
+    /// The scene overrides that turn the scene file into this configuration.
+    pub fn overrides(&self) -> Vec<Override> {
+        let set = |key: &str, value: String| Override {
+            key: key.to_string(),
+            value,
+        };
+        vec![
+            set(
+                "integrator.estimator",
+                format!("\"{}\"", self.estimator.name()),
+            ),
+            set("integrator.backend", format!("\"{}\"", self.backend.name())),
+            set("integrator.volume_photons", self.volume_photons.to_string()),
+            set("integrator.k", self.k.to_string()),
+            set("integrator.radius", format!("{:?}", self.radius)),
+            set("integrator.step", format!("{:?}", self.step)),
+            set("render.seed", self.seed.to_string()),
+        ]
+    }
+
+    /// The backend as reported: `-` for the conventional estimator, which gathers no discs.
+    pub fn backend_label(&self) -> &'static str {
+        match self.estimator {
+            EstimatorKind::Beam => self.backend.name(),
+            _ => "-",
+        }
+    }
+
+    /// The step as reported: `-` for the beam estimator, which does not march.
+    pub fn step_label(&self) -> String {
+        match self.estimator {
+            EstimatorKind::Conventional => format!("{}", self.step),
+            _ => "-".to_string(),
+        }
+    }
+
+    /// The configuration without its seed: renders of one group differ only in their noise,
+    /// so their spread is the estimator's variance.
+    pub fn group(&self) -> String {
+        format!(
+            "{} {} N={} k={} r={} step={}",
+            self.estimator.name(),
+            self.backend_label(),
+            self.volume_photons,
+            self.k,
+            self.radius,
+            self.step_label()
+        )
+    }
+
+    /// A file-name-safe label, unique within a sweep.
+    pub fn file_stem(&self) -> String {
+        let s = format!(
+            "{}-{}-n{}-k{}-r{}-s{}-seed{}",
+            self.estimator.name(),
+            self.backend_label(),
+            self.volume_photons,
+            self.k,
+            self.radius,
+            self.step_label(),
+            self.seed
+        );
+        s.chars()
+            .map(|c| {
+                if c.is_ascii_alphanumeric() || c == '-' || c == '.' {
+                    c
+                } else {
+                    '_'
+                }
+            })
+            .collect()
+    }
+}
+
+impl fmt::Display for Config {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "{} seed={}", self.group(), self.seed)
+    }
+}
+
+/// A named sweep: the image size, the reference's samples and the configurations.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Preset {
+    /// A small image and a dozen configurations: minutes on 2 cores.
+    Quick,
+    /// A larger image, more photon counts, k, radii and steps: tens of minutes.
+    Full,
+}
+
+impl Preset {
+    /// `quick` or `full`.
+    pub fn name(self) -> &'static str {
+        match self {
+            Preset::Quick => "quick",
+            Preset::Full => "full",
+        }
+    }
+
+    /// Image width of the sweep's renders (the height keeps the scene's aspect ratio).
+    pub fn width(self) -> u32 {
+        match self {
+            Preset::Quick => 160,
+            Preset::Full => 320,
+        }
+    }
+
+    /// Seeds per configuration when `--seeds` is not given.
+    pub fn default_seeds(self) -> u32 {
+        match self {
+            Preset::Quick => 2,
+            Preset::Full => 3,
+        }
+    }
+
+    /// Samples per pixel of each half of the `path` reference: a multiple of the scene's
+    /// `integrator.path_spp`, and at least 1024 (quick) or 4096 (full), so that the
+    /// reference's noise stays below the errors the sweep measures.
+    pub fn reference_spp(self, scene: &Scene) -> u32 {
+        let (m, least) = match self {
+            Preset::Quick => (4, 1024),
+            Preset::Full => (8, 4096),
+        };
+        scene.integrator.path_spp.saturating_mul(m).max(least)
+    }
+
+    /// The sweep's image size for `scene`: [`width`](Self::width) and the scene's aspect.
+    pub fn size(self, scene: &Scene) -> (u32, u32) {
+        let w = self.width();
+        let h = (w as f64 * scene.render.height as f64 / scene.render.width as f64).round();
+        (w, (h as u32).max(1))
+    }
+
+    /// The configurations of this preset around the scene's own settings (photon count `N`,
+    /// `k`, `step`), each for seeds `0..seeds`. `typical_radius` is the median adaptive photon
+    /// radius (see [`super::typical_radius`]); the fixed-radius points use it.
+    ///
+    /// The beam and conventional points at equal `N` and seed use bit-identical photon maps
+    /// (tracing depends on neither the estimator nor `k`), which is the paper's
+    /// equal-photon-map comparison.
+    pub fn configs(self, scene: &Scene, seeds: u32, typical_radius: f32) -> Vec<Config> {
+        let i = &scene.integrator;
+        let n = i.volume_photons.max(4);
+        let (k, step) = (i.k, i.step);
+        let base = Config {
+            estimator: EstimatorKind::Beam,
+            backend: Backend::Bbh,
+            volume_photons: n,
+            k,
+            radius: 0.0,
+            step,
+            seed: 0,
+        };
+        let beam = |backend, volume_photons, k, radius| Config {
+            backend,
+            volume_photons,
+            k,
+            radius,
+            ..base.clone()
+        };
+        let conv = |volume_photons, k, step| Config {
+            estimator: EstimatorKind::Conventional,
+            volume_photons,
+            k,
+            step,
+            ..base.clone()
+        };
+        let points = match self {
+            Preset::Quick => vec![
+                beam(Backend::Bbh, n / 4, k, 0.0),
+                beam(Backend::Bbh, n, k, 0.0),
+                beam(Backend::Embree, n, k, 0.0),
+                beam(Backend::Bbh, n, k, typical_radius),
+                conv(n, k, step),
+                conv(n, k, step * 4.0),
+                conv(n, k, step * 16.0),
+            ],
+            Preset::Full => {
+                let mut v = Vec::new();
+                for m in [n / 4, n / 2, n, 2 * n] {
+                    v.push(beam(Backend::Bbh, m, k, 0.0));
+                    v.push(beam(Backend::Embree, m, k, 0.0));
+                }
+                for kk in [k / 2, 2 * k] {
+                    v.push(beam(Backend::Bbh, n, kk.max(1), 0.0));
+                }
+                for r in [0.5, 1.0, 2.0] {
+                    v.push(beam(Backend::Bbh, n, k, typical_radius * r));
+                }
+                for m in [n / 4, n, 2 * n] {
+                    for s in [0.25, 1.0, 4.0, 16.0] {
+                        v.push(conv(m, k, step * s));
+                    }
+                }
+                v.push(conv(n, (k / 2).max(1), step));
+                v.push(conv(n, 2 * k, step));
+                v
+            }
+        };
+        // A typical radius of 0 (no photons to measure) makes a fixed-radius point a copy of
+        // the adaptive one; small scenes can make `n / 4 == n`.
+        let mut unique: Vec<Config> = Vec::new();
+        for c in points {
+            if !unique.contains(&c) {
+                unique.push(c);
+            }
+        }
+        let points = unique;
+        let mut all = Vec::new();
+        for c in points {
+            for seed in 0..seeds.max(1) as u64 {
+                all.push(Config {
+                    seed: scene.render.seed.wrapping_add(seed),
+                    ..c.clone()
+                });
+            }
+        }
+        all
+    }
+}
+
+impl std::str::FromStr for Preset {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Preset, String> {
+        match s {
+            "quick" => Ok(Preset::Quick),
+            "full" => Ok(Preset::Full),
+            _ => Err(format!("unknown preset `{s}` (expected quick or full)")),
+        }
+    }
+}

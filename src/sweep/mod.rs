@@ -1,0 +1,497 @@
+//! `beamrad sweep`: error against run time over a sweep of estimators, backends and settings,
+//! against a `path` reference whose own noise is known.
+//!
+//! A sweep is a list of [`Config`]s (a [`Preset`] makes one, a test may make its own). Each is
+//! applied to the scene file as `--set` overrides, so each is validated like the file: a bad
+//! one fails alone, with its reason in its CSV row. Configurations that share photon maps
+//! (same photon count, seed, and for the beam estimate the same radii and backend) share one
+//! [`Prepared`] scene: the maps are built once and each row counts their build time whole, as
+//! its own render would. Rows are appended and flushed to `sweep.csv` as they finish;
+//! `sweep.md` and `sweep.png` are rewritten after every configuration's last seed and at the
+//! end, from the rows alone ([`regenerate`] does the same from a CSV on disk).
+
+mod config;
+pub mod plot;
+pub mod reference;
+pub mod report;
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+pub use config::{Config, Preset};
+pub use reference::{Reference, ReferenceNoise};
+pub use report::{ReportContext, Row};
+
+use crate::compare::{compare, CompareError};
+use crate::estimate::conventional::Conventional;
+use crate::estimate::photon_path::photon_path_radiance;
+use crate::image::{Image, ImageError};
+use crate::render::{render_pixels, Prepared, RenderError, RenderOptions};
+use crate::scene::{EstimatorKind, Override, Scene, SceneError};
+
+/// Why a sweep as a whole could not run (a single configuration's failure is only a row).
+#[derive(Debug, thiserror::Error)]
+pub enum SweepError {
+    #[error("{0}")]
+    Scene(#[from] SceneError),
+    #[error("{0}")]
+    Image(#[from] ImageError),
+    #[error("{0}")]
+    Render(#[from] RenderError),
+    #[error("{0}")]
+    Compare(#[from] CompareError),
+    #[error("{}: {source}", path.display())]
+    Io {
+        path: PathBuf,
+        source: std::io::Error,
+    },
+    #[error("reference: {0}")]
+    Reference(String),
+    #[error("{0}")]
+    Csv(String),
+    #[error("plot: {0}")]
+    Plot(String),
+    #[error("the sweep has no configurations")]
+    Empty,
+}
+
+impl SweepError {
+    fn io(path: &Path, source: std::io::Error) -> SweepError {
+        SweepError::Io {
+            path: path.to_path_buf(),
+            source,
+        }
+    }
+}
+
+/// A scene file's text and path: every configuration re-parses it with its overrides.
+#[derive(Clone, Debug)]
+pub struct SceneSource {
+    pub path: PathBuf,
+    pub text: String,
+    /// Applied before every configuration's own (e.g. the sweep's image size).
+    pub base: Vec<Override>,
+}
+
+impl SceneSource {
+    /// Reads the scene file and checks that it parses.
+    pub fn load(path: &Path) -> Result<SceneSource, SweepError> {
+        let text = std::fs::read_to_string(path).map_err(|e| SweepError::io(path, e))?;
+        let source = SceneSource {
+            path: path.to_path_buf(),
+            text,
+            base: Vec::new(),
+        };
+        source.scene(&[])?;
+        Ok(source)
+    }
+
+    /// The scene with the base overrides, then `overrides`.
+    pub fn scene(&self, overrides: &[Override]) -> Result<Scene, SceneError> {
+        let all: Vec<Override> = self.base.iter().chain(overrides).cloned().collect();
+        crate::scene::parse_str(&self.text, &self.path, &all)
+    }
+}
+
+/// Called with each finished row and its position `(i, n)` in the sweep.
+pub type RowFn<'a> = dyn Fn(&Row, usize, usize) + Sync + 'a;
+
+/// How to run a sweep.
+pub struct SweepOptions<'a> {
+    /// Where `sweep.csv`, `sweep.md`, `sweep.png`, the cached reference and the renders go.
+    pub out_dir: PathBuf,
+    /// Image size of every render.
+    pub width: u32,
+    pub height: u32,
+    /// Samples per pixel of each half of the `path` reference (when none is given).
+    pub reference_spp: u32,
+    /// A reference image to use instead of rendering one (its noise is then unknown).
+    pub reference: Option<PathBuf>,
+    /// Worker threads; `None` = all cores.
+    pub threads: Option<usize>,
+    /// Preset name for the report (`custom` for a hand-made list).
+    pub preset: String,
+    /// Write every render to `out_dir/renders/` as EXR (for side-by-side images).
+    pub keep_renders: bool,
+    /// Called with each finished row and its position `(i, n)`.
+    pub on_row: Option<&'a RowFn<'a>>,
+    /// Called with progress lines (the reference's halves, warnings).
+    pub log: Option<&'a (dyn Fn(&str) + Sync)>,
+}
+
+/// What a sweep wrote.
+#[derive(Clone, Debug)]
+pub struct SweepOutcome {
+    pub rows: Vec<Row>,
+    pub csv: PathBuf,
+    pub markdown: PathBuf,
+    pub plot: PathBuf,
+    pub reference: Reference,
+}
+
+/// The median adaptive photon radius of `source` at its own settings (beam estimate, bbh):
+/// the scale of the presets' fixed-radius points. 0 when the scene stores no volume photons.
+pub fn typical_radius(source: &SceneSource, threads: Option<usize>) -> Result<f32, SweepError> {
+    let scene = source.scene(&[
+        Override {
+            key: "integrator.estimator".into(),
+            value: "\"beam\"".into(),
+        },
+        Override {
+            key: "integrator.radius".into(),
+            value: "0.0".into(),
+        },
+        Override {
+            key: "integrator.surface_photons".into(),
+            value: "0".into(),
+        },
+    ])?;
+    let options = RenderOptions {
+        threads,
+        ..Default::default()
+    };
+    let prepared = Prepared::new(scene, &options)?;
+    let mut radii: Vec<f32> = prepared
+        .maps()
+        .and_then(|m| m.discs.as_ref())
+        .map(|d| d.radii.clone())
+        .unwrap_or_default();
+    if radii.is_empty() {
+        return Ok(0.0);
+    }
+    let mid = radii.len() / 2;
+    let (_, median, _) = radii.select_nth_unstable_by(mid, f32::total_cmp);
+    Ok(*median)
+}
+
+/// Photon maps shared by the configurations that agree on everything the build reads.
+fn map_key(c: &Config) -> String {
+    match c.estimator {
+        EstimatorKind::Beam => format!(
+            "beam {} N={} k={} r={} seed={}",
+            c.backend.name(),
+            c.volume_photons,
+            c.k,
+            c.radius,
+            c.seed
+        ),
+        _ => format!("conventional N={} seed={}", c.volume_photons, c.seed),
+    }
+}
+
+/// The last built photon maps and what building them cost.
+struct Cached {
+    key: String,
+    prepared: Prepared,
+    seconds_build: f64,
+}
+
+/// Renders one configuration (building its maps, or reusing the cached ones).
+fn render_config(
+    source: &SceneSource,
+    config: &Config,
+    options: &RenderOptions,
+    cache: &mut Option<Cached>,
+) -> Result<(Image, f64, f64), String> {
+    let scene = source
+        .scene(&config.overrides())
+        .map_err(|e| format!("invalid: {e}"))?;
+    let key = map_key(config);
+    if cache.as_ref().map(|c| &c.key) != Some(&key) {
+        *cache = None;
+        let t = Instant::now();
+        let prepared = Prepared::new(scene.clone(), options).map_err(|e| format!("error: {e}"))?;
+        *cache = Some(Cached {
+            key,
+            prepared,
+            seconds_build: t.elapsed().as_secs_f64(),
+        });
+    }
+    let cached = cache.as_ref().expect("just built");
+    let t = Instant::now();
+    let image = match scene.integrator.estimator {
+        // The cached maps may have been built for another step or k; marching reads both
+        // at render time only, so render with this configuration's values.
+        EstimatorKind::Conventional => {
+            let p = &cached.prepared;
+            let i = &scene.integrator;
+            let est = Conventional {
+                step: i.step,
+                k: i.k,
+                radius: i.radius,
+            };
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(options.threads.unwrap_or(0))
+                .build()
+                .map_err(|e| format!("error: {e}"))?;
+            let maps = p.maps().ok_or("error: no photon maps were built")?;
+            let (max_depth, k) = (scene.render.max_depth, i.k);
+            pool.install(|| {
+                render_pixels(&scene, scene.render.spp, options, |ray, rng, c| {
+                    photon_path_radiance(p.world(), maps, &est, ray, max_depth, k, rng, c)
+                })
+            })
+            .map_err(|e| format!("error: {e}"))?
+            .0
+        }
+        _ => {
+            cached
+                .prepared
+                .render(options)
+                .map_err(|e| format!("error: {e}"))?
+                .image
+        }
+    };
+    Ok((image, cached.seconds_build, t.elapsed().as_secs_f64()))
+}
+
+/// The panic payload as text (a configuration that panics fails alone).
+fn panic_message(p: Box<dyn std::any::Any + Send>) -> String {
+    p.downcast_ref::<&str>()
+        .map(|s| s.to_string())
+        .or_else(|| p.downcast_ref::<String>().cloned())
+        .unwrap_or_else(|| "unknown panic".into())
+}
+
+/// Per-pixel-channel variance over the images of one group, and in relMSE's weighting.
+fn group_variance(images: &[Image], reference: &Image) -> (f64, f64) {
+    let n = images.len();
+    if n < 2 {
+        return (f64::NAN, f64::NAN);
+    }
+    let (mut var, mut rel) = (0.0f64, 0.0f64);
+    for (p, r) in reference.pixels.iter().enumerate() {
+        for c in 0..3 {
+            let xs = images.iter().map(|im| im.pixels[p][c] as f64);
+            let mean = xs.clone().sum::<f64>() / n as f64;
+            let v = xs.map(|x| (x - mean) * (x - mean)).sum::<f64>() / (n - 1) as f64;
+            var += v;
+            let rr = r[c] as f64;
+            rel += v / (rr * rr + 1e-2);
+        }
+    }
+    let m = (reference.pixels.len() * 3).max(1) as f64;
+    (var / m, rel / m)
+}
+
+/// Rewrites `sweep.md` and `sweep.png` from `rows`.
+pub fn write_reports(
+    dir: &Path,
+    cx: &ReportContext,
+    rows: &[Row],
+) -> Result<(PathBuf, PathBuf), SweepError> {
+    let md = dir.join("sweep.md");
+    report::write_atomically(&md, report::markdown(cx, rows).as_bytes())?;
+    let png = dir.join("sweep.png");
+    plot::plot(&png, &cx.scene, rows)?;
+    Ok((md, png))
+}
+
+/// Rewrites `sweep.md` and `sweep.png` in `dir` from its `sweep.csv` (e.g. after an
+/// interrupted sweep).
+pub fn regenerate(dir: &Path, cx: &ReportContext) -> Result<Vec<Row>, SweepError> {
+    let rows = report::read_csv(&dir.join("sweep.csv"))?;
+    write_reports(dir, cx, &rows)?;
+    Ok(rows)
+}
+
+/// Runs `configs` on `source` (see the module documentation) and writes the three files.
+pub fn run(
+    source: &SceneSource,
+    configs: &[Config],
+    opts: &SweepOptions,
+) -> Result<SweepOutcome, SweepError> {
+    if configs.is_empty() {
+        return Err(SweepError::Empty);
+    }
+    let dir = &opts.out_dir;
+    std::fs::create_dir_all(dir).map_err(|e| SweepError::io(dir, e))?;
+    let log = |s: &str| {
+        if let Some(l) = opts.log {
+            l(s)
+        }
+    };
+    let render_options = RenderOptions {
+        threads: opts.threads,
+        ..Default::default()
+    };
+    let mut source = source.clone();
+    let reference = match &opts.reference {
+        Some(path) => {
+            let image = Image::read(path)?;
+            Reference {
+                image,
+                noise: None,
+                path: path.clone(),
+            }
+        }
+        None => reference::path_reference(
+            &SceneSource {
+                base: source.base.clone(),
+                ..source.clone()
+            },
+            dir,
+            opts.width,
+            opts.height,
+            opts.reference_spp,
+            &render_options,
+            &log,
+        )?,
+    };
+    // A given reference sets the size: every render must match it pixel for pixel.
+    let (width, height) = (reference.image.width, reference.image.height);
+    source.base.push(Override {
+        key: "render.width".into(),
+        value: width.to_string(),
+    });
+    source.base.push(Override {
+        key: "render.height".into(),
+        value: height.to_string(),
+    });
+    let defaults = source.scene(&[])?;
+    let threads = opts
+        .threads
+        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+    let cx = ReportContext {
+        scene: source.path.display().to_string(),
+        preset: opts.preset.clone(),
+        reference: match &reference.noise {
+            Some(n) => format!(
+                "`path`, {} samples per pixel in two halves, `{}`",
+                n.spp,
+                reference.path.display()
+            ),
+            None => format!("given, `{}`", reference.path.display()),
+        },
+        threads,
+        volume_photons: defaults.integrator.volume_photons,
+        k: defaults.integrator.k,
+        step: defaults.integrator.step,
+    };
+    let noise = reference.noise.map_or(f64::NAN, |n| n.relmse);
+    // The measured MSE holds the reference's own variance too; bias² is what remains.
+    let noise_mse = reference.noise.map_or(0.0, |n| n.mse);
+    let noise_rel = reference.noise.map_or(0.0, |n| n.relmse);
+    let renders = dir.join("renders");
+    if opts.keep_renders {
+        std::fs::create_dir_all(&renders).map_err(|e| SweepError::io(&renders, e))?;
+    }
+
+    // Seeds of one group next to each other (for its variance), groups sharing maps next to
+    // each other (for the cache), in the caller's order otherwise.
+    let mut order: Vec<usize> = (0..configs.len()).collect();
+    order.sort_by_key(|&i| {
+        let c = &configs[i];
+        let first = configs
+            .iter()
+            .position(|d| d.group() == c.group())
+            .unwrap_or(i);
+        (first, i)
+    });
+
+    let csv_path = dir.join("sweep.csv");
+    let mut csv = report::CsvWriter::create(&csv_path)?;
+    let mut rows: Vec<Row> = Vec::new();
+    let mut cache: Option<Cached> = None;
+    let mut group_images: Vec<Image> = Vec::new();
+    for (pos, &i) in order.iter().enumerate() {
+        let config = &configs[i];
+        let result = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+            render_config(&source, config, &render_options, &mut cache)
+        }))
+        .unwrap_or_else(|p| {
+            cache = None;
+            Err(format!("panic: {}", panic_message(p)))
+        });
+        let mut row = Row {
+            estimator: config.estimator.name().into(),
+            backend: config.backend_label().into(),
+            volume_photons: config.volume_photons,
+            k: config.k,
+            radius: config.radius,
+            step: config.step_label(),
+            seed: config.seed,
+            width,
+            height,
+            spp: defaults.render.spp,
+            seconds_build: f64::NAN,
+            seconds_render: f64::NAN,
+            seconds_total: f64::NAN,
+            rmse: f64::NAN,
+            relmse: f64::NAN,
+            mae: f64::NAN,
+            bias: f64::NAN,
+            variance: f64::NAN,
+            bias2: f64::NAN,
+            rel_variance: f64::NAN,
+            rel_bias2: f64::NAN,
+            ref_relmse_noise: noise,
+            status: String::new(),
+        };
+        match result {
+            Ok((image, build, render)) => match compare(&image, &reference.image, None) {
+                Ok(e) if e.rmse.is_finite() && e.relmse.is_finite() => {
+                    row.seconds_build = build;
+                    row.seconds_render = render;
+                    row.seconds_total = build + render;
+                    row.rmse = e.rmse;
+                    row.relmse = e.relmse;
+                    row.mae = e.mae;
+                    row.bias = e.relative_bias;
+                    row.status = "ok".into();
+                    if opts.keep_renders {
+                        let p = renders.join(format!("{}.exr", config.file_stem()));
+                        if let Err(e) = image.write(&p) {
+                            log(&format!("warning: {e}"));
+                        }
+                    }
+                    group_images.push(image);
+                }
+                Ok(_) => row.status = "error: non-finite error against the reference".into(),
+                Err(e) => row.status = format!("error: {e}"),
+            },
+            Err(status) => row.status = status,
+        }
+        let last_of_group = order
+            .get(pos + 1)
+            .map_or(true, |&j| configs[j].group() != config.group());
+        if last_of_group {
+            let (var, rel_var) = group_variance(&group_images, &reference.image);
+            if !var.is_nan() {
+                let ok: Vec<&Row> = rows
+                    .iter()
+                    .chain(std::iter::once(&row))
+                    .filter(|r| r.ok() && r.group() == row.group())
+                    .collect();
+                let n = ok.len() as f64;
+                let mse = ok.iter().map(|r| r.rmse * r.rmse).sum::<f64>() / n;
+                let rel = ok.iter().map(|r| r.relmse).sum::<f64>() / n;
+                row.variance = var;
+                row.bias2 = mse - var - noise_mse;
+                row.rel_variance = rel_var;
+                row.rel_bias2 = rel - rel_var - noise_rel;
+            }
+            group_images.clear();
+        }
+        csv.append(&row)?;
+        if let Some(f) = opts.on_row {
+            f(&row, pos + 1, order.len());
+        }
+        rows.push(row);
+        if last_of_group && pos + 1 < order.len() {
+            // Interim reports; a failure here must not stop the sweep (the final one reports).
+            if let Err(e) = write_reports(dir, &cx, &rows) {
+                log(&format!("warning: {e}"));
+            }
+        }
+    }
+    drop(cache);
+    let (markdown, plot) = write_reports(dir, &cx, &rows)?;
+    Ok(SweepOutcome {
+        rows,
+        csv: csv_path,
+        markdown,
+        plot,
+        reference,
+    })
+}

@@ -1,0 +1,162 @@
+//! The sweep's reference: a `path` render in two independent halves, and its own noise.
+//!
+//! With halves `a` and `b` (same samples per pixel, different seeds) the reference is
+//! `r = (a + b) / 2`, and `(a - b)^2 / 4` is an unbiased estimate of the variance of `r` at
+//! each pixel channel (`Var(a - b) = 2 Var(a)`, `Var(r) = Var(a) / 2`). Measured against a
+//! noisy reference, a test image's expected error is its own error plus the reference's:
+//! `E[MSE(t, r)] = MSE(t, truth) + Var(r)`. So an error no larger than about twice the
+//! reference's noise says nothing about the test image: the report calls it unresolved.
+
+use std::path::{Path, PathBuf};
+
+use crate::image::Image;
+use crate::render::RenderOptions;
+use crate::scene::Override;
+
+use super::{SceneSource, SweepError};
+
+/// The reference's own expected error against the converged image, per pixel channel.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ReferenceNoise {
+    /// `mean (a - b)^2 / 4`: the reference's expected MSE.
+    pub mse: f64,
+    /// `mean ((a - b)^2 / 4) / (r^2 + 1e-2)`: the reference's expected relMSE.
+    pub relmse: f64,
+    /// Samples per pixel of the whole reference (both halves).
+    pub spp: u32,
+}
+
+/// The image every sweep render is compared with.
+#[derive(Clone, Debug)]
+pub struct Reference {
+    pub image: Image,
+    /// `None` for a reference given by the user (its noise is unknown).
+    pub noise: Option<ReferenceNoise>,
+    /// Where the reference image is (given, or cached by the sweep).
+    pub path: PathBuf,
+}
+
+/// The mean of two halves and its noise, as the module documentation derives.
+pub fn from_halves(
+    a: &Image,
+    b: &Image,
+    spp_per_half: u32,
+) -> Result<(Image, ReferenceNoise), SweepError> {
+    if (a.width, a.height) != (b.width, b.height) {
+        return Err(SweepError::Reference(format!(
+            "reference halves differ in size: {}x{} and {}x{}",
+            a.width, a.height, b.width, b.height
+        )));
+    }
+    let mut mean = Image::new(a.width, a.height);
+    let (mut mse, mut rel) = (0.0f64, 0.0f64);
+    for ((m, pa), pb) in mean.pixels.iter_mut().zip(&a.pixels).zip(&b.pixels) {
+        *m = (*pa + *pb) * 0.5;
+        for c in 0..3 {
+            let (x, y) = (pa[c] as f64, pb[c] as f64);
+            let r = 0.5 * (x + y);
+            let var = 0.25 * (x - y) * (x - y);
+            mse += var;
+            rel += var / (r * r + 1e-2);
+        }
+    }
+    let n = (a.pixels.len() * 3).max(1) as f64;
+    Ok((
+        mean,
+        ReferenceNoise {
+            mse: mse / n,
+            relmse: rel / n,
+            spp: spp_per_half.saturating_mul(2),
+        },
+    ))
+}
+
+/// 64-bit FNV-1a: a stable hash (unlike `DefaultHasher`) for cache file names.
+fn fnv1a(bytes: &[u8]) -> u64 {
+    let mut h = 0xcbf2_9ce4_8422_2325u64;
+    for &b in bytes {
+        h ^= b as u64;
+        h = h.wrapping_mul(0x0000_0100_0000_01b3);
+    }
+    h
+}
+
+/// The cache file of the reference of `source` at `width x height` with `spp_per_half`
+/// samples per half, in `dir`: named by the scene's stem, size, samples and a hash of the
+/// scene text, so that any edit of the scene renders a new reference.
+pub fn cache_path(
+    source: &SceneSource,
+    dir: &Path,
+    width: u32,
+    height: u32,
+    spp_per_half: u32,
+) -> PathBuf {
+    let stem = source
+        .path
+        .file_stem()
+        .map_or_else(|| "scene".into(), |s| s.to_string_lossy().into_owned());
+    dir.join(format!(
+        "reference-{stem}-{width}x{height}-{}spp-{:016x}.exr",
+        2 * spp_per_half,
+        fnv1a(source.text.as_bytes())
+    ))
+}
+
+fn half_path(path: &Path, half: u32) -> PathBuf {
+    let stem = path
+        .file_stem()
+        .map_or_else(|| "reference".into(), |s| s.to_string_lossy().into_owned());
+    path.with_file_name(format!("{stem}.half{half}.exr"))
+}
+
+/// Loads the cached `path` reference of `source`, or renders and caches it: two halves
+/// of `spp_per_half` samples each with seeds `1_000_001` and `1_000_002` (independent of
+/// every sweep seed), their mean, and the noise estimated from them.
+pub fn path_reference(
+    source: &SceneSource,
+    dir: &Path,
+    width: u32,
+    height: u32,
+    spp_per_half: u32,
+    options: &RenderOptions,
+    log: &dyn Fn(&str),
+) -> Result<Reference, SweepError> {
+    let path = cache_path(source, dir, width, height, spp_per_half);
+    let halves = [half_path(&path, 0), half_path(&path, 1)];
+    let mut images = Vec::new();
+    for (h, half) in halves.iter().enumerate() {
+        if half.is_file() {
+            log(&format!("reference: reusing {}", half.display()));
+            images.push(Image::read(half)?);
+            continue;
+        }
+        log(&format!(
+            "reference: rendering half {} of {} ({width}x{height}, path, {spp_per_half} spp)",
+            h + 1,
+            path.display()
+        ));
+        let set = |k: &str, v: String| Override {
+            key: k.into(),
+            value: v,
+        };
+        let scene = source.scene(&[
+            set("integrator.estimator", "\"path\"".into()),
+            set("render.width", width.to_string()),
+            set("render.height", height.to_string()),
+            set("integrator.path_spp", spp_per_half.to_string()),
+            set("render.seed", (1_000_001 + h as u64).to_string()),
+        ])?;
+        let out = crate::render::render(&scene, options)?;
+        out.image.write(half)?;
+        images.push(out.image);
+    }
+    let (image, noise) = from_halves(&images[0], &images[1], spp_per_half)?;
+    if !path.is_file() {
+        image.write(&path)?;
+    }
+    Ok(Reference {
+        image,
+        noise: Some(noise),
+        path,
+    })
+}

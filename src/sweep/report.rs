@@ -1,0 +1,683 @@
+//! The sweep's files: one CSV row per render (appended and flushed as each finishes, so an
+//! interrupted sweep keeps what it did), and the Markdown summary computed from those rows
+//! alone, so it can be regenerated from the CSV.
+
+use std::fmt::Write as _;
+use std::io::Write as _;
+use std::path::{Path, PathBuf};
+
+use super::SweepError;
+
+/// The CSV columns, in order.
+pub const COLUMNS: &[&str] = &[
+    "estimator",
+    "backend",
+    "volume_photons",
+    "k",
+    "radius",
+    "step",
+    "seed",
+    "width",
+    "height",
+    "spp",
+    "seconds_build",
+    "seconds_render",
+    "seconds_total",
+    "rmse",
+    "relmse",
+    "mae",
+    "bias",
+    "variance",
+    "bias2",
+    "rel_variance",
+    "rel_bias2",
+    "ref_relmse_noise",
+    "status",
+];
+
+/// One render of a sweep, as written to `sweep.csv`.
+///
+/// `bias` is the render's relative bias `mean t / mean r - 1`. The group columns
+/// (`variance`, `bias2`, `rel_variance`, `rel_bias2`) are filled on the last seed of a
+/// configuration, once all its seeds are known, and empty (`NaN` here) elsewhere:
+/// `variance` is the mean over pixel channels of the sample variance over seeds (the noise of
+/// one render), `bias2 = mean MSE - variance - reference variance` (the measured MSE holds the
+/// reference's own noise too); the `rel_` ones are the same in relMSE's
+/// weighting `1 / (r^2 + 1e-2)`.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Row {
+    pub estimator: String,
+    pub backend: String,
+    pub volume_photons: usize,
+    pub k: usize,
+    pub radius: f32,
+    /// `-` for the beam estimator.
+    pub step: String,
+    pub seed: u64,
+    pub width: u32,
+    pub height: u32,
+    pub spp: u32,
+    /// Photon tracing, kD-trees, radii and hierarchy (shared by the configurations that use
+    /// the same photon maps; each row counts it whole, as its own render would).
+    pub seconds_build: f64,
+    pub seconds_render: f64,
+    pub seconds_total: f64,
+    pub rmse: f64,
+    pub relmse: f64,
+    pub mae: f64,
+    pub bias: f64,
+    pub variance: f64,
+    pub bias2: f64,
+    pub rel_variance: f64,
+    pub rel_bias2: f64,
+    /// The reference's own expected relMSE (`NaN` when unknown).
+    pub ref_relmse_noise: f64,
+    /// `ok`, or why the render failed.
+    pub status: String,
+}
+
+impl Row {
+    /// Whether the render finished and its errors are finite.
+    pub fn ok(&self) -> bool {
+        self.status == "ok"
+    }
+
+    /// The configuration without its seed.
+    pub fn group(&self) -> String {
+        format!(
+            "{} {} N={} k={} r={} step={}",
+            self.estimator, self.backend, self.volume_photons, self.k, self.radius, self.step
+        )
+    }
+
+    /// The estimator and backend: one curve of the plot.
+    pub fn curve(&self) -> String {
+        if self.backend == "-" {
+            self.estimator.clone()
+        } else {
+            format!("{} ({})", self.estimator, self.backend)
+        }
+    }
+
+    fn fields(&self) -> Vec<String> {
+        let f = |x: f64| {
+            if x.is_nan() {
+                String::new()
+            } else {
+                format!("{x:.6e}")
+            }
+        };
+        let s = |x: f64| {
+            if x.is_nan() {
+                String::new()
+            } else {
+                format!("{x:.4}")
+            }
+        };
+        vec![
+            self.estimator.clone(),
+            self.backend.clone(),
+            self.volume_photons.to_string(),
+            self.k.to_string(),
+            self.radius.to_string(),
+            self.step.clone(),
+            self.seed.to_string(),
+            self.width.to_string(),
+            self.height.to_string(),
+            self.spp.to_string(),
+            s(self.seconds_build),
+            s(self.seconds_render),
+            s(self.seconds_total),
+            f(self.rmse),
+            f(self.relmse),
+            f(self.mae),
+            f(self.bias),
+            f(self.variance),
+            f(self.bias2),
+            f(self.rel_variance),
+            f(self.rel_bias2),
+            f(self.ref_relmse_noise),
+            self.status.clone(),
+        ]
+    }
+
+    fn from_fields(v: &[String]) -> Option<Row> {
+        if v.len() != COLUMNS.len() {
+            return None;
+        }
+        let f = |i: usize| -> Option<f64> {
+            if v[i].is_empty() {
+                Some(f64::NAN)
+            } else {
+                v[i].parse().ok()
+            }
+        };
+        Some(Row {
+            estimator: v[0].clone(),
+            backend: v[1].clone(),
+            volume_photons: v[2].parse().ok()?,
+            k: v[3].parse().ok()?,
+            radius: v[4].parse().ok()?,
+            step: v[5].clone(),
+            seed: v[6].parse().ok()?,
+            width: v[7].parse().ok()?,
+            height: v[8].parse().ok()?,
+            spp: v[9].parse().ok()?,
+            seconds_build: f(10)?,
+            seconds_render: f(11)?,
+            seconds_total: f(12)?,
+            rmse: f(13)?,
+            relmse: f(14)?,
+            mae: f(15)?,
+            bias: f(16)?,
+            variance: f(17)?,
+            bias2: f(18)?,
+            rel_variance: f(19)?,
+            rel_bias2: f(20)?,
+            ref_relmse_noise: f(21)?,
+            status: v[22].clone(),
+        })
+    }
+}
+
+/// Quotes a CSV field when it holds a comma, a quote or a line break (RFC 4180).
+fn quote(field: &str) -> String {
+    if field.contains([',', '"', '\n', '\r']) {
+        format!("\"{}\"", field.replace('"', "\"\""))
+    } else {
+        field.to_string()
+    }
+}
+
+/// Splits one CSV line (RFC 4180 quoting, no line breaks inside fields).
+fn split_line(line: &str) -> Vec<String> {
+    let mut out = Vec::new();
+    let mut field = String::new();
+    let mut chars = line.chars().peekable();
+    let mut quoted = false;
+    while let Some(c) = chars.next() {
+        match (quoted, c) {
+            (true, '"') if chars.peek() == Some(&'"') => {
+                field.push('"');
+                chars.next();
+            }
+            (true, '"') => quoted = false,
+            (false, '"') => quoted = true,
+            (false, ',') => out.push(std::mem::take(&mut field)),
+            _ => field.push(c),
+        }
+    }
+    out.push(field);
+    out
+}
+
+/// `sweep.csv`, written one flushed row at a time.
+pub struct CsvWriter {
+    file: std::fs::File,
+    path: PathBuf,
+}
+
+impl CsvWriter {
+    /// Creates (or truncates) `path` and writes the header.
+    pub fn create(path: &Path) -> Result<CsvWriter, SweepError> {
+        let io = |e| SweepError::io(path, e);
+        let mut file = std::fs::File::create(path).map_err(io)?;
+        writeln!(file, "{}", COLUMNS.join(",")).map_err(io)?;
+        file.flush().map_err(io)?;
+        Ok(CsvWriter {
+            file,
+            path: path.to_path_buf(),
+        })
+    }
+
+    /// Appends `row` and flushes it to the operating system.
+    pub fn append(&mut self, row: &Row) -> Result<(), SweepError> {
+        let line: Vec<String> = row.fields().iter().map(|f| quote(f)).collect();
+        writeln!(self.file, "{}", line.join(","))
+            .and_then(|_| self.file.flush())
+            .map_err(|e| SweepError::io(&self.path, e))
+    }
+}
+
+/// Reads the rows of a `sweep.csv` (e.g. of an interrupted sweep, to regenerate its report).
+pub fn read_csv(path: &Path) -> Result<Vec<Row>, SweepError> {
+    let text = std::fs::read_to_string(path).map_err(|e| SweepError::io(path, e))?;
+    let mut lines = text.lines();
+    let header = lines.next().unwrap_or_default();
+    if split_line(header) != COLUMNS {
+        return Err(SweepError::Csv(format!(
+            "{}: the header is not that of a beamrad sweep",
+            path.display()
+        )));
+    }
+    lines
+        .enumerate()
+        .filter(|(_, l)| !l.trim().is_empty())
+        .map(|(i, l)| {
+            Row::from_fields(&split_line(l)).ok_or_else(|| {
+                SweepError::Csv(format!("{}:{}: malformed row", path.display(), i + 2))
+            })
+        })
+        .collect()
+}
+
+/// The finished renders of one configuration over its seeds.
+#[derive(Clone, Debug)]
+pub struct Group {
+    /// The configuration without its seed.
+    pub key: String,
+    /// The plot curve it belongs to (estimator and backend).
+    pub curve: String,
+    /// A row of the group (for its settings).
+    pub first: Row,
+    /// Seeds that finished.
+    pub seeds: usize,
+    /// Renders that failed, with their status.
+    pub failures: Vec<String>,
+    pub seconds_total: f64,
+    pub seconds_build: f64,
+    pub seconds_render: f64,
+    pub rmse: f64,
+    pub relmse: f64,
+    pub rel_variance: f64,
+    pub rel_bias2: f64,
+}
+
+/// Means over seeds of each configuration, in order of first appearance.
+pub fn groups(rows: &[Row]) -> Vec<Group> {
+    let mut out: Vec<Group> = Vec::new();
+    for r in rows {
+        let key = r.group();
+        let g = match out.iter_mut().find(|g| g.key == key) {
+            Some(g) => g,
+            None => {
+                out.push(Group {
+                    key,
+                    curve: r.curve(),
+                    first: r.clone(),
+                    seeds: 0,
+                    failures: Vec::new(),
+                    seconds_total: 0.0,
+                    seconds_build: 0.0,
+                    seconds_render: 0.0,
+                    rmse: 0.0,
+                    relmse: 0.0,
+                    rel_variance: f64::NAN,
+                    rel_bias2: f64::NAN,
+                });
+                out.last_mut().expect("just pushed")
+            }
+        };
+        if !r.ok() {
+            g.failures.push(format!("seed {}: {}", r.seed, r.status));
+            continue;
+        }
+        g.seeds += 1;
+        g.seconds_total += r.seconds_total;
+        g.seconds_build += r.seconds_build;
+        g.seconds_render += r.seconds_render;
+        g.rmse += r.rmse;
+        g.relmse += r.relmse;
+        if !r.rel_variance.is_nan() {
+            g.rel_variance = r.rel_variance;
+            g.rel_bias2 = r.rel_bias2;
+        }
+    }
+    for g in &mut out {
+        let n = g.seeds.max(1) as f64;
+        g.seconds_total /= n;
+        g.seconds_build /= n;
+        g.seconds_render /= n;
+        g.rmse /= n;
+        g.relmse /= n;
+    }
+    out
+}
+
+impl Group {
+    /// Whether the group's mean relMSE is within twice the reference's own (the measured
+    /// error is the render's plus the reference's, so the render's own is below the
+    /// reference noise): no conclusion can be drawn from it.
+    pub fn unresolved(&self, ref_relmse_noise: f64) -> bool {
+        ref_relmse_noise.is_finite() && self.seeds > 0 && self.relmse < 2.0 * ref_relmse_noise
+    }
+}
+
+/// The lower envelope of error against time: the groups no other group beats on both.
+pub fn pareto_front<'a>(groups: &[&'a Group]) -> Vec<&'a Group> {
+    let mut v: Vec<&Group> = groups.iter().copied().filter(|g| g.seeds > 0).collect();
+    v.sort_by(|a, b| a.seconds_total.total_cmp(&b.seconds_total));
+    let mut front: Vec<&Group> = Vec::new();
+    for g in v {
+        if front.last().map_or(true, |l| g.relmse < l.relmse) {
+            front.push(g);
+        }
+    }
+    front
+}
+
+/// What the Markdown report says about where the numbers come from.
+#[derive(Clone, Debug)]
+pub struct ReportContext {
+    /// The scene file.
+    pub scene: String,
+    /// `quick`, `full` or `custom`.
+    pub preset: String,
+    /// The reference image and how it was made.
+    pub reference: String,
+    /// Worker threads of the renders.
+    pub threads: usize,
+    /// The scene's own photon count, `k` and step: the equal-photon-map comparison's point.
+    pub volume_photons: usize,
+    pub k: usize,
+    pub step: f32,
+}
+
+fn sci(x: f64) -> String {
+    if x.is_finite() {
+        format!("{x:.3e}")
+    } else {
+        "-".into()
+    }
+}
+
+/// The Markdown report of `rows`: the table of configurations (means over seeds), the
+/// failures, and the equal-photon-map, equal-time and equal-error comparisons of the beam
+/// estimate (bbh) against ray marching.
+pub fn markdown(cx: &ReportContext, rows: &[Row]) -> String {
+    let noise = rows
+        .iter()
+        .map(|r| r.ref_relmse_noise)
+        .find(|x| !x.is_nan())
+        .unwrap_or(f64::NAN);
+    let mut s = String::new();
+    let _ = writeln!(s, "# Sweep of {}\n", cx.scene);
+    if let Some(r) = rows.first() {
+        let _ = writeln!(
+            s,
+            "Preset `{}`, {}x{} pixels, {} camera samples per pixel, {} threads. Reference: {}.",
+            cx.preset, r.width, r.height, r.spp, cx.threads, cx.reference
+        );
+    }
+    if noise.is_finite() {
+        let _ = writeln!(
+            s,
+            "The reference's own expected relMSE (from its two independent halves) is **{}**: a \
+             configuration whose mean relMSE is below twice that is marked *unresolved* (its own \
+             error is below the reference's noise).\n",
+            sci(noise)
+        );
+    } else {
+        let _ = writeln!(
+            s,
+            "The reference's noise is unknown (given with `--reference`): no error is marked \
+             unresolved.\n"
+        );
+    }
+    let gs = groups(rows);
+    let mut sorted: Vec<&Group> = gs.iter().collect();
+    sorted.sort_by(|a, b| {
+        (a.first.estimator.as_str(), a.first.backend.as_str())
+            .cmp(&(b.first.estimator.as_str(), b.first.backend.as_str()))
+            .then(a.seconds_total.total_cmp(&b.seconds_total))
+    });
+    let _ = writeln!(
+        s,
+        "Means over seeds; times in seconds (build = photon tracing, kD-trees, radii, \
+         hierarchy). rel bias² = mean relMSE - rel variance (the variance of one render over \
+         seeds) - the reference's noise, when two or more seeds finished (it can come out \
+         slightly negative: it is an estimate).\n"
+    );
+    let _ = writeln!(
+        s,
+        "| estimator | backend | photons | k | radius | step | seeds | build s | render s | total s | RMSE | relMSE | rel bias² | rel variance | note |"
+    );
+    let _ = writeln!(
+        s,
+        "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|"
+    );
+    for g in &sorted {
+        let r = &g.first;
+        let mut note = Vec::new();
+        if g.unresolved(noise) {
+            note.push("unresolved".to_string());
+        }
+        if !g.failures.is_empty() {
+            note.push(format!("{} failed", g.failures.len()));
+        }
+        let ok = g.seeds > 0;
+        let num = |x: f64| if ok { sci(x) } else { "-".into() };
+        let sec = |x: f64| if ok { format!("{x:.2}") } else { "-".into() };
+        let _ = writeln!(
+            s,
+            "| {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |",
+            r.estimator,
+            r.backend,
+            r.volume_photons,
+            r.k,
+            r.radius,
+            r.step,
+            g.seeds,
+            sec(g.seconds_build),
+            sec(g.seconds_render),
+            sec(g.seconds_total),
+            num(g.rmse),
+            num(g.relmse),
+            sci(g.rel_bias2),
+            sci(g.rel_variance),
+            note.join(", ")
+        );
+    }
+    let failures: Vec<&Row> = rows.iter().filter(|r| !r.ok()).collect();
+    if !failures.is_empty() {
+        let _ = writeln!(s, "\n## Failed renders\n");
+        for r in failures {
+            let _ = writeln!(
+                s,
+                "- {} seed {}: {}",
+                r.group(),
+                r.seed,
+                r.status.replace('|', "\\|")
+            );
+        }
+    }
+    s.push_str(&comparisons(cx, &gs, noise));
+    s
+}
+
+/// The three comparisons of the paper, from the group means.
+fn comparisons(cx: &ReportContext, gs: &[Group], noise: f64) -> String {
+    let mut s = String::new();
+    let beam: Vec<&Group> = gs
+        .iter()
+        .filter(|g| g.first.estimator == "beam" && g.first.backend == "bbh" && g.seeds > 0)
+        .collect();
+    let conv: Vec<&Group> = gs
+        .iter()
+        .filter(|g| g.first.estimator == "conventional" && g.seeds > 0)
+        .collect();
+    if beam.is_empty() || conv.is_empty() {
+        return s;
+    }
+    let _ = writeln!(s, "\n## Beam (bbh) against conventional\n");
+    let step = format!("{}", cx.step);
+    let b0 = beam.iter().find(|g| {
+        g.first.volume_photons == cx.volume_photons && g.first.k == cx.k && g.first.radius == 0.0
+    });
+    let c0 = conv.iter().find(|g| {
+        g.first.volume_photons == cx.volume_photons && g.first.k == cx.k && g.first.step == step
+    });
+    if let (Some(b), Some(c)) = (b0, c0) {
+        let _ = writeln!(
+            s,
+            "**Equal photon map** ({} volume photons, k = {}, the same seeds, so the same \
+             photons; conventional step {}): beam {:.2} s at relMSE {}, conventional {:.2} s \
+             at relMSE {}: the beam estimate takes {:.2}x the time for {:.2}x the error.\n",
+            cx.volume_photons,
+            cx.k,
+            cx.step,
+            b.seconds_total,
+            sci(b.relmse),
+            c.seconds_total,
+            sci(c.relmse),
+            b.seconds_total / c.seconds_total,
+            b.relmse / c.relmse
+        );
+    }
+    let mut bf = beam.clone();
+    bf.sort_by(|a, b| a.seconds_total.total_cmp(&b.seconds_total));
+    let cf = pareto_front(&conv);
+    let _ = writeln!(
+        s,
+        "**Equal time**: for each beam (bbh) configuration, the lowest \
+         conventional error reached in at most the same time. **Equal error**: the least \
+         time a conventional configuration needed to reach at most the beam's error.\n"
+    );
+    let _ = writeln!(
+        s,
+        "| beam config | beam s | beam relMSE | conv. relMSE at <= that time | error ratio conv/beam | conv. s to reach beam's error | time ratio conv/beam |"
+    );
+    let _ = writeln!(s, "|---|---:|---:|---:|---:|---:|---:|");
+    for b in &bf {
+        let at_time = cf
+            .iter()
+            .filter(|c| c.seconds_total <= b.seconds_total)
+            .map(|c| c.relmse)
+            .fold(f64::INFINITY, f64::min);
+        let to_error = cf
+            .iter()
+            .filter(|c| c.relmse <= b.relmse)
+            .map(|c| c.seconds_total)
+            .fold(f64::INFINITY, f64::min);
+        let unres = if b.unresolved(noise) {
+            " (unresolved)"
+        } else {
+            ""
+        };
+        let _ = writeln!(
+            s,
+            "| {}{} | {:.2} | {} | {} | {} | {} | {} |",
+            b.key,
+            unres,
+            b.seconds_total,
+            sci(b.relmse),
+            if at_time.is_finite() {
+                sci(at_time)
+            } else {
+                "none that fast".into()
+            },
+            if at_time.is_finite() {
+                format!("{:.2}", at_time / b.relmse)
+            } else {
+                "-".into()
+            },
+            if to_error.is_finite() {
+                format!("{to_error:.2}")
+            } else {
+                "not reached".into()
+            },
+            if to_error.is_finite() {
+                format!("{:.2}", to_error / b.seconds_total)
+            } else {
+                "-".into()
+            },
+        );
+    }
+    s
+}
+
+/// Writes `text` to a temporary name beside `path`, then renames it over `path`, so a
+/// reader never sees half a report.
+pub fn write_atomically(path: &Path, bytes: &[u8]) -> Result<(), SweepError> {
+    let name = path
+        .file_name()
+        .map_or_else(|| "out".into(), |n| n.to_string_lossy().into_owned());
+    let tmp = path.with_file_name(format!(".{name}.tmp-{}", std::process::id()));
+    std::fs::write(&tmp, bytes)
+        .and_then(|_| std::fs::rename(&tmp, path))
+        .map_err(|e| {
+            let _ = std::fs::remove_file(&tmp);
+            SweepError::io(path, e)
+        })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn row(est: &str, t: f64, e: f64, status: &str) -> Row {
+        Row {
+            estimator: est.into(),
+            backend: if est == "beam" { "bbh" } else { "-" }.into(),
+            volume_photons: 10,
+            k: 4,
+            radius: 0.0,
+            step: if est == "beam" { "-" } else { "0.1" }.into(),
+            seed: 0,
+            width: 4,
+            height: 2,
+            spp: 1,
+            seconds_build: 0.5,
+            seconds_render: t - 0.5,
+            seconds_total: t,
+            rmse: e.sqrt(),
+            relmse: e,
+            mae: e,
+            bias: -0.01,
+            variance: f64::NAN,
+            bias2: f64::NAN,
+            rel_variance: f64::NAN,
+            rel_bias2: f64::NAN,
+            ref_relmse_noise: 1e-6,
+            status: status.into(),
+        }
+    }
+
+    #[test]
+    fn csv_round_trips_with_quoted_status() {
+        let dir = std::env::temp_dir().join(format!("beamrad-csv-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("sweep.csv");
+        let rows = vec![
+            row("beam", 1.0, 0.01, "ok"),
+            row(
+                "conventional",
+                2.0,
+                0.02,
+                "invalid: `step`, \"must be > 0\"",
+            ),
+        ];
+        let mut w = CsvWriter::create(&path).unwrap();
+        for r in &rows {
+            w.append(r).unwrap();
+        }
+        let back = read_csv(&path).unwrap();
+        assert_eq!(back.len(), 2);
+        assert_eq!(back[1].status, rows[1].status);
+        assert_eq!(back[0].relmse, 0.01);
+        assert!(back[0].variance.is_nan());
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn front_keeps_only_undominated_points() {
+        let rows = vec![
+            row("conventional", 1.0, 0.1, "ok"),
+            row("conventional", 2.0, 0.2, "ok"),
+            row("conventional", 3.0, 0.05, "ok"),
+        ];
+        let rows: Vec<Row> = rows
+            .into_iter()
+            .enumerate()
+            .map(|(i, mut r)| {
+                r.k = i;
+                r
+            })
+            .collect();
+        let gs = groups(&rows);
+        let refs: Vec<&Group> = gs.iter().collect();
+        let f = pareto_front(&refs);
+        assert_eq!(f.len(), 2);
+        assert_eq!(f[1].relmse, 0.05);
+    }
+}

@@ -1,0 +1,157 @@
+//! A tiny sweep (seconds): one CSV row per configuration, finite errors, and a configuration
+//! forced to fail (`step = 0`) reported in its own row while the others complete.
+
+mod common;
+
+use std::path::PathBuf;
+
+use beamrad::scene::{Backend, EstimatorKind};
+use beamrad::sweep::{self, report, Config, SceneSource, SweepOptions};
+use common::scene_path;
+
+fn out_dir(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("beamrad-test-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    d
+}
+
+fn tiny_configs() -> Vec<Config> {
+    let beam = Config {
+        estimator: EstimatorKind::Beam,
+        backend: Backend::Bbh,
+        volume_photons: 2_000,
+        k: 16,
+        radius: 0.0,
+        step: 0.05,
+        seed: 0,
+    };
+    vec![
+        beam.clone(),
+        Config {
+            seed: 1,
+            ..beam.clone()
+        },
+        Config {
+            backend: Backend::Embree,
+            ..beam.clone()
+        },
+        Config {
+            radius: 0.1,
+            ..beam.clone()
+        },
+        Config {
+            estimator: EstimatorKind::Conventional,
+            ..beam.clone()
+        },
+        // Forced to fail: the scene format requires step > 0.
+        Config {
+            estimator: EstimatorKind::Conventional,
+            step: 0.0,
+            ..beam.clone()
+        },
+    ]
+}
+
+#[test]
+fn tiny_sweep_reports_every_configuration_and_the_failed_one() {
+    let source = SceneSource::load(&scene_path("single-scatter.toml")).unwrap();
+    let dir = out_dir("sweep");
+    let configs = tiny_configs();
+    let options = SweepOptions {
+        out_dir: dir.clone(),
+        width: 12,
+        height: 8,
+        reference_spp: 16,
+        reference: None,
+        threads: Some(2),
+        preset: "custom".into(),
+        keep_renders: false,
+        on_row: None,
+        log: None,
+    };
+    let outcome = sweep::run(&source, &configs, &options).unwrap();
+
+    let rows = report::read_csv(&outcome.csv).unwrap();
+    assert_eq!(rows.len(), configs.len(), "one CSV row per configuration");
+    // The CSV keeps every row (numbers to 6 significant digits).
+    for (a, b) in rows.iter().zip(&outcome.rows) {
+        assert_eq!(
+            (&a.group(), a.seed, &a.status),
+            (&b.group(), b.seed, &b.status)
+        );
+        assert!(!b.ok() || (a.relmse - b.relmse).abs() <= 1e-5 * b.relmse.abs());
+    }
+    let failed: Vec<_> = rows.iter().filter(|r| !r.ok()).collect();
+    assert_eq!(failed.len(), 1, "only the step = 0 configuration fails");
+    assert!(
+        failed[0].status.contains("integrator.step") && failed[0].status.contains("> 0"),
+        "the status says why: {}",
+        failed[0].status
+    );
+    assert_eq!(failed[0].step, "0");
+    for r in rows.iter().filter(|r| r.ok()) {
+        for (name, x) in [
+            ("rmse", r.rmse),
+            ("relmse", r.relmse),
+            ("mae", r.mae),
+            ("bias", r.bias),
+            ("seconds", r.seconds_total),
+        ] {
+            assert!(
+                x.is_finite() && (name == "bias" || x >= 0.0),
+                "{name} = {x} in {r:?}"
+            );
+        }
+        assert_eq!((r.width, r.height), (12, 8));
+        assert!(r.ref_relmse_noise.is_finite() && r.ref_relmse_noise > 0.0);
+    }
+    // The two seeds of the first configuration give its variance, on the group's last row.
+    let with_variance: Vec<_> = rows.iter().filter(|r| !r.variance.is_nan()).collect();
+    assert_eq!(with_variance.len(), 1);
+    assert!(with_variance[0].variance >= 0.0);
+
+    let md = std::fs::read_to_string(&outcome.markdown).unwrap();
+    assert!(md.contains("| beam | bbh |") && md.contains("| conventional |"));
+    assert!(md.contains("Failed renders") && md.contains("integrator.step"));
+    let png = beamrad::image::Image::read(&outcome.plot).unwrap();
+    assert!(png.width > 100 && png.height > 100);
+
+    // The reference is cached: a second sweep reuses it and writes the same rows (times aside).
+    let again = sweep::run(&source, &configs[..1], &options).unwrap();
+    assert_eq!(again.reference.image, outcome.reference.image);
+    assert_eq!(again.rows[0].relmse, outcome.rows[0].relmse);
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn a_given_reference_sets_the_size_and_has_unknown_noise() {
+    let source = SceneSource::load(&scene_path("single-scatter.toml")).unwrap();
+    let dir = out_dir("given");
+    std::fs::create_dir_all(&dir).unwrap();
+    let reference = dir.join("ref.exr");
+    beamrad::image::Image::new(6, 4).write(&reference).unwrap();
+    let options = SweepOptions {
+        out_dir: dir.clone(),
+        width: 100,
+        height: 100,
+        reference_spp: 1,
+        reference: Some(reference),
+        threads: Some(1),
+        preset: "custom".into(),
+        keep_renders: true,
+        on_row: None,
+        log: None,
+    };
+    let outcome = sweep::run(&source, &tiny_configs()[..1], &options).unwrap();
+    assert!(outcome.reference.noise.is_none());
+    let r = &outcome.rows[0];
+    assert!(r.ok(), "{}", r.status);
+    assert_eq!((r.width, r.height), (6, 4));
+    assert!(r.ref_relmse_noise.is_nan());
+    assert!(dir.join("renders").read_dir().unwrap().count() == 1);
+    assert!(matches!(
+        sweep::run(&source, &[], &options),
+        Err(sweep::SweepError::Empty)
+    ));
+    std::fs::remove_dir_all(&dir).unwrap();
+}
