@@ -148,7 +148,8 @@ fn a_given_reference_sets_the_size_and_has_unknown_noise() {
     assert!(r.ok(), "{}", r.status);
     assert_eq!((r.width, r.height), (6, 4));
     assert!(r.ref_relmse_noise.is_nan());
-    assert!(dir.join("renders").read_dir().unwrap().count() == 1);
+    // The render as EXR and PNG, and the reference as PNG.
+    assert_eq!(dir.join("renders").read_dir().unwrap().count(), 3);
     assert!(matches!(
         sweep::run(&source, &[], &options),
         Err(sweep::SweepError::Empty)

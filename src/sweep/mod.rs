@@ -111,7 +111,8 @@ pub struct SweepOptions<'a> {
     pub threads: Option<usize>,
     /// Preset name for the report (`custom` for a hand-made list).
     pub preset: String,
-    /// Write every render to `out_dir/renders/` as EXR (for side-by-side images).
+    /// Write every render (and the reference) to `out_dir/renders/` as EXR and PNG, for
+    /// side-by-side images.
     pub keep_renders: bool,
     /// Called with each finished row and its position `(i, n)`.
     pub on_row: Option<&'a RowFn<'a>>,
@@ -375,6 +376,7 @@ pub fn run(
     let renders = dir.join("renders");
     if opts.keep_renders {
         std::fs::create_dir_all(&renders).map_err(|e| SweepError::io(&renders, e))?;
+        reference.image.write(&renders.join("reference.png"))?;
     }
 
     // Seeds of one group next to each other (for its variance), groups sharing maps next to
@@ -440,9 +442,11 @@ pub fn run(
                     row.bias = e.relative_bias;
                     row.status = "ok".into();
                     if opts.keep_renders {
-                        let p = renders.join(format!("{}.exr", config.file_stem()));
-                        if let Err(e) = image.write(&p) {
-                            log(&format!("warning: {e}"));
+                        for ext in ["exr", "png"] {
+                            let p = renders.join(format!("{}.{ext}", config.file_stem()));
+                            if let Err(e) = image.write(&p) {
+                                log(&format!("warning: {e}"));
+                            }
                         }
                     }
                     group_images.push(image);
