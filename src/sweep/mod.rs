@@ -76,7 +76,13 @@ pub struct SceneSource {
 impl SceneSource {
     /// Reads the scene file and checks that it parses.
     pub fn load(path: &Path) -> Result<SceneSource, SweepError> {
-        let text = std::fs::read_to_string(path).map_err(|e| SweepError::io(path, e))?;
+        // The same error as `scene::load` gives: a scene that cannot be read is bad input.
+        let text = std::fs::read_to_string(path).map_err(|e| SceneError {
+            file: path.to_path_buf(),
+            location: None,
+            key: String::new(),
+            reason: format!("cannot read the scene file: {e}"),
+        })?;
         let source = SceneSource {
             path: path.to_path_buf(),
             text,
