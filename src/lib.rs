@@ -7,6 +7,7 @@
 // `!(x > 0.0)` is the NaN-safe test used on purpose throughout: it treats NaN as "not positive".
 #![allow(clippy::neg_cmp_op_on_partial_ord)]
 
+pub mod atomic_file;
 pub mod bench;
 pub mod camera;
 pub mod capi;

@@ -70,6 +70,24 @@ pub fn spot_falloff(cos: f32, cos_cone: f32, cos_start: f32) -> f32 {
     x * x * (3.0 - 2.0 * x)
 }
 
+/// Light from a point source of `intensity` at `position`, seen from `p`: `I / d^2` along
+/// the unit direction to the light; `None` when `p` is the light's position.
+fn delta_light_sample(p: Vec3, position: Vec3, intensity: Rgb) -> Option<LightSample> {
+    let d = position - p;
+    let dist2 = d.length_squared();
+    if !(dist2 > 0.0) {
+        return None;
+    }
+    let dist = dist2.sqrt();
+    Some(LightSample {
+        wi: d / dist,
+        dist,
+        point: position,
+        weight: intensity / dist2,
+        pdf: 0.0,
+    })
+}
+
 fn uniform_sphere(u: (f32, f32)) -> Vec3 {
     let z = 1.0 - 2.0 * u.0;
     let r = (1.0 - z * z).max(0.0).sqrt();
@@ -171,21 +189,7 @@ impl Light {
             Light::Point {
                 position,
                 intensity,
-            } => {
-                let d = *position - p;
-                let dist2 = d.length_squared();
-                if !(dist2 > 0.0) {
-                    return None;
-                }
-                let dist = dist2.sqrt();
-                Some(LightSample {
-                    wi: d / dist,
-                    dist,
-                    point: *position,
-                    weight: *intensity / dist2,
-                    pdf: 0.0,
-                })
-            }
+            } => delta_light_sample(p, *position, *intensity),
             Light::Spot {
                 position,
                 axis,
@@ -193,23 +197,11 @@ impl Light {
                 cos_cone,
                 cos_start,
             } => {
-                let d = *position - p;
-                let dist2 = d.length_squared();
-                if !(dist2 > 0.0) {
-                    return None;
-                }
-                let dist = dist2.sqrt();
-                let wi = d / dist;
-                let f = spot_falloff((-wi).dot(*axis), *cos_cone, *cos_start);
-                if f <= 0.0 {
-                    return None;
-                }
-                Some(LightSample {
-                    wi,
-                    dist,
-                    point: *position,
-                    weight: *intensity * (f / dist2),
-                    pdf: 0.0,
+                let s = delta_light_sample(p, *position, *intensity)?;
+                let f = spot_falloff((-s.wi).dot(*axis), *cos_cone, *cos_start);
+                (f > 0.0).then(|| LightSample {
+                    weight: s.weight * f,
+                    ..s
                 })
             }
             Light::Area(a) => {

@@ -9,6 +9,7 @@ use std::sync::{Arc, Mutex};
 
 use clap::{Parser, Subcommand};
 
+use beamrad::atomic_file::write_atomically;
 use beamrad::compare::{compare, Crop};
 use beamrad::image::{Image, ImageFormat};
 use beamrad::plan::Plan;
@@ -392,19 +393,6 @@ fn cmd_render(
         );
     }
     Ok(())
-}
-
-/// Writes `bytes` to a temporary name beside `path`, then renames it over `path`.
-fn write_atomically(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
-    let name = path
-        .file_name()
-        .map_or_else(|| "out".into(), |n| n.to_string_lossy().into_owned());
-    let tmp = path.with_file_name(format!(".{name}.tmp-{}", std::process::id()));
-    std::fs::write(&tmp, bytes)
-        .and_then(|_| std::fs::rename(&tmp, path))
-        .inspect_err(|_| {
-            let _ = std::fs::remove_file(&tmp);
-        })
 }
 
 fn cmd_info(scene_path: &Path, overrides: &[Override]) -> Result<(), Failure> {

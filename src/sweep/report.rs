@@ -586,19 +586,10 @@ fn comparisons(cx: &ReportContext, gs: &[Group], noise: f64) -> String {
     s
 }
 
-/// Writes `text` to a temporary name beside `path`, then renames it over `path`, so a
-/// reader never sees half a report.
+/// Writes a report file whole (see [`crate::atomic_file::write_atomically`]), so a reader
+/// never sees half a report.
 pub fn write_atomically(path: &Path, bytes: &[u8]) -> Result<(), SweepError> {
-    let name = path
-        .file_name()
-        .map_or_else(|| "out".into(), |n| n.to_string_lossy().into_owned());
-    let tmp = path.with_file_name(format!(".{name}.tmp-{}", std::process::id()));
-    std::fs::write(&tmp, bytes)
-        .and_then(|_| std::fs::rename(&tmp, path))
-        .map_err(|e| {
-            let _ = std::fs::remove_file(&tmp);
-            SweepError::io(path, e)
-        })
+    crate::atomic_file::write_atomically(path, bytes).map_err(|e| SweepError::io(path, e))
 }
 
 #[cfg(test)]
