@@ -137,7 +137,15 @@ impl Prepared {
             None
         } else {
             Some(pool.install(|| {
-                PhotonMaps::build(&scene, &world, &plan, &device, &mut stats, &progress)
+                PhotonMaps::build(
+                    &scene,
+                    &world,
+                    &plan,
+                    &device,
+                    &mut stats,
+                    &progress,
+                    options.cancel,
+                )
             })?)
         };
         if let Some(m) = &maps {

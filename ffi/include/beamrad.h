@@ -244,8 +244,8 @@ beamrad_error beamrad_scene_get_image_size(const beamrad_scene* scene, uint32_t*
 
 /* Builds the world, traces the photon maps and builds their hierarchy for a committed scene
  * (BEAMRAD_ERROR_WRONG_STATE if not committed), on `threads` worker threads (0: all cores),
- * which renders from the handle also use. `progress` may be NULL. Cancelling takes effect at
- * the end of the photon stage under way (photon tracing is not interrupted). */
+ * which renders from the handle also use. `progress` may be NULL. Cancelling stops photon
+ * tracing within one batch of paths; the radius and hierarchy stages run to their end. */
 beamrad_error beamrad_prepared_new(beamrad_scene* scene, uint32_t threads,
                                    beamrad_progress_fn progress, void* user,
                                    beamrad_prepared** out);

@@ -1,6 +1,7 @@
 //! The photon-map stages of a render: trace the maps, build their kD-trees, assign radii and
 //! build the photon-disc hierarchy of the chosen backend. Plain data in, plain data out.
 
+use std::sync::atomic::AtomicBool;
 use std::time::Instant;
 
 use crate::embree::{Device, DiscScene, EmbreeError};
@@ -9,8 +10,9 @@ use crate::photon::bbh::Bbh;
 use crate::photon::disc::{disc_hit, DiscHit};
 use crate::photon::map::PhotonMap;
 use crate::photon::radius::{adaptive_radii, fixed_radii};
-use crate::photon::trace::{trace_photons, MapKind, TraceSettings};
+use crate::photon::trace::{trace_photons_cancellable, MapKind, TraceSettings};
 use crate::plan::Plan;
+use crate::render::RenderError;
 use crate::scene::{Backend, Scene};
 use crate::stats::{MapStats, Stats};
 use crate::world::World;
@@ -187,7 +189,8 @@ impl PhotonMaps {
         device: &Device,
         stats: &mut Stats,
         progress: &(dyn Fn(&str, u64, u64) + Sync),
-    ) -> Result<PhotonMaps, EmbreeError> {
+        cancel: Option<&AtomicBool>,
+    ) -> Result<PhotonMaps, RenderError> {
         let extent = world.bounds.diagonal().max_element().max(f32::MIN_POSITIVE);
         let trace = |kind: MapKind, target: usize, name: &'static str| {
             let settings = TraceSettings {
@@ -199,16 +202,22 @@ impl PhotonMaps {
                 // none ends with a small map instead of tracing forever.
                 max_paths: (target as u64).saturating_mul(1000).max(1 << 20),
             };
-            trace_photons(world, &settings, &|done, total| progress(name, done, total))
+            trace_photons_cancellable(
+                world,
+                &settings,
+                &|done, total| progress(name, done, total),
+                cancel,
+            )
+            .ok_or(RenderError::Cancelled)
         };
         let t = Instant::now();
         let volume_trace = if plan.volume_photons > 0 {
-            trace(MapKind::Volume, plan.volume_photons, "volume photons")
+            trace(MapKind::Volume, plan.volume_photons, "volume photons")?
         } else {
             Default::default()
         };
         let surface_trace = if plan.surface_photons > 0 {
-            trace(MapKind::Surface, plan.surface_photons, "surface photons")
+            trace(MapKind::Surface, plan.surface_photons, "surface photons")?
         } else {
             Default::default()
         };

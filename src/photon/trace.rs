@@ -9,6 +9,8 @@
 //! thread count. Stored count >= target (the last path keeps all its photons, so no path is
 //! cut short and the 1/paths scaling stays exact).
 
+use std::sync::atomic::{AtomicBool, Ordering};
+
 use rayon::prelude::*;
 
 use crate::light::Light;
@@ -186,12 +188,24 @@ pub fn trace_photons(
     settings: &TraceSettings,
     progress: &(dyn Fn(u64, u64) + Sync),
 ) -> TraceResult {
+    trace_photons_cancellable(world, settings, progress, None).unwrap_or_default()
+}
+
+/// [`trace_photons`] that stops early when `cancel` is set (polled once per batch of
+/// paths), returning `None`.
+pub fn trace_photons_cancellable(
+    world: &World,
+    settings: &TraceSettings,
+    progress: &(dyn Fn(u64, u64) + Sync),
+    cancel: Option<&AtomicBool>,
+) -> Option<TraceResult> {
+    let cancelled = || cancel.is_some_and(|c| c.load(Ordering::Relaxed));
     let mut result = TraceResult::default();
     if settings.target == 0 || settings.max_depth == 0 {
-        return result;
+        return Some(result);
     }
     let Some(chooser) = LightChooser::new(&world.lights) else {
-        return result;
+        return Some(result);
     };
     let domain = match settings.kind {
         MapKind::Volume => Domain::VolumePhoton,
@@ -212,6 +226,9 @@ pub fn trace_photons(
         let outputs: Vec<(Vec<Photon>, Vec<u32>)> = (0..batches)
             .into_par_iter()
             .map(|b| {
+                if cancelled() {
+                    return (Vec::new(), Vec::new());
+                }
                 let first = next_path + b * BATCH;
                 let last = (first + BATCH).min(next_path + round_paths_now);
                 let mut photons = Vec::new();
@@ -225,6 +242,9 @@ pub fn trace_photons(
                 (photons, per_path)
             })
             .collect();
+        if cancelled() {
+            return None;
+        }
         'merge: for (photons, per_path) in outputs {
             let mut offset = 0usize;
             for n in per_path {
@@ -249,5 +269,5 @@ pub fn trace_photons(
         round_paths = estimate.clamp(BATCH, BATCH * 1024);
     }
     result.paths_emitted = next_path;
-    result
+    Some(result)
 }
