@@ -103,6 +103,76 @@ impl HenyeyGreenstein {
     }
 }
 
+/// Largest `|g|` for which [`PhaseToward`] uses the f32 path.
+///
+/// Error analysis of the f32 path (`u = 2^-24`): with `s = w_in + sigma w_out` (`sigma = -1`
+/// for `g >= 0`, `+1` for `g < 0`), every term of `d = (1 - |g|)^2 + |g| |s|^2` is
+/// non-negative, so nothing cancels: each component of `s` is rounded once, `|s|^2` adds
+/// `<= 3u`, the two products and the sum `<= 3u`, the constant `(1 - |g|)^2` (from f64) `u`:
+/// `d` is within `~8u` relative, `d^(3/2)` within `~13u`, the quotient `~15u ~ 9e-7`, whatever
+/// `g`. What does depend on `g` is the range: `d >= (1 - |g|)^2`, and `d^(3/2)` must stay a
+/// normal f32 (FTZ is on in the render threads) with room to spare. At `|g| = 0.999`,
+/// `d^(3/2) >= 1e-9` and the peak is `~3.2e5`, far inside f32; beyond it the careful f64 path
+/// is used.
+pub const FAST_MAX_ABS_G: f64 = 0.999;
+
+/// Henyey-Greenstein with one fixed `w_out` (e.g. towards the camera along a ray), evaluated
+/// for many `w_in`: the constants of `p(w_in, w_out)` that do not depend on `w_in` hoisted,
+/// and an f32 evaluation for `|g| <= FAST_MAX_ABS_G` (within ~1e-6 relative of
+/// [`HenyeyGreenstein::eval`], see [`FAST_MAX_ABS_G`]); the careful f64 path beyond.
+#[derive(Clone, Copy, Debug)]
+pub enum PhaseToward {
+    Fast {
+        /// `sigma w_out`, so `s = w_in + w_s` is `w_in - w_out` (g >= 0) or `w_in + w_out`.
+        w_s: Vec3,
+        /// `(1 - |g|)^2`.
+        a: f32,
+        abs_g: f32,
+        /// `(1 - g^2) / (4 pi)`.
+        c: f32,
+    },
+    Careful {
+        hg: HenyeyGreenstein,
+        w_out: Vec3,
+    },
+}
+
+impl PhaseToward {
+    /// `p(w_in, w_out)` (1/sr) for a unit propagation direction `w_in`.
+    #[inline]
+    pub fn eval(&self, w_in: Vec3) -> f32 {
+        match *self {
+            PhaseToward::Fast { w_s, a, abs_g, c } => {
+                let s = w_in + w_s;
+                // |s|^2 = 2 (1 -+ cos): the denominator 1 + g^2 - 2 g cos as a sum of
+                // non-negative terms (the f64 path's `denominator`).
+                let d = a + abs_g * s.length_squared();
+                c / (d * d.sqrt())
+            }
+            PhaseToward::Careful { hg, w_out } => hg.eval(w_in, w_out),
+        }
+    }
+}
+
+impl HenyeyGreenstein {
+    /// The phase function towards the fixed `w_out` (unit), for evaluation over many `w_in`.
+    pub fn toward(&self, w_out: Vec3) -> PhaseToward {
+        let g = self.g;
+        let abs_g = g.abs();
+        if abs_g <= FAST_MAX_ABS_G {
+            let sigma = if g >= 0.0 { -1.0 } else { 1.0 };
+            PhaseToward::Fast {
+                w_s: w_out * sigma,
+                a: ((1.0 - abs_g) * (1.0 - abs_g)) as f32,
+                abs_g: abs_g as f32,
+                c: ((1.0 - g) * (1.0 + g) / (4.0 * PI)) as f32,
+            }
+        } else {
+            PhaseToward::Careful { hg: *self, w_out }
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -185,6 +255,51 @@ mod tests {
             let e = p.eval(w_in, s.dir);
             assert!((s.pdf - e).abs() <= 1e-3 * e, "{} vs {}", s.pdf, e);
         }
+    }
+
+    /// The f32 path of `PhaseToward` against the careful f64 `eval`, over random directions
+    /// (and directions within 1e-3 rad of the lobe's peak and of its opposite) and random
+    /// `g` up to the fast path's limit, and at the limit itself.
+    #[test]
+    fn fast_toward_matches_careful_eval() {
+        let mut rng = Rng::new(4, Domain::Test, 2);
+        let rand_dir = |rng: &mut Rng| loop {
+            let v = Vec3::new(rng.next_f32(), rng.next_f32(), rng.next_f32()) * 2.0 - 1.0;
+            if v.length_squared() > 1e-4 && v.length_squared() <= 1.0 {
+                return v.normalize();
+            }
+        };
+        let mut worst = 0.0f64;
+        for i in 0..2000 {
+            let g = match i % 4 {
+                0 => FAST_MAX_ABS_G,
+                1 => -FAST_MAX_ABS_G,
+                _ => (2.0 * rng.next_f32() as f64 - 1.0) * FAST_MAX_ABS_G,
+            };
+            let hg = HenyeyGreenstein::new(g);
+            let w_out = rand_dir(&mut rng);
+            let toward = hg.toward(w_out);
+            assert!(matches!(toward, PhaseToward::Fast { .. }), "g = {g}");
+            for j in 0..200 {
+                let w_in = match j % 3 {
+                    0 => rand_dir(&mut rng),
+                    // Near the forward peak and the backward one.
+                    1 => (w_out + rand_dir(&mut rng) * 1e-3).normalize(),
+                    _ => (-w_out + rand_dir(&mut rng) * 1e-3).normalize(),
+                };
+                let careful = hg.eval(w_in, w_out) as f64;
+                let fast = toward.eval(w_in) as f64;
+                let rel = (fast - careful).abs() / careful;
+                worst = worst.max(rel);
+                assert!(rel < 2e-6, "g={g} w_in={w_in} w_out={w_out}: {fast} vs {careful}");
+            }
+        }
+        assert!(worst > 0.0, "the two paths round differently somewhere");
+        // Beyond the limit: the careful path itself.
+        let hg = HenyeyGreenstein::new(0.9999);
+        let toward = hg.toward(Vec3::Z);
+        assert!(matches!(toward, PhaseToward::Careful { .. }));
+        assert_eq!(toward.eval(Vec3::Z), hg.eval(Vec3::Z, Vec3::Z));
     }
 
     #[test]

@@ -57,9 +57,9 @@ pub struct DiscTerms {
     tau0: glam::DVec3,
     sigma_t: glam::DVec3,
     t0: f32,
-    phase: crate::phase::HenyeyGreenstein,
-    /// `-w`: the direction the in-scattered light leaves towards the camera.
-    w_out: crate::math::Vec3,
+    /// The phase function towards `-w` (the direction the in-scattered light leaves towards
+    /// the camera), its per-ray constants hoisted: f32 for `|g| <= 0.999`, f64 beyond.
+    phase: crate::phase::PhaseToward,
     kernel: Kernel,
     max_photon_depth: u32,
 }
@@ -78,8 +78,7 @@ impl DiscTerms {
             tau0: world.media.optical_depth(ray, 0.0, iv.t0).as_dvec3(),
             sigma_t: medium.sigma_t.as_dvec3(),
             t0: iv.t0,
-            phase: medium.phase,
-            w_out: -ray.dir,
+            phase: medium.phase.toward(-ray.dir),
             kernel,
             max_photon_depth,
         }
@@ -107,7 +106,7 @@ impl DiscTerms {
             glam::DVec3::new((-tau.x).exp(), (-tau.y).exp(), (-tau.z).exp())
         };
         let k = kernel(self.kernel, hit.d2 as f64, radii2[i] as f64);
-        let p = self.phase.eval(map.directions[i], self.w_out) as f64;
+        let p = self.phase.eval(map.directions[i]) as f64;
         Some(tr * map.powers[i].as_dvec3() * (k * p))
     }
 }
