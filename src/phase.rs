@@ -291,7 +291,10 @@ mod tests {
                 let fast = toward.eval(w_in) as f64;
                 let rel = (fast - careful).abs() / careful;
                 worst = worst.max(rel);
-                assert!(rel < 2e-6, "g={g} w_in={w_in} w_out={w_out}: {fast} vs {careful}");
+                assert!(
+                    rel < 2e-6,
+                    "g={g} w_in={w_in} w_out={w_out}: {fast} vs {careful}"
+                );
             }
         }
         assert!(worst > 0.0, "the two paths round differently somewhere");

@@ -34,10 +34,101 @@ pub enum DiscIndex {
 pub struct PhotonDiscs {
     pub radii: Vec<f32>,
     pub radii2: Vec<f32>,
-    /// `[x, y, z, r^2]` per photon in tree order: the disc test reads position and radius
-    /// together, one 16-byte load from one cache line instead of two arrays.
-    pub discs: Vec<[f32; 4]>,
+    /// Positions and `r^2` per photon in tree order, as four arrays (structure of arrays), so
+    /// the disc test over a BBH leaf's contiguous slots runs [`LANES`] discs per vectorised
+    /// loop.
+    pub discs: DiscArrays,
     pub index: DiscIndex,
+}
+
+/// Discs tested per vectorised step of the BBH leaf scan: 8 f32s are two SSE2 registers (or
+/// one AVX register), and leaves hold 8 to 16 discs.
+pub const LANES: usize = 8;
+
+/// `x`, `y`, `z` and `r^2` of every disc in tree order, each array followed by `LANES`
+/// padding entries (`r^2 = 0`, never gathered), so a leaf's last step may read a full
+/// `LANES` block past the last disc.
+#[derive(Clone, Debug, Default)]
+pub struct DiscArrays {
+    pub x: Vec<f32>,
+    pub y: Vec<f32>,
+    pub z: Vec<f32>,
+    pub r2: Vec<f32>,
+}
+
+impl DiscArrays {
+    /// The arrays of `positions` and `radii2` (same length), padded.
+    pub fn new(positions: &[Vec3], radii2: &[f32]) -> DiscArrays {
+        assert_eq!(positions.len(), radii2.len(), "one radius per photon");
+        let pad = |v: &mut Vec<f32>| v.extend([0.0; LANES]);
+        let mut a = DiscArrays {
+            x: positions.iter().map(|p| p.x).collect(),
+            y: positions.iter().map(|p| p.y).collect(),
+            z: positions.iter().map(|p| p.z).collect(),
+            r2: radii2.to_vec(),
+        };
+        for v in [&mut a.x, &mut a.y, &mut a.z, &mut a.r2] {
+            pad(v);
+        }
+        a
+    }
+
+    /// Number of discs (without the padding).
+    pub fn len(&self) -> usize {
+        self.x.len().saturating_sub(LANES)
+    }
+
+    /// Whether there is no disc.
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    /// [`disc_hit`] on disc `slot`.
+    #[inline]
+    pub fn hit(&self, slot: u32, o: Vec3, w: Vec3, tmin: f32, tmax: f32) -> Option<DiscHit> {
+        let i = slot as usize;
+        let x = Vec3::new(self.x[i], self.y[i], self.z[i]);
+        disc_hit(o, w, tmin, tmax, x, self.r2[i])
+    }
+
+    /// [`disc_hit`] on the discs `start..start + len` (`len <= LANES`): calls `f(slot, hit)`
+    /// for each gathered one, in slot order. Branch-free over the lanes (the compiler
+    /// vectorises the loop), with the very same arithmetic as `disc_hit`, so the same discs
+    /// are gathered with the same `t` and `d2`, bit for bit.
+    #[inline]
+    pub fn hit_lanes(
+        &self,
+        start: u32,
+        len: u32,
+        o: Vec3,
+        w: Vec3,
+        tmin: f32,
+        tmax: f32,
+        f: &mut impl FnMut(u32, DiscHit),
+    ) {
+        let a = start as usize;
+        let lane = |v: &[f32]| -> [f32; LANES] { v[a..a + LANES].try_into().unwrap() };
+        let (x, y, z, r2) = (lane(&self.x), lane(&self.y), lane(&self.z), lane(&self.r2));
+        let mut t = [0.0f32; LANES];
+        let mut d2 = [0.0f32; LANES];
+        let mut mask = 0u32;
+        for j in 0..LANES {
+            // disc_hit's expressions in its order (glam's Vec3 ops are these, unfused).
+            let (vx, vy, vz) = (x[j] - o.x, y[j] - o.y, z[j] - o.z);
+            let tj = vx * w.x + vy * w.y + vz * w.z;
+            let (px, py, pz) = (vx - w.x * tj, vy - w.y * tj, vz - w.z * tj);
+            let dj = px * px + py * py + pz * pz;
+            t[j] = tj;
+            d2[j] = dj;
+            mask |= (((tj > tmin) & (tj < tmax) & (dj < r2[j])) as u32) << j;
+        }
+        mask &= (1u32 << len) - 1;
+        while mask != 0 {
+            let j = mask.trailing_zeros() as usize;
+            f(start + j as u32, DiscHit { t: t[j], d2: d2[j] });
+            mask &= mask - 1;
+        }
+    }
 }
 
 /// Everything the photon-map estimators read.
@@ -87,12 +178,7 @@ impl PhotonDiscs {
         device: &Device,
     ) -> Result<PhotonDiscs, EmbreeError> {
         let radii2: Vec<f32> = radii.iter().map(|r| r * r).collect();
-        let discs = map
-            .positions()
-            .iter()
-            .zip(&radii2)
-            .map(|(p, &r2)| [p.x, p.y, p.z, r2])
-            .collect();
+        let discs = DiscArrays::new(map.positions(), &radii2);
         let index = match backend {
             Backend::Bbh => DiscIndex::Bbh(Bbh::build(&map.tree, &radii)),
             Backend::Embree => {
@@ -138,7 +224,7 @@ impl PhotonDiscs {
             DiscIndex::Embree(s) => (s.len() * std::mem::size_of::<Aabb>()) as u64,
             DiscIndex::Brute => 0,
         };
-        (self.radii.len() + self.radii2.len() + 4 * self.discs.len()) as u64 * 4 + index
+        (self.radii.len() + self.radii2.len() + 4 * self.discs.x.len()) as u64 * 4 + index
     }
 
     /// Calls `f(slot, hit)` once for every photon disc the segment `[tmin, tmax]` of `ray`
@@ -152,16 +238,29 @@ impl PhotonDiscs {
         tmax: f32,
         mut f: impl FnMut(u32, DiscHit),
     ) -> u64 {
-        let discs = &self.discs[..];
+        let discs = &self.discs;
         let (o, w) = (ray.origin, ray.dir);
+        if let DiscIndex::Bbh(b) = &self.index {
+            return b.visit_segment_ranges(ray, tmin, tmax, |start, len| {
+                if len == 1 {
+                    if let Some(h) = discs.hit(start, o, w, tmin, tmax) {
+                        f(start, h);
+                    }
+                } else {
+                    for s in (start..start + len).step_by(LANES) {
+                        let n = (start + len - s).min(LANES as u32);
+                        discs.hit_lanes(s, n, o, w, tmin, tmax, &mut f);
+                    }
+                }
+            });
+        }
         let mut test = |slot: u32| {
-            let [x, y, z, r2] = discs[slot as usize];
-            if let Some(h) = disc_hit(o, w, tmin, tmax, Vec3::new(x, y, z), r2) {
+            if let Some(h) = discs.hit(slot, o, w, tmin, tmax) {
                 f(slot, h);
             }
         };
         match &self.index {
-            DiscIndex::Bbh(b) => b.visit_segment(ray, tmin, tmax, test),
+            DiscIndex::Bbh(_) => unreachable!("handled above"),
             DiscIndex::Embree(scene) => match scene.visit(ray, tmin, tmax, &mut test) {
                 Ok(s) => s.callbacks,
                 // A segment Embree would refuse (non-finite or astronomically far) gathers

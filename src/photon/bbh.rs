@@ -124,6 +124,25 @@ impl Bbh {
         tmax: f32,
         mut visit: impl FnMut(u32),
     ) -> u64 {
+        self.visit_segment_ranges(ray, tmin, tmax, |start, len| {
+            for slot in start..start + len {
+                visit(slot);
+            }
+        })
+    }
+
+    /// [`visit_segment`](Self::visit_segment) by slot ranges: calls `visit(start, len)` for
+    /// the slots `start..start + len`, either one overlapped node (`len == 1`, a node with
+    /// children, or a leaf) or a whole overlapped subtree of at most `LEAF_SCAN` nodes, so
+    /// the caller can test a small subtree's discs in one vectorised loop. The same nodes, in
+    /// the same order, as `visit_segment`; returns their number.
+    pub fn visit_segment_ranges(
+        &self,
+        ray: &Ray,
+        tmin: f32,
+        tmax: f32,
+        mut visit: impl FnMut(u32, u32),
+    ) -> u64 {
         if self.nodes.is_empty() || tmin.is_nan() || tmax.is_nan() || tmin >= tmax {
             return 0;
         }
@@ -167,13 +186,11 @@ impl Bbh {
             if len <= LEAF_SCAN {
                 // A small subtree's slots are contiguous: hand them all to the disc test, which
                 // is cheaper than the box tests that would cull a few of them.
-                for slot in node..node + len {
-                    visit(slot);
-                }
+                visit(node, len);
                 visited += len as u64;
             } else {
                 visited += 1;
-                visit(node);
+                visit(node, 1);
             }
             if len > LEAF_SCAN {
                 let left = node + 1;
