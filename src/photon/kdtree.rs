@@ -29,7 +29,7 @@ pub const MAX_POINTS: usize = (0x7f80_0000 >> 2) - 1;
 
 /// Subtrees of at most this many points are scanned as one bucket by
 /// [`KdTree::kth_nearest_dist2`] (a bucket of contiguous slots, like kiddo's leaves).
-const LEAF_SCAN: u32 = 16;
+const LEAF_SCAN: u32 = 32;
 
 /// Below this subtree size the build stays on the current thread.
 const PARALLEL_BUILD_THRESHOLD: usize = 1 << 14;
@@ -326,12 +326,7 @@ impl KdTree {
         }
         let seed_end = (seed + nodes[seed as usize].len()) as usize;
         let mut top = f32::INFINITY;
-        for nd in &nodes[seed as usize..seed_end] {
-            let d = dist2(nd.point(), q);
-            if d < top {
-                top = f32_heap_replace_top(heap, d);
-            }
-        }
+        scan_bucket(nodes, seed as usize, seed_end, q, heap, &mut top);
         stack.clear();
         stack.push(StackEntry {
             node: 0,
@@ -354,13 +349,11 @@ impl KdTree {
                 if len <= LEAF_SCAN {
                     // A small subtree is a bucket of contiguous slots: scan it without the
                     // per-node descent (the seed, if inside, has been counted already).
+                    // The bucket minus the seed's slots, as the two ranges around them (one
+                    // of them empty unless the seed lies inside the bucket).
                     let (a, b) = (node as usize, (node + len) as usize);
-                    for (slot, nd) in (a..b).zip(&nodes[a..b]) {
-                        let d = dist2(nd.point(), q);
-                        if d < top && !(seed as usize..seed_end).contains(&slot) {
-                            top = f32_heap_replace_top(heap, d);
-                        }
-                    }
+                    scan_bucket(nodes, a, b.min(seed as usize).max(a), q, heap, &mut top);
+                    scan_bucket(nodes, a.max(seed_end).min(b), b, q, heap, &mut top);
                     break;
                 }
                 let d = dist2(nd.point(), q);
@@ -533,6 +526,35 @@ fn heap_replace_top(heap: &mut [Neighbor], item: Neighbor) {
     }
     heap[i] = item;
 }
+
+/// Offers `dist2(point, q)` of every slot in `a..b` to the k-th-distance heap whose top is
+/// `*top`. Per block of [`SCAN_BLOCK`] slots, the distances are computed first, branch-free
+/// (the compiler vectorises the loop), and only those below the current top go to the heap,
+/// each re-checked against the top as it shrinks: the same heap updates, in slot order, as
+/// offering the points one by one.
+#[inline]
+fn scan_bucket(nodes: &[Node], a: usize, b: usize, q: Vec3, heap: &mut [f32], top: &mut f32) {
+    for block in nodes[a..b].chunks(SCAN_BLOCK) {
+        let mut d = [f32::INFINITY; SCAN_BLOCK];
+        for (dj, nd) in d.iter_mut().zip(block) {
+            *dj = dist2(nd.point(), q);
+        }
+        let mut mask = 0u32;
+        for (j, &dj) in d.iter().enumerate() {
+            mask |= ((dj < *top) as u32) << j;
+        }
+        while mask != 0 {
+            let j = mask.trailing_zeros() as usize;
+            if d[j] < *top {
+                *top = f32_heap_replace_top(heap, d[j]);
+            }
+            mask &= mask - 1;
+        }
+    }
+}
+
+/// Slots per branch-free block of [`scan_bucket`]: a whole `LEAF_SCAN` bucket.
+const SCAN_BLOCK: usize = LEAF_SCAN as usize;
 
 /// Replaces the maximum of the f32 max-heap `heap` (non-empty) by `d` (smaller than it),
 /// restores the heap and returns the new maximum.
