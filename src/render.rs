@@ -101,17 +101,21 @@ fn thread_pool(threads: Option<usize>) -> Result<(rayon::ThreadPool, usize), Ren
 pub const MAX_MARCH_STEPS: f64 = 1e6;
 
 /// Refuses a conventional estimate whose step would take more than [`MAX_MARCH_STEPS`] steps
-/// across the photons' extent (a render that would never finish), before rendering.
-fn check_march(scene: &Scene, maps: &PhotonMaps) -> Result<(), RenderError> {
+/// across the scene (a render that would never finish), before rendering.
+fn check_march(scene: &Scene, world: &World, maps: &PhotonMaps) -> Result<(), RenderError> {
     if scene.integrator.estimator != EstimatorKind::Conventional || maps.volume_bounds.is_empty() {
         return Ok(());
     }
-    let extent = maps.volume_bounds.diagonal().length() as f64;
+    // The march runs through the photons' bounds (grown by the search radius) up to the first
+    // surface: the scene's own extent bounds it where surfaces enclose the medium, the photons'
+    // where rays escape. The smaller is the scale a sane step is measured against.
+    let extent = (maps.volume_bounds.diagonal().length() as f64)
+        .min(world.bounds.diagonal().length() as f64);
     let step = scene.integrator.step as f64;
     let steps = extent / step;
     if steps > MAX_MARCH_STEPS {
         return Err(RenderError::Settings(format!(
-            "`integrator.step` = {step:e} would march up to {steps:.1e} steps per ray across the volume photons' extent of {extent:.3e} (at most {MAX_MARCH_STEPS:e}): use a step of at least {:.3e}",
+            "`integrator.step` = {step:e} would march {steps:.1e} steps per ray across the scene's extent of {extent:.3e} (at most {MAX_MARCH_STEPS:e}): use a step of at least {:.3e}",
             extent / MAX_MARCH_STEPS
         )));
     }
@@ -149,7 +153,7 @@ impl Prepared {
             })?)
         };
         if let Some(m) = &maps {
-            check_march(&scene, m)?;
+            check_march(&scene, &world, m)?;
         }
         Ok(Prepared {
             scene,

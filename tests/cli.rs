@@ -194,6 +194,32 @@ fn a_failed_render_leaves_the_previous_output_untouched() {
         std::fs::read(dir.path().join("out.exr")).unwrap(),
         b"previous"
     );
+    // A marching step that would never finish is refused with the key and a usable step.
+    let o = beamrad(
+        &[
+            "render",
+            &scenes().join("single-scatter.toml").to_string_lossy(),
+            "--estimator",
+            "conventional",
+            "--set",
+            "integrator.step=1e-9",
+            "--set",
+            "integrator.volume_photons=1000",
+            "-o",
+            "out.exr",
+        ],
+        dir.path(),
+    );
+    let err = stderr(&o);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains("integrator.step") && err.contains("at least"),
+        "{err}"
+    );
+    assert_eq!(
+        std::fs::read(dir.path().join("out.exr")).unwrap(),
+        b"previous"
+    );
 }
 
 #[test]
