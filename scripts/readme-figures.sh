@@ -24,4 +24,11 @@ done
 for est in beam conventional; do
   echo "$est vs path:"; "$bin" compare "$out/box-$est.exr" "$out/box-path.exr"
 done
-rm -f "$out"/box-*.exr
+# The 250k-photon workload of the README's comparison with a C++ renderer, and the smoke just
+# below the light, where fireflies would show.
+"$bin" render scenes/smoky-box.toml --set integrator.volume_photons=250000 "${common[@]}" \
+  -o "$out/box-beam-250k.exr" --stats "$out/box-beam-250k.json"
+python3 -c "import json; s=json.load(open('$out/box-beam-250k.json'))['seconds']; print('beam 250k: %.2f s (render %.2f s)' % (s['total'], s['render']))"
+echo "beam 250k vs path:"; "$bin" compare "$out/box-beam-250k.exr" "$out/box-path.exr"
+echo "beam 250k vs path, below the light:"; "$bin" compare "$out/box-beam-250k.exr" "$out/box-path.exr" --crop 64,36,192,80
+rm -f "$out"/box-*.exr "$out"/box-beam-250k.json
