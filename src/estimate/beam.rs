@@ -9,7 +9,8 @@
 //! where `K` is a 2D kernel normalised over the photon's disc of radius `r_i` facing the ray,
 //! `d_i` the photon's distance from the ray and `t_i` its projection on it. The sum runs over
 //! discs with `t_i` inside the segment (see [`crate::photon::disc::disc_hit`]); it is
-//! accumulated in f64 per ray.
+//! accumulated in f64 per ray; the transmittance `Tr` is evaluated in f32 (see
+//! [`DiscTerms::contribution`]).
 
 use std::f64::consts::PI;
 
@@ -99,11 +100,16 @@ impl DiscTerms {
             return None;
         }
         let tau = self.tau0 + self.sigma_t * (hit.t - self.t0) as f64;
-        // A grey medium (the common case) needs one exp, not three: bit-identical results.
+        // The transmittance `exp(-tau)` in f32: f32 `exp` is ~1 ulp (6e-8 relative), far
+        // below the estimate's noise and the f32 image it ends in, and cheaper than f64's.
+        // `tau >= 0` gives `Tr` in `[0, 1]` (it underflows to 0 past `tau ~ 104`, where f64
+        // would give < 1e-45: a negligible absolute difference). A grey medium (the common
+        // case) needs one exp, not three.
+        let tr_f32 = |tau: f64| (-(tau as f32)).exp() as f64;
         let tr = if tau.x == tau.y && tau.y == tau.z {
-            glam::DVec3::splat((-tau.x).exp())
+            glam::DVec3::splat(tr_f32(tau.x))
         } else {
-            glam::DVec3::new((-tau.x).exp(), (-tau.y).exp(), (-tau.z).exp())
+            glam::DVec3::new(tr_f32(tau.x), tr_f32(tau.y), tr_f32(tau.z))
         };
         let k = kernel(self.kernel, hit.d2 as f64, radii2[i] as f64);
         let p = self.phase.eval(map.directions[i]) as f64;
