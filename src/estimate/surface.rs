@@ -87,8 +87,9 @@ pub fn indirect_from_photons(
     let n = if wo.dot(ns) < 0.0 { -ns } else { ns };
     NEIGHBORS.with(|buf| {
         let mut nb = buf.borrow_mut();
-        map.tree.k_nearest(p, k, &mut nb);
-        let Some(r2) = nb.last().map(|x| x.dist2) else {
+        // Unsorted: `nb[0]` is the k-th nearest, `nb[1..]` the k - 1 inside.
+        map.tree.k_nearest_unordered(p, k, &mut nb);
+        let Some(r2) = nb.first().map(|x| x.dist2) else {
             return Rgb::ZERO;
         };
         if !(r2 > 0.0) {
@@ -97,8 +98,8 @@ pub fn indirect_from_photons(
         let mut sum = glam::DVec3::ZERO;
         // The k-th photon sits on the disc's edge: sum the k - 1 inside (unbiased for Poisson
         // photons, E[(k - 1) / (pi r_k^2)] = n rho; counting it would bias by k / (k - 1)).
-        let inside = nb.len().saturating_sub(1).max(1).min(nb.len());
-        for x in &nb[..inside] {
+        let inside = if nb.len() >= 2 { &nb[1..] } else { &nb[..] };
+        for x in inside {
             let i = x.index as usize;
             let w = map.directions[i];
             if w.dot(n) >= 0.0 || map.depths[i] as u32 > max_photon_depth {

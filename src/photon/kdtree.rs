@@ -392,6 +392,119 @@ impl KdTree {
         top
     }
 
+    /// The same `min(k, n)` neighbours as [`k_nearest`](Self::k_nearest) (exactly the first
+    /// `k` of all points by `(dist2, index)`), but not sorted: `out` is a max-heap by that key,
+    /// so `out[0]` is the k-th nearest and `out[1..]` the `k - 1` nearer ones in no particular
+    /// order. That is all a radiance estimate needs, and it saves the final sort. `out` is
+    /// cleared first. Points must be finite (as for every query of the tree).
+    ///
+    /// The search of [`kth_nearest_dist2`](Self::kth_nearest_dist2) with a heap of
+    /// [`Neighbor`]s: the heap starts full of `(INFINITY, u32::MAX)` placeholders (every real
+    /// point precedes them), is seeded by a scan of the smallest subtree around `q` with more
+    /// than `2 k` points, and buckets of at most `LEAF_SCAN` slots are scanned linearly. A
+    /// subtree prunes when its bound and first slot come after the heap's top (the tie-break
+    /// of `k_nearest`), so the kept set is the same whatever the visiting order.
+    pub fn k_nearest_unordered(&self, q: Vec3, k: usize, out: &mut Vec<Neighbor>) {
+        out.clear();
+        let k = k.min(self.nodes.len());
+        if k == 0 {
+            return;
+        }
+        let nodes = &self.nodes[..];
+        out.resize(
+            k,
+            Neighbor {
+                dist2: f32::INFINITY,
+                index: u32::MAX,
+            },
+        );
+        let qa = q.extend(0.0).to_array();
+        let seed_max = (2 * k).max(8) as u32;
+        let mut seed = 0u32;
+        loop {
+            let nd = nodes[seed as usize];
+            let len = nd.len();
+            if len <= seed_max || len < 3 {
+                break;
+            }
+            let axis = nd.axis();
+            let left = seed + 1;
+            seed = if qa[axis] <= nd.c[axis] {
+                left
+            } else {
+                left + len / 2
+            };
+        }
+        let seed_end = (seed + nodes[seed as usize].len()) as usize;
+        let mut top = out[0];
+        scan_bucket_neighbors(nodes, seed as usize, seed_end, q, out, &mut top);
+        // Every key in a subtree is at least (bound, first slot), as in `k_nearest`.
+        let prunes = |bound: f32, node: u32, top: &Neighbor| {
+            bound > top.dist2 || (bound == top.dist2 && node > top.index)
+        };
+        let mut stack: Vec<StackEntry> = Vec::with_capacity(64);
+        stack.push(StackEntry {
+            node: 0,
+            bound: 0.0,
+            off: [0.0; 4],
+        });
+        while let Some(StackEntry {
+            mut node,
+            bound,
+            mut off,
+        }) = stack.pop()
+        {
+            if prunes(bound, node, &top) {
+                continue;
+            }
+            while node != seed {
+                let nd = nodes[node as usize];
+                let len = nd.len();
+                if len <= LEAF_SCAN {
+                    let (a, b) = (node as usize, (node + len) as usize);
+                    scan_bucket_neighbors(nodes, a, b.min(seed as usize).max(a), q, out, &mut top);
+                    scan_bucket_neighbors(nodes, a.max(seed_end).min(b), b, q, out, &mut top);
+                    break;
+                }
+                let candidate = Neighbor {
+                    dist2: dist2(nd.point(), q),
+                    index: node,
+                };
+                if candidate.precedes(&top) {
+                    heap_replace_top(out, candidate);
+                    top = out[0];
+                }
+                let axis = nd.axis();
+                let diff = qa[axis] - nd.c[axis];
+                let left = node + 1;
+                let mut far_off = off;
+                far_off[axis] = diff;
+                let far_bound =
+                    far_off[0] * far_off[0] + far_off[1] * far_off[1] + far_off[2] * far_off[2];
+                let q_left = diff <= 0.0;
+                if len >= 3 {
+                    let right = left + len / 2;
+                    let (near, far) = if q_left { (left, right) } else { (right, left) };
+                    if !prunes(far_bound, far, &top) {
+                        stack.push(StackEntry {
+                            node: far,
+                            bound: far_bound,
+                            off: far_off,
+                        });
+                    }
+                    node = near;
+                } else if q_left {
+                    node = left;
+                } else if !prunes(far_bound, left, &top) {
+                    node = left;
+                    off = far_off;
+                } else {
+                    break;
+                }
+            }
+        }
+    }
+
     /// The slots of all points in the **closed** ball `dist2(x, q) <= r * r` (with `r * r`
     /// rounded to f32 once), in traversal order. `out` is cleared first. A negative or NaN `r`
     /// gives no point.
@@ -553,6 +666,43 @@ fn scan_bucket(nodes: &[Node], a: usize, b: usize, q: Vec3, heap: &mut [f32], to
     }
 }
 
+/// [`scan_bucket`] for the [`Neighbor`] max-heap of [`KdTree::k_nearest_unordered`]: the
+/// distances of a block first, branch-free, then only those `<=` the top's distance are
+/// offered, each by the `(dist2, index)` order against the current top.
+#[inline]
+fn scan_bucket_neighbors(
+    nodes: &[Node],
+    a: usize,
+    b: usize,
+    q: Vec3,
+    heap: &mut [Neighbor],
+    top: &mut Neighbor,
+) {
+    for (bi, block) in nodes[a..b].chunks(SCAN_BLOCK).enumerate() {
+        let mut d = [f32::INFINITY; SCAN_BLOCK];
+        for (dj, nd) in d.iter_mut().zip(block) {
+            *dj = dist2(nd.point(), q);
+        }
+        let mut mask = 0u32;
+        for (j, &dj) in d.iter().enumerate() {
+            mask |= ((dj <= top.dist2) as u32) << j;
+        }
+        mask &= ((1u64 << block.len()) - 1) as u32;
+        while mask != 0 {
+            let j = mask.trailing_zeros() as usize;
+            let candidate = Neighbor {
+                dist2: d[j],
+                index: (a + bi * SCAN_BLOCK + j) as u32,
+            };
+            if candidate.precedes(top) {
+                heap_replace_top(heap, candidate);
+                *top = heap[0];
+            }
+            mask &= mask - 1;
+        }
+    }
+}
+
 /// Slots per branch-free block of [`scan_bucket`]: a whole `LEAF_SCAN` bucket.
 const SCAN_BLOCK: usize = LEAF_SCAN as usize;
 
@@ -651,6 +801,14 @@ pub(crate) mod tests {
                 brute_k_nearest(tp, q, k),
                 "k-NN mismatch, q = {q}, k = {k}"
             );
+            let mut unordered = Vec::new();
+            tree.k_nearest_unordered(q, k, &mut unordered);
+            if let Some(first) = unordered.first() {
+                assert_eq!(Some(first), knn.last(), "unordered top, q = {q}, k = {k}");
+            }
+            unordered
+                .sort_unstable_by(|a, b| a.dist2.total_cmp(&b.dist2).then(a.index.cmp(&b.index)));
+            assert_eq!(unordered, knn, "unordered k-NN set, q = {q}, k = {k}");
             let kth = tree.kth_nearest_dist2(q, k, &mut scratch);
             let expect = knn.last().map_or(f32::INFINITY, |nb| nb.dist2);
             assert_eq!(
