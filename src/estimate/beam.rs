@@ -10,7 +10,7 @@
 //! `d_i` the photon's distance from the ray and `t_i` its projection on it. The sum runs over
 //! discs with `t_i` inside the segment (see [`crate::photon::disc::disc_hit`]); it is
 //! accumulated in f64 per ray; the transmittance `Tr` is evaluated in f32 (see
-//! [`DiscTerms::contribution`]).
+//! [`transmittance_f32`]).
 
 use std::f64::consts::PI;
 
@@ -100,21 +100,83 @@ impl DiscTerms {
             return None;
         }
         let tau = self.tau0 + self.sigma_t * (hit.t - self.t0) as f64;
-        // The transmittance `exp(-tau)` in f32: f32 `exp` is ~1 ulp (6e-8 relative), far
-        // below the estimate's noise and the f32 image it ends in, and cheaper than f64's.
-        // `tau >= 0` gives `Tr` in `[0, 1]` (it underflows to 0 past `tau ~ 104`, where f64
-        // would give < 1e-45: a negligible absolute difference). A grey medium (the common
-        // case) needs one exp, not three.
-        let tr_f32 = |tau: f64| (-(tau as f32)).exp() as f64;
+        // A grey medium (the common case) needs one exp, not three.
+        let tr_f32 = |tau: f64| transmittance_f32(tau as f32) as f64;
         let tr = if tau.x == tau.y && tau.y == tau.z {
             glam::DVec3::splat(tr_f32(tau.x))
         } else {
             glam::DVec3::new(tr_f32(tau.x), tr_f32(tau.y), tr_f32(tau.z))
         };
+        Some(self.contribution_with(map, radii2, slot, hit, tr))
+    }
+
+    /// Whether the medium is grey (equal `sigma_t` and optical depth in all channels), so one
+    /// transmittance per disc serves all three: see [`Self::grey_transmittance`].
+    #[inline]
+    pub fn is_grey(&self) -> bool {
+        let (a, s) = (self.tau0, self.sigma_t);
+        a.x == a.y && a.y == a.z && s.x == s.y && s.y == s.z
+    }
+
+    /// The transmittance `Tr(0, t)` of a grey medium ([`Self::is_grey`]) at `t`, exactly as
+    /// [`Self::contribution`] computes it: branch-free, so a loop over a segment's discs
+    /// vectorises.
+    #[inline]
+    pub fn grey_transmittance(&self, t: f32) -> f32 {
+        transmittance_f32((self.tau0.x + self.sigma_t.x * (t - self.t0) as f64) as f32)
+    }
+
+    /// [`Self::contribution`] given the transmittance `tr` to the photon (the same result when
+    /// `tr` is the one `contribution` computes).
+    #[inline]
+    pub fn contribution_with(
+        &self,
+        map: &PhotonMap,
+        radii2: &[f32],
+        slot: u32,
+        hit: DiscHit,
+        tr: glam::DVec3,
+    ) -> glam::DVec3 {
+        let i = slot as usize;
         let k = kernel(self.kernel, hit.d2 as f64, radii2[i] as f64);
         let p = self.phase.eval(map.directions[i]) as f64;
-        Some(tr * map.powers[i].as_dvec3() * (k * p))
+        tr * map.powers[i].as_dvec3() * (k * p)
     }
+}
+
+/// The transmittance `exp(-tau)` in f32, inline and branch-free (a loop of them vectorises,
+/// unlike calls to libm's `expf`): `exp(x) = 2^n exp(r)`, `n = round(x / ln 2)`, `r` by
+/// Cody-Waite reduction into `[-ln2/2, ln2/2]`, `exp(r)` by its degree-7 Taylor polynomial
+/// (truncation < 6e-9). Within ~2e-7 relative of the exact value for `tau <= 87` (tested
+/// below), far below the estimate's noise and the f32 image it ends in. `tau` is clamped to
+/// `[0, 87]`: the result is in `[0, 1]` (`tau = 0` gives exactly 1; beyond 87 it stays at
+/// `exp(-87) ~ 1.6e-38` or flushes to 0 where f64 would give less: a negligible absolute
+/// difference); `tau = inf` gives that tiny value, not NaN, and NaN stays NaN.
+#[inline]
+pub fn transmittance_f32(tau: f32) -> f32 {
+    const LOG2_E: f32 = std::f32::consts::LOG2_E;
+    // ln 2 split so that `n * LN2_HI` is exact for |n| < 512.
+    const LN2_HI: f32 = 0.693_145_75;
+    const LN2_LO: f32 = 1.428_606_8e-6;
+    // 1.5 * 2^23: adding and subtracting it rounds to the nearest integer (no libm call).
+    const ROUND: f32 = 12_582_912.0;
+    let x = -tau.clamp(0.0, 87.0);
+    let n = (x * LOG2_E + ROUND) - ROUND;
+    let r = (x - n * LN2_HI) - n * LN2_LO;
+    let p = 1.0 / 5040.0;
+    let p = p * r + 1.0 / 720.0;
+    let p = p * r + 1.0 / 120.0;
+    let p = p * r + 1.0 / 24.0;
+    let p = p * r + 1.0 / 6.0;
+    let p = p * r + 0.5;
+    let p = p * r + 1.0;
+    let p = p * r + 1.0;
+    // n in [-126, 0]: 2^n is a normal f32 (NaN gives n = 0 and a NaN p).
+    // At most 1 with no clamp: `x > -ln2/2` has `n = 0` and `r = x <= 0`, so every Horner
+    // step `p r + 1` with `p > 0` is `<= 1`; otherwise `p <= sqrt(2) (1 + 1e-6)` and
+    // `2^n <= 1/2`.
+    let scale = f32::from_bits((((n as i32) + 127) as u32) << 23);
+    p * scale
 }
 
 impl VolumeEstimate for Beam {
@@ -168,16 +230,31 @@ impl Beam {
         // exp-bound) contribution in flight; separated, the contributions of consecutive
         // discs overlap like the benchmark's floor. The sum is the same, in the same order.
         let mut hits: SmallVec<[(u32, DiscHit); 256]> = SmallVec::new();
+        let mut trs: SmallVec<[f32; 256]> = SmallVec::new();
         for iv in world.media.intervals(ray, tmin, tmax) {
             let terms = DiscTerms::new(world, ray, &iv, self.kernel, max_photon_depth);
             hits.clear();
             c.nodes_visited += discs.gather(map, ray, iv.t0, iv.t1, |slot, hit| {
                 hits.push((slot, hit));
             });
-            for &(slot, hit) in &hits {
-                if let Some(v) = terms.contribution(map, &discs.radii2, slot, hit) {
+            if terms.is_grey() {
+                // The transmittances first, in one vectorised loop; then the rest per disc.
+                trs.clear();
+                trs.extend(hits.iter().map(|&(_, hit)| terms.grey_transmittance(hit.t)));
+                for (&(slot, hit), &tr) in hits.iter().zip(&trs) {
+                    if map.depths[slot as usize] as u32 > max_photon_depth {
+                        continue;
+                    }
+                    let tr = glam::DVec3::splat(tr as f64);
                     gathered += 1;
-                    sum += v;
+                    sum += terms.contribution_with(map, &discs.radii2, slot, hit, tr);
+                }
+            } else {
+                for &(slot, hit) in &hits {
+                    if let Some(v) = terms.contribution(map, &discs.radii2, slot, hit) {
+                        gathered += 1;
+                        sum += v;
+                    }
                 }
             }
         }
@@ -207,5 +284,26 @@ mod tests {
             }
         }
         assert!(kernel(Kernel::Biweight, 1.0, 1.0) == 0.0);
+    }
+
+    #[test]
+    fn f32_transmittance_matches_f64_exp() {
+        let mut worst = 0.0f64;
+        for i in 0..=2_000_000 {
+            let tau = i as f32 * (87.0 / 2_000_000.0);
+            let exact = (-(tau as f64)).exp();
+            let rel = (transmittance_f32(tau) as f64 - exact).abs() / exact;
+            worst = worst.max(rel);
+        }
+        assert!(worst < 3e-7, "max relative error {worst}");
+        for i in 0..=200_000 {
+            let tr = transmittance_f32(i as f32 * (90.0 / 200_000.0));
+            assert!((0.0..=1.0).contains(&tr), "{tr}");
+        }
+        assert_eq!(transmittance_f32(0.0), 1.0);
+        assert_eq!(transmittance_f32(-1.0), 1.0);
+        assert!(transmittance_f32(f32::INFINITY) < 2e-38);
+        assert!(transmittance_f32(1e30) >= 0.0);
+        assert!(transmittance_f32(f32::NAN).is_nan());
     }
 }
