@@ -128,7 +128,8 @@ impl DiscTerms {
 
     /// [`Self::contribution`] given the transmittance `tr` to the photon (the same result when
     /// `tr` is the one `contribution` computes).
-    #[inline]
+    // Always inlined: out of line, the call was ~15% of its own cost (callgrind).
+    #[inline(always)]
     pub fn contribution_with(
         &self,
         map: &PhotonMap,

@@ -86,7 +86,7 @@ impl DiscArrays {
     }
 
     /// [`disc_hit`] on disc `slot`.
-    #[inline]
+    #[inline(always)]
     pub fn hit(&self, slot: u32, o: Vec3, w: Vec3, tmin: f32, tmax: f32) -> Option<DiscHit> {
         let i = slot as usize;
         let x = Vec3::new(self.x[i], self.y[i], self.z[i]);
