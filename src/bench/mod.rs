@@ -346,13 +346,9 @@ impl DiscLists {
             .par_iter()
             .map(|range| {
                 let mut sum = 0.0f64;
+                let mut trs = smallvec::SmallVec::new();
                 for (terms, hits) in &self.segments[range.clone()] {
-                    let mut s = glam::DVec3::ZERO;
-                    for &(slot, hit) in &self.hits[hits.clone()] {
-                        if let Some(v) = terms.contribution(map, radii2, slot, hit) {
-                            s += v;
-                        }
-                    }
+                    let (s, _) = terms.evaluate(map, radii2, &self.hits[hits.clone()], &mut trs);
                     sum += s.as_vec3().as_dvec3().element_sum();
                 }
                 sum

@@ -126,6 +126,41 @@ impl DiscTerms {
         transmittance_f32((self.tau0.x + self.sigma_t.x * (t - self.t0) as f64) as f32)
     }
 
+    /// The sum of the contributions of one segment's gathered discs `hits` and how many
+    /// counted (photons deeper than the path budget do not): the per-disc work of the beam
+    /// estimate, used by [`Beam`] and by the benchmark's floor alike. In a grey medium the
+    /// transmittances come first, in one vectorised loop (`trs` is scratch).
+    pub fn evaluate(
+        &self,
+        map: &PhotonMap,
+        radii2: &[f32],
+        hits: &[(u32, DiscHit)],
+        trs: &mut SmallVec<[f32; 256]>,
+    ) -> (glam::DVec3, u64) {
+        let mut sum = glam::DVec3::ZERO;
+        let mut counted = 0u64;
+        if self.is_grey() {
+            trs.clear();
+            trs.extend(hits.iter().map(|&(_, hit)| self.grey_transmittance(hit.t)));
+            for (&(slot, hit), &tr) in hits.iter().zip(trs.iter()) {
+                if map.depths[slot as usize] as u32 > self.max_photon_depth {
+                    continue;
+                }
+                counted += 1;
+                sum +=
+                    self.contribution_with(map, radii2, slot, hit, glam::DVec3::splat(tr as f64));
+            }
+        } else {
+            for &(slot, hit) in hits {
+                if let Some(v) = self.contribution(map, radii2, slot, hit) {
+                    counted += 1;
+                    sum += v;
+                }
+            }
+        }
+        (sum, counted)
+    }
+
     /// [`Self::contribution`] given the transmittance `tr` to the photon (the same result when
     /// `tr` is the one `contribution` computes).
     // Always inlined: out of line, the call was ~15% of its own cost (callgrind).
@@ -238,26 +273,9 @@ impl Beam {
             c.nodes_visited += discs.gather(map, ray, iv.t0, iv.t1, |slot, hit| {
                 hits.push((slot, hit));
             });
-            if terms.is_grey() {
-                // The transmittances first, in one vectorised loop; then the rest per disc.
-                trs.clear();
-                trs.extend(hits.iter().map(|&(_, hit)| terms.grey_transmittance(hit.t)));
-                for (&(slot, hit), &tr) in hits.iter().zip(&trs) {
-                    if map.depths[slot as usize] as u32 > max_photon_depth {
-                        continue;
-                    }
-                    let tr = glam::DVec3::splat(tr as f64);
-                    gathered += 1;
-                    sum += terms.contribution_with(map, &discs.radii2, slot, hit, tr);
-                }
-            } else {
-                for &(slot, hit) in &hits {
-                    if let Some(v) = terms.contribution(map, &discs.radii2, slot, hit) {
-                        gathered += 1;
-                        sum += v;
-                    }
-                }
-            }
+            let (s, n) = terms.evaluate(map, &discs.radii2, &hits, &mut trs);
+            sum += s;
+            gathered += n;
         }
         c.photons_gathered += gathered;
         c.max_gathered = c.max_gathered.max(gathered);
