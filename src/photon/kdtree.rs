@@ -283,6 +283,30 @@ impl KdTree {
         out.sort_unstable_by(|a, b| a.dist2.total_cmp(&b.dist2).then(a.index.cmp(&b.index)));
     }
 
+    /// The smallest subtree around `q` (found by its coordinates alone) with more than `2 k`
+    /// points, as `(first slot, end slot)`: the bucket the k-NN searches scan first.
+    fn seed_subtree(&self, q: Vec3, k: usize) -> (u32, usize) {
+        let nodes = &self.nodes[..];
+        let qa = q.extend(0.0).to_array();
+        let seed_max = (2 * k).max(8) as u32;
+        let mut seed = 0u32;
+        loop {
+            let nd = nodes[seed as usize];
+            let len = nd.len();
+            if len <= seed_max || len < 3 {
+                break;
+            }
+            let axis = nd.axis();
+            let left = seed + 1;
+            seed = if qa[axis] <= nd.c[axis] {
+                left
+            } else {
+                left + len / 2
+            };
+        }
+        (seed, (seed + nodes[seed as usize].len()) as usize)
+    }
+
     /// The `k`-th smallest squared distance `|x_i - q|^2` over all points (`k = min(k, n)`,
     /// every point counted once, ties counted with multiplicity): the radius of the k-NN
     /// ball, without the neighbours themselves. `INFINITY` for `k == 0` or an empty tree.
@@ -308,23 +332,7 @@ impl KdTree {
         heap.resize(k, f32::INFINITY);
         let qa = q.extend(0.0).to_array();
         // Descend by coordinates to the seed subtree.
-        let seed_max = (2 * k).max(8) as u32;
-        let mut seed = 0u32;
-        loop {
-            let nd = nodes[seed as usize];
-            let len = nd.len();
-            if len <= seed_max || len < 3 {
-                break;
-            }
-            let axis = nd.axis();
-            let left = seed + 1;
-            seed = if qa[axis] <= nd.c[axis] {
-                left
-            } else {
-                left + len / 2
-            };
-        }
-        let seed_end = (seed + nodes[seed as usize].len()) as usize;
+        let (seed, seed_end) = self.seed_subtree(q, k);
         let mut top = f32::INFINITY;
         scan_bucket(nodes, seed as usize, seed_end, q, heap, &mut top);
         stack.clear();
@@ -419,23 +427,7 @@ impl KdTree {
             },
         );
         let qa = q.extend(0.0).to_array();
-        let seed_max = (2 * k).max(8) as u32;
-        let mut seed = 0u32;
-        loop {
-            let nd = nodes[seed as usize];
-            let len = nd.len();
-            if len <= seed_max || len < 3 {
-                break;
-            }
-            let axis = nd.axis();
-            let left = seed + 1;
-            seed = if qa[axis] <= nd.c[axis] {
-                left
-            } else {
-                left + len / 2
-            };
-        }
-        let seed_end = (seed + nodes[seed as usize].len()) as usize;
+        let (seed, seed_end) = self.seed_subtree(q, k);
         let mut top = out[0];
         scan_bucket_neighbors(nodes, seed as usize, seed_end, q, out, &mut top);
         // Every key in a subtree is at least (bound, first slot), as in `k_nearest`.
