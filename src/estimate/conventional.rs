@@ -89,15 +89,16 @@ impl VolumeEstimate for Conventional {
                 } else {
                     let r2 = NEIGHBORS.with(|buf| {
                         let mut nb = buf.borrow_mut();
-                        map.tree.k_nearest(x, self.k, &mut nb);
+                        // Unsorted: `nb[0]` is the k-th nearest, `nb[1..]` the k - 1 inside.
+                        map.tree.k_nearest_unordered(x, self.k, &mut nb);
                         c.photons_gathered += nb.len() as u64;
                         // The k-th photon defines the sphere; it is not inside it (see the
                         // module doc), so the sum runs over the k - 1 nearer ones.
-                        let inside = nb.len().saturating_sub(1).max(1).min(nb.len());
-                        for n in &nb[..inside] {
+                        let inside = if nb.len() >= 2 { &nb[1..] } else { &nb[..] };
+                        for n in inside {
                             add(n.index as usize);
                         }
-                        nb.last().map_or(0.0, |n| n.dist2)
+                        nb.first().map_or(0.0, |n| n.dist2)
                     });
                     4.0 / 3.0 * PI * (r2 as f64).powf(1.5)
                 };

@@ -194,92 +194,8 @@ impl KdTree {
     /// `dist2 = |x_index - q|^2` (see [`dist2`]): exactly the first `k` of all points sorted by
     /// that key. `out` is cleared first and used as the max-heap of the search.
     pub fn k_nearest(&self, q: Vec3, k: usize, out: &mut Vec<Neighbor>) {
-        out.clear();
-        let k = k.min(self.nodes.len());
-        if k == 0 {
-            return;
-        }
-        out.reserve(k);
-        let qa = q.extend(0.0).to_array();
-        // `worst` is the heap's largest key once it holds k items; until then nothing prunes.
-        let mut worst = Neighbor {
-            dist2: f32::INFINITY,
-            index: u32::MAX,
-        };
-        // Every key in a subtree is at least (bound, first slot); skip it when that comes after
-        // the worst kept key. Pre-order makes the slot half of that bound free.
-        let prunes = |bound: f32, node: u32, worst: &Neighbor| {
-            bound > worst.dist2 || (bound == worst.dist2 && node > worst.index)
-        };
-        // Incremental distance (Arya & Mount 1993): `off[a]` is the distance along axis a from
-        // q to the subtree's cell (0 inside), so `|off|^2` bounds every point in the cell,
-        // much tighter than the last plane alone. It is recomputed in the same order as
-        // `dist2` from rounded terms that are each <= the point's, so in f32 too it never
-        // exceeds a point's `dist2`: pruning stays exact.
-        let mut stack: Vec<StackEntry> = Vec::with_capacity(64);
-        stack.push(StackEntry {
-            node: 0,
-            bound: 0.0,
-            off: [0.0; 4],
-        });
-        while let Some(StackEntry {
-            mut node,
-            bound,
-            mut off,
-        }) = stack.pop()
-        {
-            if prunes(bound, node, &worst) {
-                continue;
-            }
-            loop {
-                let nd = self.nodes[node as usize];
-                let candidate = Neighbor {
-                    dist2: dist2(nd.point(), q),
-                    index: node,
-                };
-                if out.len() < k {
-                    heap_push(out, candidate);
-                    if out.len() == k {
-                        worst = out[0];
-                    }
-                } else if candidate.precedes(&worst) {
-                    heap_replace_top(out, candidate);
-                    worst = out[0];
-                }
-                let len = nd.len();
-                if len < 2 {
-                    break;
-                }
-                let axis = nd.axis();
-                let diff = qa[axis] - nd.c[axis];
-                let left = node + 1;
-                let mut far_off = off;
-                far_off[axis] = diff;
-                let far_bound =
-                    far_off[0] * far_off[0] + far_off[1] * far_off[1] + far_off[2] * far_off[2];
-                // Ties go left first: lower slots, so the index tie-break prunes more.
-                let q_left = diff <= 0.0;
-                if len >= 3 {
-                    let right = node + 1 + len / 2;
-                    let (near, far) = if q_left { (left, right) } else { (right, left) };
-                    if !prunes(far_bound, far, &worst) {
-                        stack.push(StackEntry {
-                            node: far,
-                            bound: far_bound,
-                            off: far_off,
-                        });
-                    }
-                    node = near;
-                } else if q_left {
-                    node = left;
-                } else if !prunes(far_bound, left, &worst) {
-                    node = left;
-                    off = far_off;
-                } else {
-                    break;
-                }
-            }
-        }
+        // The same set as the unordered search (same key, same tie-break), then sorted.
+        self.k_nearest_unordered(q, k, out);
         out.sort_unstable_by(|a, b| a.dist2.total_cmp(&b.dist2).then(a.index.cmp(&b.index)));
     }
 
@@ -589,23 +505,7 @@ fn build_subtree(items: &mut [(Vec3, u32)], nodes: &mut [Node]) {
     }
 }
 
-/// Max-heap by [`Neighbor::precedes`] in `heap[..]`, root at 0.
-#[inline]
-fn heap_push(heap: &mut Vec<Neighbor>, item: Neighbor) {
-    let mut i = heap.len();
-    heap.push(item);
-    while i > 0 {
-        let parent = (i - 1) / 2;
-        if heap[parent].precedes(&item) {
-            heap[i] = heap[parent];
-            i = parent;
-        } else {
-            break;
-        }
-    }
-    heap[i] = item;
-}
-
+/// The heap helpers below keep a max-heap by [`Neighbor::precedes`] in `heap[..]`, root at 0.
 /// Replaces the heap's maximum with `item` (which precedes it) and restores the heap.
 #[inline]
 fn heap_replace_top(heap: &mut [Neighbor], item: Neighbor) {
@@ -800,7 +700,11 @@ pub(crate) mod tests {
             }
             unordered
                 .sort_unstable_by(|a, b| a.dist2.total_cmp(&b.dist2).then(a.index.cmp(&b.index)));
-            assert_eq!(unordered, knn, "unordered k-NN set, q = {q}, k = {k}");
+            assert_eq!(
+                unordered,
+                brute_k_nearest(tp, q, k),
+                "unordered k-NN set, q = {q}, k = {k}"
+            );
             let kth = tree.kth_nearest_dist2(q, k, &mut scratch);
             let expect = knn.last().map_or(f32::INFINITY, |nb| nb.dist2);
             assert_eq!(
