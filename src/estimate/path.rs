@@ -20,7 +20,7 @@ use crate::phase::HenyeyGreenstein;
 use crate::rng::Rng;
 use crate::world::World;
 
-use super::surface::{direct_light, Mis};
+use super::surface::{direct_light, next_event, Mis, Scatter};
 use super::Counters;
 
 /// Power heuristic weight of strategy `a` against `b` (Veach 1997, eq. 9.13, beta = 2).
@@ -45,8 +45,8 @@ enum Previous {
     Sampled { point: Vec3, pdf: f32 },
 }
 
-/// Next-event estimation from a point in a medium: sum over lights of
-/// `phase * Li * Tr * V * w_mis / pdf_light`.
+/// Next-event estimation from a point in a medium: [`next_event`] with the phase function as
+/// the scattering value and as the MIS pdf (phase sampling draws exactly from it).
 fn direct_in_medium(
     world: &World,
     p: Vec3,
@@ -55,28 +55,14 @@ fn direct_in_medium(
     rng: &mut Rng,
     c: &mut Counters,
 ) -> Rgb {
-    let mut sum = Rgb::ZERO;
-    for light in &world.lights {
-        let u = (rng.next_f32(), rng.next_f32(), rng.next_f32());
-        let Some(ls) = light.sample_li(p, u) else {
-            continue;
-        };
+    next_event(world, p, rng, c, |ls| {
         let f = phase.eval(w_in, ls.wi);
-        if f <= 0.0 {
-            continue;
-        }
-        c.rays += 1;
-        if !world.unoccluded(p, ls.point) {
-            continue;
-        }
-        let w = if ls.pdf > 0.0 {
-            power_heuristic(ls.pdf, f)
-        } else {
-            1.0
-        };
-        sum += ls.weight * world.transmittance(p, ls.point) * (f * w);
-    }
-    sum
+        (f > 0.0).then_some(Scatter {
+            f: Rgb::splat(f),
+            from: p,
+            mis_pdf: Some(f),
+        })
+    })
 }
 
 /// One path-traced radiance sample along the camera ray `ray` (unit direction).

@@ -4,6 +4,7 @@
 use std::cell::RefCell;
 use std::f32::consts::PI;
 
+use crate::light::LightSample;
 use crate::material::Bsdf;
 use crate::math::{Rgb, Vec3};
 use crate::photon::kdtree::Neighbor;
@@ -28,8 +29,51 @@ pub enum Mis {
     WithBsdfSampling,
 }
 
-/// Direct light at a diffuse point: `sum_lights f Li cos Tr V w / pdf`, one sample per light;
-/// `w` is the MIS weight (1 for delta lights or `Mis::Off`).
+/// What next-event estimation needs from the point it lights, for one light sample: the
+/// scattering value towards the camera side (BSDF times cosine, or the phase function), the
+/// origin of the shadow ray, and the pdf of the point's own sampling strategy for the
+/// power-heuristic MIS weight (`None`: the light sample is the only strategy).
+pub struct Scatter {
+    pub f: Rgb,
+    pub from: Vec3,
+    pub mis_pdf: Option<f32>,
+}
+
+/// Next-event estimation to every light, one sample each:
+/// `sum_lights f Li Tr V w / pdf_light`, with `w` the power heuristic against `mis_pdf` for
+/// area lights and 1 for delta lights. `scatter` returns `None` for a sample the point cannot
+/// scatter (no shadow ray is traced then). Shared by surfaces and media.
+pub fn next_event(
+    world: &World,
+    p: Vec3,
+    rng: &mut Rng,
+    c: &mut Counters,
+    scatter: impl Fn(&LightSample) -> Option<Scatter>,
+) -> Rgb {
+    let mut sum = Rgb::ZERO;
+    for light in &world.lights {
+        let u = (rng.next_f32(), rng.next_f32(), rng.next_f32());
+        let Some(ls) = light.sample_li(p, u) else {
+            continue;
+        };
+        let Some(s) = scatter(&ls) else {
+            continue;
+        };
+        c.rays += 1;
+        if !world.unoccluded(s.from, ls.point) {
+            continue;
+        }
+        let w = match s.mis_pdf {
+            Some(pdf) if ls.pdf > 0.0 => power_heuristic(ls.pdf, pdf),
+            _ => 1.0,
+        };
+        sum += s.f * ls.weight * world.transmittance(s.from, ls.point) * w;
+    }
+    sum
+}
+
+/// Direct light at a diffuse point: [`next_event`] with `f = bsdf cos`, the shadow ray leaving
+/// from just off the surface, MIS against the BSDF's pdf when `mis` asks for it.
 pub fn direct_light(
     world: &World,
     p: Vec3,
@@ -41,30 +85,17 @@ pub fn direct_light(
     rng: &mut Rng,
     c: &mut Counters,
 ) -> Rgb {
-    let mut sum = Rgb::ZERO;
-    for light in &world.lights {
-        let u = (rng.next_f32(), rng.next_f32(), rng.next_f32());
-        let Some(ls) = light.sample_li(p, u) else {
-            continue;
-        };
+    next_event(world, p, rng, c, |ls| {
         let f = bsdf.eval(wo, ls.wi, ns);
         if f == Rgb::ZERO || ls.wi.dot(ng) * wo.dot(ng) <= 0.0 {
-            continue;
+            return None;
         }
-        let from = world.offset(p, ng, ls.wi);
-        c.rays += 1;
-        if !world.unoccluded(from, ls.point) {
-            continue;
-        }
-        let w = match mis {
-            Mis::WithBsdfSampling if ls.pdf > 0.0 => {
-                power_heuristic(ls.pdf, bsdf.pdf(wo, ls.wi, ns))
-            }
-            _ => 1.0,
-        };
-        sum += f * ls.weight * world.transmittance(from, ls.point) * (ls.wi.dot(ns).abs() * w);
-    }
-    sum
+        Some(Scatter {
+            f: f * ls.wi.dot(ns).abs(),
+            from: world.offset(p, ng, ls.wi),
+            mis_pdf: (mis == Mis::WithBsdfSampling).then(|| bsdf.pdf(wo, ls.wi, ns)),
+        })
+    })
 }
 
 /// Indirect light from the surface photon map (Jensen's radiance estimate):
