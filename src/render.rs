@@ -292,6 +292,10 @@ where
     let counters: Vec<Counters> = image
         .pixels
         .par_chunks_mut(w as usize)
+        // One task per row, so idle threads steal single rows: rows differ in cost several
+        // times over (a lit beam, a mirror), and rayon's default split would fix each
+        // thread's share up front (measured: 2 threads at 1.5x of one instead of 2x).
+        .with_max_len(1)
         .enumerate()
         .map(|(j, row)| {
             let mut c = Counters::default();

@@ -283,6 +283,9 @@ fn gather_all(w: &Workload, map: &PhotonMap, discs: &PhotonDiscs) -> (f64, Count
     let tiles: Vec<(f64, Counters)> = w
         .rays
         .par_chunks((TILE * TILE) as usize)
+        // One task per tile: tiles differ in cost by 2x or more (the lit top of the box), and
+        // rayon's default split hands each thread a fixed half unless stealing splits it.
+        .with_max_len(1)
         .map(|tile| {
             let mut c = Counters::default();
             let mut sum = 0.0f64;
@@ -344,6 +347,7 @@ impl DiscLists {
         let tiles: Vec<f64> = self
             .tiles
             .par_iter()
+            .with_max_len(1)
             .map(|range| {
                 let mut sum = 0.0f64;
                 let mut trs = smallvec::SmallVec::new();
