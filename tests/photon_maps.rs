@@ -8,6 +8,7 @@ use std::collections::BTreeSet;
 use beamrad::embree::Device;
 use beamrad::estimate::maps::PhotonDiscs;
 use beamrad::math::{Ray, Rgb, Vec3};
+use beamrad::photon::disc::DiscHit;
 use beamrad::photon::map::{Photon, PhotonMap};
 use beamrad::render::{render, Prepared, RenderOptions};
 use beamrad::rng::{Domain, Rng};
@@ -260,6 +261,23 @@ fn bbh_embree_and_brute_force_gather_the_same_photons() {
                 );
                 (set, sum)
             };
+            // The renderer's branch-free path: the very same hits, in the same order, bit for
+            // bit, for every backend; appended after what the buffer already holds.
+            for d in [&bbh, &embree, &brute] {
+                let mut expect = vec![(u32::MAX, 7.0f32, 7.0f32)];
+                let n = d.gather(&map, &ray, tmin, tmax, |slot, h| {
+                    expect.push((slot, h.t, h.d2))
+                });
+                let mut hits = beamrad::estimate::maps::Hits::new();
+                hits.push((u32::MAX, DiscHit { t: 7.0, d2: 7.0 }));
+                let m = d.gather_into(&map, &ray, tmin, tmax, &mut hits);
+                let got: Vec<_> = hits.iter().map(|&(s, h)| (s, h.t, h.d2)).collect();
+                assert_eq!(
+                    (got, m),
+                    (expect, n),
+                    "gather_into vs gather at offset {offset}"
+                );
+            }
             let (a, sa) = gather(&bbh);
             let (b, sb) = gather(&embree);
             let (c, sc) = gather(&brute);

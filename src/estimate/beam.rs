@@ -24,7 +24,7 @@ use crate::world::World;
 use crate::photon::disc::DiscHit;
 use crate::photon::map::PhotonMap;
 
-use super::maps::{PhotonDiscs, PhotonMaps};
+use super::maps::{Hits, PhotonDiscs, PhotonMaps};
 use super::photon_path::VolumeEstimate;
 use super::Counters;
 
@@ -265,14 +265,12 @@ impl Beam {
         // them. Interleaved, every mispredicted traversal branch also flushed the (long,
         // exp-bound) contribution in flight; separated, the contributions of consecutive
         // discs overlap like the benchmark's floor. The sum is the same, in the same order.
-        let mut hits: SmallVec<[(u32, DiscHit); 256]> = SmallVec::new();
+        let mut hits = Hits::new();
         let mut trs: SmallVec<[f32; 256]> = SmallVec::new();
         for iv in world.media.intervals(ray, tmin, tmax) {
             let terms = DiscTerms::new(world, ray, &iv, self.kernel, max_photon_depth);
             hits.clear();
-            c.nodes_visited += discs.gather(map, ray, iv.t0, iv.t1, |slot, hit| {
-                hits.push((slot, hit));
-            });
+            c.nodes_visited += discs.gather_into(map, ray, iv.t0, iv.t1, &mut hits);
             let (s, n) = terms.evaluate(map, &discs.radii2, &hits, &mut trs);
             sum += s;
             gathered += n;

@@ -4,6 +4,8 @@
 use std::sync::atomic::AtomicBool;
 use std::time::Instant;
 
+use smallvec::SmallVec;
+
 use crate::embree::{Device, DiscScene, EmbreeError};
 use crate::math::{Aabb, Ray, Vec3};
 use crate::photon::bbh::Bbh;
@@ -93,11 +95,40 @@ impl DiscArrays {
         disc_hit(o, w, tmin, tmax, x, self.r2[i])
     }
 
+    /// [`disc_hit`] on the `LANES` discs from `start`: the mask of gathered lanes (bit `j`
+    /// for disc `start + j`) and every lane's `t` and `d2`. Eight lanes at once, with the very
+    /// same arithmetic as `disc_hit` (`wide` fuses nothing, nor do glam's Vec3 ops), so the
+    /// same discs are gathered with the same `t` and `d2`, bit for bit.
+    #[inline(always)]
+    fn test_lanes(
+        &self,
+        start: u32,
+        o: Vec3,
+        w: Vec3,
+        tmin: f32,
+        tmax: f32,
+    ) -> (u32, [f32; LANES], [f32; LANES]) {
+        use wide::{f32x8, CmpGt, CmpLt};
+        let a = start as usize;
+        let lane = |v: &[f32]| f32x8::new(v[a..a + LANES].try_into().unwrap());
+        let (x, y, z, r2) = (lane(&self.x), lane(&self.y), lane(&self.z), lane(&self.r2));
+        let (wx, wy, wz) = (f32x8::splat(w.x), f32x8::splat(w.y), f32x8::splat(w.z));
+        let (vx, vy, vz) = (
+            x - f32x8::splat(o.x),
+            y - f32x8::splat(o.y),
+            z - f32x8::splat(o.z),
+        );
+        let t = vx * wx + vy * wy + vz * wz;
+        let (px, py, pz) = (vx - wx * t, vy - wy * t, vz - wz * t);
+        let d2 = px * px + py * py + pz * pz;
+        let hit = t.cmp_gt(f32x8::splat(tmin)) & t.cmp_lt(f32x8::splat(tmax)) & d2.cmp_lt(r2);
+        (hit.move_mask() as u32, t.to_array(), d2.to_array())
+    }
+
     /// [`disc_hit`] on the discs `start..start + len` (`len <= LANES`): calls `f(slot, hit)`
-    /// for each gathered one, in slot order. Branch-free over the lanes (the compiler
-    /// vectorises the loop), with the very same arithmetic as `disc_hit`, so the same discs
-    /// are gathered with the same `t` and `d2`, bit for bit.
+    /// for each gathered one, in slot order.
     #[inline]
+    #[allow(clippy::too_many_arguments)]
     pub fn hit_lanes(
         &self,
         start: u32,
@@ -108,30 +139,46 @@ impl DiscArrays {
         tmax: f32,
         f: &mut impl FnMut(u32, DiscHit),
     ) {
-        let a = start as usize;
-        let lane = |v: &[f32]| -> [f32; LANES] { v[a..a + LANES].try_into().unwrap() };
-        let (x, y, z, r2) = (lane(&self.x), lane(&self.y), lane(&self.z), lane(&self.r2));
-        let mut t = [0.0f32; LANES];
-        let mut d2 = [0.0f32; LANES];
-        let mut mask = 0u32;
-        for j in 0..LANES {
-            // disc_hit's expressions in its order (glam's Vec3 ops are these, unfused).
-            let (vx, vy, vz) = (x[j] - o.x, y[j] - o.y, z[j] - o.z);
-            let tj = vx * w.x + vy * w.y + vz * w.z;
-            let (px, py, pz) = (vx - w.x * tj, vy - w.y * tj, vz - w.z * tj);
-            let dj = px * px + py * py + pz * pz;
-            t[j] = tj;
-            d2[j] = dj;
-            mask |= (((tj > tmin) & (tj < tmax) & (dj < r2[j])) as u32) << j;
-        }
-        mask &= (1u32 << len) - 1;
+        let (mask, t, d2) = self.test_lanes(start, o, w, tmin, tmax);
+        let mut mask = mask & ((1u32 << len) - 1);
         while mask != 0 {
             let j = mask.trailing_zeros() as usize;
             f(start + j as u32, DiscHit { t: t[j], d2: d2[j] });
             mask &= mask - 1;
         }
     }
+
+    /// [`hit_lanes`](Self::hit_lanes) into `out[0..LANES]` without a branch per disc: every
+    /// lane is written and the write position advances only past gathered ones (stream
+    /// compaction), so the gathered discs end up first, in slot order. Returns their number.
+    /// A branch per gathered disc mispredicted about once per leaf (measured).
+    #[inline(always)]
+    #[allow(clippy::too_many_arguments)]
+    fn hit_lanes_into(
+        &self,
+        start: u32,
+        len: u32,
+        o: Vec3,
+        w: Vec3,
+        tmin: f32,
+        tmax: f32,
+        out: &mut [(u32, DiscHit)],
+    ) -> usize {
+        let (mask, t, d2) = self.test_lanes(start, o, w, tmin, tmax);
+        let mask = mask & ((1u32 << len) - 1);
+        let out = &mut out[..LANES];
+        let mut n = 0usize;
+        for j in 0..LANES {
+            out[n] = (start + j as u32, DiscHit { t: t[j], d2: d2[j] });
+            n += ((mask >> j) & 1) as usize;
+        }
+        n
+    }
 }
+
+/// The gathered discs of one segment, `(slot, hit)` in gather order; inline up to a typical
+/// segment's count so most rays allocate nothing.
+pub type Hits = SmallVec<[(u32, DiscHit); 256]>;
 
 /// Everything the photon-map estimators read.
 pub struct PhotonMaps {
@@ -227,6 +274,46 @@ impl PhotonDiscs {
             DiscIndex::Brute => 0,
         };
         (self.radii.len() + self.radii2.len() + 4 * self.discs.x.len()) as u64 * 4 + index
+    }
+
+    /// Appends to `hits` every photon disc the segment `[tmin, tmax]` of `ray` (unit
+    /// direction) gathers, the very same discs in the same order as [`gather`](Self::gather)
+    /// calls its closure with; returns the same count of visited nodes. The BBH path writes
+    /// without a branch per disc (see [`DiscArrays::hit_lanes_into`]).
+    pub fn gather_into(
+        &self,
+        map: &PhotonMap,
+        ray: &Ray,
+        tmin: f32,
+        tmax: f32,
+        hits: &mut Hits,
+    ) -> u64 {
+        let DiscIndex::Bbh(b) = &self.index else {
+            return self.gather(map, ray, tmin, tmax, |slot, hit| hits.push((slot, hit)));
+        };
+        let discs = &self.discs;
+        let (o, w) = (ray.origin, ray.dir);
+        let miss = (0, DiscHit { t: 0.0, d2: 0.0 });
+        // `hits[..n]` is the result; the slots past `n` are scratch that the next write may
+        // fill, so every write has `LANES` slots of room without a capacity check per disc.
+        let mut n = hits.len();
+        let visited = b.visit_segment_ranges(ray, tmin, tmax, |start, len| {
+            if hits.len() < n + 2 * LANES {
+                hits.resize((2 * hits.len()).max(n + 2 * LANES), miss);
+            }
+            if len == 1 {
+                let h = discs.hit(start, o, w, tmin, tmax);
+                hits[n] = (start, h.unwrap_or(miss.1));
+                n += h.is_some() as usize;
+            } else {
+                for s in (start..start + len).step_by(LANES) {
+                    let m = (start + len - s).min(LANES as u32);
+                    n += discs.hit_lanes_into(s, m, o, w, tmin, tmax, &mut hits[n..]);
+                }
+            }
+        });
+        hits.truncate(n);
+        visited
     }
 
     /// Calls `f(slot, hit)` once for every photon disc the segment `[tmin, tmax]` of `ray`

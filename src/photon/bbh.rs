@@ -113,8 +113,10 @@ impl Bbh {
     /// such node (the caller runs `disc_hit` on that node's photon) and
     /// returns the number of nodes visited. `ray.dir` must be the unit `w` given to `disc_hit`.
     ///
-    /// Children are visited front to back along the ray (by the split axis and the sign of the
-    /// direction). An explicit growable stack, so there is no depth limit. A segment with
+    /// Nodes are visited in tree (pre-)order, by a forward scan that jumps over culled
+    /// subtrees: no stack, so there is no depth limit. A gather visits every overlap, so
+    /// front-to-back order buys nothing (no early exit; measured: the stack-based front-to-back
+    /// traversal ran at the same speed, see docs/benchmarks.md). A segment with
     /// `tmin >= tmax` (or NaN bounds) gathers nothing under the open-interval rule and visits
     /// nothing.
     pub fn visit_segment(
@@ -168,58 +170,35 @@ impl Bbh {
             }
             t0 <= t1
         };
-        // The left child holds the smaller coordinates: it is in front when the ray moves up
-        // the axis. Only the order of the visits changes; a gather visits every overlap.
-        let left_first = [ray.dir.x >= 0.0, ray.dir.y >= 0.0, ray.dir.z >= 0.0, true];
+        // Pre-order: node `i`'s subtree is the slots `i..i + len_i`, so a forward scan with
+        // skips is a complete depth-first traversal: an overlapped node steps into its first
+        // child (`i + 1`), a culled or leaf-scanned subtree is jumped over (`i + len_i`). No
+        // stack, each box is tested once, and memory is read strictly forward.
+        let end = self.nodes.len() as u32;
         let mut visited = 0u64;
-        let mut stack: Vec<u32> = Vec::with_capacity(64);
         let mut node = 0u32;
-        if !overlaps(&self.nodes[0]) {
-            return 0;
-        }
-        loop {
-            // `node`'s box overlaps the segment: visit it, then descend into the children
-            // whose boxes overlap too, testing them before they are pushed.
+        let mut touch = 0u32;
+        while node < end {
             let n = &self.nodes[node as usize];
             let len = n.meta >> 2;
-            let mut next = None;
-            if len <= LEAF_SCAN {
+            if !overlaps(n) {
+                node += len;
+            } else if len <= LEAF_SCAN {
                 // A small subtree's slots are contiguous: hand them all to the disc test, which
                 // is cheaper than the box tests that would cull a few of them.
                 visit(node, len);
                 visited += len as u64;
+                node += len;
             } else {
-                visited += 1;
+                // Touch the right child now: it is tested after the left subtree whatever
+                // happens there, and its line, far ahead, would otherwise miss then.
+                touch = touch.wrapping_add(self.nodes[(node + 1 + len / 2) as usize].meta);
                 visit(node, 1);
-            }
-            if len > LEAF_SCAN {
-                let left = node + 1;
-                let l_hit = overlaps(&self.nodes[left as usize]);
-                if len >= 3 {
-                    let right = node + 1 + len / 2;
-                    let r_hit = overlaps(&self.nodes[right as usize]);
-                    let (front, back, f_hit, b_hit) = if left_first[(n.meta & 3) as usize] {
-                        (left, right, l_hit, r_hit)
-                    } else {
-                        (right, left, r_hit, l_hit)
-                    };
-                    if f_hit {
-                        next = Some(front);
-                        if b_hit {
-                            stack.push(back);
-                        }
-                    } else if b_hit {
-                        next = Some(back);
-                    }
-                } else if l_hit {
-                    next = Some(left);
-                }
-            }
-            match next.or_else(|| stack.pop()) {
-                Some(c) => node = c,
-                None => break,
+                visited += 1;
+                node += 1;
             }
         }
+        std::hint::black_box(touch);
         visited
     }
 }
