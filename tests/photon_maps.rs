@@ -271,7 +271,11 @@ fn bbh_embree_and_brute_force_gather_the_same_photons() {
                 let mut hits = beamrad::estimate::maps::Hits::new();
                 hits.push((u32::MAX, DiscHit { t: 7.0, d2: 7.0 }));
                 let m = d.gather_into(&map, &ray, tmin, tmax, &mut hits);
-                let got: Vec<_> = hits.iter().map(|&(s, h)| (s, h.t, h.d2)).collect();
+                let got: Vec<_> = hits
+                    .as_slice()
+                    .iter()
+                    .map(|&(s, h)| (s, h.t, h.d2))
+                    .collect();
                 assert_eq!(
                     (got, m),
                     (expect, n),

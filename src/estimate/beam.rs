@@ -271,7 +271,7 @@ impl Beam {
             let terms = DiscTerms::new(world, ray, &iv, self.kernel, max_photon_depth);
             hits.clear();
             c.nodes_visited += discs.gather_into(map, ray, iv.t0, iv.t1, &mut hits);
-            let (s, n) = terms.evaluate(map, &discs.radii2, &hits, &mut trs);
+            let (s, n) = terms.evaluate(map, &discs.radii2, hits.as_slice(), &mut trs);
             sum += s;
             gathered += n;
         }

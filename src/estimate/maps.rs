@@ -8,7 +8,7 @@ use smallvec::SmallVec;
 
 use crate::embree::{Device, DiscScene, EmbreeError};
 use crate::math::{Aabb, Ray, Vec3};
-use crate::photon::bbh::Bbh;
+use crate::photon::bbh::{Bbh, Visit};
 use crate::photon::disc::{disc_hit, DiscHit};
 use crate::photon::map::PhotonMap;
 use crate::photon::radius::{adaptive_radii, fixed_radii};
@@ -176,9 +176,121 @@ impl DiscArrays {
     }
 }
 
-/// The gathered discs of one segment, `(slot, hit)` in gather order; inline up to a typical
-/// segment's count so most rays allocate nothing.
-pub type Hits = SmallVec<[(u32, DiscHit); 256]>;
+impl DiscArrays {
+    /// [`disc_hit`] on four scattered discs (a BBH node's own photons, padded with the
+    /// never-gathered padding slot), compacted into `out[0..4]` like
+    /// [`hit_lanes_into`](Self::hit_lanes_into); the same arithmetic as `disc_hit`, lane by
+    /// lane. Returns the number gathered.
+    #[inline(always)]
+    fn hit_own_into(
+        &self,
+        slots: [u32; 4],
+        o: Vec3,
+        w: Vec3,
+        tmin: f32,
+        tmax: f32,
+        out: &mut [(u32, DiscHit)],
+    ) -> usize {
+        use wide::{f32x4, CmpGt, CmpLt};
+        let lane = |v: &[f32]| f32x4::new(slots.map(|s| v[s as usize]));
+        let (x, y, z, r2) = (lane(&self.x), lane(&self.y), lane(&self.z), lane(&self.r2));
+        let (wx, wy, wz) = (f32x4::splat(w.x), f32x4::splat(w.y), f32x4::splat(w.z));
+        let (vx, vy, vz) = (
+            x - f32x4::splat(o.x),
+            y - f32x4::splat(o.y),
+            z - f32x4::splat(o.z),
+        );
+        let t = vx * wx + vy * wy + vz * wz;
+        let (px, py, pz) = (vx - wx * t, vy - wy * t, vz - wz * t);
+        let d2 = px * px + py * py + pz * pz;
+        let hit = t.cmp_gt(f32x4::splat(tmin)) & t.cmp_lt(f32x4::splat(tmax)) & d2.cmp_lt(r2);
+        let mask = hit.move_mask() as u32;
+        let (t, d2) = (t.to_array(), d2.to_array());
+        let out = &mut out[..4];
+        let mut n = 0usize;
+        for j in 0..4 {
+            out[n] = (slots[j], DiscHit { t: t[j], d2: d2[j] });
+            n += ((mask >> j) & 1) as usize;
+        }
+        n
+    }
+}
+
+/// The gathered discs of a gather, `(slot, hit)` in gather order, with room to spare: the
+/// branch-free writers fill up to `LANES` entries past the last hit, so the storage beyond
+/// [`len`](Self::len) is scratch, kept initialised and reused across [`clear`](Self::clear)s
+/// (re-filling it per segment cost more than the disc tests, measured). Inline up to 256
+/// entries so most rays allocate nothing.
+#[derive(Clone, Debug)]
+pub struct Hits {
+    slots: SmallVec<[(u32, DiscHit); 256]>,
+    len: usize,
+}
+
+const NO_HIT: (u32, DiscHit) = (0, DiscHit { t: 0.0, d2: 0.0 });
+
+impl Default for Hits {
+    fn default() -> Hits {
+        Hits::new()
+    }
+}
+
+impl Hits {
+    /// An empty buffer.
+    pub fn new() -> Hits {
+        Hits {
+            slots: SmallVec::from_elem(NO_HIT, 256),
+            len: 0,
+        }
+    }
+
+    /// The hits gathered since the last `clear`.
+    pub fn as_slice(&self) -> &[(u32, DiscHit)] {
+        &self.slots[..self.len]
+    }
+
+    /// Number of hits.
+    pub fn len(&self) -> usize {
+        self.len
+    }
+
+    /// Whether there is no hit.
+    pub fn is_empty(&self) -> bool {
+        self.len == 0
+    }
+
+    /// Forgets the hits, keeps the storage.
+    pub fn clear(&mut self) {
+        self.len = 0;
+    }
+
+    /// Appends one hit.
+    pub fn push(&mut self, hit: (u32, DiscHit)) {
+        self.room();
+        self.slots[self.len] = hit;
+        self.len += 1;
+    }
+
+    /// At least `LANES` writable entries from `len` on.
+    #[inline(always)]
+    fn room(&mut self) {
+        if self.slots.len() < self.len + LANES {
+            self.grow();
+        }
+    }
+
+    #[cold]
+    fn grow(&mut self) {
+        let n = (2 * self.slots.len()).max(self.len + LANES);
+        self.slots.resize(n, NO_HIT);
+    }
+
+    /// The `LANES` scratch entries from `len` on (after [`room`](Self::room)).
+    #[inline(always)]
+    fn spare(&mut self) -> &mut [(u32, DiscHit)] {
+        &mut self.slots[self.len..self.len + LANES]
+    }
+}
 
 /// Everything the photon-map estimators read.
 pub struct PhotonMaps {
@@ -293,27 +405,19 @@ impl PhotonDiscs {
         };
         let discs = &self.discs;
         let (o, w) = (ray.origin, ray.dir);
-        let miss = (0, DiscHit { t: 0.0, d2: 0.0 });
-        // `hits[..n]` is the result; the slots past `n` are scratch that the next write may
-        // fill, so every write has `LANES` slots of room without a capacity check per disc.
-        let mut n = hits.len();
-        let visited = b.visit_segment_ranges(ray, tmin, tmax, |start, len| {
-            if hits.len() < n + 2 * LANES {
-                hits.resize((2 * hits.len()).max(n + 2 * LANES), miss);
+        b.visit_segment_blocks(ray, tmin, tmax, |v| match v {
+            Visit::Own { slots, .. } => {
+                hits.room();
+                hits.len += discs.hit_own_into(slots, o, w, tmin, tmax, hits.spare());
             }
-            if len == 1 {
-                let h = discs.hit(start, o, w, tmin, tmax);
-                hits[n] = (start, h.unwrap_or(miss.1));
-                n += h.is_some() as usize;
-            } else {
+            Visit::Leaf { start, len } => {
                 for s in (start..start + len).step_by(LANES) {
+                    hits.room();
                     let m = (start + len - s).min(LANES as u32);
-                    n += discs.hit_lanes_into(s, m, o, w, tmin, tmax, &mut hits[n..]);
+                    hits.len += discs.hit_lanes_into(s, m, o, w, tmin, tmax, hits.spare());
                 }
             }
-        });
-        hits.truncate(n);
-        visited
+        })
     }
 
     /// Calls `f(slot, hit)` once for every photon disc the segment `[tmin, tmax]` of `ray`

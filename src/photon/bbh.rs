@@ -1,9 +1,17 @@
 //! The bounding-box hierarchy over photon discs (Jarosz et al. 2008, section 4, step 4), built on
-//! the kD-tree's own hierarchy: node `i`'s box encloses photon `i`'s sphere `x_i +- r_i` and
-//! both children's boxes, so a segment that misses a box gathers nothing in that subtree.
+//! the kD-tree's own hierarchy: kD-tree node `i`'s box encloses photon `i`'s sphere
+//! `x_i +- r_i` and both children's boxes, so a segment that misses a box gathers nothing in
+//! that subtree.
 //!
 //! A sphere bounds the disc of every orientation, which is what a beam query needs: the disc
 //! always faces the ray.
+//!
+//! Traversal runs on the kD-tree's hierarchy collapsed two levels at a time: a wide node stands
+//! for a kD-tree node `n`, its children and its grandchildren, keeps the photons of `n` and of
+//! its inner children as its own, and holds the boxes of up to four grandchild subtrees, tested
+//! at once (four lanes). Subtrees of at most `LEAF_SCAN` photons are not divided further: their
+//! slots are contiguous (pre-order) and all go to the disc test. No box is changed, merged or
+//! re-fitted: every box is a kD-tree node's box, and every subtree a kD-tree subtree.
 
 use super::kdtree::KdTree;
 use crate::math::{Aabb, Ray, Vec3};
@@ -21,27 +29,54 @@ const SLACK_EPSILONS: f32 = 32.0;
 /// test (measured: see docs/benchmarks.md).
 const LEAF_SCAN: u32 = 16;
 
-/// One node: its box and the kD-tree's `len << 2 | axis`, 32 bytes (two per cache line), so a
-/// visit reads one line instead of a box array and a split array.
+/// No wide node below this lane (a leaf subtree, or an unused lane).
+const NO_NODE: u32 = u32::MAX;
+
+/// One wide node: the boxes of up to four kD-tree subtrees (structure of arrays, so one
+/// four-lane slab test covers them all), each subtree's slot range, the wide node that
+/// continues it (or [`NO_NODE`] for a leaf subtree), and up to three photons of its own.
 #[derive(Clone, Copy, Debug)]
-#[repr(C, align(32))]
-struct Node {
-    min: [f32; 3],
-    meta: u32,
-    max: [f32; 3],
-    _pad: u32,
+#[repr(C, align(16))]
+struct Wide {
+    lo: [[f32; 4]; 3],
+    hi: [[f32; 4]; 3],
+    /// First slot and length of each lane's kD-tree subtree.
+    first: [u32; 4],
+    len: [u32; 4],
+    /// The wide node of an inner lane; `NO_NODE` for a leaf lane.
+    inner: [u32; 4],
+    /// Slots of the photons the node tests itself; past `own_count`, the padding slot
+    /// `tree.len()` (see [`Visit::Own`]).
+    own: [u32; 4],
+    own_count: u32,
+    /// Bit `j` set when lane `j` holds a subtree.
+    valid: u32,
 }
 
-/// One box per kD-tree node, in tree order.
+/// What a traversal step hands to the disc test.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Visit {
+    /// A wide node's own photons: `count` (1 to 3) slots, padded to four with slot
+    /// `tree.len()`, which the caller's arrays must hold as a disc that is never gathered
+    /// (`r^2 = 0`), so that all four lanes can be tested without a branch.
+    Own { slots: [u32; 4], count: u32 },
+    /// A whole overlapped leaf subtree: the slots `start..start + len`, `len <= LEAF_SCAN`.
+    Leaf { start: u32, len: u32 },
+}
+
+/// The disc hierarchy of a kD-tree.
 #[derive(Clone, Debug)]
 pub struct Bbh {
-    nodes: Vec<Node>,
+    wide: Vec<Wide>,
+    /// The whole tree's box in lane 0 (the root wide node's own photons lie in it).
+    root: Wide,
     /// `max_i |x_i| + r_i`: the scale of the coordinates the traversal rounds.
     extent: f32,
 }
 
 impl Bbh {
-    /// Builds the boxes bottom-up: `box_i = [x_i - r_i, x_i + r_i] U box_left U box_right`.
+    /// Builds the kD-tree nodes' boxes bottom-up, `box_i = [x_i - r_i, x_i + r_i] U box_left U
+    /// box_right`, then the wide nodes over them.
     ///
     /// Children have larger slots than their parent (pre-order), so one reverse pass over the
     /// slots completes every child before its parent: no recursion, no stack. `radii` is in
@@ -52,30 +87,16 @@ impl Bbh {
     pub fn build(tree: &KdTree, radii: &[f32]) -> Bbh {
         assert_eq!(radii.len(), tree.len(), "one radius per photon");
         let points = tree.points();
-        let mut nodes: Vec<Node> = points
+        let mut boxes: Vec<Aabb> = points
             .iter()
             .zip(radii)
-            .enumerate()
-            .map(|(i, (&x, &r))| Node {
-                min: (x - r).to_array(),
-                meta: (tree.subtree_len(i as u32) << 2) | tree.split_axis(i as u32) as u32,
-                max: (x + r).to_array(),
-                _pad: 0,
-            })
+            .map(|(&x, &r)| Aabb::new(x - r, x + r))
             .collect();
-        for node in (0..tree.len()).rev() {
-            let len = nodes[node].meta >> 2;
-            let children = [
-                (len >= 2).then_some(node + 1),
-                (len >= 3).then(|| node + 1 + (len / 2) as usize),
-            ];
-            for child in children.into_iter().flatten() {
-                let c = nodes[child];
-                let n = &mut nodes[node];
-                for a in 0..3 {
-                    n.min[a] = n.min[a].min(c.min[a]);
-                    n.max[a] = n.max[a].max(c.max[a]);
-                }
+        for node in (0..tree.len() as u32).rev() {
+            let (l, r) = tree.children(node);
+            for child in [l, r].into_iter().flatten() {
+                let c = boxes[child as usize];
+                boxes[node as usize] = boxes[node as usize].union(&c);
             }
         }
         let extent = points
@@ -83,42 +104,117 @@ impl Bbh {
             .zip(radii)
             .map(|(x, &r)| x.length() + r)
             .fold(0.0f32, f32::max);
-        Bbh { nodes, extent }
+        let mut wide = Vec::new();
+        if !points.is_empty() {
+            // A worklist instead of recursion: the kD-tree node each wide node stands for.
+            let mut pending = vec![(0u32, 0usize)];
+            wide.push(Self::empty_wide());
+            while let Some((root, index)) = pending.pop() {
+                let mut w = Self::empty_wide();
+                w.own = [tree.len() as u32; 4];
+                let mut own = 0;
+                let mut lanes: Vec<u32> = Vec::with_capacity(4);
+                // Own photons first, then lanes: `own` counts the former.
+                if tree.subtree_len(root) <= LEAF_SCAN {
+                    lanes.push(root);
+                } else {
+                    w.own[own] = root;
+                    own += 1;
+                    let (l, r) = tree.children(root);
+                    for c in [l, r].into_iter().flatten() {
+                        if tree.subtree_len(c) <= LEAF_SCAN {
+                            lanes.push(c);
+                        } else {
+                            w.own[own] = c;
+                            own += 1;
+                            let (gl, gr) = tree.children(c);
+                            lanes.extend([gl, gr].into_iter().flatten());
+                        }
+                    }
+                }
+                w.own_count = own as u32;
+                for (j, &sub) in lanes.iter().enumerate() {
+                    let b = boxes[sub as usize];
+                    for a in 0..3 {
+                        w.lo[a][j] = b.min[a];
+                        w.hi[a][j] = b.max[a];
+                    }
+                    w.first[j] = sub;
+                    w.len[j] = tree.subtree_len(sub);
+                    w.valid |= 1 << j;
+                    if w.len[j] > LEAF_SCAN {
+                        w.inner[j] = wide.len() as u32;
+                        pending.push((sub, wide.len()));
+                        wide.push(Self::empty_wide());
+                    }
+                }
+                wide[index] = w;
+            }
+        }
+        let mut root = Self::empty_wide();
+        if let Some(b) = boxes.first() {
+            for a in 0..3 {
+                root.lo[a][0] = b.min[a];
+                root.hi[a][0] = b.max[a];
+            }
+            root.len[0] = tree.len() as u32;
+            root.valid = 1;
+        }
+        Bbh { wide, root, extent }
     }
 
-    /// The box of `node` (photon `node`'s sphere and all its descendants' spheres).
-    pub fn node_box(&self, node: u32) -> Aabb {
-        let n = &self.nodes[node as usize];
-        Aabb::new(Vec3::from_array(n.min), Vec3::from_array(n.max))
+    fn empty_wide() -> Wide {
+        Wide {
+            lo: [[0.0; 4]; 3],
+            hi: [[0.0; 4]; 3],
+            first: [0; 4],
+            len: [0; 4],
+            inner: [NO_NODE; 4],
+            own: [NO_NODE; 4],
+            own_count: 0,
+            valid: 0,
+        }
+    }
+
+    /// Every box of the hierarchy with the slots of the kD-tree subtree it bounds.
+    pub fn boxes(&self) -> impl Iterator<Item = (Aabb, std::ops::Range<u32>)> + '_ {
+        self.wide.iter().flat_map(|w| {
+            (0..4).filter(move |j| w.valid >> j & 1 == 1).map(move |j| {
+                let b = Aabb::new(
+                    Vec3::new(w.lo[0][j], w.lo[1][j], w.lo[2][j]),
+                    Vec3::new(w.hi[0][j], w.hi[1][j], w.hi[2][j]),
+                );
+                (b, w.first[j]..w.first[j] + w.len[j])
+            })
+        })
     }
 
     /// Memory held by the hierarchy, in bytes.
     pub fn bytes(&self) -> u64 {
-        (self.nodes.len() * std::mem::size_of::<Node>()) as u64
+        (self.wide.len() * std::mem::size_of::<Wide>()) as u64
     }
 
-    /// Number of nodes.
+    /// Number of wide nodes.
     pub fn len(&self) -> usize {
-        self.nodes.len()
+        self.wide.len()
     }
 
     /// Whether the hierarchy holds no node.
     pub fn is_empty(&self) -> bool {
-        self.nodes.is_empty()
+        self.wide.is_empty()
     }
 
-    /// Visits every node whose box the segment `ray.origin + t ray.dir`, `t in [tmin, tmax]`,
-    /// overlaps (boxes and segment padded by a few ulps, see [`SLACK_EPSILONS`]), and every
-    /// node of an overlapped subtree of at most `LEAF_SCAN` nodes; calls `visit(node)` for each
-    /// such node (the caller runs `disc_hit` on that node's photon) and
-    /// returns the number of nodes visited. `ray.dir` must be the unit `w` given to `disc_hit`.
+    /// Visits every photon the segment `ray.origin + t ray.dir`, `t in [tmin, tmax]`, may
+    /// gather: the own photons of every wide node reached, and every slot of every leaf
+    /// subtree whose box the segment overlaps (boxes and segment padded by a few ulps, see
+    /// [`SLACK_EPSILONS`]); calls `visit(slot)` for each (the caller runs `disc_hit` on that
+    /// photon) and returns the number of slots visited. `ray.dir` must be the unit `w` given
+    /// to `disc_hit`. No slot is visited twice.
     ///
-    /// Nodes are visited in tree (pre-)order, by a forward scan that jumps over culled
-    /// subtrees: no stack, so there is no depth limit. A gather visits every overlap, so
-    /// front-to-back order buys nothing (no early exit; measured: the stack-based front-to-back
-    /// traversal ran at the same speed, see docs/benchmarks.md). A segment with
-    /// `tmin >= tmax` (or NaN bounds) gathers nothing under the open-interval rule and visits
-    /// nothing.
+    /// Wide nodes are visited depth first from an explicit growable stack, so there is no
+    /// depth limit. A gather visits every overlap, so front-to-back order buys nothing (no
+    /// early exit; measured: see docs/benchmarks.md). A segment with `tmin >= tmax` (or NaN
+    /// bounds) gathers nothing under the open-interval rule and visits nothing.
     pub fn visit_segment(
         &self,
         ray: &Ray,
@@ -134,10 +230,9 @@ impl Bbh {
     }
 
     /// [`visit_segment`](Self::visit_segment) by slot ranges: calls `visit(start, len)` for
-    /// the slots `start..start + len`, either one overlapped node (`len == 1`, a node with
-    /// children, or a leaf) or a whole overlapped subtree of at most `LEAF_SCAN` nodes, so
-    /// the caller can test a small subtree's discs in one vectorised loop. The same nodes, in
-    /// the same order, as `visit_segment`; returns their number.
+    /// the slots `start..start + len`, either one own photon (`len == 1`) or a whole
+    /// overlapped leaf subtree of at most `LEAF_SCAN` slots. The same slots, in the same
+    /// order, as `visit_segment`; returns their number.
     pub fn visit_segment_ranges(
         &self,
         ray: &Ray,
@@ -145,60 +240,94 @@ impl Bbh {
         tmax: f32,
         mut visit: impl FnMut(u32, u32),
     ) -> u64 {
-        if self.nodes.is_empty() || tmin.is_nan() || tmax.is_nan() || tmin >= tmax {
+        self.visit_segment_blocks(ray, tmin, tmax, |v| match v {
+            Visit::Own { slots, count } => {
+                for &slot in &slots[..count as usize] {
+                    visit(slot, 1);
+                }
+            }
+            Visit::Leaf { start, len } => visit(start, len),
+        })
+    }
+
+    /// The traversal itself: calls `visit` with every reached wide node's own photons and
+    /// every overlapped leaf subtree, in tree order, so the caller can test four own photons
+    /// or a leaf's contiguous discs in one vectorised step; returns the number of slots
+    /// visited (padding not counted).
+    pub fn visit_segment_blocks(
+        &self,
+        ray: &Ray,
+        tmin: f32,
+        tmax: f32,
+        mut visit: impl FnMut(Visit),
+    ) -> u64 {
+        use wide::{f32x4, CmpLe};
+        if self.wide.is_empty() || tmin.is_nan() || tmax.is_nan() || tmin >= tmax {
             return 0;
         }
         let slack = SLACK_EPSILONS * f32::EPSILON * (ray.origin.length() + self.extent);
-        // The slab test without a branch per axis. Padding a box by `slack` is padding the
-        // origin the other way: `(min - slack) - o ~ min - (o + slack)` (within the slack's
-        // own margin). For `dir[a] == 0`, `inv = +-inf`: a ray outside the slab gives
-        // `-inf..-inf` or `inf..inf` and is culled; on a slab plane `0 * inf = NaN`, which
-        // `f32::max/min` ignore, so that axis never culls (conservative, never wrong).
-        let inv = ray.dir.recip().to_array();
-        let o = ray.origin.to_array();
-        let lo_o = [o[0] + slack, o[1] + slack, o[2] + slack];
-        let hi_o = [o[0] - slack, o[1] - slack, o[2] - slack];
-        let (seg0, seg1) = (tmin - slack, tmax + slack);
-        let overlaps = |n: &Node| {
+        // The slab test, four boxes per step. Padding a box by `slack` is padding the origin
+        // the other way: `(min - slack) - o ~ min - (o + slack)` (within the slack's own
+        // margin). For `dir[a] == 0`, `inv = +-inf`: a ray outside the slab gives `-inf..-inf`
+        // or `inf..inf` and is culled. `0 * inf = NaN` needs the origin exactly on a padded
+        // box's plane, `slack` outside the photons' spheres, where culling is as safe as not.
+        let inv = ray.dir.recip();
+        let o = ray.origin;
+        let lo_o = [o.x + slack, o.y + slack, o.z + slack].map(f32x4::splat);
+        let hi_o = [o.x - slack, o.y - slack, o.z - slack].map(f32x4::splat);
+        let inv = [inv.x, inv.y, inv.z].map(f32x4::splat);
+        let (seg0, seg1) = (f32x4::splat(tmin - slack), f32x4::splat(tmax + slack));
+        let overlaps = |w: &Wide| -> u32 {
             let mut t0 = seg0;
             let mut t1 = seg1;
             for a in 0..3 {
-                let ta = (n.min[a] - lo_o[a]) * inv[a];
-                let tb = (n.max[a] - hi_o[a]) * inv[a];
-                t0 = t0.max(ta.min(tb));
-                t1 = t1.min(ta.max(tb));
+                let ta = (f32x4::new(w.lo[a]) - lo_o[a]) * inv[a];
+                let tb = (f32x4::new(w.hi[a]) - hi_o[a]) * inv[a];
+                t0 = ta.fast_min(tb).fast_max(t0);
+                t1 = ta.fast_max(tb).fast_min(t1);
             }
-            t0 <= t1
+            t0.cmp_le(t1).move_mask() as u32 & w.valid
         };
-        // Pre-order: node `i`'s subtree is the slots `i..i + len_i`, so a forward scan with
-        // skips is a complete depth-first traversal: an overlapped node steps into its first
-        // child (`i + 1`), a culled or leaf-scanned subtree is jumped over (`i + len_i`). No
-        // stack, each box is tested once, and memory is read strictly forward.
-        let end = self.nodes.len() as u32;
+        // The root wide node's own photons lie in the whole tree's box, which no lane holds.
+        if overlaps(&self.root) == 0 {
+            return 0;
+        }
         let mut visited = 0u64;
-        let mut node = 0u32;
-        let mut touch = 0u32;
-        while node < end {
-            let n = &self.nodes[node as usize];
-            let len = n.meta >> 2;
-            if !overlaps(n) {
-                node += len;
-            } else if len <= LEAF_SCAN {
-                // A small subtree's slots are contiguous: hand them all to the disc test, which
-                // is cheaper than the box tests that would cull a few of them.
-                visit(node, len);
-                visited += len as u64;
-                node += len;
-            } else {
-                // Touch the right child now: it is tested after the left subtree whatever
-                // happens there, and its line, far ahead, would otherwise miss then.
-                touch = touch.wrapping_add(self.nodes[(node + 1 + len / 2) as usize].meta);
-                visit(node, 1);
-                visited += 1;
-                node += 1;
+        let mut stack: Vec<u32> = Vec::with_capacity(64);
+        stack.push(0);
+        while let Some(node) = stack.pop() {
+            // Reached only through a lane whose box the segment overlaps: that box holds the
+            // node's own photons and its lanes' subtrees.
+            let w = &self.wide[node as usize];
+            if w.own_count > 0 {
+                visit(Visit::Own {
+                    slots: w.own,
+                    count: w.own_count,
+                });
+                visited += w.own_count as u64;
+            }
+            let mut m = overlaps(w);
+            // Inner lanes go on the stack in reverse, so the subtrees pop in tree order.
+            let mut inner = 0u32;
+            while m != 0 {
+                let j = m.trailing_zeros() as usize;
+                m &= m - 1;
+                if w.inner[j] == NO_NODE {
+                    visit(Visit::Leaf {
+                        start: w.first[j],
+                        len: w.len[j],
+                    });
+                    visited += w.len[j] as u64;
+                } else {
+                    inner |= 1 << j;
+                }
+            }
+            while inner != 0 {
+                let j = 31 - inner.leading_zeros() as usize;
+                inner &= !(1 << j);
+                stack.push(w.inner[j]);
             }
         }
-        std::hint::black_box(touch);
         visited
     }
 }
@@ -371,26 +500,36 @@ mod tests {
     }
 
     #[test]
-    fn every_box_contains_its_photon_sphere_and_its_children() {
-        let (pts, radii) = random_cloud(5000, 7, Vec3::ONE, 3.0);
-        let tree = KdTree::build(&pts);
-        let radii: Vec<f32> = tree.order().iter().map(|&i| radii[i as usize]).collect();
-        let bbh = Bbh::build(&tree, &radii);
-        for node in 0..tree.len() as u32 {
-            let b = bbh.node_box(node);
-            let (x, r) = (tree.points()[node as usize], radii[node as usize]);
-            assert!(
-                b.contains(x - r) && b.contains(x + r),
-                "node {node} leaves out its own photon"
-            );
-            let (l, rt) = tree.children(node);
-            for c in [l, rt].into_iter().flatten() {
-                let cb = bbh.node_box(c);
-                assert!(
-                    b.contains(cb.min) && b.contains(cb.max),
-                    "node {node} leaves out child {c}"
-                );
+    fn every_box_contains_its_subtree_and_every_photon_is_reached_once() {
+        for n in [1usize, 5, 16, 17, 40, 5000] {
+            let (pts, radii) = random_cloud(n, 7, Vec3::ONE, 3.0);
+            let tree = KdTree::build(&pts);
+            let radii: Vec<f32> = tree.order().iter().map(|&i| radii[i as usize]).collect();
+            let bbh = Bbh::build(&tree, &radii);
+            for (b, slots) in bbh.boxes() {
+                for i in slots {
+                    let (x, r) = (tree.points()[i as usize], radii[i as usize]);
+                    assert!(
+                        b.contains(x - r) && b.contains(x + r),
+                        "a box leaves out photon {i} of its subtree"
+                    );
+                }
             }
+            // Own photons and leaf lanes partition the slots: none left out, none twice.
+            let mut seen = vec![0u32; n];
+            for w in &bbh.wide {
+                for &s in &w.own[..w.own_count as usize] {
+                    seen[s as usize] += 1;
+                }
+                for j in 0..4 {
+                    if w.valid >> j & 1 == 1 && w.inner[j] == NO_NODE {
+                        for s in w.first[j]..w.first[j] + w.len[j] {
+                            seen[s as usize] += 1;
+                        }
+                    }
+                }
+            }
+            assert!(seen.iter().all(|&c| c == 1), "n = {n}: {seen:?}");
         }
     }
 
