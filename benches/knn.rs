@@ -10,6 +10,7 @@ use std::time::Duration;
 
 use beamrad::math::Vec3;
 use beamrad::photon::kdtree::{KdTree, KthScratch, Neighbor};
+use beamrad::photon::radius::adaptive_radii_into;
 use beamrad::rng::{Domain, Rng};
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
 use kiddo::{ImmutableKdTree, SquaredEuclidean};
@@ -204,12 +205,63 @@ fn bench_radius_pass(c: &mut Criterion) {
     group.finish();
 }
 
+/// The adaptive-radius pass as the renderer runs it: a window of consecutive slots in tree
+/// order (each query a photon, its neighbour the previous query), through beamrad's
+/// `adaptive_radii_into` (which bounds each search by the previous photon's radius) against
+/// kiddo's `nearest_n` on the same queries in the same order; single-threaded.
+fn bench_radius_window(c: &mut Criterion) {
+    let mut group = c.benchmark_group("radius_window");
+    let k = 32;
+    let nk = NonZeroUsize::new(k + 1).unwrap();
+    let count = 20_000;
+    for n in [100_000, 1_000_000] {
+        let points = random_points(n, 4);
+        let ours = KdTree::build(&points);
+        let theirs = kiddo_tree(&as_arrays(&points));
+        let first = n / 2 - count / 2;
+        let queries = &ours.points()[first..first + count];
+        let mut scratch = KthScratch::default();
+        let mut radii = vec![0.0f32; count];
+        adaptive_radii_into(&ours, first, k, 0.0, 1.0, &mut radii, &mut scratch);
+        for (q, &r) in queries.iter().zip(&radii) {
+            let kd = theirs
+                .query(&q.to_array())
+                .nearest_n::<SquaredEuclidean<f32>>(nk)
+                .execute();
+            assert_eq!(r, kd.last().unwrap().distance.sqrt());
+        }
+        group.throughput(Throughput::Elements(count as u64));
+        group.bench_function(BenchmarkId::new("beamrad", n), |b| {
+            b.iter(|| {
+                adaptive_radii_into(&ours, first, k, 0.0, 1.0, &mut radii, &mut scratch);
+                black_box(radii[count - 1])
+            })
+        });
+        group.bench_function(BenchmarkId::new("kiddo", n), |b| {
+            let mut scratch = theirs.create_scratch::<SquaredEuclidean<f32>>();
+            b.iter(|| {
+                for (q, r) in queries.iter().zip(radii.iter_mut()) {
+                    let kd = theirs
+                        .query(&q.to_array())
+                        .nearest_n::<SquaredEuclidean<f32>>(nk)
+                        .with_scratch(&mut scratch)
+                        .execute();
+                    *r = kd[k].distance.sqrt();
+                }
+                black_box(radii[count - 1])
+            })
+        });
+    }
+    group.finish();
+}
+
 fn benches(c: &mut Criterion) {
     let mut c = configure(c);
     bench_build(&mut c);
     bench_knn(&mut c);
     bench_query_order(&mut c);
     bench_radius_pass(&mut c);
+    bench_radius_window(&mut c);
 }
 
 criterion_group!(knn, benches);

@@ -52,7 +52,7 @@ impl Neighbor {
 /// Reusable scratch space of [`KdTree::kth_nearest_dist2`] (one per thread).
 #[derive(Clone, Debug, Default)]
 pub struct KthScratch {
-    heap: Vec<f32>,
+    cand: Vec<f32>,
     stack: Vec<StackEntry>,
 }
 
@@ -229,28 +229,42 @@ impl KdTree {
     /// Equal to `k_nearest(q, k)`'s last `dist2`, bit for bit.
     ///
     /// Faster than [`k_nearest`](Self::k_nearest) for three reasons, each exact:
-    /// - only the value matters, so the max-heap holds bare f32s, starts full of `INFINITY`
-    ///   (no "not yet full" branch), and a subtree prunes when its bound is `>=` the k-th
+    /// - only the value matters, so no heap: distances below the current k-th bound are
+    ///   appended branch-free and cut back to the k smallest by a selection now and then
+    ///   (see `KthCandidates`), and a subtree prunes when its bound is `>=` that k-th
     ///   distance (a point at exactly that distance cannot change it);
-    /// - the heap is seeded by a linear scan of the smallest subtree around `q` with more than
-    ///   `2 k` points (contiguous slots in pre-order: a bucket, like kiddo's leaves), so the
-    ///   traversal that follows starts with a tight bound; it skips that subtree, so every
-    ///   point is still counted once;
-    /// - the stack and heap live in `scratch`, allocated once per thread.
+    /// - the candidates are seeded by a linear scan of the smallest subtree around `q` with
+    ///   more than `2 k` points (contiguous slots in pre-order: a bucket, like kiddo's
+    ///   leaves), so the traversal that follows starts with a tight bound; it skips that
+    ///   subtree, so every point is still counted once;
+    /// - the stack and candidates live in `scratch`, allocated once per thread.
     pub fn kth_nearest_dist2(&self, q: Vec3, k: usize, scratch: &mut KthScratch) -> f32 {
+        self.kth_nearest_dist2_below(q, k, f32::INFINITY, scratch)
+            .unwrap_or(f32::INFINITY)
+    }
+
+    /// [`kth_nearest_dist2`](Self::kth_nearest_dist2) given an upper bound: `Some` of the
+    /// very same value when at least `k` points have `dist2 < bound2`, `None` otherwise (the
+    /// bound was too tight). A bound lets the search reject every farther point from the
+    /// start (a photon's neighbour gives one: see [`super::radius::adaptive_radii`]).
+    pub fn kth_nearest_dist2_below(
+        &self,
+        q: Vec3,
+        k: usize,
+        bound2: f32,
+        scratch: &mut KthScratch,
+    ) -> Option<f32> {
         let k = k.min(self.nodes.len());
         if k == 0 {
-            return f32::INFINITY;
+            return None;
         }
         let nodes = &self.nodes[..];
-        let KthScratch { heap, stack } = scratch;
-        heap.clear();
-        heap.resize(k, f32::INFINITY);
+        let KthScratch { cand, stack } = scratch;
+        let mut kth = KthCandidates::new(cand, k, bound2);
         let qa = q.extend(0.0).to_array();
         // Descend by coordinates to the seed subtree.
         let (seed, seed_end) = self.seed_subtree(q, k);
-        let mut top = f32::INFINITY;
-        scan_bucket(nodes, seed as usize, seed_end, q, heap, &mut top);
+        scan_bucket(nodes, seed as usize, seed_end, q, &mut kth);
         stack.clear();
         stack.push(StackEntry {
             node: 0,
@@ -264,7 +278,7 @@ impl KdTree {
             mut off,
         }) = stack.pop()
         {
-            if bound >= top {
+            if bound >= kth.top {
                 continue;
             }
             while node != seed {
@@ -276,14 +290,12 @@ impl KdTree {
                     // The bucket minus the seed's slots, as the two ranges around them (one
                     // of them empty unless the seed lies inside the bucket).
                     let (a, b) = (node as usize, (node + len) as usize);
-                    scan_bucket(nodes, a, b.min(seed as usize).max(a), q, heap, &mut top);
-                    scan_bucket(nodes, a.max(seed_end).min(b), b, q, heap, &mut top);
+                    scan_bucket(nodes, a, b.min(seed as usize).max(a), q, &mut kth);
+                    scan_bucket(nodes, a.max(seed_end).min(b), b, q, &mut kth);
                     break;
                 }
-                let d = dist2(nd.point(), q);
-                if d < top {
-                    top = f32_heap_replace_top(heap, d);
-                }
+                kth.offer(dist2(nd.point(), q));
+                let top = kth.top;
                 let axis = nd.axis();
                 let diff = qa[axis] - nd.c[axis];
                 let left = node + 1;
@@ -313,7 +325,7 @@ impl KdTree {
                 }
             }
         }
-        top
+        kth.finish()
     }
 
     /// The same `min(k, n)` neighbours as [`k_nearest`](Self::k_nearest) (exactly the first
@@ -532,29 +544,90 @@ fn heap_replace_top(heap: &mut [Neighbor], item: Neighbor) {
     heap[i] = item;
 }
 
-/// Offers `dist2(point, q)` of every slot in `a..b` to the k-th-distance heap whose top is
-/// `*top`. Per block of [`SCAN_BLOCK`] slots, the distances are computed first, branch-free
-/// (the compiler vectorises the loop), and only those below the current top go to the heap,
-/// each re-checked against the top as it shrinks: the same heap updates, in slot order, as
-/// offering the points one by one.
+/// Offers `dist2(point, q)` of every slot in `a..b` to the k-th-distance candidates. Per
+/// block of [`SCAN_BLOCK`] slots, the distances are computed first, then appended
+/// branch-free.
 #[inline]
-fn scan_bucket(nodes: &[Node], a: usize, b: usize, q: Vec3, heap: &mut [f32], top: &mut f32) {
+fn scan_bucket(nodes: &[Node], a: usize, b: usize, q: Vec3, kth: &mut KthCandidates) {
     for block in nodes[a..b].chunks(SCAN_BLOCK) {
         let mut d = [f32::INFINITY; SCAN_BLOCK];
         for (dj, nd) in d.iter_mut().zip(block) {
             *dj = dist2(nd.point(), q);
         }
-        let mut mask = 0u32;
-        for (j, &dj) in d.iter().enumerate() {
-            mask |= ((dj < *top) as u32) << j;
+        kth.offer_block(&d);
+    }
+}
+
+/// The k smallest distances seen so far, kept lazily: every distance below `top` is appended
+/// (branch-free), and only when `FLUSH_FACTOR * k` have piled up are they cut back to the k
+/// smallest by one selection, which also tightens `top` to the k-th of them. A binary heap
+/// pays a sift-down with unpredictable branches for every insertion instead (measured: the
+/// sift-down was 60% of the radius pass). `top` is always at least the k-th smallest
+/// distance seen (or the caller's bound), so pruning by it is exact.
+struct KthCandidates<'a> {
+    buf: &'a mut Vec<f32>,
+    len: usize,
+    k: usize,
+    top: f32,
+}
+
+/// Candidates kept before a selection, in units of k.
+const FLUSH_FACTOR: usize = 2;
+
+impl<'a> KthCandidates<'a> {
+    fn new(buf: &'a mut Vec<f32>, k: usize, bound2: f32) -> KthCandidates<'a> {
+        buf.clear();
+        // Room for a whole block past the flush threshold, so appends need no check.
+        buf.resize(FLUSH_FACTOR * k + SCAN_BLOCK + 1, 0.0);
+        KthCandidates {
+            buf,
+            len: 0,
+            k,
+            top: bound2,
         }
-        while mask != 0 {
-            let j = mask.trailing_zeros() as usize;
-            if d[j] < *top {
-                *top = f32_heap_replace_top(heap, d[j]);
-            }
-            mask &= mask - 1;
+    }
+
+    #[inline]
+    fn offer(&mut self, d: f32) {
+        self.buf[self.len] = d;
+        self.len += (d < self.top) as usize;
+        if self.len >= FLUSH_FACTOR * self.k {
+            self.flush();
         }
+    }
+
+    #[inline]
+    fn offer_block(&mut self, d: &[f32; SCAN_BLOCK]) {
+        let top = self.top;
+        let out = &mut self.buf[self.len..self.len + SCAN_BLOCK];
+        let mut n = 0usize;
+        for &dj in d {
+            out[n] = dj;
+            n += (dj < top) as usize;
+        }
+        self.len += n;
+        if self.len >= FLUSH_FACTOR * self.k {
+            self.flush();
+        }
+    }
+
+    /// Keeps the k smallest; `top` becomes the k-th.
+    #[cold]
+    fn flush(&mut self) {
+        let live = &mut self.buf[..self.len];
+        let (_, kth, _) = live.select_nth_unstable_by(self.k - 1, f32::total_cmp);
+        self.top = *kth;
+        self.len = self.k;
+    }
+
+    /// The k-th smallest distance offered below the initial bound, or `None` when fewer
+    /// than k were.
+    fn finish(mut self) -> Option<f32> {
+        if self.len < self.k {
+            return None;
+        }
+        self.flush();
+        Some(self.top)
     }
 }
 
@@ -597,31 +670,6 @@ fn scan_bucket_neighbors(
 
 /// Slots per branch-free block of [`scan_bucket`]: a whole `LEAF_SCAN` bucket.
 const SCAN_BLOCK: usize = LEAF_SCAN as usize;
-
-/// Replaces the maximum of the f32 max-heap `heap` (non-empty) by `d` (smaller than it),
-/// restores the heap and returns the new maximum.
-#[inline]
-fn f32_heap_replace_top(heap: &mut [f32], d: f32) -> f32 {
-    let n = heap.len();
-    let mut i = 0;
-    loop {
-        let l = 2 * i + 1;
-        if l >= n {
-            break;
-        }
-        let r = l + 1;
-        // The larger child; `r < n` folded into one comparison the optimiser keeps branchless.
-        let c = if r < n && heap[r] > heap[l] { r } else { l };
-        if heap[c] > d {
-            heap[i] = heap[c];
-            i = c;
-        } else {
-            break;
-        }
-    }
-    heap[i] = d;
-    heap[0]
-}
 
 #[cfg(test)]
 pub(crate) mod tests {
@@ -712,6 +760,20 @@ pub(crate) mod tests {
                 expect.to_bits(),
                 "k-th distance, q = {q}, k = {k}"
             );
+            // A bound above the answer gives the same bits; one at it is too tight (fewer
+            // than k points lie strictly below the k-th distance).
+            if expect.is_finite() && k > 0 {
+                let above = tree.kth_nearest_dist2_below(q, k, expect * 1.01 + 1e-30, &mut scratch);
+                assert_eq!(
+                    above.map(f32::to_bits),
+                    Some(expect.to_bits()),
+                    "bounded, k = {k}"
+                );
+                assert_eq!(
+                    tree.kth_nearest_dist2_below(q, k, expect, &mut scratch),
+                    None
+                );
+            }
             let r = radii[qi % radii.len()];
             tree.within_radius(q, r, &mut ball);
             ball.sort_unstable();

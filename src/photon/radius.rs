@@ -4,6 +4,7 @@
 use rayon::prelude::*;
 
 use super::kdtree::{KdTree, KthScratch};
+use crate::math::Vec3;
 
 /// Queries per rayon task: consecutive tree slots are spatially close (pre-order subtrees are
 /// contiguous), so a task's queries share cache lines of the tree.
@@ -36,13 +37,43 @@ pub fn adaptive_radii(tree: &KdTree, k: usize, min_radius: f32, fallback_radius:
     radii.par_chunks_mut(CHUNK).enumerate().for_each_init(
         KthScratch::default,
         |scratch: &mut KthScratch, (chunk, out)| {
-            for (j, r) in out.iter_mut().enumerate() {
-                let slot = chunk * CHUNK + j;
-                *r = adaptive_radius(tree, slot, k, min_radius, fallback_radius, scratch);
-            }
+            adaptive_radii_into(
+                tree,
+                chunk * CHUNK,
+                k,
+                min_radius,
+                fallback_radius,
+                out,
+                scratch,
+            );
         },
     );
     radii
+}
+
+/// The radii of [`adaptive_radii`] for the consecutive slots `first..first + out.len()`, on
+/// this thread: one chunk of the parallel pass (public for the k-NN benchmark).
+pub fn adaptive_radii_into(
+    tree: &KdTree,
+    first: usize,
+    k: usize,
+    min_radius: f32,
+    fallback_radius: f32,
+    out: &mut [f32],
+    scratch: &mut KthScratch,
+) {
+    let mut previous = None;
+    for (j, r) in out.iter_mut().enumerate() {
+        *r = adaptive_radius(
+            tree,
+            first + j,
+            k,
+            min_radius,
+            fallback_radius,
+            &mut previous,
+            scratch,
+        );
+    }
 }
 
 /// The rule of [`adaptive_radii`] for one photon; `scratch` is the query's scratch space.
@@ -56,6 +87,7 @@ fn adaptive_radius(
     k: usize,
     min_radius: f32,
     fallback_radius: f32,
+    previous: &mut Option<(Vec3, f32)>,
     scratch: &mut KthScratch,
 ) -> f32 {
     let others = tree.len() - 1;
@@ -65,7 +97,20 @@ fn adaptive_radius(
     }
     let x = tree.points()[slot];
     let m = others.min(k);
-    let d_far = tree.kth_nearest_dist2(x, m + 1, scratch).sqrt();
+    // The previous photon `p` (the slot before, spatially close in pre-order) has `m + 1`
+    // points within `d_p`, all within `d_p + |x - p|` of `x` (triangle inequality), so that
+    // is a bound on `x`'s (m+1)-th distance. Widened by 1e-5 relative (~80 ulps) for the
+    // rounding of the f32 distances either side; the search checks it and, should it ever
+    // be too tight, runs unbounded: the value is exact either way.
+    let bound2 = previous.map_or(f32::INFINITY, |(p, d2p)| {
+        let b = (d2p as f64).sqrt() + (x - p).as_dvec3().length();
+        (b * b * (1.0 + 1e-5)) as f32
+    });
+    let d2 = tree
+        .kth_nearest_dist2_below(x, m + 1, bound2, scratch)
+        .unwrap_or_else(|| tree.kth_nearest_dist2(x, m + 1, scratch));
+    *previous = Some((x, d2));
+    let d_far = d2.sqrt();
     let r = if m >= k {
         d_far
     } else {
