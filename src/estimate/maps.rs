@@ -8,7 +8,7 @@ use smallvec::SmallVec;
 
 use crate::embree::{Device, DiscScene, EmbreeError};
 use crate::math::{Aabb, Ray, Vec3};
-use crate::photon::bbh::{Bbh, Visit};
+use crate::photon::bbh::{Bbh, OwnDiscs, Visit};
 use crate::photon::disc::{disc_hit, DiscHit};
 use crate::photon::map::PhotonMap;
 use crate::photon::radius::{adaptive_radii, fixed_radii};
@@ -183,8 +183,7 @@ impl DiscArrays {
     /// lane. Returns the number gathered.
     #[inline(always)]
     fn hit_own_into(
-        &self,
-        slots: [u32; 4],
+        own: &OwnDiscs,
         o: Vec3,
         w: Vec3,
         tmin: f32,
@@ -192,8 +191,12 @@ impl DiscArrays {
         out: &mut [(u32, DiscHit)],
     ) -> usize {
         use wide::{f32x4, CmpGt, CmpLt};
-        let lane = |v: &[f32]| f32x4::new(slots.map(|s| v[s as usize]));
-        let (x, y, z, r2) = (lane(&self.x), lane(&self.y), lane(&self.z), lane(&self.r2));
+        let (x, y, z, r2) = (
+            f32x4::new(own.x),
+            f32x4::new(own.y),
+            f32x4::new(own.z),
+            f32x4::new(own.r2),
+        );
         let (wx, wy, wz) = (f32x4::splat(w.x), f32x4::splat(w.y), f32x4::splat(w.z));
         let (vx, vy, vz) = (
             x - f32x4::splat(o.x),
@@ -209,7 +212,7 @@ impl DiscArrays {
         let out = &mut out[..4];
         let mut n = 0usize;
         for j in 0..4 {
-            out[n] = (slots[j], DiscHit { t: t[j], d2: d2[j] });
+            out[n] = (own.slots[j], DiscHit { t: t[j], d2: d2[j] });
             n += ((mask >> j) & 1) as usize;
         }
         n
@@ -406,9 +409,9 @@ impl PhotonDiscs {
         let discs = &self.discs;
         let (o, w) = (ray.origin, ray.dir);
         b.visit_segment_blocks(ray, tmin, tmax, |v| match v {
-            Visit::Own { slots, .. } => {
+            Visit::Own(own) => {
                 hits.room();
-                hits.len += discs.hit_own_into(slots, o, w, tmin, tmax, hits.spare());
+                hits.len += DiscArrays::hit_own_into(own, o, w, tmin, tmax, hits.spare());
             }
             Visit::Leaf { start, len } => {
                 for s in (start..start + len).step_by(LANES) {

@@ -45,23 +45,45 @@ struct Wide {
     len: [u32; 4],
     /// The wide node of an inner lane; `NO_NODE` for a leaf lane.
     inner: [u32; 4],
-    /// Slots of the photons the node tests itself; past `own_count`, the padding slot
-    /// `tree.len()` (see [`Visit::Own`]).
-    own: [u32; 4],
-    own_count: u32,
+    /// The photons the node tests itself.
+    own: OwnDiscs,
     /// Bit `j` set when lane `j` holds a subtree.
     valid: u32,
 }
 
+/// A wide node's own photons (1 to 3), copied into the node so that testing them reads the
+/// node's cache lines and not four arrays at three scattered slots (measured: see
+/// docs/benchmarks.md). Padded to four lanes with a disc at the origin with `r^2 = 0`, which
+/// no segment gathers (`d2 < 0` is false), so all four can be tested without a branch.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct OwnDiscs {
+    pub x: [f32; 4],
+    pub y: [f32; 4],
+    pub z: [f32; 4],
+    /// `r * r` in f32, as [`super::super::estimate::maps::PhotonDiscs`] squares its radii,
+    /// so the test gives the same bits from either copy.
+    pub r2: [f32; 4],
+    pub slots: [u32; 4],
+    pub count: u32,
+}
+
 /// What a traversal step hands to the disc test.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum Visit {
-    /// A wide node's own photons: `count` (1 to 3) slots, padded to four with slot
-    /// `tree.len()`, which the caller's arrays must hold as a disc that is never gathered
-    /// (`r^2 = 0`), so that all four lanes can be tested without a branch.
-    Own { slots: [u32; 4], count: u32 },
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Visit<'a> {
+    /// A wide node's own photons.
+    Own(&'a OwnDiscs),
     /// A whole overlapped leaf subtree: the slots `start..start + len`, `len <= LEAF_SCAN`.
     Leaf { start: u32, len: u32 },
+}
+
+impl OwnDiscs {
+    fn set(&mut self, lane: usize, slot: u32, x: Vec3, r: f32) {
+        self.x[lane] = x.x;
+        self.y[lane] = x.y;
+        self.z[lane] = x.z;
+        self.r2[lane] = r * r;
+        self.slots[lane] = slot;
+    }
 }
 
 /// The disc hierarchy of a kD-tree.
@@ -69,7 +91,7 @@ pub enum Visit {
 pub struct Bbh {
     wide: Vec<Wide>,
     /// The whole tree's box in lane 0 (the root wide node's own photons lie in it).
-    root: Wide,
+    root: Box<Wide>,
     /// `max_i |x_i| + r_i`: the scale of the coordinates the traversal rounds.
     extent: f32,
 }
@@ -111,28 +133,28 @@ impl Bbh {
             wide.push(Self::empty_wide());
             while let Some((root, index)) = pending.pop() {
                 let mut w = Self::empty_wide();
-                w.own = [tree.len() as u32; 4];
                 let mut own = 0;
                 let mut lanes: Vec<u32> = Vec::with_capacity(4);
                 // Own photons first, then lanes: `own` counts the former.
                 if tree.subtree_len(root) <= LEAF_SCAN {
                     lanes.push(root);
                 } else {
-                    w.own[own] = root;
+                    w.own
+                        .set(own, root, points[root as usize], radii[root as usize]);
                     own += 1;
                     let (l, r) = tree.children(root);
                     for c in [l, r].into_iter().flatten() {
                         if tree.subtree_len(c) <= LEAF_SCAN {
                             lanes.push(c);
                         } else {
-                            w.own[own] = c;
+                            w.own.set(own, c, points[c as usize], radii[c as usize]);
                             own += 1;
                             let (gl, gr) = tree.children(c);
                             lanes.extend([gl, gr].into_iter().flatten());
                         }
                     }
                 }
-                w.own_count = own as u32;
+                w.own.count = own as u32;
                 for (j, &sub) in lanes.iter().enumerate() {
                     let b = boxes[sub as usize];
                     for a in 0..3 {
@@ -160,7 +182,11 @@ impl Bbh {
             root.len[0] = tree.len() as u32;
             root.valid = 1;
         }
-        Bbh { wide, root, extent }
+        Bbh {
+            wide,
+            root: Box::new(root),
+            extent,
+        }
     }
 
     fn empty_wide() -> Wide {
@@ -170,8 +196,14 @@ impl Bbh {
             first: [0; 4],
             len: [0; 4],
             inner: [NO_NODE; 4],
-            own: [NO_NODE; 4],
-            own_count: 0,
+            own: OwnDiscs {
+                x: [0.0; 4],
+                y: [0.0; 4],
+                z: [0.0; 4],
+                r2: [0.0; 4],
+                slots: [NO_NODE; 4],
+                count: 0,
+            },
             valid: 0,
         }
     }
@@ -241,8 +273,8 @@ impl Bbh {
         mut visit: impl FnMut(u32, u32),
     ) -> u64 {
         self.visit_segment_blocks(ray, tmin, tmax, |v| match v {
-            Visit::Own { slots, count } => {
-                for &slot in &slots[..count as usize] {
+            Visit::Own(own) => {
+                for &slot in &own.slots[..own.count as usize] {
                     visit(slot, 1);
                 }
             }
@@ -259,7 +291,7 @@ impl Bbh {
         ray: &Ray,
         tmin: f32,
         tmax: f32,
-        mut visit: impl FnMut(Visit),
+        mut visit: impl FnMut(Visit<'_>),
     ) -> u64 {
         use wide::{f32x4, CmpLe};
         if self.wide.is_empty() || tmin.is_nan() || tmax.is_nan() || tmin >= tmax {
@@ -299,12 +331,9 @@ impl Bbh {
             // Reached only through a lane whose box the segment overlaps: that box holds the
             // node's own photons and its lanes' subtrees.
             let w = &self.wide[node as usize];
-            if w.own_count > 0 {
-                visit(Visit::Own {
-                    slots: w.own,
-                    count: w.own_count,
-                });
-                visited += w.own_count as u64;
+            if w.own.count > 0 {
+                visit(Visit::Own(&w.own));
+                visited += w.own.count as u64;
             }
             let mut m = overlaps(w);
             // Inner lanes go on the stack in reverse, so the subtrees pop in tree order.
@@ -518,7 +547,7 @@ mod tests {
             // Own photons and leaf lanes partition the slots: none left out, none twice.
             let mut seen = vec![0u32; n];
             for w in &bbh.wide {
-                for &s in &w.own[..w.own_count as usize] {
+                for &s in &w.own.slots[..w.own.count as usize] {
                     seen[s as usize] += 1;
                 }
                 for j in 0..4 {
