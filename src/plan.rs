@@ -35,7 +35,9 @@ pub const BYTES_PER_PHOTON: u64 = 57;
 /// Bytes per traced photon alive while its map is built: the tracer's `Photon` (40) and the
 /// positions copied out for the tree build (12); freed once the map exists.
 pub const BYTES_PER_TRACED_PHOTON: u64 = 52;
-/// Bytes per photon of the BBH node: box (24) and split (4), padded to 32.
+/// Bytes per photon of the BBH at the peak of its build: one box per kD-tree node (24, freed
+/// once the wide nodes exist) and the wide nodes (~5 per photon measured: 240 bytes per wide
+/// node, one per ~48 photons), rounded up to 32.
 pub const BYTES_PER_BBH_NODE: u64 = 32;
 /// Bytes per photon of the photon discs: radius and radius squared (8), the packed
 /// `[x, y, z, r^2]` the disc test reads (16), and a BBH node. (Embree's BVH needs more,
