@@ -13,6 +13,8 @@
 //! slots are contiguous (pre-order) and all go to the disc test. No box is changed, merged or
 //! re-fitted: every box is a kD-tree node's box, and every subtree a kD-tree subtree.
 
+use smallvec::SmallVec;
+
 use super::kdtree::KdTree;
 use crate::math::{Aabb, Ray, Vec3};
 
@@ -49,6 +51,8 @@ struct Wide {
     own: OwnDiscs,
     /// Bit `j` set when lane `j` holds a subtree.
     valid: u32,
+    /// Bit `j` set when lane `j` holds a leaf subtree.
+    leaves: u32,
 }
 
 /// A wide node's own photons (1 to 3), copied into the node so that testing them reads the
@@ -164,7 +168,9 @@ impl Bbh {
                     w.first[j] = sub;
                     w.len[j] = tree.subtree_len(sub);
                     w.valid |= 1 << j;
-                    if w.len[j] > LEAF_SCAN {
+                    if w.len[j] <= LEAF_SCAN {
+                        w.leaves |= 1 << j;
+                    } else {
                         w.inner[j] = wide.len() as u32;
                         pending.push((sub, wide.len()));
                         wide.push(Self::empty_wide());
@@ -205,6 +211,7 @@ impl Bbh {
                 count: 0,
             },
             valid: 0,
+            leaves: 0,
         }
     }
 
@@ -325,36 +332,40 @@ impl Bbh {
             return 0;
         }
         let mut visited = 0u64;
-        let mut stack: Vec<u32> = Vec::with_capacity(64);
-        stack.push(0);
-        while let Some(node) = stack.pop() {
+        // The stack without a branch per push: every lane's wide node is written and the top
+        // advances only past the overlapped inner ones. Inline for any balanced tree (three
+        // siblings per level of at most 16 wide levels); it grows if ever needed.
+        let mut stack: SmallVec<[u32; 64]> = SmallVec::from_elem(0, 64);
+        let mut top = 1usize;
+        while top > 0 {
+            top -= 1;
             // Reached only through a lane whose box the segment overlaps: that box holds the
             // node's own photons and its lanes' subtrees.
-            let w = &self.wide[node as usize];
+            let w = &self.wide[stack[top] as usize];
             if w.own.count > 0 {
                 visit(Visit::Own(&w.own));
                 visited += w.own.count as u64;
             }
-            let mut m = overlaps(w);
-            // Inner lanes go on the stack in reverse, so the subtrees pop in tree order.
-            let mut inner = 0u32;
-            while m != 0 {
-                let j = m.trailing_zeros() as usize;
-                m &= m - 1;
-                if w.inner[j] == NO_NODE {
-                    visit(Visit::Leaf {
-                        start: w.first[j],
-                        len: w.len[j],
-                    });
-                    visited += w.len[j] as u64;
-                } else {
-                    inner |= 1 << j;
-                }
+            let m = overlaps(w);
+            let mut leaves = m & w.leaves;
+            while leaves != 0 {
+                let j = leaves.trailing_zeros() as usize;
+                leaves &= leaves - 1;
+                visit(Visit::Leaf {
+                    start: w.first[j],
+                    len: w.len[j],
+                });
+                visited += w.len[j] as u64;
             }
-            while inner != 0 {
-                let j = 31 - inner.leading_zeros() as usize;
-                inner &= !(1 << j);
-                stack.push(w.inner[j]);
+            let inner = m & !w.leaves;
+            if stack.len() < top + 4 {
+                let n = 2 * stack.len();
+                stack.resize(n, 0);
+            }
+            // In reverse, so the subtrees pop in tree order.
+            for j in (0..4).rev() {
+                stack[top] = w.inner[j];
+                top += ((inner >> j) & 1) as usize;
             }
         }
         visited
