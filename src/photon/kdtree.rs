@@ -192,7 +192,7 @@ impl KdTree {
 
     /// The `min(k, n)` points nearest to `q`, in increasing `(dist2, index)` order, where
     /// `dist2 = |x_index - q|^2` (see [`dist2`]): exactly the first `k` of all points sorted by
-    /// that key. `out` is cleared first and used as the max-heap of the search.
+    /// that key. `out` is cleared first and used as the search's candidate buffer.
     pub fn k_nearest(&self, q: Vec3, k: usize, out: &mut Vec<Neighbor>) {
         // The same set as the unordered search (same key, same tie-break), then sorted.
         self.k_nearest_unordered(q, k, out);
@@ -329,17 +329,15 @@ impl KdTree {
     }
 
     /// The same `min(k, n)` neighbours as [`k_nearest`](Self::k_nearest) (exactly the first
-    /// `k` of all points by `(dist2, index)`), but not sorted: `out` is a max-heap by that key,
-    /// so `out[0]` is the k-th nearest and `out[1..]` the `k - 1` nearer ones in no particular
-    /// order. That is all a radiance estimate needs, and it saves the final sort. `out` is
+    /// `k` of all points by `(dist2, index)`), but not sorted: `out[0]` is the k-th nearest
+    /// and `out[1..]` the `k - 1` nearer ones in no particular order. That is all a radiance estimate needs, and it saves the final sort. `out` is
     /// cleared first. Points must be finite (as for every query of the tree).
     ///
-    /// The search of [`kth_nearest_dist2`](Self::kth_nearest_dist2) with a heap of
-    /// [`Neighbor`]s: the heap starts full of `(INFINITY, u32::MAX)` placeholders (every real
-    /// point precedes them), is seeded by a scan of the smallest subtree around `q` with more
-    /// than `2 k` points, and buckets of at most `LEAF_SCAN` slots are scanned linearly. A
-    /// subtree prunes when its bound and first slot come after the heap's top (the tie-break
-    /// of `k_nearest`), so the kept set is the same whatever the visiting order.
+    /// The search of [`kth_nearest_dist2`](Self::kth_nearest_dist2) with [`Neighbor`]
+    /// candidates (see `NeighborCandidates`): seeded by a scan of the smallest subtree around
+    /// `q` with more than `2 k` points, buckets of at most `LEAF_SCAN` slots scanned linearly,
+    /// and a subtree pruned when its bound and first slot come after the current k-th (the
+    /// tie-break of `k_nearest`), so the kept set is the same whatever the visiting order.
     pub fn k_nearest_unordered(&self, q: Vec3, k: usize, out: &mut Vec<Neighbor>) {
         out.clear();
         let k = k.min(self.nodes.len());
@@ -347,17 +345,10 @@ impl KdTree {
             return;
         }
         let nodes = &self.nodes[..];
-        out.resize(
-            k,
-            Neighbor {
-                dist2: f32::INFINITY,
-                index: u32::MAX,
-            },
-        );
+        let mut kth = NeighborCandidates::new(out, k);
         let qa = q.extend(0.0).to_array();
         let (seed, seed_end) = self.seed_subtree(q, k);
-        let mut top = out[0];
-        scan_bucket_neighbors(nodes, seed as usize, seed_end, q, out, &mut top);
+        scan_bucket_neighbors(nodes, seed as usize, seed_end, q, &mut kth);
         // Every key in a subtree is at least (bound, first slot), as in `k_nearest`.
         let prunes = |bound: f32, node: u32, top: &Neighbor| {
             bound > top.dist2 || (bound == top.dist2 && node > top.index)
@@ -374,7 +365,7 @@ impl KdTree {
             mut off,
         }) = stack.pop()
         {
-            if prunes(bound, node, &top) {
+            if prunes(bound, node, &kth.top) {
                 continue;
             }
             while node != seed {
@@ -382,18 +373,15 @@ impl KdTree {
                 let len = nd.len();
                 if len <= LEAF_SCAN {
                     let (a, b) = (node as usize, (node + len) as usize);
-                    scan_bucket_neighbors(nodes, a, b.min(seed as usize).max(a), q, out, &mut top);
-                    scan_bucket_neighbors(nodes, a.max(seed_end).min(b), b, q, out, &mut top);
+                    scan_bucket_neighbors(nodes, a, b.min(seed as usize).max(a), q, &mut kth);
+                    scan_bucket_neighbors(nodes, a.max(seed_end).min(b), b, q, &mut kth);
                     break;
                 }
-                let candidate = Neighbor {
+                kth.offer(Neighbor {
                     dist2: dist2(nd.point(), q),
                     index: node,
-                };
-                if candidate.precedes(&top) {
-                    heap_replace_top(out, candidate);
-                    top = out[0];
-                }
+                });
+                let top = kth.top;
                 let axis = nd.axis();
                 let diff = qa[axis] - nd.c[axis];
                 let left = node + 1;
@@ -423,6 +411,7 @@ impl KdTree {
                 }
             }
         }
+        kth.finish();
     }
 
     /// The slots of all points in the **closed** ball `dist2(x, q) <= r * r` (with `r * r`
@@ -517,33 +506,6 @@ fn build_subtree(items: &mut [(Vec3, u32)], nodes: &mut [Node]) {
     }
 }
 
-/// The heap helpers below keep a max-heap by [`Neighbor::precedes`] in `heap[..]`, root at 0.
-/// Replaces the heap's maximum with `item` (which precedes it) and restores the heap.
-#[inline]
-fn heap_replace_top(heap: &mut [Neighbor], item: Neighbor) {
-    let n = heap.len();
-    let mut i = 0;
-    loop {
-        let l = 2 * i + 1;
-        if l >= n {
-            break;
-        }
-        let r = l + 1;
-        let c = if r < n && heap[l].precedes(&heap[r]) {
-            r
-        } else {
-            l
-        };
-        if item.precedes(&heap[c]) {
-            heap[i] = heap[c];
-            i = c;
-        } else {
-            break;
-        }
-    }
-    heap[i] = item;
-}
-
 /// Offers `dist2(point, q)` of every slot in `a..b` to the k-th-distance candidates. Per
 /// block of [`SCAN_BLOCK`] slots, the distances are computed first, then appended
 /// branch-free.
@@ -631,40 +593,102 @@ impl<'a> KthCandidates<'a> {
     }
 }
 
-/// [`scan_bucket`] for the [`Neighbor`] max-heap of [`KdTree::k_nearest_unordered`]: the
-/// distances of a block first, branch-free, then only those `<=` the top's distance are
-/// offered, each by the `(dist2, index)` order against the current top.
+/// [`scan_bucket`] for [`KdTree::k_nearest_unordered`]: the distances of a block first,
+/// then every `(dist2, slot)` that precedes the current k-th is appended branch-free.
 #[inline]
 fn scan_bucket_neighbors(
     nodes: &[Node],
     a: usize,
     b: usize,
     q: Vec3,
-    heap: &mut [Neighbor],
-    top: &mut Neighbor,
+    kth: &mut NeighborCandidates,
 ) {
     for (bi, block) in nodes[a..b].chunks(SCAN_BLOCK).enumerate() {
         let mut d = [f32::INFINITY; SCAN_BLOCK];
         for (dj, nd) in d.iter_mut().zip(block) {
             *dj = dist2(nd.point(), q);
         }
-        let mut mask = 0u32;
+        kth.offer_block(&d[..block.len()], (a + bi * SCAN_BLOCK) as u32);
+    }
+}
+
+/// [`KthCandidates`] for neighbours: every candidate that precedes the current k-th by
+/// `(dist2, slot)` is appended, and a selection cuts them back to the k first when
+/// `FLUSH_FACTOR * k` have piled up. The order is total (slots are unique), so the k kept are
+/// exactly the first k by that key, whatever the visiting order.
+struct NeighborCandidates<'a> {
+    buf: &'a mut Vec<Neighbor>,
+    len: usize,
+    k: usize,
+    top: Neighbor,
+}
+
+impl<'a> NeighborCandidates<'a> {
+    const NONE: Neighbor = Neighbor {
+        dist2: f32::INFINITY,
+        index: u32::MAX,
+    };
+
+    fn new(buf: &'a mut Vec<Neighbor>, k: usize) -> NeighborCandidates<'a> {
+        buf.clear();
+        buf.resize(FLUSH_FACTOR * k + SCAN_BLOCK + 1, Self::NONE);
+        NeighborCandidates {
+            buf,
+            len: 0,
+            k,
+            // Every real point precedes it.
+            top: Self::NONE,
+        }
+    }
+
+    #[inline]
+    fn offer(&mut self, c: Neighbor) {
+        self.buf[self.len] = c;
+        self.len += c.precedes(&self.top) as usize;
+        if self.len >= FLUSH_FACTOR * self.k {
+            self.flush();
+        }
+    }
+
+    #[inline]
+    fn offer_block(&mut self, d: &[f32], first: u32) {
+        let top = self.top;
+        let out = &mut self.buf[self.len..self.len + SCAN_BLOCK];
+        let mut n = 0usize;
         for (j, &dj) in d.iter().enumerate() {
-            mask |= ((dj <= top.dist2) as u32) << j;
-        }
-        mask &= ((1u64 << block.len()) - 1) as u32;
-        while mask != 0 {
-            let j = mask.trailing_zeros() as usize;
-            let candidate = Neighbor {
-                dist2: d[j],
-                index: (a + bi * SCAN_BLOCK + j) as u32,
+            let c = Neighbor {
+                dist2: dj,
+                index: first + j as u32,
             };
-            if candidate.precedes(top) {
-                heap_replace_top(heap, candidate);
-                *top = heap[0];
-            }
-            mask &= mask - 1;
+            out[n] = c;
+            n += c.precedes(&top) as usize;
         }
+        self.len += n;
+        if self.len >= FLUSH_FACTOR * self.k {
+            self.flush();
+        }
+    }
+
+    #[cold]
+    fn flush(&mut self) {
+        let live = &mut self.buf[..self.len];
+        let (_, kth, _) = live.select_nth_unstable_by(self.k - 1, |a, b| {
+            a.dist2.total_cmp(&b.dist2).then(a.index.cmp(&b.index))
+        });
+        self.top = *kth;
+        self.len = self.k;
+    }
+
+    /// Leaves the k first in `buf`, the k-th at index 0. Fewer than k candidates (only
+    /// possible with non-finite distances) are padded with `(INFINITY, u32::MAX)`.
+    fn finish(mut self) {
+        for c in &mut self.buf[self.len..self.k.max(self.len)] {
+            *c = Self::NONE;
+        }
+        self.len = self.len.max(self.k);
+        self.flush();
+        self.buf.truncate(self.k);
+        self.buf.swap(0, self.k - 1);
     }
 }
 
