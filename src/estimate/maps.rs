@@ -223,7 +223,8 @@ impl DiscArrays {
 /// branch-free writers fill up to `LANES` entries past the last hit, so the storage beyond
 /// [`len`](Self::len) is scratch, kept initialised and reused across [`clear`](Self::clear)s
 /// (re-filling it per segment cost more than the disc tests, measured). Inline up to 256
-/// entries so most rays allocate nothing.
+/// entries: shorter gathers allocate nothing, longer ones once per doubling (a per-thread
+/// buffer kept across rays measured no faster).
 #[derive(Clone, Debug)]
 pub struct Hits {
     slots: SmallVec<[(u32, DiscHit); 256]>,
