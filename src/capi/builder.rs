@@ -8,7 +8,7 @@
 //! written as a placeholder quad that carries its `material` and `emission` (so names resolve,
 //! colours are checked and emissive meshes count as lights exactly as in a file) and its
 //! geometry is swapped in after parsing. The geometry itself is checked with the mesh loader's
-//! own rules ([`check_mesh`]) when it is added.
+//! own rules (`check_mesh`) when it is added.
 
 use std::path::PathBuf;
 

@@ -395,7 +395,7 @@ impl PhotonDiscs {
     /// Appends to `hits` every photon disc the segment `[tmin, tmax]` of `ray` (unit
     /// direction) gathers, the very same discs in the same order as [`gather`](Self::gather)
     /// calls its closure with; returns the same count of visited nodes. The BBH path writes
-    /// without a branch per disc (see [`DiscArrays::hit_lanes_into`]).
+    /// without a branch per disc (see `DiscArrays::hit_lanes_into`).
     pub fn gather_into(
         &self,
         map: &PhotonMap,

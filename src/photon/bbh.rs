@@ -64,7 +64,7 @@ pub struct OwnDiscs {
     pub x: [f32; 4],
     pub y: [f32; 4],
     pub z: [f32; 4],
-    /// `r * r` in f32, as [`super::super::estimate::maps::PhotonDiscs`] squares its radii,
+    /// `r * r` in f32, as [`crate::estimate::maps::PhotonDiscs`] squares its radii,
     /// so the test gives the same bits from either copy.
     pub r2: [f32; 4],
     pub slots: [u32; 4],
@@ -246,7 +246,7 @@ impl Bbh {
     /// Visits every photon the segment `ray.origin + t ray.dir`, `t in [tmin, tmax]`, may
     /// gather: the own photons of every wide node reached, and every slot of every leaf
     /// subtree whose box the segment overlaps (boxes and segment padded by a few ulps, see
-    /// [`SLACK_EPSILONS`]); calls `visit(slot)` for each (the caller runs `disc_hit` on that
+    /// `SLACK_EPSILONS`); calls `visit(slot)` for each (the caller runs `disc_hit` on that
     /// photon) and returns the number of slots visited. `ray.dir` must be the unit `w` given
     /// to `disc_hit`. No slot is visited twice.
     ///
