@@ -108,20 +108,16 @@ impl DiscArrays {
         tmin: f32,
         tmax: f32,
     ) -> (u32, [f32; LANES], [f32; LANES]) {
-        use wide::{f32x8, CmpGt, CmpLt};
+        use wide::f32x8;
         let a = start as usize;
         let lane = |v: &[f32]| f32x8::new(v[a..a + LANES].try_into().unwrap());
-        let (x, y, z, r2) = (lane(&self.x), lane(&self.y), lane(&self.z), lane(&self.r2));
-        let (wx, wy, wz) = (f32x8::splat(w.x), f32x8::splat(w.y), f32x8::splat(w.z));
-        let (vx, vy, vz) = (
-            x - f32x8::splat(o.x),
-            y - f32x8::splat(o.y),
-            z - f32x8::splat(o.z),
+        let s = f32x8::splat;
+        let (t, d2, hit) = disc_lanes(
+            [lane(&self.x), lane(&self.y), lane(&self.z), lane(&self.r2)],
+            [s(o.x), s(o.y), s(o.z)],
+            [s(w.x), s(w.y), s(w.z)],
+            [s(tmin), s(tmax)],
         );
-        let t = vx * wx + vy * wy + vz * wz;
-        let (px, py, pz) = (vx - wx * t, vy - wy * t, vz - wz * t);
-        let d2 = px * px + py * py + pz * pz;
-        let hit = t.cmp_gt(f32x8::splat(tmin)) & t.cmp_lt(f32x8::splat(tmax)) & d2.cmp_lt(r2);
         (hit.move_mask() as u32, t.to_array(), d2.to_array())
     }
 
@@ -177,10 +173,9 @@ impl DiscArrays {
 }
 
 impl DiscArrays {
-    /// [`disc_hit`] on four scattered discs (a BBH node's own photons, padded with the
-    /// never-gathered padding slot), compacted into `out[0..4]` like
-    /// [`hit_lanes_into`](Self::hit_lanes_into); the same arithmetic as `disc_hit`, lane by
-    /// lane. Returns the number gathered.
+    /// [`disc_hit`] on a BBH node's own photons (the node's copies, padded with discs of
+    /// `r^2 = 0` that are never gathered), compacted into `out[0..4]` like
+    /// [`hit_lanes_into`](Self::hit_lanes_into). Returns the number gathered.
     #[inline(always)]
     fn hit_own_into(
         own: &OwnDiscs,
@@ -190,23 +185,14 @@ impl DiscArrays {
         tmax: f32,
         out: &mut [(u32, DiscHit)],
     ) -> usize {
-        use wide::{f32x4, CmpGt, CmpLt};
-        let (x, y, z, r2) = (
-            f32x4::new(own.x),
-            f32x4::new(own.y),
-            f32x4::new(own.z),
-            f32x4::new(own.r2),
+        use wide::f32x4;
+        let s = f32x4::splat;
+        let (t, d2, hit) = disc_lanes(
+            [own.x, own.y, own.z, own.r2].map(f32x4::new),
+            [s(o.x), s(o.y), s(o.z)],
+            [s(w.x), s(w.y), s(w.z)],
+            [s(tmin), s(tmax)],
         );
-        let (wx, wy, wz) = (f32x4::splat(w.x), f32x4::splat(w.y), f32x4::splat(w.z));
-        let (vx, vy, vz) = (
-            x - f32x4::splat(o.x),
-            y - f32x4::splat(o.y),
-            z - f32x4::splat(o.z),
-        );
-        let t = vx * wx + vy * wy + vz * wz;
-        let (px, py, pz) = (vx - wx * t, vy - wy * t, vz - wz * t);
-        let d2 = px * px + py * py + pz * pz;
-        let hit = t.cmp_gt(f32x4::splat(tmin)) & t.cmp_lt(f32x4::splat(tmax)) & d2.cmp_lt(r2);
         let mask = hit.move_mask() as u32;
         let (t, d2) = (t.to_array(), d2.to_array());
         let out = &mut out[..4];
@@ -217,6 +203,31 @@ impl DiscArrays {
         }
         n
     }
+}
+
+/// [`disc_hit`]'s arithmetic lane by lane, for `wide`'s f32x4 and f32x8: `[x, y, z, r^2]` of
+/// the discs, the ray's origin and unit direction, and `[tmin, tmax]`, each splat over the
+/// lanes. Returns `t`, `d2` and the mask of gathered lanes. The same expressions in the same
+/// order as `disc_hit` (`wide` fuses nothing, nor do glam's Vec3 ops), so every lane rounds
+/// exactly as the scalar test does.
+#[inline(always)]
+fn disc_lanes<T>(disc: [T; 4], o: [T; 3], w: [T; 3], range: [T; 2]) -> (T, T, T)
+where
+    T: Copy
+        + std::ops::Add<Output = T>
+        + std::ops::Sub<Output = T>
+        + std::ops::Mul<Output = T>
+        + std::ops::BitAnd<Output = T>
+        + wide::CmpGt<Output = T>
+        + wide::CmpLt<Output = T>,
+{
+    let [x, y, z, r2] = disc;
+    let (vx, vy, vz) = (x - o[0], y - o[1], z - o[2]);
+    let t = vx * w[0] + vy * w[1] + vz * w[2];
+    let (px, py, pz) = (vx - w[0] * t, vy - w[1] * t, vz - w[2] * t);
+    let d2 = px * px + py * py + pz * pz;
+    let hit = t.cmp_gt(range[0]) & t.cmp_lt(range[1]) & d2.cmp_lt(r2);
+    (t, d2, hit)
 }
 
 /// The gathered discs of a gather, `(slot, hit)` in gather order, with room to spare: the
