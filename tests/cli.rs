@@ -367,3 +367,62 @@ fn info_shows_volume_stages_left_out_without_media() {
         "{line}"
     );
 }
+
+/// The bench acceptance command's shape (`beamrad bench --photons N --backend bbh --backend
+/// embree --json`), at a size that runs in a second: one row per backend, the same radiance
+/// from both (no timing is asserted: speed lives in the benchmark itself); and `--photons 0`
+/// refused with exit 2.
+#[test]
+fn bench_json_prints_one_row_per_backend_and_refuses_zero_photons() {
+    let dir = std::env::temp_dir();
+    let o = beamrad(
+        &[
+            "bench",
+            "--photons",
+            "3000",
+            "--backend",
+            "bbh",
+            "--backend",
+            "embree",
+            "--resolution",
+            "16",
+            "--threads",
+            "2",
+            "--json",
+            "--quiet",
+        ],
+        &dir,
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    let report: serde_json::Value = serde_json::from_slice(&o.stdout).expect("JSON on stdout");
+    let rows = report["rows"].as_array().expect("rows");
+    let backends: Vec<&str> = rows
+        .iter()
+        .map(|r| r["backend"].as_str().unwrap())
+        .collect();
+    assert_eq!(backends, ["bbh", "embree"]);
+    let sum = |i: usize| rows[i]["radiance_sum"].as_f64().unwrap();
+    assert!(sum(0) > 0.0 && ((sum(0) - sum(1)) / sum(0)).abs() < 1e-9);
+    for r in rows {
+        assert_eq!(r["photons"].as_u64(), Some(3000));
+        assert_eq!(r["threads"].as_u64(), Some(2));
+        assert!(r["discs_per_ray"].as_f64().unwrap() > 0.0);
+        let (gather, floor) = (
+            r["ns_per_disc"].as_f64().unwrap(),
+            r["floor_ns_per_disc"].as_f64().unwrap(),
+        );
+        assert!(
+            floor.is_finite() && floor > 0.0 && gather.is_finite(),
+            "{r}"
+        );
+    }
+    assert_eq!(
+        report["notes"].as_array().map(Vec::len),
+        Some(0),
+        "{report}"
+    );
+
+    let o = beamrad(&["bench", "--photons", "0", "--quiet"], &dir);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(stderr(&o).starts_with("error:"), "{}", stderr(&o));
+}
