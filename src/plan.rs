@@ -32,9 +32,11 @@ pub struct Plan {
 /// node (position and split, 16), the position again in tree order (12), the tree order (4),
 /// direction (12), power (12) and depth (1).
 pub const BYTES_PER_PHOTON: u64 = 57;
-/// Bytes per traced photon alive while its map is built: the tracer's `Photon` (40) and the
-/// positions copied out for the tree build (12); freed once the map exists.
-pub const BYTES_PER_TRACED_PHOTON: u64 = 52;
+/// Bytes per traced photon alive while its map is built: the tracer's `Photon` (40), the
+/// positions copied out for the tree build (12) and the build's scratch (~16); freed once
+/// the map exists. Measured: peak RSS of 124 bytes per photon at 1e8 photons
+/// (docs/benchmarks.md), within `BYTES_PER_PHOTON` plus this.
+pub const BYTES_PER_TRACED_PHOTON: u64 = 68;
 /// Bytes per photon of the BBH at the peak of its build: one box per kD-tree node (24, freed
 /// once the wide nodes exist) and the wide nodes (~5 per photon measured: 240 bytes per wide
 /// node, one per ~48 photons), rounded up to 32.
