@@ -148,8 +148,9 @@ typedef struct beamrad_ray {
   float tmax;
 } beamrad_ray;
 
-/* Progress of a long call: `stage` names it ("volume photons", "photon discs", "render"),
- * `done` of `total` units finished. Return 0 to go on, non-zero to cancel: the call then
+/* Progress of a long call: `stage` names it ("volume photons", "surface photons",
+ * "photon discs" (counting the photons whose radius is done), "render"), `done` of `total`
+ * units finished. Return 0 to go on, non-zero to cancel: the call then
  * returns BEAMRAD_ERROR_CANCELLED (see each function for how soon it stops). */
 typedef int (*beamrad_progress_fn)(void* user, const char* stage, uint64_t done,
                                    uint64_t total);
@@ -245,7 +246,8 @@ beamrad_error beamrad_scene_get_image_size(const beamrad_scene* scene, uint32_t*
 /* Builds the world, traces the photon maps and builds their hierarchy for a committed scene
  * (BEAMRAD_ERROR_WRONG_STATE if not committed), on `threads` worker threads (0: all cores),
  * which renders from the handle also use. `progress` may be NULL. Cancelling stops photon
- * tracing within one batch of paths; the radius and hierarchy stages run to their end. */
+ * tracing within one batch of paths and the radius pass within a few hundred photons; the
+ * kD-tree and hierarchy builds run to their end. */
 beamrad_error beamrad_prepared_new(beamrad_scene* scene, uint32_t threads,
                                    beamrad_progress_fn progress, void* user,
                                    beamrad_prepared** out);

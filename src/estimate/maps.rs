@@ -11,7 +11,7 @@ use crate::math::{Aabb, Ray, Vec3};
 use crate::photon::bbh::{Bbh, OwnDiscs, Visit};
 use crate::photon::disc::{disc_hit, DiscHit};
 use crate::photon::map::PhotonMap;
-use crate::photon::radius::{adaptive_radii, fixed_radii};
+use crate::photon::radius::{adaptive_radii_cancellable, fixed_radii};
 use crate::photon::trace::{trace_photons_cancellable, MapKind, TraceSettings};
 use crate::plan::Plan;
 use crate::render::RenderError;
@@ -307,6 +307,17 @@ impl Hits {
     }
 }
 
+/// How [`PhotonDiscs`] are made: fixed radius (`radius > 0`) or the adaptive one from the k-th
+/// nearest neighbour, the scene's extent (the scale of the minimum and fallback radii), and
+/// the backend whose index is built.
+#[derive(Clone, Copy, Debug)]
+pub struct DiscSettings {
+    pub radius: f32,
+    pub k: usize,
+    pub extent: f32,
+    pub backend: Backend,
+}
+
 /// Everything the photon-map estimators read.
 pub struct PhotonMaps {
     pub volume: PhotonMap,
@@ -329,11 +340,41 @@ impl PhotonDiscs {
         device: &Device,
         stats: Option<&mut Stats>,
     ) -> Result<PhotonDiscs, EmbreeError> {
+        let settings = DiscSettings {
+            radius,
+            k,
+            extent,
+            backend,
+        };
+        let discs = Self::build_cancellable(map, &settings, device, stats, &|_, _| {}, None)?;
+        Ok(discs.expect("no cancel flag, so never cancelled"))
+    }
+
+    /// [`build`](Self::build) with `progress(done, total)` over the radius pass (photons) and
+    /// `Ok(None)` once `cancel` is set.
+    pub fn build_cancellable(
+        map: &PhotonMap,
+        settings: &DiscSettings,
+        device: &Device,
+        stats: Option<&mut Stats>,
+        progress: &(dyn Fn(u64, u64) + Sync),
+        cancel: Option<&AtomicBool>,
+    ) -> Result<Option<PhotonDiscs>, EmbreeError> {
+        let DiscSettings {
+            radius,
+            k,
+            extent,
+            backend,
+        } = *settings;
         let t = Instant::now();
         let radii = if radius > 0.0 {
             fixed_radii(map.len(), radius)
         } else {
-            adaptive_radii(&map.tree, k, MIN_RADIUS_RELATIVE * extent, 0.1 * extent)
+            let (min, fallback) = (MIN_RADIUS_RELATIVE * extent, 0.1 * extent);
+            match adaptive_radii_cancellable(&map.tree, k, min, fallback, progress, cancel) {
+                Some(r) => r,
+                None => return Ok(None),
+            }
         };
         let radii_s = t.elapsed().as_secs_f64();
         let t = Instant::now();
@@ -342,7 +383,7 @@ impl PhotonDiscs {
             s.record_seconds("radii", radii_s);
             s.record_seconds("hierarchy", t.elapsed().as_secs_f64());
         }
-        Ok(discs)
+        Ok(Some(discs))
     }
 
     /// Builds the index of `backend` over `map` with the given radii (tree order): the
@@ -550,17 +591,22 @@ impl PhotonMaps {
         }
 
         let discs = if plan.runs("hierarchy") && !volume.is_empty() {
-            progress("photon discs", 0, 1);
-            let d = PhotonDiscs::build(
-                &volume,
-                scene.integrator.radius,
-                scene.integrator.k,
+            let settings = DiscSettings {
+                radius: scene.integrator.radius,
+                k: scene.integrator.k,
                 extent,
-                scene.integrator.backend,
+                backend: scene.integrator.backend,
+            };
+            let d = PhotonDiscs::build_cancellable(
+                &volume,
+                &settings,
                 device,
                 Some(stats),
-            )?;
-            progress("photon discs", 1, 1);
+                &|done, total| progress("photon discs", done, total),
+                cancel,
+            )?
+            .ok_or(RenderError::Cancelled)?;
+            progress("photon discs", volume.len() as u64, volume.len() as u64);
             Some(d)
         } else {
             None

@@ -1,6 +1,8 @@
 //! Photon radii for the beam radiance estimate (Jarosz et al. 2008, section 4, step 3): each
 //! photon becomes a disc whose radius adapts to the local photon density.
 
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+
 use rayon::prelude::*;
 
 use super::kdtree::{KdTree, KthScratch};
@@ -32,11 +34,31 @@ const CHUNK: usize = 256;
 /// Each photon's radius depends only on the point set, so the parallel result is
 /// deterministic.
 pub fn adaptive_radii(tree: &KdTree, k: usize, min_radius: f32, fallback_radius: f32) -> Vec<f32> {
+    adaptive_radii_cancellable(tree, k, min_radius, fallback_radius, &|_, _| {}, None)
+        .expect("no cancel flag, so never cancelled")
+}
+
+/// [`adaptive_radii`] reporting `progress(done, total)` photons now and then (from worker
+/// threads) and stopping early, with `None`, once `cancel` is set: at 1e8 photons the pass
+/// takes minutes. The radii do not depend on either.
+pub fn adaptive_radii_cancellable(
+    tree: &KdTree,
+    k: usize,
+    min_radius: f32,
+    fallback_radius: f32,
+    progress: &(dyn Fn(u64, u64) + Sync),
+    cancel: Option<&AtomicBool>,
+) -> Option<Vec<f32>> {
     let n = tree.len();
     let mut radii = vec![0.0f32; n];
+    let done = AtomicU64::new(0);
+    let cancelled = || cancel.is_some_and(|c| c.load(Ordering::Relaxed));
     radii.par_chunks_mut(CHUNK).enumerate().for_each_init(
         KthScratch::default,
         |scratch: &mut KthScratch, (chunk, out)| {
+            if cancelled() {
+                return;
+            }
             adaptive_radii_into(
                 tree,
                 chunk * CHUNK,
@@ -46,9 +68,14 @@ pub fn adaptive_radii(tree: &KdTree, k: usize, min_radius: f32, fallback_radius:
                 out,
                 scratch,
             );
+            let before = done.fetch_add(out.len() as u64, Ordering::Relaxed);
+            // Every 64 chunks (16k photons) is often enough for a bar and cheap.
+            if (before / CHUNK as u64) % 64 == 0 {
+                progress(before + out.len() as u64, n as u64);
+            }
         },
     );
-    radii
+    (!cancelled()).then_some(radii)
 }
 
 /// The radii of [`adaptive_radii`] for the consecutive slots `first..first + out.len()`, on
@@ -149,6 +176,29 @@ mod tests {
             d[m - 1].sqrt() * (k as f32 / m as f32).cbrt()
         };
         r.max(min_r)
+    }
+
+    #[test]
+    fn the_cancellable_pass_reports_progress_and_stops_when_cancelled() {
+        let pts = random_points(40_000, 11);
+        let tree = KdTree::build(&pts);
+        let calls = std::sync::atomic::AtomicU64::new(0);
+        let most = std::sync::atomic::AtomicU64::new(0);
+        let progress = |done: u64, total: u64| {
+            assert_eq!(total, 40_000);
+            calls.fetch_add(1, Ordering::Relaxed);
+            most.fetch_max(done, Ordering::Relaxed);
+        };
+        let go_on = AtomicBool::new(false);
+        let radii = adaptive_radii_cancellable(&tree, 8, 1e-6, 0.1, &progress, Some(&go_on));
+        assert_eq!(radii, Some(adaptive_radii(&tree, 8, 1e-6, 0.1)));
+        assert!(calls.load(Ordering::Relaxed) >= 2, "progress along the way");
+        assert!(most.load(Ordering::Relaxed) <= 40_000);
+        let stop = AtomicBool::new(true);
+        assert_eq!(
+            adaptive_radii_cancellable(&tree, 8, 1e-6, 0.1, &|_, _| {}, Some(&stop)),
+            None
+        );
     }
 
     #[test]
