@@ -330,7 +330,8 @@ impl KdTree {
 
     /// The same `min(k, n)` neighbours as [`k_nearest`](Self::k_nearest) (exactly the first
     /// `k` of all points by `(dist2, index)`), but not sorted: `out[0]` is the k-th nearest
-    /// and `out[1..]` the `k - 1` nearer ones in no particular order. That is all a radiance estimate needs, and it saves the final sort. `out` is
+    /// and `out[1..]` the `k - 1` nearer ones in no particular order. That is all a radiance
+    /// estimate needs, and it saves the final sort. `out` is
     /// cleared first. Points must be finite (as for every query of the tree).
     ///
     /// The search of [`kth_nearest_dist2`](Self::kth_nearest_dist2) with [`Neighbor`]
