@@ -261,26 +261,24 @@ fn bbh_embree_and_brute_force_gather_the_same_photons() {
                 );
                 (set, sum)
             };
-            // The renderer's branch-free path: the very same hits, in the same order, bit for
-            // bit, for every backend; appended after what the buffer already holds.
+            // The renderer's branch-free path, appended after what the buffer already holds:
+            // for every backend the very hits of brute force's scalar `disc_hit`, with the
+            // same `t` and `d2` bit for bit (the BBH's lanes round as the scalar test does).
+            let mut expect = Vec::new();
+            brute.gather(&map, &ray, tmin, tmax, |slot, h| {
+                expect.push((slot, h.t.to_bits(), h.d2.to_bits()))
+            });
             for d in [&bbh, &embree, &brute] {
-                let mut expect = vec![(u32::MAX, 7.0f32, 7.0f32)];
-                let n = d.gather(&map, &ray, tmin, tmax, |slot, h| {
-                    expect.push((slot, h.t, h.d2))
-                });
                 let mut hits = beamrad::estimate::maps::Hits::new();
                 hits.push((u32::MAX, DiscHit { t: 7.0, d2: 7.0 }));
-                let m = d.gather_into(&map, &ray, tmin, tmax, &mut hits);
-                let got: Vec<_> = hits
-                    .as_slice()
+                d.gather_into(&map, &ray, tmin, tmax, &mut hits);
+                assert_eq!(hits.as_slice()[0].0, u32::MAX, "gather_into appends");
+                let mut got: Vec<_> = hits.as_slice()[1..]
                     .iter()
-                    .map(|&(s, h)| (s, h.t, h.d2))
+                    .map(|&(s, h)| (s, h.t.to_bits(), h.d2.to_bits()))
                     .collect();
-                assert_eq!(
-                    (got, m),
-                    (expect, n),
-                    "gather_into vs gather at offset {offset}"
-                );
+                got.sort_unstable();
+                assert_eq!(got, expect, "gather_into vs brute force at offset {offset}");
             }
             let (a, sa) = gather(&bbh);
             let (b, sb) = gather(&embree);

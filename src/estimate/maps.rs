@@ -121,33 +121,11 @@ impl DiscArrays {
         (hit.move_mask() as u32, t.to_array(), d2.to_array())
     }
 
-    /// [`disc_hit`] on the discs `start..start + len` (`len <= LANES`): calls `f(slot, hit)`
-    /// for each gathered one, in slot order.
-    #[inline]
-    #[allow(clippy::too_many_arguments)]
-    pub fn hit_lanes(
-        &self,
-        start: u32,
-        len: u32,
-        o: Vec3,
-        w: Vec3,
-        tmin: f32,
-        tmax: f32,
-        f: &mut impl FnMut(u32, DiscHit),
-    ) {
-        let (mask, t, d2) = self.test_lanes(start, o, w, tmin, tmax);
-        let mut mask = mask & ((1u32 << len) - 1);
-        while mask != 0 {
-            let j = mask.trailing_zeros() as usize;
-            f(start + j as u32, DiscHit { t: t[j], d2: d2[j] });
-            mask &= mask - 1;
-        }
-    }
-
-    /// [`hit_lanes`](Self::hit_lanes) into `out[0..LANES]` without a branch per disc: every
-    /// lane is written and the write position advances only past gathered ones (stream
-    /// compaction), so the gathered discs end up first, in slot order. Returns their number.
-    /// A branch per gathered disc mispredicted about once per leaf (measured).
+    /// [`disc_hit`] on the discs `start..start + len` (`len <= LANES`), into `out[0..LANES]`
+    /// without a branch per disc: every lane is written and the write position advances only
+    /// past gathered ones (stream compaction), so the gathered discs end up first, in slot
+    /// order. Returns their number. A branch per gathered disc mispredicted about once per
+    /// leaf (measured).
     #[inline(always)]
     #[allow(clippy::too_many_arguments)]
     fn hit_lanes_into(
@@ -174,8 +152,8 @@ impl DiscArrays {
 
 impl DiscArrays {
     /// [`disc_hit`] on a BBH node's own photons (the node's copies, padded with discs of
-    /// `r^2 = 0` that are never gathered), compacted into `out[0..4]` like
-    /// [`hit_lanes_into`](Self::hit_lanes_into). Returns the number gathered.
+    /// `r^2 = 0` that are never gathered), compacted into `out[0..4]` like `hit_lanes_into`.
+    /// Returns the number gathered.
     #[inline(always)]
     fn hit_own_into(
         own: &OwnDiscs,
@@ -445,9 +423,9 @@ impl PhotonDiscs {
     }
 
     /// Appends to `hits` every photon disc the segment `[tmin, tmax]` of `ray` (unit
-    /// direction) gathers, the very same discs in the same order as [`gather`](Self::gather)
-    /// calls its closure with; returns the same count of visited nodes. The BBH path writes
-    /// without a branch per disc (see `DiscArrays::hit_lanes_into`).
+    /// direction) gathers, as [`gather`](Self::gather) does (which runs this for the BBH);
+    /// returns the nodes visited. The BBH path writes without a branch per disc (see
+    /// `DiscArrays::hit_lanes_into`).
     pub fn gather_into(
         &self,
         map: &PhotonMap,
@@ -481,28 +459,23 @@ impl PhotonDiscs {
     /// (brute force) visited.
     pub fn gather(
         &self,
-        _map: &PhotonMap,
+        map: &PhotonMap,
         ray: &Ray,
         tmin: f32,
         tmax: f32,
         mut f: impl FnMut(u32, DiscHit),
     ) -> u64 {
+        if let DiscIndex::Bbh(_) = &self.index {
+            // The BBH has one traversal, the renderer's.
+            let mut hits = Hits::new();
+            let visited = self.gather_into(map, ray, tmin, tmax, &mut hits);
+            for &(slot, hit) in hits.as_slice() {
+                f(slot, hit);
+            }
+            return visited;
+        }
         let discs = &self.discs;
         let (o, w) = (ray.origin, ray.dir);
-        if let DiscIndex::Bbh(b) = &self.index {
-            return b.visit_segment_ranges(ray, tmin, tmax, |start, len| {
-                if len == 1 {
-                    if let Some(h) = discs.hit(start, o, w, tmin, tmax) {
-                        f(start, h);
-                    }
-                } else {
-                    for s in (start..start + len).step_by(LANES) {
-                        let n = (start + len - s).min(LANES as u32);
-                        discs.hit_lanes(s, n, o, w, tmin, tmax, &mut f);
-                    }
-                }
-            });
-        }
         let mut test = |slot: u32| {
             if let Some(h) = discs.hit(slot, o, w, tmin, tmax) {
                 f(slot, h);
