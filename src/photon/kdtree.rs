@@ -231,7 +231,7 @@ impl KdTree {
     /// Faster than [`k_nearest`](Self::k_nearest) for three reasons, each exact:
     /// - only the value matters, so no heap: distances below the current k-th bound are
     ///   appended branch-free and cut back to the k smallest by a selection now and then
-    ///   (see `KthCandidates`), and a subtree prunes when its bound is `>=` that k-th
+    ///   (see `Candidates`), and a subtree prunes when its bound is `>=` that k-th
     ///   distance (a point at exactly that distance cannot change it);
     /// - the candidates are seeded by a linear scan of the smallest subtree around `q` with
     ///   more than `2 k` points (contiguous slots in pre-order: a bucket, like kiddo's
@@ -260,7 +260,7 @@ impl KdTree {
         }
         let nodes = &self.nodes[..];
         let KthScratch { cand, stack } = scratch;
-        let mut kth = KthCandidates::new(cand, k, bound2);
+        let mut kth = Candidates::new(cand, k, bound2);
         let qa = q.extend(0.0).to_array();
         // Descend by coordinates to the seed subtree.
         let (seed, seed_end) = self.seed_subtree(q, k);
@@ -335,7 +335,7 @@ impl KdTree {
     /// cleared first. Points must be finite (as for every query of the tree).
     ///
     /// The search of [`kth_nearest_dist2`](Self::kth_nearest_dist2) with [`Neighbor`]
-    /// candidates (see `NeighborCandidates`): seeded by a scan of the smallest subtree around
+    /// candidates (see `Candidates`): seeded by a scan of the smallest subtree around
     /// `q` with more than `2 k` points, buckets of at most `LEAF_SCAN` slots scanned linearly,
     /// and a subtree pruned when its bound and first slot come after the current k-th (the
     /// tie-break of `k_nearest`), so the kept set is the same whatever the visiting order.
@@ -346,7 +346,8 @@ impl KdTree {
             return;
         }
         let nodes = &self.nodes[..];
-        let mut kth = NeighborCandidates::new(out, k);
+        // Every real point precedes `NO_NEIGHBOR`.
+        let mut kth = Candidates::new(out, k, NO_NEIGHBOR);
         let qa = q.extend(0.0).to_array();
         let (seed, seed_end) = self.seed_subtree(q, k);
         scan_bucket_neighbors(nodes, seed as usize, seed_end, q, &mut kth);
@@ -511,62 +512,98 @@ fn build_subtree(items: &mut [(Vec3, u32)], nodes: &mut [Node]) {
 /// block of [`SCAN_BLOCK`] slots, the distances are computed first, then appended
 /// branch-free.
 #[inline]
-fn scan_bucket(nodes: &[Node], a: usize, b: usize, q: Vec3, kth: &mut KthCandidates) {
+fn scan_bucket(nodes: &[Node], a: usize, b: usize, q: Vec3, kth: &mut Candidates<f32>) {
     for block in nodes[a..b].chunks(SCAN_BLOCK) {
         let mut d = [f32::INFINITY; SCAN_BLOCK];
         for (dj, nd) in d.iter_mut().zip(block) {
             *dj = dist2(nd.point(), q);
         }
-        kth.offer_block(&d);
+        kth.offer_block(d.iter().copied());
     }
 }
 
-/// The k smallest distances seen so far, kept lazily: every distance below `top` is appended
-/// (branch-free), and only when `FLUSH_FACTOR * k` have piled up are they cut back to the k
-/// smallest by one selection, which also tightens `top` to the k-th of them. A binary heap
+/// The k first candidates seen so far, kept lazily: every candidate that precedes `top` is
+/// appended (branch-free), and only when `FLUSH_FACTOR * k` have piled up are they cut back to
+/// the k first by one selection, which also tightens `top` to the k-th of them. A binary heap
 /// pays a sift-down with unpredictable branches for every insertion instead (measured: the
-/// sift-down was 60% of the radius pass). `top` is always at least the k-th smallest
-/// distance seen (or the caller's bound), so pruning by it is exact.
-struct KthCandidates<'a> {
-    buf: &'a mut Vec<f32>,
+/// sift-down was 60% of the radius pass). `top` is always at least the k-th candidate seen
+/// (or the caller's bound), so pruning by it is exact. Bare distances for
+/// [`KdTree::kth_nearest_dist2`], [`Neighbor`]s (a total order: slots are unique, so the k
+/// kept are exactly the first k whatever the visiting order) for
+/// [`KdTree::k_nearest_unordered`].
+struct Candidates<'a, T> {
+    buf: &'a mut Vec<T>,
     len: usize,
     k: usize,
-    top: f32,
+    top: T,
 }
 
 /// Candidates kept before a selection, in units of k.
 const FLUSH_FACTOR: usize = 2;
 
-impl<'a> KthCandidates<'a> {
-    fn new(buf: &'a mut Vec<f32>, k: usize, bound2: f32) -> KthCandidates<'a> {
+/// The order of [`Candidates`].
+trait Candidate: Copy {
+    /// Strictly before `other`.
+    fn precedes(&self, other: &Self) -> bool;
+    fn order(&self, other: &Self) -> std::cmp::Ordering;
+}
+
+impl Candidate for f32 {
+    #[inline]
+    fn precedes(&self, other: &f32) -> bool {
+        self < other
+    }
+
+    fn order(&self, other: &f32) -> std::cmp::Ordering {
+        self.total_cmp(other)
+    }
+}
+
+impl Candidate for Neighbor {
+    #[inline]
+    fn precedes(&self, other: &Neighbor) -> bool {
+        Neighbor::precedes(self, other)
+    }
+
+    fn order(&self, other: &Neighbor) -> std::cmp::Ordering {
+        self.dist2
+            .total_cmp(&other.dist2)
+            .then(self.index.cmp(&other.index))
+    }
+}
+
+impl<'a, T: Candidate> Candidates<'a, T> {
+    /// No candidate yet; only those preceding `top` will be kept.
+    fn new(buf: &'a mut Vec<T>, k: usize, top: T) -> Candidates<'a, T> {
         buf.clear();
         // Room for a whole block past the flush threshold, so appends need no check.
-        buf.resize(FLUSH_FACTOR * k + SCAN_BLOCK + 1, 0.0);
-        KthCandidates {
+        buf.resize(FLUSH_FACTOR * k + SCAN_BLOCK + 1, top);
+        Candidates {
             buf,
             len: 0,
             k,
-            top: bound2,
+            top,
         }
     }
 
     #[inline]
-    fn offer(&mut self, d: f32) {
-        self.buf[self.len] = d;
-        self.len += (d < self.top) as usize;
+    fn offer(&mut self, c: T) {
+        self.buf[self.len] = c;
+        self.len += c.precedes(&self.top) as usize;
         if self.len >= FLUSH_FACTOR * self.k {
             self.flush();
         }
     }
 
+    /// Offers at most `SCAN_BLOCK` candidates, without a branch per candidate.
     #[inline]
-    fn offer_block(&mut self, d: &[f32; SCAN_BLOCK]) {
+    fn offer_block(&mut self, block: impl Iterator<Item = T>) {
         let top = self.top;
         let out = &mut self.buf[self.len..self.len + SCAN_BLOCK];
         let mut n = 0usize;
-        for &dj in d {
-            out[n] = dj;
-            n += (dj < top) as usize;
+        for c in block {
+            out[n] = c;
+            n += c.precedes(&top) as usize;
         }
         self.len += n;
         if self.len >= FLUSH_FACTOR * self.k {
@@ -574,15 +611,17 @@ impl<'a> KthCandidates<'a> {
         }
     }
 
-    /// Keeps the k smallest; `top` becomes the k-th.
+    /// Keeps the k first; `top` becomes the k-th.
     #[cold]
     fn flush(&mut self) {
         let live = &mut self.buf[..self.len];
-        let (_, kth, _) = live.select_nth_unstable_by(self.k - 1, f32::total_cmp);
+        let (_, kth, _) = live.select_nth_unstable_by(self.k - 1, T::order);
         self.top = *kth;
         self.len = self.k;
     }
+}
 
+impl Candidates<'_, f32> {
     /// The k-th smallest distance offered below the initial bound, or `None` when fewer
     /// than k were.
     fn finish(mut self) -> Option<f32> {
@@ -594,6 +633,26 @@ impl<'a> KthCandidates<'a> {
     }
 }
 
+impl Candidates<'_, Neighbor> {
+    /// Leaves the k first in `buf`, the k-th at index 0. Fewer than k candidates (only
+    /// possible with non-finite distances) are padded with `(INFINITY, u32::MAX)`.
+    fn finish(mut self) {
+        for c in &mut self.buf[self.len..self.k.max(self.len)] {
+            *c = NO_NEIGHBOR;
+        }
+        self.len = self.len.max(self.k);
+        self.flush();
+        self.buf.truncate(self.k);
+        self.buf.swap(0, self.k - 1);
+    }
+}
+
+/// After every real point in the `(dist2, index)` order.
+const NO_NEIGHBOR: Neighbor = Neighbor {
+    dist2: f32::INFINITY,
+    index: u32::MAX,
+};
+
 /// [`scan_bucket`] for [`KdTree::k_nearest_unordered`]: the distances of a block first,
 /// then every `(dist2, slot)` that precedes the current k-th is appended branch-free.
 #[inline]
@@ -602,94 +661,23 @@ fn scan_bucket_neighbors(
     a: usize,
     b: usize,
     q: Vec3,
-    kth: &mut NeighborCandidates,
+    kth: &mut Candidates<Neighbor>,
 ) {
     for (bi, block) in nodes[a..b].chunks(SCAN_BLOCK).enumerate() {
         let mut d = [f32::INFINITY; SCAN_BLOCK];
         for (dj, nd) in d.iter_mut().zip(block) {
             *dj = dist2(nd.point(), q);
         }
-        kth.offer_block(&d[..block.len()], (a + bi * SCAN_BLOCK) as u32);
-    }
-}
-
-/// [`KthCandidates`] for neighbours: every candidate that precedes the current k-th by
-/// `(dist2, slot)` is appended, and a selection cuts them back to the k first when
-/// `FLUSH_FACTOR * k` have piled up. The order is total (slots are unique), so the k kept are
-/// exactly the first k by that key, whatever the visiting order.
-struct NeighborCandidates<'a> {
-    buf: &'a mut Vec<Neighbor>,
-    len: usize,
-    k: usize,
-    top: Neighbor,
-}
-
-impl<'a> NeighborCandidates<'a> {
-    const NONE: Neighbor = Neighbor {
-        dist2: f32::INFINITY,
-        index: u32::MAX,
-    };
-
-    fn new(buf: &'a mut Vec<Neighbor>, k: usize) -> NeighborCandidates<'a> {
-        buf.clear();
-        buf.resize(FLUSH_FACTOR * k + SCAN_BLOCK + 1, Self::NONE);
-        NeighborCandidates {
-            buf,
-            len: 0,
-            k,
-            // Every real point precedes it.
-            top: Self::NONE,
-        }
-    }
-
-    #[inline]
-    fn offer(&mut self, c: Neighbor) {
-        self.buf[self.len] = c;
-        self.len += c.precedes(&self.top) as usize;
-        if self.len >= FLUSH_FACTOR * self.k {
-            self.flush();
-        }
-    }
-
-    #[inline]
-    fn offer_block(&mut self, d: &[f32], first: u32) {
-        let top = self.top;
-        let out = &mut self.buf[self.len..self.len + SCAN_BLOCK];
-        let mut n = 0usize;
-        for (j, &dj) in d.iter().enumerate() {
-            let c = Neighbor {
-                dist2: dj,
-                index: first + j as u32,
-            };
-            out[n] = c;
-            n += c.precedes(&top) as usize;
-        }
-        self.len += n;
-        if self.len >= FLUSH_FACTOR * self.k {
-            self.flush();
-        }
-    }
-
-    #[cold]
-    fn flush(&mut self) {
-        let live = &mut self.buf[..self.len];
-        let (_, kth, _) = live.select_nth_unstable_by(self.k - 1, |a, b| {
-            a.dist2.total_cmp(&b.dist2).then(a.index.cmp(&b.index))
-        });
-        self.top = *kth;
-        self.len = self.k;
-    }
-
-    /// Leaves the k first in `buf`, the k-th at index 0. Fewer than k candidates (only
-    /// possible with non-finite distances) are padded with `(INFINITY, u32::MAX)`.
-    fn finish(mut self) {
-        for c in &mut self.buf[self.len..self.k.max(self.len)] {
-            *c = Self::NONE;
-        }
-        self.len = self.len.max(self.k);
-        self.flush();
-        self.buf.truncate(self.k);
-        self.buf.swap(0, self.k - 1);
+        let first = (a + bi * SCAN_BLOCK) as u32;
+        kth.offer_block(
+            d[..block.len()]
+                .iter()
+                .enumerate()
+                .map(|(j, &dist2)| Neighbor {
+                    dist2,
+                    index: first + j as u32,
+                }),
+        );
     }
 }
 
