@@ -142,7 +142,8 @@ fn bench_query_order(c: &mut Criterion) {
 /// The adaptive-radius pass (each photon's distance to its k-th nearest other photon, i.e.
 /// the (k+1)-th over all points), single-threaded, on the same points and the same queries
 /// in the same order (tree order, spatially coherent) for both trees: beamrad's dedicated
-/// k-th-distance query, its sorted k-NN, and kiddo's `nearest_n`.
+/// k-th-distance query, its sorted k-NN, and kiddo's `nearest_n` on queries spread over the
+/// tree, then both on a window of consecutive photons (`*_window`).
 fn bench_radius_pass(c: &mut Criterion) {
     let mut group = c.benchmark_group("radius_pass");
     let k = 32;
@@ -155,14 +156,18 @@ fn bench_radius_pass(c: &mut Criterion) {
         // Queries spread over the whole tree: every (n / count)-th slot, in tree order.
         let queries: Vec<Vec3> = ours.points().iter().step_by(n / count).copied().collect();
         let mut scratch = KthScratch::default();
-        for q in &queries {
+        // kiddo's k-th distance, the check of every beamrad answer before timing.
+        let kiddo_kth = |q: &Vec3| {
             let kd = theirs
                 .query(&q.to_array())
                 .nearest_n::<SquaredEuclidean<f32>>(nk)
                 .execute();
+            kd.last().unwrap().distance
+        };
+        for q in &queries {
             assert_eq!(
                 ours.kth_nearest_dist2(*q, k + 1, &mut scratch),
-                kd.last().unwrap().distance
+                kiddo_kth(q)
             );
         }
         group.throughput(Throughput::Elements(queries.len() as u64));
@@ -201,46 +206,29 @@ fn bench_radius_pass(c: &mut Criterion) {
                 black_box(acc)
             })
         });
-    }
-    group.finish();
-}
 
-/// The adaptive-radius pass as the renderer runs it: a window of consecutive slots in tree
-/// order (each query a photon, its neighbour the previous query), through beamrad's
-/// `adaptive_radii_into` (which bounds each search by the previous photon's radius) against
-/// kiddo's `nearest_n` on the same queries in the same order; single-threaded.
-fn bench_radius_window(c: &mut Criterion) {
-    let mut group = c.benchmark_group("radius_window");
-    let k = 32;
-    let nk = NonZeroUsize::new(k + 1).unwrap();
-    let count = 20_000;
-    for n in [100_000, 1_000_000] {
-        let points = random_points(n, 4);
-        let ours = KdTree::build(&points);
-        let theirs = kiddo_tree(&as_arrays(&points));
+        // The pass as the renderer runs it: a window of consecutive slots in tree order
+        // (each query a photon, its neighbour the previous query), through
+        // `adaptive_radii_into` (which bounds each search by the previous photon's radius),
+        // against kiddo on the same queries in the same order.
         let first = n / 2 - count / 2;
-        let queries = &ours.points()[first..first + count];
-        let mut scratch = KthScratch::default();
+        let window = &ours.points()[first..first + count];
         let mut radii = vec![0.0f32; count];
         adaptive_radii_into(&ours, first, k, 0.0, 1.0, &mut radii, &mut scratch);
-        for (q, &r) in queries.iter().zip(&radii) {
-            let kd = theirs
-                .query(&q.to_array())
-                .nearest_n::<SquaredEuclidean<f32>>(nk)
-                .execute();
-            assert_eq!(r, kd.last().unwrap().distance.sqrt());
+        for (q, &r) in window.iter().zip(&radii) {
+            assert_eq!(r, kiddo_kth(q).sqrt());
         }
         group.throughput(Throughput::Elements(count as u64));
-        group.bench_function(BenchmarkId::new("beamrad", n), |b| {
+        group.bench_function(BenchmarkId::new("beamrad_window", n), |b| {
             b.iter(|| {
                 adaptive_radii_into(&ours, first, k, 0.0, 1.0, &mut radii, &mut scratch);
                 black_box(radii[count - 1])
             })
         });
-        group.bench_function(BenchmarkId::new("kiddo", n), |b| {
+        group.bench_function(BenchmarkId::new("kiddo_window", n), |b| {
             let mut scratch = theirs.create_scratch::<SquaredEuclidean<f32>>();
             b.iter(|| {
-                for (q, r) in queries.iter().zip(radii.iter_mut()) {
+                for (q, r) in window.iter().zip(radii.iter_mut()) {
                     let kd = theirs
                         .query(&q.to_array())
                         .nearest_n::<SquaredEuclidean<f32>>(nk)
@@ -261,7 +249,6 @@ fn benches(c: &mut Criterion) {
     bench_knn(&mut c);
     bench_query_order(&mut c);
     bench_radius_pass(&mut c);
-    bench_radius_window(&mut c);
 }
 
 criterion_group!(knn, benches);
