@@ -8,7 +8,7 @@ use std::collections::BTreeSet;
 use beamrad::embree::Device;
 use beamrad::estimate::maps::PhotonDiscs;
 use beamrad::math::{Ray, Rgb, Vec3};
-use beamrad::photon::disc::DiscHit;
+use beamrad::photon::disc::{DiscHit, Gathered};
 use beamrad::photon::map::{Photon, PhotonMap};
 use beamrad::render::{render, Prepared, RenderOptions};
 use beamrad::rng::{Domain, Rng};
@@ -245,6 +245,7 @@ fn bbh_embree_and_brute_force_gather_the_same_photons() {
         );
         assert_eq!(bbh.radii, brute.radii);
         let mut total = 0usize;
+        let mut most_hits = 0usize;
         for (ray, tmin, tmax) in awkward_rays(10_000, offset, &map) {
             let gather = |d: &PhotonDiscs| {
                 let mut ids = Vec::new();
@@ -270,15 +271,16 @@ fn bbh_embree_and_brute_force_gather_the_same_photons() {
             });
             for d in [&bbh, &embree, &brute] {
                 let mut hits = beamrad::estimate::maps::Hits::new();
-                hits.push((u32::MAX, DiscHit { t: 7.0, d2: 7.0 }));
+                hits.push(Gathered::new(u32::MAX, DiscHit { t: 7.0, d2: 7.0 }));
                 d.gather_into(&map, &ray, tmin, tmax, &mut hits);
-                assert_eq!(hits.as_slice()[0].0, u32::MAX, "gather_into appends");
+                assert_eq!(hits.as_slice()[0].slot, u32::MAX, "gather_into appends");
                 let mut got: Vec<_> = hits.as_slice()[1..]
                     .iter()
-                    .map(|&(s, h)| (s, h.t.to_bits(), h.d2.to_bits()))
+                    .map(|g| (g.slot, g.t.to_bits(), g.d2.to_bits()))
                     .collect();
                 got.sort_unstable();
                 assert_eq!(got, expect, "gather_into vs brute force at offset {offset}");
+                most_hits = most_hits.max(got.len());
             }
             let (a, sa) = gather(&bbh);
             let (b, sb) = gather(&embree);
@@ -298,6 +300,11 @@ fn bbh_embree_and_brute_force_gather_the_same_photons() {
             total += c.len();
         }
         assert!(total > 10_000, "the rays must gather something: {total}");
+        // Past the hit buffer's first 256 entries, so its growth path ran too.
+        assert!(
+            most_hits > 256,
+            "no ray gathered more than {most_hits} discs"
+        );
     }
 }
 

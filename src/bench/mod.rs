@@ -33,7 +33,7 @@ use crate::estimate::beam::{Beam, DiscTerms};
 use crate::estimate::maps::{PhotonDiscs, MIN_RADIUS_RELATIVE};
 use crate::estimate::Counters;
 use crate::math::Ray;
-use crate::photon::disc::DiscHit;
+use crate::photon::disc::Gathered;
 use crate::photon::map::PhotonMap;
 use crate::photon::radius::adaptive_radii;
 use crate::photon::trace::{trace_photons, MapKind, TraceSettings};
@@ -313,7 +313,7 @@ struct DiscLists {
     segments: Vec<(DiscTerms, std::ops::Range<usize>)>,
     /// Per tile: the range of its intervals in `segments`.
     tiles: Vec<std::ops::Range<usize>>,
-    hits: Vec<(u32, DiscHit)>,
+    hits: Vec<Gathered>,
 }
 
 impl DiscLists {
@@ -332,7 +332,7 @@ impl DiscLists {
                     let terms = DiscTerms::new(&w.world, &r.ray, &iv, kernel, max_depth);
                     let start = lists.hits.len();
                     discs.gather(map, &r.ray, iv.t0, iv.t1, |slot, hit| {
-                        lists.hits.push((slot, hit));
+                        lists.hits.push(Gathered::new(slot, hit));
                     });
                     lists.segments.push((terms, start..lists.hits.len()));
                 }

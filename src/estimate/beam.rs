@@ -21,7 +21,7 @@ use crate::rng::Rng;
 use crate::scene::Kernel;
 use crate::world::World;
 
-use crate::photon::disc::DiscHit;
+use crate::photon::disc::{DiscHit, Gathered};
 use crate::photon::map::PhotonMap;
 
 use super::maps::{Hits, PhotonDiscs, PhotonMaps};
@@ -134,15 +134,16 @@ impl DiscTerms {
         &self,
         map: &PhotonMap,
         radii2: &[f32],
-        hits: &[(u32, DiscHit)],
+        hits: &[Gathered],
         trs: &mut SmallVec<[f32; 256]>,
     ) -> (glam::DVec3, u64) {
         let mut sum = glam::DVec3::ZERO;
         let mut counted = 0u64;
         if self.is_grey() {
             trs.clear();
-            trs.extend(hits.iter().map(|&(_, hit)| self.grey_transmittance(hit.t)));
-            for (&(slot, hit), &tr) in hits.iter().zip(trs.iter()) {
+            trs.extend(hits.iter().map(|g| self.grey_transmittance(g.hit().t)));
+            for (&g, &tr) in hits.iter().zip(trs.iter()) {
+                let (slot, hit) = (g.slot, g.hit());
                 if map.depths[slot as usize] as u32 > self.max_photon_depth {
                     continue;
                 }
@@ -151,7 +152,8 @@ impl DiscTerms {
                     self.contribution_with(map, radii2, slot, hit, glam::DVec3::splat(tr as f64));
             }
         } else {
-            for &(slot, hit) in hits {
+            for &g in hits {
+                let (slot, hit) = (g.slot, g.hit());
                 if let Some(v) = self.contribution(map, radii2, slot, hit) {
                     counted += 1;
                     sum += v;

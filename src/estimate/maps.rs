@@ -4,12 +4,10 @@
 use std::sync::atomic::AtomicBool;
 use std::time::Instant;
 
-use smallvec::SmallVec;
-
 use crate::embree::{Device, DiscScene, EmbreeError};
 use crate::math::{Aabb, Ray, Vec3};
-use crate::photon::bbh::{Bbh, OwnDiscs, Visit};
-use crate::photon::disc::{disc_hit, DiscHit};
+use crate::photon::bbh::{Bbh, BlockVisitor, Visit, BLOCK, LEAF_SCAN};
+use crate::photon::disc::{disc_hit, DiscHit, Gathered};
 use crate::photon::map::PhotonMap;
 use crate::photon::radius::{adaptive_radii_cancellable, fixed_radii};
 use crate::photon::trace::{trace_photons_cancellable, MapKind, TraceSettings};
@@ -18,6 +16,7 @@ use crate::render::RenderError;
 use crate::scene::{Backend, Scene};
 use crate::stats::{MapStats, Stats};
 use crate::world::World;
+use wide::{f32x4, i32x4};
 
 /// Smallest photon radius, relative to the scene's extent: coincident photons get this
 /// instead of zero so every density stays finite.
@@ -38,148 +37,84 @@ pub enum DiscIndex {
 pub struct PhotonDiscs {
     pub radii: Vec<f32>,
     pub radii2: Vec<f32>,
-    /// Positions and `r^2` per photon in tree order, as four arrays (structure of arrays), so
-    /// the disc test over a BBH leaf's contiguous slots runs [`LANES`] discs per vectorised
-    /// loop.
-    pub discs: DiscArrays,
     pub index: DiscIndex,
 }
 
-/// Discs tested per vectorised step of the BBH leaf scan: 8 f32s are two SSE2 registers (or
-/// one AVX register), and leaves hold 8 to 16 discs.
-pub const LANES: usize = 8;
-
-/// `x`, `y`, `z` and `r^2` of every disc in tree order, each array followed by `LANES`
-/// padding entries (`r^2 = 0`, never gathered), so a leaf's last step may read a full
-/// `LANES` block past the last disc.
-#[derive(Clone, Debug, Default)]
-pub struct DiscArrays {
-    pub x: Vec<f32>,
-    pub y: Vec<f32>,
-    pub z: Vec<f32>,
-    pub r2: Vec<f32>,
+/// A segment's ray and bounds splat over four lanes, once per gather: the disc tests' inputs.
+#[derive(Clone, Copy, Debug)]
+struct SegmentLanes {
+    o: [f32x4; 3],
+    w: [f32x4; 3],
+    range: [f32x4; 2],
 }
 
-impl DiscArrays {
-    /// The arrays of `positions` and `radii2` (same length), padded.
-    pub fn new(positions: &[Vec3], radii2: &[f32]) -> DiscArrays {
-        assert_eq!(positions.len(), radii2.len(), "one radius per photon");
-        let pad = |v: &mut Vec<f32>| v.extend([0.0; LANES]);
-        let mut a = DiscArrays {
-            x: positions.iter().map(|p| p.x).collect(),
-            y: positions.iter().map(|p| p.y).collect(),
-            z: positions.iter().map(|p| p.z).collect(),
-            r2: radii2.to_vec(),
-        };
-        for v in [&mut a.x, &mut a.y, &mut a.z, &mut a.r2] {
-            pad(v);
+impl SegmentLanes {
+    fn new(ray: &Ray, tmin: f32, tmax: f32) -> SegmentLanes {
+        let (o, w) = (ray.origin, ray.dir);
+        SegmentLanes {
+            o: [o.x, o.y, o.z].map(f32x4::splat),
+            w: [w.x, w.y, w.z].map(f32x4::splat),
+            range: [tmin, tmax].map(f32x4::splat),
         }
-        a
     }
 
-    /// Number of discs (without the padding).
-    pub fn len(&self) -> usize {
-        self.x.len().saturating_sub(LANES)
-    }
-
-    /// Whether there is no disc.
-    pub fn is_empty(&self) -> bool {
-        self.len() == 0
-    }
-
-    /// [`disc_hit`] on disc `slot`.
+    /// [`disc_hit`] on four discs (`[x, y, z, r^2]`, four lanes each) of the photons `slots`
+    /// (their bits as f32 lanes), into `out[0..4]` without a branch per disc: every lane is
+    /// written and the write position advances only past gathered ones (stream compaction),
+    /// so the gathered discs end up first, in lane order. Returns their number. The lanes
+    /// `[slot, t, d2, 0]` are transposed into four 16-byte rows, each stored whole at the next
+    /// record: its fourth word spills into the record after, so `out` holds five. (A branch
+    /// per gathered disc mispredicted about once per leaf, measured.)
     #[inline(always)]
-    pub fn hit(&self, slot: u32, o: Vec3, w: Vec3, tmin: f32, tmax: f32) -> Option<DiscHit> {
-        let i = slot as usize;
-        let x = Vec3::new(self.x[i], self.y[i], self.z[i]);
-        disc_hit(o, w, tmin, tmax, x, self.r2[i])
-    }
-
-    /// [`disc_hit`] on the `LANES` discs from `start`: the mask of gathered lanes (bit `j`
-    /// for disc `start + j`) and every lane's `t` and `d2`. Eight lanes at once, with the very
-    /// same arithmetic as `disc_hit` (`wide` fuses nothing, nor do glam's Vec3 ops), so the
-    /// same discs are gathered with the same `t` and `d2`, bit for bit.
-    #[inline(always)]
-    fn test_lanes(
-        &self,
-        start: u32,
-        o: Vec3,
-        w: Vec3,
-        tmin: f32,
-        tmax: f32,
-    ) -> (u32, [f32; LANES], [f32; LANES]) {
-        use wide::f32x8;
-        let a = start as usize;
-        let lane = |v: &[f32]| f32x8::new(v[a..a + LANES].try_into().unwrap());
-        let s = f32x8::splat;
-        let (t, d2, hit) = disc_lanes(
-            [lane(&self.x), lane(&self.y), lane(&self.z), lane(&self.r2)],
-            [s(o.x), s(o.y), s(o.z)],
-            [s(w.x), s(w.y), s(w.z)],
-            [s(tmin), s(tmax)],
-        );
-        (hit.move_mask() as u32, t.to_array(), d2.to_array())
-    }
-
-    /// [`disc_hit`] on the discs `start..start + len` (`len <= LANES`), into `out[0..LANES]`
-    /// without a branch per disc: every lane is written and the write position advances only
-    /// past gathered ones (stream compaction), so the gathered discs end up first, in slot
-    /// order. Returns their number. A branch per gathered disc mispredicted about once per
-    /// leaf (measured).
-    #[inline(always)]
-    #[allow(clippy::too_many_arguments)]
-    fn hit_lanes_into(
-        &self,
-        start: u32,
-        len: u32,
-        o: Vec3,
-        w: Vec3,
-        tmin: f32,
-        tmax: f32,
-        out: &mut [(u32, DiscHit)],
-    ) -> usize {
-        let (mask, t, d2) = self.test_lanes(start, o, w, tmin, tmax);
-        let mask = mask & ((1u32 << len) - 1);
-        let out = &mut out[..LANES];
-        let mut n = 0usize;
-        for j in 0..LANES {
-            out[n] = (start + j as u32, DiscHit { t: t[j], d2: d2[j] });
-            n += ((mask >> j) & 1) as usize;
-        }
-        n
-    }
-}
-
-impl DiscArrays {
-    /// [`disc_hit`] on a BBH node's own photons (the node's copies, padded with discs of
-    /// `r^2 = 0` that are never gathered), compacted into `out[0..4]` like `hit_lanes_into`.
-    /// Returns the number gathered.
-    #[inline(always)]
-    fn hit_own_into(
-        own: &OwnDiscs,
-        o: Vec3,
-        w: Vec3,
-        tmin: f32,
-        tmax: f32,
-        out: &mut [(u32, DiscHit)],
-    ) -> usize {
-        use wide::f32x4;
-        let s = f32x4::splat;
-        let (t, d2, hit) = disc_lanes(
-            [own.x, own.y, own.z, own.r2].map(f32x4::new),
-            [s(o.x), s(o.y), s(o.z)],
-            [s(w.x), s(w.y), s(w.z)],
-            [s(tmin), s(tmax)],
-        );
+    fn hit_quad_into(&self, disc: [f32x4; 4], slots: f32x4, out: &mut [Gathered]) -> usize {
+        let (t, d2, hit) = disc_lanes(disc, self.o, self.w, self.range);
         let mask = hit.move_mask() as u32;
-        let (t, d2) = (t.to_array(), d2.to_array());
-        let out = &mut out[..4];
+        let rows = f32x4::transpose([slots, t, d2, f32x4::ZERO]);
+        let words: &mut [f32] = bytemuck::cast_slice_mut(&mut out[..QUAD_OUT]);
         let mut n = 0usize;
-        for j in 0..4 {
-            out[n] = (own.slots[j], DiscHit { t: t[j], d2: d2[j] });
+        for (j, r) in rows.iter().enumerate() {
+            words[3 * n..3 * n + 4].copy_from_slice(r.as_array_ref());
             n += ((mask >> j) & 1) as usize;
         }
         n
+    }
+}
+
+/// Records a four-lane test may touch: four, the last row spilling one word into a fifth.
+const QUAD_OUT: usize = 5;
+
+/// The beam gather's [`BlockVisitor`]: tests every visited disc and appends the gathered ones
+/// to `hits`.
+struct BlockGather<'a> {
+    seg: SegmentLanes,
+    hits: &'a mut Hits,
+}
+
+impl BlockVisitor for BlockGather<'_> {
+    #[inline(always)]
+    fn visit(&mut self, v: Visit<'_>) {
+        let seg = &self.seg;
+        match v {
+            Visit::Own(own) => {
+                let out = self.hits.spare(QUAD_OUT);
+                let disc = [own.x, own.y, own.z, own.r2].map(f32x4::new);
+                let slots = f32x4::new(own.slots.map(f32::from_bits));
+                self.hits.len += seg.hit_quad_into(disc, slots, out);
+            }
+            Visit::Leaf { start, blocks, .. } => {
+                let out = self.hits.spare(LEAF_SCAN as usize - 4 + QUAD_OUT);
+                let mut n = 0;
+                for (b, block) in blocks.iter().enumerate() {
+                    for (h, quad) in block.quads.iter().enumerate() {
+                        let first = start + (b * BLOCK + 4 * h) as u32;
+                        let slots = i32x4::splat(first as i32) + i32x4::new([0, 1, 2, 3]);
+                        let disc = quad.map(f32x4::new);
+                        n += seg.hit_quad_into(disc, bytemuck::cast(slots), &mut out[n..]);
+                    }
+                }
+                self.hits.len += n;
+            }
+        }
     }
 }
 
@@ -208,19 +143,24 @@ where
     (t, d2, hit)
 }
 
-/// The gathered discs of a gather, `(slot, hit)` in gather order, with room to spare: the
-/// branch-free writers fill up to `LANES` entries past the last hit, so the storage beyond
+/// The gathered discs of a gather, in gather order, with room to spare: the branch-free
+/// writers fill up to a leaf's worth of entries past the last hit, so the storage beyond
 /// [`len`](Self::len) is scratch, kept initialised and reused across [`clear`](Self::clear)s
-/// (re-filling it per segment cost more than the disc tests, measured). Inline up to 256
-/// entries: shorter gathers allocate nothing, longer ones once per doubling (a per-thread
-/// buffer kept across rays measured no faster).
+/// (re-filling it per segment cost more than the disc tests, measured). 256 entries to start
+/// with, doubled when a gather needs more; a plain `Vec`, not a `SmallVec`, whose every access
+/// tested which storage it was in (callgrind). (A per-thread buffer kept across rays measured
+/// no faster.)
 #[derive(Clone, Debug)]
 pub struct Hits {
-    slots: SmallVec<[(u32, DiscHit); 256]>,
+    slots: Vec<Gathered>,
     len: usize,
 }
 
-const NO_HIT: (u32, DiscHit) = (0, DiscHit { t: 0.0, d2: 0.0 });
+const NO_HIT: Gathered = Gathered {
+    slot: 0,
+    t: 0.0,
+    d2: 0.0,
+};
 
 impl Default for Hits {
     fn default() -> Hits {
@@ -232,13 +172,13 @@ impl Hits {
     /// An empty buffer.
     pub fn new() -> Hits {
         Hits {
-            slots: SmallVec::from_elem(NO_HIT, 256),
+            slots: vec![NO_HIT; 256],
             len: 0,
         }
     }
 
     /// The hits gathered since the last `clear`.
-    pub fn as_slice(&self) -> &[(u32, DiscHit)] {
+    pub fn as_slice(&self) -> &[Gathered] {
         &self.slots[..self.len]
     }
 
@@ -258,30 +198,24 @@ impl Hits {
     }
 
     /// Appends one hit.
-    pub fn push(&mut self, hit: (u32, DiscHit)) {
-        self.room();
-        self.slots[self.len] = hit;
+    pub fn push(&mut self, hit: Gathered) {
+        self.spare(1)[0] = hit;
         self.len += 1;
     }
 
-    /// At least `LANES` writable entries from `len` on.
+    /// The `k` scratch entries from `len` on, grown if need be.
     #[inline(always)]
-    fn room(&mut self) {
-        if self.slots.len() < self.len + LANES {
-            self.grow();
+    fn spare(&mut self, k: usize) -> &mut [Gathered] {
+        if self.slots.len() < self.len + k {
+            self.grow(k);
         }
+        &mut self.slots[self.len..self.len + k]
     }
 
     #[cold]
-    fn grow(&mut self) {
-        let n = (2 * self.slots.len()).max(self.len + LANES);
+    fn grow(&mut self, k: usize) {
+        let n = (2 * self.slots.len()).max(self.len + k);
         self.slots.resize(n, NO_HIT);
-    }
-
-    /// The `LANES` scratch entries from `len` on (after [`room`](Self::room)).
-    #[inline(always)]
-    fn spare(&mut self) -> &mut [(u32, DiscHit)] {
-        &mut self.slots[self.len..self.len + LANES]
     }
 }
 
@@ -373,7 +307,6 @@ impl PhotonDiscs {
         device: &Device,
     ) -> Result<PhotonDiscs, EmbreeError> {
         let radii2: Vec<f32> = radii.iter().map(|r| r * r).collect();
-        let discs = DiscArrays::new(map.positions(), &radii2);
         let index = match backend {
             Backend::Bbh => DiscIndex::Bbh(Bbh::build(&map.tree, &radii)),
             Backend::Embree => {
@@ -406,7 +339,6 @@ impl PhotonDiscs {
         Ok(PhotonDiscs {
             radii,
             radii2,
-            discs,
             index,
         })
     }
@@ -419,13 +351,13 @@ impl PhotonDiscs {
             DiscIndex::Embree(s) => (s.len() * std::mem::size_of::<Aabb>()) as u64,
             DiscIndex::Brute => 0,
         };
-        (self.radii.len() + self.radii2.len() + 4 * self.discs.x.len()) as u64 * 4 + index
+        (self.radii.len() + self.radii2.len()) as u64 * 4 + index
     }
 
     /// Appends to `hits` every photon disc the segment `[tmin, tmax]` of `ray` (unit
     /// direction) gathers, as [`gather`](Self::gather) does (which runs this for the BBH);
     /// returns the nodes visited. The BBH path writes without a branch per disc (see
-    /// `DiscArrays::hit_lanes_into`).
+    /// `SegmentLanes::hit_quad_into`).
     pub fn gather_into(
         &self,
         map: &PhotonMap,
@@ -435,23 +367,15 @@ impl PhotonDiscs {
         hits: &mut Hits,
     ) -> u64 {
         let DiscIndex::Bbh(b) = &self.index else {
-            return self.gather(map, ray, tmin, tmax, |slot, hit| hits.push((slot, hit)));
+            return self.gather(map, ray, tmin, tmax, |slot, hit| {
+                hits.push(Gathered::new(slot, hit))
+            });
         };
-        let discs = &self.discs;
-        let (o, w) = (ray.origin, ray.dir);
-        b.visit_segment_blocks(ray, tmin, tmax, |v| match v {
-            Visit::Own(own) => {
-                hits.room();
-                hits.len += DiscArrays::hit_own_into(own, o, w, tmin, tmax, hits.spare());
-            }
-            Visit::Leaf { start, len } => {
-                for s in (start..start + len).step_by(LANES) {
-                    hits.room();
-                    let m = (start + len - s).min(LANES as u32);
-                    hits.len += discs.hit_lanes_into(s, m, o, w, tmin, tmax, hits.spare());
-                }
-            }
-        })
+        let mut gather = BlockGather {
+            seg: SegmentLanes::new(ray, tmin, tmax),
+            hits,
+        };
+        b.visit_segment_blocks(ray, tmin, tmax, &mut gather)
     }
 
     /// Calls `f(slot, hit)` once for every photon disc the segment `[tmin, tmax]` of `ray`
@@ -469,15 +393,16 @@ impl PhotonDiscs {
             // The BBH has one traversal, the renderer's.
             let mut hits = Hits::new();
             let visited = self.gather_into(map, ray, tmin, tmax, &mut hits);
-            for &(slot, hit) in hits.as_slice() {
-                f(slot, hit);
+            for &g in hits.as_slice() {
+                f(g.slot, g.hit());
             }
             return visited;
         }
-        let discs = &self.discs;
+        let (positions, radii2) = (map.positions(), &self.radii2);
         let (o, w) = (ray.origin, ray.dir);
         let mut test = |slot: u32| {
-            if let Some(h) = discs.hit(slot, o, w, tmin, tmax) {
+            let i = slot as usize;
+            if let Some(h) = disc_hit(o, w, tmin, tmax, positions[i], radii2[i]) {
                 f(slot, h);
             }
         };
@@ -490,10 +415,10 @@ impl PhotonDiscs {
                 Err(_) => 0,
             },
             DiscIndex::Brute => {
-                for slot in 0..discs.len() as u32 {
+                for slot in 0..positions.len() as u32 {
                     test(slot);
                 }
-                discs.len() as u64
+                positions.len() as u64
             }
         }
     }

@@ -10,10 +10,9 @@
 //! for a kD-tree node `n`, its children and its grandchildren, keeps the photons of `n` and of
 //! its inner children as its own, and holds the boxes of up to four grandchild subtrees, tested
 //! at once (four lanes). Subtrees of at most `LEAF_SCAN` photons are not divided further: their
-//! slots are contiguous (pre-order) and all go to the disc test. No box is changed, merged or
-//! re-fitted: every box is a kD-tree node's box, and every subtree a kD-tree subtree.
-
-use smallvec::SmallVec;
+//! slots are contiguous (pre-order) and all go to the disc test, from copies of their discs
+//! packed into [`LeafBlock`]s in the hierarchy. No box is changed, merged or re-fitted: every
+//! box is a kD-tree node's box, and every subtree a kD-tree subtree.
 
 use super::kdtree::KdTree;
 use crate::math::{Aabb, Ray, Vec3};
@@ -29,7 +28,11 @@ const SLACK_EPSILONS: f32 = 32.0;
 
 /// Subtrees of at most this many discs are not traversed: all their slots go to the disc
 /// test (measured: see docs/benchmarks.md).
-const LEAF_SCAN: u32 = 16;
+pub const LEAF_SCAN: u32 = 16;
+
+/// Entries of the traversal stack: three waiting siblings per wide level and four more,
+/// enough for 20 wide levels (a balanced tree of 2^40 photons; `build` checks it).
+const STACK: usize = 64;
 
 /// No wide node below this lane (a leaf subtree, or an unused lane).
 const NO_NODE: u32 = u32::MAX;
@@ -45,7 +48,7 @@ struct Wide {
     /// First slot and length of each lane's kD-tree subtree.
     first: [u32; 4],
     len: [u32; 4],
-    /// The wide node of an inner lane; `NO_NODE` for a leaf lane.
+    /// The wide node of an inner lane; for a leaf lane, its first [`LeafBlock`].
     inner: [u32; 4],
     /// The photons the node tests itself.
     own: OwnDiscs,
@@ -71,13 +74,53 @@ pub struct OwnDiscs {
     pub count: u32,
 }
 
+/// Discs per [`LeafBlock`].
+pub const BLOCK: usize = 8;
+
+/// Eight consecutive discs of a leaf subtree, copied into the hierarchy as one 128-byte
+/// record, so that a leaf's disc test reads two whole cache lines instead of four arrays at an
+/// unaligned slot each. `quads[h]` holds `[x, y, z, r^2]` of discs `4 h..4 h + 4`, four lanes
+/// each (`r^2 = r * r` in f32, as for [`OwnDiscs::r2`]), one four-lane test per quad. A
+/// leaf's last block is padded with discs at the origin with `r^2 = 0`, which no segment
+/// gathers.
+#[derive(Clone, Copy, Debug, PartialEq)]
+#[repr(C, align(64))]
+pub struct LeafBlock {
+    pub quads: [[[f32; 4]; 4]; 2],
+}
+
+const EMPTY_BLOCK: LeafBlock = LeafBlock {
+    quads: [[[0.0; 4]; 4]; 2],
+};
+
 /// What a traversal step hands to the disc test.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum Visit<'a> {
     /// A wide node's own photons.
     Own(&'a OwnDiscs),
-    /// A whole overlapped leaf subtree: the slots `start..start + len`, `len <= LEAF_SCAN`.
-    Leaf { start: u32, len: u32 },
+    /// A whole overlapped leaf subtree: the slots `start..start + len`, `len <= LEAF_SCAN`,
+    /// and their discs, slot `start + BLOCK * b + j` in lane `j` of `blocks[b]`.
+    Leaf {
+        start: u32,
+        len: u32,
+        blocks: &'a [LeafBlock],
+    },
+}
+
+/// Receives what a traversal reaches (see [`Bbh::visit_segment_blocks`]). A closure
+/// `FnMut(Visit)` is one; the beam gather implements it on its own type so that its disc tests
+/// are inlined into the traversal loop (as a closure they were called, ~40 instructions per
+/// visit: measured with callgrind, see docs/benchmarks.md).
+pub trait BlockVisitor {
+    /// Called with a reached wide node's own photons, or an overlapped leaf subtree.
+    fn visit(&mut self, v: Visit<'_>);
+}
+
+impl<F: FnMut(Visit<'_>)> BlockVisitor for F {
+    #[inline(always)]
+    fn visit(&mut self, v: Visit<'_>) {
+        self(v)
+    }
 }
 
 impl OwnDiscs {
@@ -94,6 +137,8 @@ impl OwnDiscs {
 #[derive(Clone, Debug)]
 pub struct Bbh {
     wide: Vec<Wide>,
+    /// The discs of every leaf subtree, in slot order.
+    blocks: Vec<LeafBlock>,
     /// The whole tree's box in lane 0 (the root wide node's own photons lie in it).
     root: Box<Wide>,
     /// `max_i |x_i| + r_i`: the scale of the coordinates the traversal rounds.
@@ -131,11 +176,16 @@ impl Bbh {
             .map(|(x, &r)| x.length() + r)
             .fold(0.0f32, f32::max);
         let mut wide = Vec::new();
+        let mut leaf_lanes: Vec<(u32, usize, usize)> = Vec::new();
         if !points.is_empty() {
             // A worklist instead of recursion: the kD-tree node each wide node stands for.
-            let mut pending = vec![(0u32, 0usize)];
+            let mut pending = vec![(0u32, 0usize, 1usize)];
             wide.push(Self::empty_wide());
-            while let Some((root, index)) = pending.pop() {
+            while let Some((root, index, depth)) = pending.pop() {
+                assert!(
+                    3 * depth + 4 <= STACK,
+                    "BBH deeper than a balanced kD-tree allows ({depth} wide levels)"
+                );
                 let mut w = Self::empty_wide();
                 let mut own = 0;
                 let mut lanes: Vec<u32> = Vec::with_capacity(4);
@@ -170,9 +220,10 @@ impl Bbh {
                     w.valid |= 1 << j;
                     if w.len[j] <= LEAF_SCAN {
                         w.leaves |= 1 << j;
+                        leaf_lanes.push((sub, index, j));
                     } else {
                         w.inner[j] = wide.len() as u32;
-                        pending.push((sub, wide.len()));
+                        pending.push((sub, wide.len(), depth + 1));
                         wide.push(Self::empty_wide());
                     }
                 }
@@ -188,8 +239,35 @@ impl Bbh {
             root.len[0] = tree.len() as u32;
             root.valid = 1;
         }
+        // The kD-tree nodes' boxes are in the wide nodes now: freed before the blocks are
+        // allocated, so the build's peak holds one of the two.
+        drop(boxes);
+        // Leaves in slot order, so the blocks follow the photons' tree order.
+        leaf_lanes.sort_unstable();
+        let n_blocks = leaf_lanes
+            .iter()
+            .map(|&(_, index, j)| (wide[index].len[j] as usize).div_ceil(BLOCK))
+            .sum();
+        let mut blocks = Vec::with_capacity(n_blocks);
+        for &(first, index, j) in &leaf_lanes {
+            let w = &mut wide[index];
+            w.inner[j] = blocks.len() as u32;
+            for b in (first..first + w.len[j]).step_by(BLOCK) {
+                let mut block = EMPTY_BLOCK;
+                for (lane, slot) in (b..(b + BLOCK as u32).min(first + w.len[j])).enumerate() {
+                    let (x, r) = (points[slot as usize], radii[slot as usize]);
+                    let q = &mut block.quads[lane / 4];
+                    q[0][lane % 4] = x.x;
+                    q[1][lane % 4] = x.y;
+                    q[2][lane % 4] = x.z;
+                    q[3][lane % 4] = r * r;
+                }
+                blocks.push(block);
+            }
+        }
         Bbh {
             wide,
+            blocks,
             root: Box::new(root),
             extent,
         }
@@ -230,7 +308,8 @@ impl Bbh {
 
     /// Memory held by the hierarchy, in bytes.
     pub fn bytes(&self) -> u64 {
-        (self.wide.len() * std::mem::size_of::<Wide>()) as u64
+        (self.wide.len() * std::mem::size_of::<Wide>()
+            + self.blocks.len() * std::mem::size_of::<LeafBlock>()) as u64
     }
 
     /// Number of wide nodes.
@@ -279,14 +358,15 @@ impl Bbh {
         tmax: f32,
         mut visit: impl FnMut(u32, u32),
     ) -> u64 {
-        self.visit_segment_blocks(ray, tmin, tmax, |v| match v {
+        let mut blocks = |v: Visit<'_>| match v {
             Visit::Own(own) => {
                 for &slot in &own.slots[..own.count as usize] {
                     visit(slot, 1);
                 }
             }
-            Visit::Leaf { start, len } => visit(start, len),
-        })
+            Visit::Leaf { start, len, .. } => visit(start, len),
+        };
+        self.visit_segment_blocks(ray, tmin, tmax, &mut blocks)
     }
 
     /// The traversal itself: calls `visit` with every reached wide node's own photons and
@@ -298,7 +378,7 @@ impl Bbh {
         ray: &Ray,
         tmin: f32,
         tmax: f32,
-        mut visit: impl FnMut(Visit<'_>),
+        visitor: &mut impl BlockVisitor,
     ) -> u64 {
         use wide::{f32x4, CmpLe};
         if self.wide.is_empty() || tmin.is_nan() || tmax.is_nan() || tmin >= tmax {
@@ -333,17 +413,18 @@ impl Bbh {
         }
         let mut visited = 0u64;
         // The stack without a branch per push: every lane's wide node is written and the top
-        // advances only past the overlapped inner ones. Inline for any balanced tree (three
-        // siblings per level of at most 16 wide levels); it grows if ever needed.
-        let mut stack: SmallVec<[u32; 64]> = SmallVec::from_elem(0, 64);
+        // advances only past the overlapped inner ones. A fixed array: at most three siblings
+        // wait per wide level, plus the four writes of the last node (`build` checks the
+        // depth), so `top & (STACK - 1)` never wraps and only spares the bounds checks.
+        let mut stack = [0u32; STACK];
         let mut top = 1usize;
         while top > 0 {
             top -= 1;
             // Reached only through a lane whose box the segment overlaps: that box holds the
             // node's own photons and its lanes' subtrees.
-            let w = &self.wide[stack[top] as usize];
+            let w = &self.wide[stack[top & (STACK - 1)] as usize];
             if w.own.count > 0 {
-                visit(Visit::Own(&w.own));
+                visitor.visit(Visit::Own(&w.own));
                 visited += w.own.count as u64;
             }
             let m = overlaps(w);
@@ -351,20 +432,19 @@ impl Bbh {
             while leaves != 0 {
                 let j = leaves.trailing_zeros() as usize;
                 leaves &= leaves - 1;
-                visit(Visit::Leaf {
+                let b = w.inner[j] as usize;
+                let n = (w.len[j] as usize).div_ceil(BLOCK);
+                visitor.visit(Visit::Leaf {
                     start: w.first[j],
                     len: w.len[j],
+                    blocks: &self.blocks[b..b + n],
                 });
                 visited += w.len[j] as u64;
             }
             let inner = m & !w.leaves;
-            if stack.len() < top + 4 {
-                let n = 2 * stack.len();
-                stack.resize(n, 0);
-            }
             // In reverse, so the subtrees pop in tree order.
             for j in (0..4).rev() {
-                stack[top] = w.inner[j];
+                stack[top & (STACK - 1)] = w.inner[j];
                 top += ((inner >> j) & 1) as usize;
             }
         }
@@ -555,16 +635,30 @@ mod tests {
                     );
                 }
             }
-            // Own photons and leaf lanes partition the slots: none left out, none twice.
+            // Own photons and leaf lanes partition the slots: none left out, none twice. A
+            // leaf's blocks hold its discs, lane by lane, and padding that gathers nothing.
             let mut seen = vec![0u32; n];
             for w in &bbh.wide {
                 for &s in &w.own.slots[..w.own.count as usize] {
                     seen[s as usize] += 1;
                 }
                 for j in 0..4 {
-                    if w.valid >> j & 1 == 1 && w.inner[j] == NO_NODE {
-                        for s in w.first[j]..w.first[j] + w.len[j] {
-                            seen[s as usize] += 1;
+                    if w.leaves >> j & 1 == 1 {
+                        let blocks = &bbh.blocks[w.inner[j] as usize..];
+                        for k in 0..(w.len[j] as usize).div_ceil(BLOCK) * BLOCK {
+                            let q = blocks[k / BLOCK].quads[k % BLOCK / 4];
+                            let (x, r2) = (
+                                Vec3::new(q[0][k % 4], q[1][k % 4], q[2][k % 4]),
+                                q[3][k % 4],
+                            );
+                            let s = w.first[j] + k as u32;
+                            if k < w.len[j] as usize {
+                                seen[s as usize] += 1;
+                                let r = radii[s as usize];
+                                assert_eq!((x, r2), (tree.points()[s as usize], r * r));
+                            } else {
+                                assert_eq!(r2, 0.0, "padding lane {k} of a leaf of {}", w.len[j]);
+                            }
                         }
                     }
                 }

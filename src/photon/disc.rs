@@ -15,6 +15,39 @@ pub struct DiscHit {
     pub d2: f32,
 }
 
+/// A gathered disc as the beam gather stores it: the photon's slot and its [`DiscHit`], 12
+/// bytes with no padding, so a slice of them is a plain array of 32-bit words that the
+/// vectorised disc test writes one record per 16-byte store (each store's fourth lane is
+/// overwritten by the next record; measured: see docs/benchmarks.md).
+#[derive(Clone, Copy, Debug, PartialEq, bytemuck::Pod, bytemuck::Zeroable)]
+#[repr(C)]
+pub struct Gathered {
+    pub slot: u32,
+    pub t: f32,
+    pub d2: f32,
+}
+
+impl Gathered {
+    /// The record of photon `slot` gathered at `hit`.
+    #[inline]
+    pub fn new(slot: u32, hit: DiscHit) -> Gathered {
+        Gathered {
+            slot,
+            t: hit.t,
+            d2: hit.d2,
+        }
+    }
+
+    /// Where the segment gathered it.
+    #[inline(always)]
+    pub fn hit(self) -> DiscHit {
+        DiscHit {
+            t: self.t,
+            d2: self.d2,
+        }
+    }
+}
+
 /// A ray segment `[tmin, tmax]` (unit direction `w`) gathers photon `x` when
 /// `t = (x - o) . w` lies in the OPEN interval `(tmin, tmax)` and its distance from the ray's
 /// line is below `r`: `d2 = |v - w t|^2 < r2` with `v = x - o`.
