@@ -41,13 +41,15 @@ pub const BYTES_PER_TRACED_PHOTON: u64 = 68;
 /// once the wide nodes exist) and the wide nodes (~5 per photon measured: 240 bytes per wide
 /// node, one per ~48 photons), rounded up to 32.
 pub const BYTES_PER_BBH_NODE: u64 = 32;
-/// Bytes per photon of the photon discs: radius and radius squared (8), the packed
-/// `[x, y, z, r^2]` the disc test reads (16), and a BBH node. (Embree's BVH needs more,
-/// [`BYTES_PER_EMBREE_DISC`].) Measured peak RSS at 1e7 photons: docs/benchmarks.md.
+/// Bytes per photon of the photon discs: radius and radius squared (8), the BBH's leaf blocks
+/// (copies of `[x, y, z, r^2]`, 128 bytes per 8 discs, leaves of ~15 padded to 16: ~17, made
+/// after the kD-tree boxes are freed, so 16 here with the node's rounding), and a BBH node.
+/// (Embree's BVH needs more, [`BYTES_PER_EMBREE_DISC`].) Measured peak RSS at 1e7 photons:
+/// docs/benchmarks.md.
 pub const BYTES_PER_DISC_NODE: u64 = 8 + 16 + BYTES_PER_BBH_NODE;
 /// Bytes per photon of the Embree backend: the bounds array (24, copied once into the scene)
 /// and Embree's BVH and build buffers, measured as peak RSS (docs/benchmarks.md).
-pub const BYTES_PER_EMBREE_DISC: u64 = 8 + 16 + 24 + 96;
+pub const BYTES_PER_EMBREE_DISC: u64 = 8 + 24 + 96;
 /// Bytes per pixel at the peak of a render: the image (f32 RGB, 12) and the interleaved copy
 /// the image writer hands to the encoder (12).
 pub const BYTES_PER_PIXEL: u64 = 24;
