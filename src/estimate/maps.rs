@@ -118,22 +118,19 @@ impl BlockVisitor for BlockGather<'_> {
     }
 }
 
-/// [`disc_hit`]'s arithmetic lane by lane, for `wide`'s f32x4 and f32x8: `[x, y, z, r^2]` of
-/// the discs, the ray's origin and unit direction, and `[tmin, tmax]`, each splat over the
-/// lanes. Returns `t`, `d2` and the mask of gathered lanes. The same expressions in the same
-/// order as `disc_hit` (`wide` fuses nothing, nor do glam's Vec3 ops), so every lane rounds
-/// exactly as the scalar test does.
+/// [`disc_hit`]'s arithmetic lane by lane over four discs: `[x, y, z, r^2]` of the discs,
+/// the ray's origin and unit direction, and `[tmin, tmax]`, each splat over the lanes.
+/// Returns `t`, `d2` and the mask of gathered lanes. The same expressions in the same order
+/// as `disc_hit` (`wide` fuses nothing, nor do glam's Vec3 ops), so every lane rounds exactly
+/// as the scalar test does.
 #[inline(always)]
-fn disc_lanes<T>(disc: [T; 4], o: [T; 3], w: [T; 3], range: [T; 2]) -> (T, T, T)
-where
-    T: Copy
-        + std::ops::Add<Output = T>
-        + std::ops::Sub<Output = T>
-        + std::ops::Mul<Output = T>
-        + std::ops::BitAnd<Output = T>
-        + wide::CmpGt<Output = T>
-        + wide::CmpLt<Output = T>,
-{
+fn disc_lanes(
+    disc: [f32x4; 4],
+    o: [f32x4; 3],
+    w: [f32x4; 3],
+    range: [f32x4; 2],
+) -> (f32x4, f32x4, f32x4) {
+    use wide::{CmpGt, CmpLt};
     let [x, y, z, r2] = disc;
     let (vx, vy, vz) = (x - o[0], y - o[1], z - o[2]);
     let t = vx * w[0] + vy * w[1] + vz * w[2];

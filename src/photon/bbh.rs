@@ -34,7 +34,8 @@ pub const LEAF_SCAN: u32 = 16;
 /// enough for 20 wide levels (a balanced tree of 2^40 photons; `build` checks it).
 const STACK: usize = 64;
 
-/// No wide node below this lane (a leaf subtree, or an unused lane).
+/// No wide node below this lane: an unused lane (a leaf lane's `inner` holds its first
+/// block), and the slot of an own photon's padding lane.
 const NO_NODE: u32 = u32::MAX;
 
 /// One wide node: the boxes of up to four kD-tree subtrees (structure of arrays, so one
@@ -329,8 +330,8 @@ impl Bbh {
     /// photon) and returns the number of slots visited. `ray.dir` must be the unit `w` given
     /// to `disc_hit`. No slot is visited twice.
     ///
-    /// Wide nodes are visited depth first from an explicit growable stack, so there is no
-    /// depth limit. A gather visits every overlap, so front-to-back order buys nothing (no
+    /// Wide nodes are visited depth first from a fixed stack of `STACK` entries, enough for
+    /// any balanced tree of up to 2^40 photons (`build` checks the depth). A gather visits every overlap, so front-to-back order buys nothing (no
     /// early exit; measured: see docs/benchmarks.md). A segment with `tmin >= tmax` (or NaN
     /// bounds) gathers nothing under the open-interval rule and visits nothing.
     pub fn visit_segment(
@@ -369,8 +370,8 @@ impl Bbh {
         self.visit_segment_blocks(ray, tmin, tmax, &mut blocks)
     }
 
-    /// The traversal itself: calls `visit` with every reached wide node's own photons and
-    /// every overlapped leaf subtree, in tree order, so the caller can test four own photons
+    /// The traversal itself: hands `visitor` every reached wide node's own photons and
+    /// every overlapped leaf subtree with its blocks, in tree order, so the caller can test four own photons
     /// or a leaf's contiguous discs in one vectorised step; returns the number of slots
     /// visited (padding not counted).
     pub fn visit_segment_blocks(
