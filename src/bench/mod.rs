@@ -19,8 +19,9 @@
 //!   ([`DiscTerms::contribution`] on every `(slot, hit)`: kernel, transmittance, phase,
 //!   power): the work any method must do, with the search taken away.
 //!
-//! Every timing repeats whole passes over the ray set until [`BenchSettings::min_seconds`]
-//! have passed, after one untimed warm-up pass.
+//! Every timing repeats whole passes over the ray set, gather and floor in alternation, until
+//! the gather's add up to [`BenchSettings::min_seconds`] (at least three each, after one
+//! untimed warm-up pass each), and reports each one's fastest pass (see `time_interleaved`).
 
 use std::time::Instant;
 
@@ -65,7 +66,8 @@ pub struct BenchSettings {
     pub k: usize,
     /// Brute force is skipped above this many photons (it is O(rays x photons)).
     pub brute_max_photons: usize,
-    /// Each timing repeats passes over the rays for at least this long.
+    /// Each timing repeats passes over the rays, gather and floor in turn, until the gather's
+    /// add up to at least this long (and at least three rounds).
     pub min_seconds: f64,
 }
 
@@ -250,28 +252,50 @@ fn process_cpu_seconds() -> f64 {
     }
 }
 
-/// Seconds per pass of one timing: wall clock and CPU (all threads).
+/// Seconds per pass of one timing: the fastest pass's wall clock, and CPU time (all threads)
+/// over all passes.
 #[derive(Clone, Copy, Debug)]
 struct PassTime {
     wall: f64,
     cpu: f64,
 }
 
-/// Runs `pass` once untimed, then repeatedly until `min_seconds` have passed.
-fn time_passes(min_seconds: f64, mut pass: impl FnMut()) -> PassTime {
-    pass();
-    let start = Instant::now();
-    let cpu0 = process_cpu_seconds();
-    let mut passes = 0u32;
+/// Times the gather and the floor in alternation: one untimed pass of each, then rounds of
+/// one pass each until the gather passes add up to `min_seconds` (and at least three rounds,
+/// unless a pass alone takes `min_seconds`). Each gets its fastest pass: on a shared machine
+/// other guests slow passes down, never speed them up, and alternating puts both timings in
+/// the same stretch of the machine's load, so their ratio holds even when the load changes.
+/// CPU time is the mean over the passes (the process clock ticks every 10 ms).
+fn time_interleaved(
+    min_seconds: f64,
+    mut gather: impl FnMut(),
+    mut floor: impl FnMut(),
+) -> (PassTime, PassTime) {
+    gather();
+    floor();
+    let mut best = [f64::INFINITY; 2];
+    let mut total = [0.0f64; 2];
+    let mut cpu = [0.0f64; 2];
+    let mut rounds = 0u32;
     loop {
-        pass();
-        passes += 1;
-        let s = start.elapsed().as_secs_f64();
-        if s >= min_seconds {
-            return PassTime {
-                wall: s / passes as f64,
-                cpu: (process_cpu_seconds() - cpu0) / passes as f64,
+        for (i, pass) in [&mut gather as &mut dyn FnMut(), &mut floor]
+            .into_iter()
+            .enumerate()
+        {
+            let (t, c) = (Instant::now(), process_cpu_seconds());
+            pass();
+            let s = t.elapsed().as_secs_f64();
+            cpu[i] += process_cpu_seconds() - c;
+            total[i] += s;
+            best[i] = best[i].min(s);
+        }
+        rounds += 1;
+        if total[0] >= min_seconds && (rounds >= 3 || best[0] >= min_seconds) {
+            let time = |i: usize| PassTime {
+                wall: best[i],
+                cpu: cpu[i] / rounds as f64,
             };
+            return (time(0), time(1));
         }
     }
 }
@@ -421,7 +445,7 @@ fn run_in_pool(
             "{} photons: trace {trace_s:.2} s, kD-tree {kdtree_s:.2} s, radii {radii_s:.2} s",
             map.len()
         ));
-        let mut floor: Option<PassTime> = None;
+        let mut lists: Option<DiscLists> = None;
         let mut count_rows = Vec::new();
         for &backend in &settings.backends {
             if backend == Backend::Brute && n > settings.brute_max_photons {
@@ -434,24 +458,22 @@ fn run_in_pool(
             let t = Instant::now();
             let discs = PhotonDiscs::from_radii(&map, radii.clone(), backend, &device)?;
             let build_s = t.elapsed().as_secs_f64();
+            // The floor's lists from the first backend: every backend gathers the same discs.
+            let lists = lists.get_or_insert_with(|| DiscLists::gather(&w, &map, &discs));
             let mut result = (0.0, Counters::default());
-            let pass_s = time_passes(settings.min_seconds, || {
-                result = gather_all(&w, &map, &discs);
-            });
+            let mut check = 0.0;
+            let (pass_s, floor_s) = time_interleaved(
+                settings.min_seconds,
+                || result = gather_all(&w, &map, &discs),
+                || check = lists.evaluate(&map, &discs.radii2),
+            );
             let (radiance_sum, c) = result;
-            if floor.is_none() {
-                let lists = DiscLists::gather(&w, &map, &discs);
-                let mut check = 0.0;
-                let floor_pass = time_passes(settings.min_seconds, || {
-                    check = lists.evaluate(&map, &discs.radii2);
-                });
-                let rel = (check - radiance_sum).abs() / radiance_sum.abs().max(f64::MIN_POSITIVE);
-                if rel > 1e-6 {
-                    report.notes.push(format!(
-                        "{n} photons: floor radiance {check} differs from the gather's {radiance_sum}"
-                    ));
-                }
-                floor = Some(floor_pass);
+            let rel = (check - radiance_sum).abs() / radiance_sum.abs().max(f64::MIN_POSITIVE);
+            if rel > 1e-6 {
+                report.notes.push(format!(
+                    "{n} photons: floor radiance {check} differs from {}'s gather, {radiance_sum}",
+                    backend.name()
+                ));
             }
             let rays = w.rays.len() as f64;
             let gathered = c.photons_gathered.max(1) as f64;
@@ -462,9 +484,9 @@ fn run_in_pool(
                 rays_per_s: rays / pass_s.wall,
                 discs_per_ray: c.photons_gathered as f64 / rays,
                 ns_per_disc: pass_s.wall * 1e9 / gathered,
-                floor_ns_per_disc: f64::NAN,
+                floor_ns_per_disc: floor_s.wall * 1e9 / gathered,
                 cpu_ns_per_disc: pass_s.cpu * 1e9 / gathered,
-                floor_cpu_ns_per_disc: f64::NAN,
+                floor_cpu_ns_per_disc: floor_s.cpu * 1e9 / gathered,
                 candidates_per_disc: c.nodes_visited as f64 / gathered,
                 threads,
                 trace_s,
@@ -475,18 +497,13 @@ fn run_in_pool(
                 radiance_sum,
             };
             log(&format!(
-                "  {}: build {:.3} s, {:.0} rays/s, {:.1} ns/disc",
-                row.backend, row.build_s, row.rays_per_s, row.ns_per_disc
+                "  {}: build {:.3} s, {:.0} rays/s, {:.1} ns/disc (floor {:.1})",
+                row.backend, row.build_s, row.rays_per_s, row.ns_per_disc, row.floor_ns_per_disc
             ));
             count_rows.push(row);
         }
         let first_sum = count_rows.first().map(|r| r.radiance_sum);
-        for mut row in count_rows {
-            let gathered = (row.discs_per_ray * w.rays.len() as f64).max(1.0);
-            if let Some(f) = floor {
-                row.floor_ns_per_disc = f.wall * 1e9 / gathered;
-                row.floor_cpu_ns_per_disc = f.cpu * 1e9 / gathered;
-            }
+        for row in count_rows {
             let first = first_sum.unwrap_or(row.radiance_sum);
             let rel = (row.radiance_sum - first).abs() / first.abs().max(f64::MIN_POSITIVE);
             if rel > 1e-9 {
