@@ -6,7 +6,7 @@ use std::time::Instant;
 
 use crate::embree::{Device, DiscScene, EmbreeError};
 use crate::math::{Aabb, Ray, Vec3};
-use crate::photon::bbh::{Bbh, BlockVisitor, Visit, BLOCK, LEAF_SCAN};
+use crate::photon::bbh::{Bbh, BlockVisitor, Visit, LEAF_SCAN};
 use crate::photon::disc::{disc_hit, DiscHit, Gathered};
 use crate::photon::map::PhotonMap;
 use crate::photon::radius::{adaptive_radii_cancellable, fixed_radii};
@@ -83,6 +83,9 @@ impl SegmentLanes {
 /// Records a four-lane test may touch: four, the last row spilling one word into a fifth.
 const QUAD_OUT: usize = 5;
 
+/// Records a leaf's tests may touch: all its lanes but the last quad's, and that quad's.
+const LEAF_OUT: usize = (LEAF_SCAN as usize).div_ceil(4) * 4 - 4 + QUAD_OUT;
+
 /// The beam gather's [`BlockVisitor`]: tests every visited disc and appends the gathered ones
 /// to `hits`.
 struct BlockGather<'a> {
@@ -101,16 +104,14 @@ impl BlockVisitor for BlockGather<'_> {
                 let slots = f32x4::new(own.slots.map(f32::from_bits));
                 self.hits.len += seg.hit_quad_into(disc, slots, out);
             }
-            Visit::Leaf { start, blocks, .. } => {
-                let out = self.hits.spare(LEAF_SCAN as usize - 4 + QUAD_OUT);
+            Visit::Leaf { start, quads, .. } => {
+                let out = self.hits.spare(LEAF_OUT);
                 let mut n = 0;
-                for (b, block) in blocks.iter().enumerate() {
-                    for (h, quad) in block.quads.iter().enumerate() {
-                        let first = start + (b * BLOCK + 4 * h) as u32;
-                        let slots = i32x4::splat(first as i32) + i32x4::new([0, 1, 2, 3]);
-                        let disc = quad.map(f32x4::new);
-                        n += seg.hit_quad_into(disc, bytemuck::cast(slots), &mut out[n..]);
-                    }
+                for (q, quad) in quads.iter().enumerate() {
+                    let first = start + 4 * q as u32;
+                    let slots = i32x4::splat(first as i32) + i32x4::new([0, 1, 2, 3]);
+                    let disc = quad.lanes.map(f32x4::new);
+                    n += seg.hit_quad_into(disc, bytemuck::cast(slots), &mut out[n..]);
                 }
                 self.hits.len += n;
             }

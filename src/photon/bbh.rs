@@ -11,7 +11,7 @@
 //! its inner children as its own, and holds the boxes of up to four grandchild subtrees, tested
 //! at once (four lanes). Subtrees of at most `LEAF_SCAN` photons are not divided further: their
 //! slots are contiguous (pre-order) and all go to the disc test, from copies of their discs
-//! packed into [`LeafBlock`]s in the hierarchy. No box is changed, merged or re-fitted: every
+//! packed into [`LeafQuad`]s in the hierarchy. No box is changed, merged or re-fitted: every
 //! box is a kD-tree node's box, and every subtree a kD-tree subtree.
 
 use super::kdtree::KdTree;
@@ -30,12 +30,23 @@ const SLACK_EPSILONS: f32 = 32.0;
 /// test (measured: see docs/benchmarks.md).
 pub const LEAF_SCAN: u32 = 16;
 
-/// Entries of the traversal stack: three waiting siblings per wide level and four more,
-/// enough for 20 wide levels (a balanced tree of 2^40 photons; `build` checks it).
-const STACK: usize = 64;
+/// Entries of the traversal stack. The traversal pops two nodes a step and pushes the
+/// second one's children first, so the wide levels on the stack never decrease from bottom
+/// to top: a level's entries are all gone whenever a node of the level above is popped, and
+/// then at most the 8 children of the two popped nodes come in. So a tree of `D` wide levels
+/// needs `8 D` entries and 4 more for the writes past the top: 256 cover 31 levels (a
+/// balanced tree of 2^66 photons; `build` checks it).
+const STACK: usize = 256;
+
+/// Leaves a traversal tests per batch (see [`Bbh::visit_segment_blocks`]; 8 and 24 measured
+/// no different).
+const BATCH: usize = 16;
+
+/// Entries of the traversal's leaf queue: a power of two above `BATCH - 1 + 8 + 4`.
+const QUEUE: usize = 32;
 
 /// No wide node below this lane: an unused lane (a leaf lane's `inner` holds its first
-/// block), and the slot of an own photon's padding lane.
+/// quad), and the slot of an own photon's padding lane.
 const NO_NODE: u32 = u32::MAX;
 
 /// One wide node: the boxes of up to four kD-tree subtrees (structure of arrays, so one
@@ -75,23 +86,19 @@ pub struct OwnDiscs {
     pub count: u32,
 }
 
-/// Discs per [`LeafBlock`].
-pub const BLOCK: usize = 8;
-
-/// Eight consecutive discs of a leaf subtree, copied into the hierarchy as one 128-byte
-/// record, so that a leaf's disc test reads two whole cache lines instead of four arrays at an
-/// unaligned slot each. `quads[h]` holds `[x, y, z, r^2]` of discs `4 h..4 h + 4`, four lanes
-/// each (`r^2 = r * r` in f32, as for [`OwnDiscs::r2`]), one four-lane test per quad. A
-/// leaf's last block is padded with discs at the origin with `r^2 = 0`, which no segment
-/// gathers.
+/// Four consecutive discs of a leaf, copied into the hierarchy as one 64-byte record (one
+/// cache line), so that a leaf's disc test reads whole lines instead of four arrays at an
+/// unaligned slot each. `lanes` holds `[x, y, z, r^2]`, four lanes each (`r^2 = r * r` in
+/// f32, as for [`OwnDiscs::r2`]): one four-lane test per quad. A leaf's last quad is padded
+/// with discs at the origin with `r^2 = 0`, which no segment gathers.
 #[derive(Clone, Copy, Debug, PartialEq)]
 #[repr(C, align(64))]
-pub struct LeafBlock {
-    pub quads: [[[f32; 4]; 4]; 2],
+pub struct LeafQuad {
+    pub lanes: [[f32; 4]; 4],
 }
 
-const EMPTY_BLOCK: LeafBlock = LeafBlock {
-    quads: [[[0.0; 4]; 4]; 2],
+const EMPTY_QUAD: LeafQuad = LeafQuad {
+    lanes: [[0.0; 4]; 4],
 };
 
 /// What a traversal step hands to the disc test.
@@ -99,12 +106,12 @@ const EMPTY_BLOCK: LeafBlock = LeafBlock {
 pub enum Visit<'a> {
     /// A wide node's own photons.
     Own(&'a OwnDiscs),
-    /// A whole overlapped leaf subtree: the slots `start..start + len`, `len <= LEAF_SCAN`,
-    /// and their discs, slot `start + BLOCK * b + j` in lane `j` of `blocks[b]`.
+    /// A whole overlapped leaf: the slots `start..start + len`, `len <= LEAF_SCAN`, and
+    /// their discs, slot `start + 4 q + j` in lane `j` of `quads[q]`.
     Leaf {
         start: u32,
         len: u32,
-        blocks: &'a [LeafBlock],
+        quads: &'a [LeafQuad],
     },
 }
 
@@ -124,6 +131,22 @@ impl<F: FnMut(Visit<'_>)> BlockVisitor for F {
     }
 }
 
+impl Wide {
+    fn lane_box(&self, j: usize) -> Aabb {
+        Aabb::new(
+            Vec3::new(self.lo[0][j], self.lo[1][j], self.lo[2][j]),
+            Vec3::new(self.hi[0][j], self.hi[1][j], self.hi[2][j]),
+        )
+    }
+
+    fn set_box(&mut self, j: usize, b: Aabb) {
+        for a in 0..3 {
+            self.lo[a][j] = b.min[a];
+            self.hi[a][j] = b.max[a];
+        }
+    }
+}
+
 impl OwnDiscs {
     fn set(&mut self, lane: usize, slot: u32, x: Vec3, r: f32) {
         self.x[lane] = x.x;
@@ -138,8 +161,8 @@ impl OwnDiscs {
 #[derive(Clone, Debug)]
 pub struct Bbh {
     wide: Vec<Wide>,
-    /// The discs of every leaf subtree, in slot order.
-    blocks: Vec<LeafBlock>,
+    /// The discs of every leaf, in slot order.
+    quads: Vec<LeafQuad>,
     /// The whole tree's box in lane 0 (the root wide node's own photons lie in it).
     root: Box<Wide>,
     /// `max_i |x_i| + r_i`: the scale of the coordinates the traversal rounds.
@@ -184,7 +207,7 @@ impl Bbh {
             wide.push(Self::empty_wide());
             while let Some((root, index, depth)) = pending.pop() {
                 assert!(
-                    3 * depth + 4 <= STACK,
+                    8 * depth + 4 <= STACK,
                     "BBH deeper than a balanced kD-tree allows ({depth} wide levels)"
                 );
                 let mut w = Self::empty_wide();
@@ -211,11 +234,7 @@ impl Bbh {
                 }
                 w.own.count = own as u32;
                 for (j, &sub) in lanes.iter().enumerate() {
-                    let b = boxes[sub as usize];
-                    for a in 0..3 {
-                        w.lo[a][j] = b.min[a];
-                        w.hi[a][j] = b.max[a];
-                    }
+                    w.set_box(j, boxes[sub as usize]);
                     w.first[j] = sub;
                     w.len[j] = tree.subtree_len(sub);
                     w.valid |= 1 << j;
@@ -230,45 +249,43 @@ impl Bbh {
                 }
                 wide[index] = w;
             }
+            // The traversal's partner for a lone node: no lane, no photon of its own.
+            wide.push(Self::empty_wide());
         }
         let mut root = Self::empty_wide();
-        if let Some(b) = boxes.first() {
-            for a in 0..3 {
-                root.lo[a][0] = b.min[a];
-                root.hi[a][0] = b.max[a];
-            }
+        if let Some(&b) = boxes.first() {
+            root.set_box(0, b);
             root.len[0] = tree.len() as u32;
             root.valid = 1;
         }
-        // The kD-tree nodes' boxes are in the wide nodes now: freed before the blocks are
+        // The kD-tree nodes' boxes are in the wide nodes now: freed before the quads are
         // allocated, so the build's peak holds one of the two.
         drop(boxes);
-        // Leaves in slot order, so the blocks follow the photons' tree order.
+        // Leaves in slot order, so the quads follow the photons' tree order.
         leaf_lanes.sort_unstable();
-        let n_blocks = leaf_lanes
+        let n_quads = leaf_lanes
             .iter()
-            .map(|&(_, index, j)| (wide[index].len[j] as usize).div_ceil(BLOCK))
+            .map(|&(_, index, j)| (wide[index].len[j] as usize).div_ceil(4))
             .sum();
-        let mut blocks = Vec::with_capacity(n_blocks);
+        let mut quads = Vec::with_capacity(n_quads);
         for &(first, index, j) in &leaf_lanes {
             let w = &mut wide[index];
-            w.inner[j] = blocks.len() as u32;
-            for b in (first..first + w.len[j]).step_by(BLOCK) {
-                let mut block = EMPTY_BLOCK;
-                for (lane, slot) in (b..(b + BLOCK as u32).min(first + w.len[j])).enumerate() {
+            w.inner[j] = quads.len() as u32;
+            for q in (first..first + w.len[j]).step_by(4) {
+                let mut quad = EMPTY_QUAD;
+                for (lane, slot) in (q..(q + 4).min(first + w.len[j])).enumerate() {
                     let (x, r) = (points[slot as usize], radii[slot as usize]);
-                    let q = &mut block.quads[lane / 4];
-                    q[0][lane % 4] = x.x;
-                    q[1][lane % 4] = x.y;
-                    q[2][lane % 4] = x.z;
-                    q[3][lane % 4] = r * r;
+                    quad.lanes[0][lane] = x.x;
+                    quad.lanes[1][lane] = x.y;
+                    quad.lanes[2][lane] = x.z;
+                    quad.lanes[3][lane] = r * r;
                 }
-                blocks.push(block);
+                quads.push(quad);
             }
         }
         Bbh {
             wide,
-            blocks,
+            quads,
             root: Box::new(root),
             extent,
         }
@@ -297,25 +314,21 @@ impl Bbh {
     /// Every box of the hierarchy with the slots of the kD-tree subtree it bounds.
     pub fn boxes(&self) -> impl Iterator<Item = (Aabb, std::ops::Range<u32>)> + '_ {
         self.wide.iter().flat_map(|w| {
-            (0..4).filter(move |j| w.valid >> j & 1 == 1).map(move |j| {
-                let b = Aabb::new(
-                    Vec3::new(w.lo[0][j], w.lo[1][j], w.lo[2][j]),
-                    Vec3::new(w.hi[0][j], w.hi[1][j], w.hi[2][j]),
-                );
-                (b, w.first[j]..w.first[j] + w.len[j])
-            })
+            (0..4)
+                .filter(move |j| w.valid >> j & 1 == 1)
+                .map(move |j| (w.lane_box(j), w.first[j]..w.first[j] + w.len[j]))
         })
     }
 
     /// Memory held by the hierarchy, in bytes.
     pub fn bytes(&self) -> u64 {
         (self.wide.len() * std::mem::size_of::<Wide>()
-            + self.blocks.len() * std::mem::size_of::<LeafBlock>()) as u64
+            + self.quads.len() * std::mem::size_of::<LeafQuad>()) as u64
     }
 
-    /// Number of wide nodes.
+    /// Number of wide nodes (the traversal's empty sentinel not counted).
     pub fn len(&self) -> usize {
-        self.wide.len()
+        self.wide.len().saturating_sub(1)
     }
 
     /// Whether the hierarchy holds no node.
@@ -330,9 +343,11 @@ impl Bbh {
     /// photon) and returns the number of slots visited. `ray.dir` must be the unit `w` given
     /// to `disc_hit`. No slot is visited twice.
     ///
-    /// Wide nodes are visited depth first from a fixed stack of `STACK` entries, enough for
-    /// any balanced tree of up to 2^40 photons (`build` checks the depth). A gather visits every overlap, so front-to-back order buys nothing (no
-    /// early exit; measured: see docs/benchmarks.md). A segment with `tmin >= tmax` (or NaN
+    /// Wide nodes are visited depth first, two a step, from a fixed stack of `STACK` entries
+    /// (`build` checks the depth), leaves in batches (see
+    /// [`visit_segment_blocks`](Self::visit_segment_blocks)). A gather visits every overlap,
+    /// so front-to-back order buys nothing (no early exit; measured: see
+    /// docs/benchmarks.md). A segment with `tmin >= tmax` (or NaN
     /// bounds) gathers nothing under the open-interval rule and visits nothing.
     pub fn visit_segment(
         &self,
@@ -371,9 +386,17 @@ impl Bbh {
     }
 
     /// The traversal itself: hands `visitor` every reached wide node's own photons and
-    /// every overlapped leaf subtree with its blocks, in tree order, so the caller can test four own photons
-    /// or a leaf's contiguous discs in one vectorised step; returns the number of slots
-    /// visited (padding not counted).
+    /// every overlapped leaf with its quads, so the caller can test four own photons or a
+    /// leaf's contiguous discs in one vectorised step; returns the number of slots visited
+    /// (padding not counted). The order is fixed by the hierarchy and the segment alone.
+    ///
+    /// Two things keep the per-node dependency chain (pop, load, slab test, push: ~100
+    /// cycles, measured) from setting the pace:
+    /// - Two wide nodes per step, the top two of the stack (or the top one and an empty
+    ///   sentinel), so their slab tests overlap. (Three or four per step measured no faster.)
+    /// - Overlapped leaves wait in a small queue, written without a branch like the stack,
+    ///   and are tested `BATCH` at a time, so the disc tests run in a loop of fixed length
+    ///   instead of one whose length (0 to 4 leaves per node) mispredicted about once a node.
     pub fn visit_segment_blocks(
         &self,
         ray: &Ray,
@@ -398,14 +421,13 @@ impl Bbh {
         let inv = [inv.x, inv.y, inv.z].map(f32x4::splat);
         let (seg0, seg1) = (f32x4::splat(tmin - slack), f32x4::splat(tmax + slack));
         let overlaps = |w: &Wide| -> u32 {
-            let mut t0 = seg0;
-            let mut t1 = seg1;
-            for a in 0..3 {
-                let ta = (f32x4::new(w.lo[a]) - lo_o[a]) * inv[a];
-                let tb = (f32x4::new(w.hi[a]) - hi_o[a]) * inv[a];
-                t0 = ta.fast_min(tb).fast_max(t0);
-                t1 = ta.fast_max(tb).fast_min(t1);
-            }
+            let ta = [0, 1, 2].map(|a| (f32x4::new(w.lo[a]) - lo_o[a]) * inv[a]);
+            let tb = [0, 1, 2].map(|a| (f32x4::new(w.hi[a]) - hi_o[a]) * inv[a]);
+            let near = [0, 1, 2].map(|a| ta[a].fast_min(tb[a]));
+            let far = [0, 1, 2].map(|a| ta[a].fast_max(tb[a]));
+            // Reduced pairwise: two dependent steps instead of three.
+            let t0 = near[0].fast_max(near[1]).fast_max(near[2].fast_max(seg0));
+            let t1 = far[0].fast_min(far[1]).fast_min(far[2].fast_min(seg1));
             t0.cmp_le(t1).move_mask() as u32 & w.valid
         };
         // The root wide node's own photons lie in the whole tree's box, which no lane holds.
@@ -413,41 +435,78 @@ impl Bbh {
             return 0;
         }
         let mut visited = 0u64;
+        // Visits a queued leaf; returns its number of discs.
+        let leaf = |visitor: &mut _, (q, start, len): (u32, u32, u32)| {
+            let q = q as usize;
+            let n = (len as usize).div_ceil(4);
+            BlockVisitor::visit(
+                visitor,
+                Visit::Leaf {
+                    start,
+                    len,
+                    quads: &self.quads[q..q + n],
+                },
+            );
+            len as u64
+        };
         // The stack without a branch per push: every lane's wide node is written and the top
-        // advances only past the overlapped inner ones. A fixed array: at most three siblings
-        // wait per wide level, plus the four writes of the last node (`build` checks the
-        // depth), so `top & (STACK - 1)` never wraps and only spares the bounds checks.
+        // advances only past the overlapped inner ones; `top & (STACK - 1)` never wraps
+        // (`build` checks the depth against `STACK`) and only spares the bounds checks.
         let mut stack = [0u32; STACK];
         let mut top = 1usize;
+        // Overlapped leaves, `(first quad, first slot, discs)`, in a ring: between two
+        // batches at most `BATCH - 1 + 8` wait and 4 more are written past the tail.
+        let mut queue = [(0u32, 0u32, 0u32); QUEUE];
+        let (mut head, mut tail) = (0usize, 0usize);
+        let sentinel = (self.wide.len() - 1) as u32;
         while top > 0 {
-            top -= 1;
+            let mut ids = [sentinel; 2];
+            for id in &mut ids {
+                let take = (top > 0) as usize;
+                top -= take;
+                *id = if take == 1 {
+                    stack[top & (STACK - 1)]
+                } else {
+                    sentinel
+                };
+            }
             // Reached only through a lane whose box the segment overlaps: that box holds the
             // node's own photons and its lanes' subtrees.
-            let w = &self.wide[stack[top & (STACK - 1)] as usize];
-            if w.own.count > 0 {
-                visitor.visit(Visit::Own(&w.own));
-                visited += w.own.count as u64;
+            let ws = ids.map(|i| &self.wide[i as usize]);
+            let ms = ws.map(overlaps);
+            for w in ws {
+                if w.own.count > 0 {
+                    visitor.visit(Visit::Own(&w.own));
+                    visited += w.own.count as u64;
+                }
             }
-            let m = overlaps(w);
-            let mut leaves = m & w.leaves;
-            while leaves != 0 {
-                let j = leaves.trailing_zeros() as usize;
-                leaves &= leaves - 1;
-                let b = w.inner[j] as usize;
-                let n = (w.len[j] as usize).div_ceil(BLOCK);
-                visitor.visit(Visit::Leaf {
-                    start: w.first[j],
-                    len: w.len[j],
-                    blocks: &self.blocks[b..b + n],
-                });
-                visited += w.len[j] as u64;
+            for (w, m) in ws.iter().zip(ms) {
+                let leaves = m & w.leaves;
+                for j in 0..4 {
+                    queue[tail & (QUEUE - 1)] = (w.inner[j], w.first[j], w.len[j]);
+                    tail += ((leaves >> j) & 1) as usize;
+                }
             }
-            let inner = m & !w.leaves;
-            // In reverse, so the subtrees pop in tree order.
-            for j in (0..4).rev() {
-                stack[top & (STACK - 1)] = w.inner[j];
-                top += ((inner >> j) & 1) as usize;
+            // The second node's children first: the levels on the stack then never decrease
+            // from bottom to top, so a level holds at most the 8 children of the two nodes
+            // last popped from the level above (see `STACK`). Lanes in reverse, so that the
+            // subtrees of a node pop in tree order.
+            for (w, m) in ws.iter().zip(ms).rev() {
+                let inner = m & !w.leaves;
+                for j in (0..4).rev() {
+                    stack[top & (STACK - 1)] = w.inner[j];
+                    top += ((inner >> j) & 1) as usize;
+                }
             }
+            if tail - head >= BATCH {
+                for k in head..head + BATCH {
+                    visited += leaf(visitor, queue[k & (QUEUE - 1)]);
+                }
+                head += BATCH;
+            }
+        }
+        for k in head..tail {
+            visited += leaf(visitor, queue[k & (QUEUE - 1)]);
         }
         visited
     }
@@ -645,9 +704,9 @@ mod tests {
                 }
                 for j in 0..4 {
                     if w.leaves >> j & 1 == 1 {
-                        let blocks = &bbh.blocks[w.inner[j] as usize..];
-                        for k in 0..(w.len[j] as usize).div_ceil(BLOCK) * BLOCK {
-                            let q = blocks[k / BLOCK].quads[k % BLOCK / 4];
+                        let quads = &bbh.quads[w.inner[j] as usize..];
+                        for k in 0..(w.len[j] as usize).div_ceil(4) * 4 {
+                            let q = quads[k / 4].lanes;
                             let (x, r2) = (
                                 Vec3::new(q[0][k % 4], q[1][k % 4], q[2][k % 4]),
                                 q[3][k % 4],
@@ -717,5 +776,28 @@ mod tests {
             bbh.visit_segment(&Ray::new(Vec3::ZERO, Vec3::X), -0.5, 0.5, |_| {}),
             1
         );
+    }
+}
+#[cfg(test)]
+mod fold_debug {
+    use super::*;
+    #[test]
+    fn fold_count() {
+        let mut rng = crate::rng::Rng::new(1, crate::rng::Domain::Test, 1);
+        let pts: Vec<Vec3> = (0..100000)
+            .map(|_| Vec3::new(rng.next_f32(), rng.next_f32(), rng.next_f32()))
+            .collect();
+        let tree = KdTree::build(&pts);
+        let radii = vec![0.01; pts.len()];
+        let b = Bbh::build(&tree, &radii);
+        let own0 = b.wide.iter().filter(|w| w.own.count == 0).count();
+        let leafy = b.wide.iter().filter(|w| w.leaves != 0).count();
+        eprintln!("wide {} own0 {} leafy {}", b.wide.len(), own0, leafy);
+        for w in b.wide.iter().filter(|w| w.leaves != 0).take(3) {
+            eprintln!(
+                "{:?} {:?} {:?} {:?}",
+                w.own.slots, w.own.count, w.first, w.len
+            );
+        }
     }
 }
