@@ -245,6 +245,12 @@ impl VolumeEstimate for Beam {
     }
 }
 
+thread_local! {
+    /// [`Beam::gather_segment`]'s hit buffer: one per thread, never borrowed twice (the
+    /// gather calls nothing that could run another ray on this thread).
+    static HITS: std::cell::RefCell<Hits> = std::cell::RefCell::new(Hits::new());
+}
+
 impl Beam {
     /// The beam radiance estimate (eq. 14) along `[tmin, tmax]` of `ray` from the volume
     /// photon map `map` and its discs: [`VolumeEstimate::segment`] without the surrounding
@@ -267,16 +273,22 @@ impl Beam {
         // them. Interleaved, every mispredicted traversal branch also flushed the (long,
         // exp-bound) contribution in flight; separated, the contributions of consecutive
         // discs overlap like the benchmark's floor. The sum is the same, in the same order.
-        let mut hits = Hits::new();
         let mut trs: SmallVec<[f32; 256]> = SmallVec::new();
-        for iv in world.media.intervals(ray, tmin, tmax) {
-            let terms = DiscTerms::new(world, ray, &iv, self.kernel, max_photon_depth);
-            hits.clear();
-            c.nodes_visited += discs.gather_into(map, ray, iv.t0, iv.t1, &mut hits);
-            let (s, n) = terms.evaluate(map, &discs.radii2, hits.as_slice(), &mut trs);
-            sum += s;
-            gathered += n;
-        }
+        // The thread's hit buffer, kept across rays: a fresh one per ray was a malloc and a
+        // fill, then two more as it grew to a ray's ~600 discs (2-4% of the gather at 1e6
+        // photons, measured). Its contents never outlive a segment, so results do not depend
+        // on which thread ran which ray.
+        HITS.with(|h| {
+            let hits = &mut *h.borrow_mut();
+            for iv in world.media.intervals(ray, tmin, tmax) {
+                let terms = DiscTerms::new(world, ray, &iv, self.kernel, max_photon_depth);
+                hits.clear();
+                c.nodes_visited += discs.gather_into(map, ray, iv.t0, iv.t1, hits);
+                let (s, n) = terms.evaluate(map, &discs.radii2, hits.as_slice(), &mut trs);
+                sum += s;
+                gathered += n;
+            }
+        });
         c.photons_gathered += gathered;
         c.max_gathered = c.max_gathered.max(gathered);
         c.gather_segments += 1;

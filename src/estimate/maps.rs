@@ -146,8 +146,8 @@ fn disc_lanes(
 /// [`len`](Self::len) is scratch, kept initialised and reused across [`clear`](Self::clear)s
 /// (re-filling it per segment cost more than the disc tests, measured). 256 entries to start
 /// with, doubled when a gather needs more; a plain `Vec`, not a `SmallVec`, whose every access
-/// tested which storage it was in (callgrind). (A per-thread buffer kept across rays measured
-/// no faster.)
+/// tested which storage it was in (callgrind). The beam estimate keeps one per thread across
+/// rays (see [`crate::estimate::beam::Beam::gather_segment`]).
 #[derive(Clone, Debug)]
 pub struct Hits {
     slots: Vec<Gathered>,
