@@ -107,11 +107,12 @@ impl BlockVisitor for BlockGather<'_> {
             Visit::Leaf { start, quads, .. } => {
                 let out = self.hits.spare(LEAF_OUT);
                 let mut n = 0;
-                for (q, quad) in quads.iter().enumerate() {
-                    let first = start + 4 * q as u32;
-                    let slots = i32x4::splat(first as i32) + i32x4::new([0, 1, 2, 3]);
+                // The slots of the quad's lanes, advanced by 4 a quad (one add, not a splat).
+                let mut slots = i32x4::splat(start as i32) + i32x4::new([0, 1, 2, 3]);
+                for quad in quads {
                     let disc = quad.lanes.map(f32x4::new);
                     n += seg.hit_quad_into(disc, bytemuck::cast(slots), &mut out[n..]);
+                    slots += i32x4::splat(4);
                 }
                 self.hits.len += n;
             }
