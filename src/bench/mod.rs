@@ -20,8 +20,9 @@
 //!   power): the work any method must do, with the search taken away.
 //!
 //! Every timing repeats whole passes over the ray set, gather and floor in alternation, until
-//! the gather's add up to [`BenchSettings::min_seconds`] (at least three each, after one
-//! untimed warm-up pass each), and reports each one's fastest pass (see `time_interleaved`).
+//! the gather's add up to [`BenchSettings::min_seconds`] (at least five each, after one
+//! untimed warm-up pass each), and reports each one's fastest pass and `gather_over_floor`,
+//! the median ratio of the two passes of a round (see `time_interleaved`).
 
 use std::time::Instant;
 
@@ -67,7 +68,7 @@ pub struct BenchSettings {
     /// Brute force is skipped above this many photons (it is O(rays x photons)).
     pub brute_max_photons: usize,
     /// Each timing repeats passes over the rays, gather and floor in turn, until the gather's
-    /// add up to at least this long (and at least three rounds).
+    /// add up to at least this long (and at least five rounds).
     pub min_seconds: f64,
 }
 
@@ -101,6 +102,9 @@ pub struct BenchRow {
     pub floor_cpu_ns_per_disc: f64,
     /// Nodes, callbacks or photons tested per gathered disc.
     pub candidates_per_disc: f64,
+    /// Gather time over floor time: the median over the timing's rounds of one gather pass
+    /// over the floor pass next to it (see `time_interleaved`).
+    pub gather_over_floor: f64,
     pub threads: usize,
     /// Photon tracing, kD-tree and k-NN radius pass: shared by the backends of one count.
     pub trace_s: f64,
@@ -261,23 +265,27 @@ struct PassTime {
 }
 
 /// Times the gather and the floor in alternation: one untimed pass of each, then rounds of
-/// one pass each until the gather passes add up to `min_seconds` (and at least three rounds,
+/// one pass each until the gather passes add up to `min_seconds` (and at least five rounds,
 /// unless a pass alone takes `min_seconds`). Each gets its fastest pass: on a shared machine
-/// other guests slow passes down, never speed them up, and alternating puts both timings in
-/// the same stretch of the machine's load, so their ratio holds even when the load changes.
+/// other guests slow passes down, never speed them up. Alternating puts both in the same
+/// stretch of the machine's load; the third result, the median over the rounds of gather
+/// pass / floor pass, compares passes a few milliseconds apart and so holds best when the
+/// load changes (it hits the two differently: the floor streams its lists from memory).
 /// CPU time is the mean over the passes (the process clock ticks every 10 ms).
 fn time_interleaved(
     min_seconds: f64,
     mut gather: impl FnMut(),
     mut floor: impl FnMut(),
-) -> (PassTime, PassTime) {
+) -> (PassTime, PassTime, f64) {
     gather();
     floor();
     let mut best = [f64::INFINITY; 2];
     let mut total = [0.0f64; 2];
     let mut cpu = [0.0f64; 2];
+    let mut ratios = Vec::new();
     let mut rounds = 0u32;
     loop {
+        let mut pass_s = [0.0f64; 2];
         for (i, pass) in [&mut gather as &mut dyn FnMut(), &mut floor]
             .into_iter()
             .enumerate()
@@ -288,14 +296,17 @@ fn time_interleaved(
             cpu[i] += process_cpu_seconds() - c;
             total[i] += s;
             best[i] = best[i].min(s);
+            pass_s[i] = s;
         }
+        ratios.push(pass_s[0] / pass_s[1]);
         rounds += 1;
-        if total[0] >= min_seconds && (rounds >= 3 || best[0] >= min_seconds) {
+        if total[0] >= min_seconds && (rounds >= 5 || best[0] >= min_seconds) {
             let time = |i: usize| PassTime {
                 wall: best[i],
                 cpu: cpu[i] / rounds as f64,
             };
-            return (time(0), time(1));
+            ratios.sort_by(f64::total_cmp);
+            return (time(0), time(1), ratios[ratios.len() / 2]);
         }
     }
 }
@@ -462,7 +473,7 @@ fn run_in_pool(
             let lists = lists.get_or_insert_with(|| DiscLists::gather(&w, &map, &discs));
             let mut result = (0.0, Counters::default());
             let mut check = 0.0;
-            let (pass_s, floor_s) = time_interleaved(
+            let (pass_s, floor_s, gather_over_floor) = time_interleaved(
                 settings.min_seconds,
                 || result = gather_all(&w, &map, &discs),
                 || check = lists.evaluate(&map, &discs.radii2),
@@ -488,6 +499,7 @@ fn run_in_pool(
                 cpu_ns_per_disc: pass_s.cpu * 1e9 / gathered,
                 floor_cpu_ns_per_disc: floor_s.cpu * 1e9 / gathered,
                 candidates_per_disc: c.nodes_visited as f64 / gathered,
+                gather_over_floor,
                 threads,
                 trace_s,
                 kdtree_s,
@@ -521,7 +533,7 @@ fn run_in_pool(
 /// The rows as a plain-text table (the contract's columns, then candidates per disc).
 pub fn format_table(report: &BenchReport) -> String {
     let mut s = format!(
-        "{:<8} {:>10} {:>9} {:>11} {:>13} {:>11} {:>17} {:>11} {:>7} {:>9} {:>9}\n",
+        "{:<8} {:>10} {:>9} {:>11} {:>13} {:>11} {:>17} {:>11} {:>7} {:>9} {:>9} {:>12}\n",
         "backend",
         "photons",
         "build_s",
@@ -532,11 +544,12 @@ pub fn format_table(report: &BenchReport) -> String {
         "cand/disc",
         "threads",
         "cpu_ns",
-        "floor_cpu"
+        "floor_cpu",
+        "gather/floor"
     );
     for r in &report.rows {
         s += &format!(
-            "{:<8} {:>10} {:>9.4} {:>11.0} {:>13.1} {:>11.2} {:>17.2} {:>11.2} {:>7} {:>9.2} {:>9.2}\n",
+            "{:<8} {:>10} {:>9.4} {:>11.0} {:>13.1} {:>11.2} {:>17.2} {:>11.2} {:>7} {:>9.2} {:>9.2} {:>12.3}\n",
             r.backend,
             r.photons,
             r.build_s,
@@ -547,7 +560,8 @@ pub fn format_table(report: &BenchReport) -> String {
             r.candidates_per_disc,
             r.threads,
             r.cpu_ns_per_disc,
-            r.floor_cpu_ns_per_disc
+            r.floor_cpu_ns_per_disc,
+            r.gather_over_floor
         );
     }
     for n in &report.notes {
@@ -576,6 +590,8 @@ mod tests {
         for r in &report.rows {
             assert!(r.discs_per_ray > 0.0 && r.ns_per_disc > 0.0 && r.floor_ns_per_disc > 0.0);
             assert!(r.candidates_per_disc >= 1.0);
+            // A timing, so only its form is checked here (speed lives in benchmarks).
+            assert!(r.gather_over_floor.is_finite() && r.gather_over_floor > 0.0);
         }
     }
 
