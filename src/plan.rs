@@ -41,9 +41,10 @@ pub const BYTES_PER_TRACED_PHOTON: u64 = 68;
 /// once the wide nodes exist) and the wide nodes (~5 per photon measured: 240 bytes per wide
 /// node, one per ~48 photons), rounded up to 32.
 pub const BYTES_PER_BBH_NODE: u64 = 32;
-/// Bytes per photon of the photon discs: radius and radius squared (8), the BBH's leaf blocks
-/// (copies of `[x, y, z, r^2]`, 128 bytes per 8 discs, leaves of ~15 padded to 16: ~17, made
-/// after the kD-tree boxes are freed, so 16 here with the node's rounding), and a BBH node.
+/// Bytes per photon of the photon discs: radius and radius squared (8), the BBH's leaf quads
+/// (copies of `[x, y, z, r^2]`, 64 bytes per 4 discs, leaves of 8-16 padded to a multiple of
+/// 4: 16-21, made after the kD-tree boxes are freed, so 16 here with the node's rounding),
+/// and a BBH node.
 /// (Embree's BVH needs more, [`BYTES_PER_EMBREE_DISC`].) Measured peak RSS at 1e7 photons:
 /// docs/benchmarks.md.
 pub const BYTES_PER_DISC_NODE: u64 = 8 + 16 + BYTES_PER_BBH_NODE;
