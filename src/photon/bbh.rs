@@ -679,6 +679,33 @@ mod tests {
         check_segments(&pts, &radii, center, 50.0, 6, 6000);
     }
 
+    /// Trees of one to a few wide nodes: the traversal pairs a lone node with the empty
+    /// sentinel, and its leaf queue never fills a batch.
+    #[test]
+    fn small_trees_gather_exactly_the_brute_force_set() {
+        let mut rng = Rng::new(11, Domain::Test, 10);
+        for n in [1usize, 2, 15, 16, 17, 40, 100, 300] {
+            let (pts, radii) = random_cloud(n, 12 + n as u64, Vec3::ZERO, 1.0);
+            let tree = KdTree::build(&pts);
+            let radii: Vec<f32> = tree
+                .order()
+                .iter()
+                .map(|&i| radii[i as usize] * 20.0)
+                .collect();
+            let bbh = Bbh::build(&tree, &radii);
+            let mut hits = 0;
+            for s in 0..400 {
+                let o = (rand3(&mut rng) - 0.5) * 3.0;
+                let ray = Ray::new(o, rand_dir(&mut rng));
+                let expect = gather_brute(tree.points(), &radii, &ray, 0.0, 4.0);
+                let got = gather_bbh(&bbh, tree.points(), &radii, &ray, 0.0, 4.0);
+                assert_eq!(got, expect, "n = {n}, segment {s}");
+                hits += expect.len();
+            }
+            assert!(hits > 0, "n = {n}: the segments must gather photons");
+        }
+    }
+
     #[test]
     fn every_box_contains_its_subtree_and_every_photon_is_reached_once() {
         for n in [1usize, 5, 16, 17, 40, 5000] {
@@ -776,28 +803,5 @@ mod tests {
             bbh.visit_segment(&Ray::new(Vec3::ZERO, Vec3::X), -0.5, 0.5, |_| {}),
             1
         );
-    }
-}
-#[cfg(test)]
-mod fold_debug {
-    use super::*;
-    #[test]
-    fn fold_count() {
-        let mut rng = crate::rng::Rng::new(1, crate::rng::Domain::Test, 1);
-        let pts: Vec<Vec3> = (0..100000)
-            .map(|_| Vec3::new(rng.next_f32(), rng.next_f32(), rng.next_f32()))
-            .collect();
-        let tree = KdTree::build(&pts);
-        let radii = vec![0.01; pts.len()];
-        let b = Bbh::build(&tree, &radii);
-        let own0 = b.wide.iter().filter(|w| w.own.count == 0).count();
-        let leafy = b.wide.iter().filter(|w| w.leaves != 0).count();
-        eprintln!("wide {} own0 {} leafy {}", b.wide.len(), own0, leafy);
-        for w in b.wide.iter().filter(|w| w.leaves != 0).take(3) {
-            eprintln!(
-                "{:?} {:?} {:?} {:?}",
-                w.own.slots, w.own.count, w.first, w.len
-            );
-        }
     }
 }
