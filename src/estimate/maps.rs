@@ -6,7 +6,7 @@ use std::time::Instant;
 
 use crate::embree::{Device, DiscScene, EmbreeError};
 use crate::math::{Aabb, Ray, Vec3};
-use crate::photon::bbh::{Bbh, BlockVisitor, Visit, LEAF_SCAN};
+use crate::photon::bbh::{Bbh, BlockVisitor, Visit};
 use crate::photon::disc::{disc_hit, DiscHit, Gathered};
 use crate::photon::map::PhotonMap;
 use crate::photon::radius::{adaptive_radii_cancellable, fixed_radii};
@@ -83,9 +83,6 @@ impl SegmentLanes {
 /// Records a four-lane test may touch: four, the last row spilling one word into a fifth.
 const QUAD_OUT: usize = 5;
 
-/// Records a leaf's tests may touch: all its lanes but the last quad's, and that quad's.
-const LEAF_OUT: usize = (LEAF_SCAN as usize).div_ceil(4) * 4 - 4 + QUAD_OUT;
-
 /// The beam gather's [`BlockVisitor`]: tests every visited disc and appends the gathered ones
 /// to `hits`.
 struct BlockGather<'a> {
@@ -104,15 +101,14 @@ impl BlockVisitor for BlockGather<'_> {
                 let slots = f32x4::new(own.slots.map(f32::from_bits));
                 self.hits.len += seg.hit_quad_into(disc, slots, out);
             }
-            Visit::Leaf { start, quads, .. } => {
-                let out = self.hits.spare(LEAF_OUT);
+            Visit::Quads { refs, quads } => {
+                // Each quad writes its four lanes from the first free record on, five at most.
+                let out = self.hits.spare(4 * refs.len() + QUAD_OUT - 4);
                 let mut n = 0;
-                // The slots of the quad's lanes, advanced by 4 a quad (one add, not a splat).
-                let mut slots = i32x4::splat(start as i32) + i32x4::new([0, 1, 2, 3]);
-                for quad in quads {
-                    let disc = quad.lanes.map(f32x4::new);
+                for r in refs {
+                    let disc = quads[r.quad as usize].lanes.map(f32x4::new);
+                    let slots = i32x4::splat(r.slot as i32) + i32x4::new([0, 1, 2, 3]);
                     n += seg.hit_quad_into(disc, bytemuck::cast(slots), &mut out[n..]);
-                    slots += i32x4::splat(4);
                 }
                 self.hits.len += n;
             }

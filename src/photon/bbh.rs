@@ -10,9 +10,11 @@
 //! for a kD-tree node `n`, its children and its grandchildren, keeps the photons of `n` and of
 //! its inner children as its own, and holds the boxes of up to four grandchild subtrees, tested
 //! at once (four lanes). Subtrees of at most `LEAF_SCAN` photons are not divided further: their
-//! slots are contiguous (pre-order) and all go to the disc test, from copies of their discs
-//! packed into [`LeafQuad`]s in the hierarchy. No box is changed, merged or re-fitted: every
-//! box is a kD-tree node's box, and every subtree a kD-tree subtree.
+//! slots are contiguous (pre-order), and copies of their discs are packed into [`LeafQuad`]s in
+//! the hierarchy, four consecutive slots a quad, each quad with a bounding sphere. An
+//! overlapped leaf tests its quads' spheres in one four-lane step and runs the disc test on the
+//! quads whose spheres the segment crosses. No box is changed, merged or re-fitted: every box
+//! is a kD-tree node's box, and every subtree a kD-tree subtree.
 
 use super::kdtree::KdTree;
 use crate::math::{Aabb, Ray, Vec3};
@@ -44,6 +46,10 @@ const BATCH: usize = 16;
 
 /// Entries of the traversal's leaf queue: a power of two above `BATCH - 1 + 8 + 4`.
 const QUEUE: usize = 32;
+
+/// Entries of a leaf batch's quad list: a power of two, at least `4 BATCH` (each leaf has at
+/// most four quads).
+const QUAD_LIST: usize = 4 * BATCH;
 
 /// No wide node below this lane: an unused lane (a leaf lane's `inner` holds its first
 /// quad), and the slot of an own photon's padding lane.
@@ -86,11 +92,15 @@ pub struct OwnDiscs {
     pub count: u32,
 }
 
-/// Four consecutive discs of a leaf, copied into the hierarchy as one 64-byte record (one
-/// cache line), so that a leaf's disc test reads whole lines instead of four arrays at an
-/// unaligned slot each. `lanes` holds `[x, y, z, r^2]`, four lanes each (`r^2 = r * r` in
-/// f32, as for [`OwnDiscs::r2`]): one four-lane test per quad. A leaf's last quad is padded
-/// with discs at the origin with `r^2 = 0`, which no segment gathers.
+/// One 64-byte record (one cache line) of a leaf. A leaf is one record of bounding spheres
+/// followed by its quads:
+/// - A quad holds four consecutive discs, `lanes = [x, y, z, r^2]`, four lanes each (`r^2 =
+///   r * r` in f32, as for [`OwnDiscs::r2`]): one four-lane disc test per quad, reading one
+///   line instead of four arrays at an unaligned slot each. A leaf's last quad is padded with
+///   discs at the origin with `r^2 = -1`, which no segment gathers and which mark the padding.
+/// - The sphere record holds, in lane `k`, the centre and radius `[cx, cy, cz, R]` of a
+///   sphere around quad `k`'s discs (see `Bbh::leaf_spheres`); `R = -inf` past the last
+///   quad.
 #[derive(Clone, Copy, Debug, PartialEq)]
 #[repr(C, align(64))]
 pub struct LeafQuad {
@@ -98,19 +108,26 @@ pub struct LeafQuad {
 }
 
 const EMPTY_QUAD: LeafQuad = LeafQuad {
-    lanes: [[0.0; 4]; 4],
+    lanes: [[0.0; 4], [0.0; 4], [0.0; 4], [-1.0; 4]],
 };
+
+/// A quad a traversal reached: its index among the hierarchy's records and its first slot.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct QuadRef {
+    pub quad: u32,
+    pub slot: u32,
+}
 
 /// What a traversal step hands to the disc test.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum Visit<'a> {
     /// A wide node's own photons.
     Own(&'a OwnDiscs),
-    /// A whole overlapped leaf: the slots `start..start + len`, `len <= LEAF_SCAN`, and
-    /// their discs, slot `start + 4 q + j` in lane `j` of `quads[q]`.
-    Leaf {
-        start: u32,
-        len: u32,
+    /// The quads of overlapped leaves whose bounding spheres the segment crosses: for each
+    /// `r` of `refs`, lane `j` of `quads[r.quad]` holds the disc of slot `r.slot + j`, or
+    /// padding (`r^2 < 0`) past the leaf's last slot.
+    Quads {
+        refs: &'a [QuadRef],
         quads: &'a [LeafQuad],
     },
 }
@@ -128,6 +145,37 @@ impl<F: FnMut(Visit<'_>)> BlockVisitor for F {
     #[inline(always)]
     fn visit(&mut self, v: Visit<'_>) {
         self(v)
+    }
+}
+
+/// A segment splat over four lanes for the leaves' sphere tests: origin, unit direction, the
+/// padded bounds `[tmin - slack, tmax + slack]` and the slack itself.
+struct SphereLanes {
+    o: [wide::f32x4; 3],
+    w: [wide::f32x4; 3],
+    seg: [wide::f32x4; 2],
+    slack: wide::f32x4,
+}
+
+impl SphereLanes {
+    /// The lanes of a sphere record (`[cx, cy, cz, R]`) whose sphere, its radius grown by the
+    /// slack, the segment's line crosses at `t` within the padded bounds grown by the same
+    /// radius. Every quad holding a disc that [`disc_hit`](super::disc::disc_hit) gathers
+    /// passes: the disc's centre `x` lies within `R - r` of `c`, so a line within `r` of `x`
+    /// passes within `R` of `c`, and at a `t` within `R` of the disc's own. The slack covers
+    /// the rounding of both tests, as for the boxes (see `SLACK_EPSILONS`).
+    #[inline(always)]
+    fn crosses(&self, rec: &LeafQuad) -> u32 {
+        use wide::{f32x4, CmpGt, CmpLt};
+        let [cx, cy, cz, r] = rec.lanes.map(f32x4::new);
+        let (o, w) = (self.o, self.w);
+        let r = r + self.slack;
+        let (vx, vy, vz) = (cx - o[0], cy - o[1], cz - o[2]);
+        let t = vx * w[0] + vy * w[1] + vz * w[2];
+        let (px, py, pz) = (vx - w[0] * t, vy - w[1] * t, vz - w[2] * t);
+        let d2 = px * px + py * py + pz * pz;
+        let hit = t.cmp_gt(self.seg[0] - r) & t.cmp_lt(self.seg[1] + r) & d2.cmp_lt(r * r);
+        hit.move_mask() as u32
     }
 }
 
@@ -265,12 +313,13 @@ impl Bbh {
         leaf_lanes.sort_unstable();
         let n_quads = leaf_lanes
             .iter()
-            .map(|&(_, index, j)| (wide[index].len[j] as usize).div_ceil(4))
+            .map(|&(_, index, j)| 1 + (wide[index].len[j] as usize).div_ceil(4))
             .sum();
         let mut quads = Vec::with_capacity(n_quads);
         for &(first, index, j) in &leaf_lanes {
             let w = &mut wide[index];
             w.inner[j] = quads.len() as u32;
+            quads.push(Self::leaf_spheres(points, radii, first, w.len[j]));
             for q in (first..first + w.len[j]).step_by(4) {
                 let mut quad = EMPTY_QUAD;
                 for (lane, slot) in (q..(q + 4).min(first + w.len[j])).enumerate() {
@@ -289,6 +338,35 @@ impl Bbh {
             root: Box::new(root),
             extent,
         }
+    }
+
+    /// The sphere record of the leaf of slots `first..first + len`: lane `k` bounds quad `k`'s
+    /// discs, centred on their boxes' centre `c`, with `R >= |x_i - c| + r_i` for each (in f64,
+    /// then rounded up to f32).
+    fn leaf_spheres(points: &[Vec3], radii: &[f32], first: u32, len: u32) -> LeafQuad {
+        let mut rec = LeafQuad {
+            lanes: [[0.0; 4], [0.0; 4], [0.0; 4], [f32::NEG_INFINITY; 4]],
+        };
+        for (k, q) in (first..first + len).step_by(4).enumerate() {
+            let slots = q as usize..(q + 4).min(first + len) as usize;
+            let mut b = Aabb::EMPTY;
+            for i in slots.clone() {
+                b = b.union(&Aabb::new(points[i] - radii[i], points[i] + radii[i]));
+            }
+            let c = (b.min + b.max) * 0.5;
+            let r = slots
+                .map(|i| (points[i].as_dvec3() - c.as_dvec3()).length() + radii[i] as f64)
+                .fold(0.0f64, f64::max);
+            let mut r32 = r as f32;
+            if (r32 as f64) < r {
+                // The next f32 up (`r32 > 0` here; `f32::next_up` is newer than the MSRV).
+                r32 = f32::from_bits(r32.to_bits() + 1);
+            }
+            for (a, v) in [c.x, c.y, c.z, r32].into_iter().enumerate() {
+                rec.lanes[a][k] = v;
+            }
+        }
+        rec
     }
 
     fn empty_wide() -> Wide {
@@ -337,9 +415,9 @@ impl Bbh {
     }
 
     /// Visits every photon the segment `ray.origin + t ray.dir`, `t in [tmin, tmax]`, may
-    /// gather: the own photons of every wide node reached, and every slot of every leaf
-    /// subtree whose box the segment overlaps (boxes and segment padded by a few ulps, see
-    /// `SLACK_EPSILONS`); calls `visit(slot)` for each (the caller runs `disc_hit` on that
+    /// gather: the own photons of every wide node reached, and every slot of every leaf quad
+    /// whose sphere the segment crosses in a leaf whose box it overlaps (boxes, spheres and
+    /// segment padded by a few ulps, see `SLACK_EPSILONS`); calls `visit(slot)` for each (the caller runs `disc_hit` on that
     /// photon) and returns the number of slots visited. `ray.dir` must be the unit `w` given
     /// to `disc_hit`. No slot is visited twice.
     ///
@@ -364,9 +442,9 @@ impl Bbh {
     }
 
     /// [`visit_segment`](Self::visit_segment) by slot ranges: calls `visit(start, len)` for
-    /// the slots `start..start + len`, either one own photon (`len == 1`) or a whole
-    /// overlapped leaf subtree of at most `LEAF_SCAN` slots. The same slots, in the same
-    /// order, as `visit_segment`; returns their number.
+    /// the slots `start..start + len`, either one own photon (`len == 1`) or the discs of one
+    /// leaf quad (`len <= 4`). The same slots, in the same order, as `visit_segment`; returns
+    /// their number.
     pub fn visit_segment_ranges(
         &self,
         ray: &Ray,
@@ -374,21 +452,32 @@ impl Bbh {
         tmax: f32,
         mut visit: impl FnMut(u32, u32),
     ) -> u64 {
+        let mut slots = 0u64;
         let mut blocks = |v: Visit<'_>| match v {
             Visit::Own(own) => {
                 for &slot in &own.slots[..own.count as usize] {
                     visit(slot, 1);
+                    slots += 1;
                 }
             }
-            Visit::Leaf { start, len, .. } => visit(start, len),
+            Visit::Quads { refs, quads } => {
+                for r in refs {
+                    let r2 = quads[r.quad as usize].lanes[3];
+                    let len = r2.iter().filter(|&&r2| r2 >= 0.0).count() as u32;
+                    visit(r.slot, len);
+                    slots += len as u64;
+                }
+            }
         };
-        self.visit_segment_blocks(ray, tmin, tmax, &mut blocks)
+        self.visit_segment_blocks(ray, tmin, tmax, &mut blocks);
+        slots
     }
 
-    /// The traversal itself: hands `visitor` every reached wide node's own photons and
-    /// every overlapped leaf with its quads, so the caller can test four own photons or a
-    /// leaf's contiguous discs in one vectorised step; returns the number of slots visited
-    /// (padding not counted). The order is fixed by the hierarchy and the segment alone.
+    /// The traversal itself: hands `visitor` every reached wide node's own photons and the
+    /// quads of overlapped leaves whose spheres the segment crosses, so the caller can test
+    /// four discs in one vectorised step; returns the disc lanes handed over (a quad's
+    /// padding included: testing it costs the same). The order is fixed by the hierarchy and
+    /// the segment alone.
     ///
     /// Two things keep the per-node dependency chain (pop, load, slab test, push: ~100
     /// cycles, measured) from setting the pace:
@@ -397,6 +486,9 @@ impl Bbh {
     /// - Overlapped leaves wait in a small queue, written without a branch like the stack,
     ///   and are tested `BATCH` at a time, so the disc tests run in a loop of fixed length
     ///   instead of one whose length (0 to 4 leaves per node) mispredicted about once a node.
+    ///
+    /// A leaf's quad spheres skip about a third of its quads (35% of the quads at 1e6
+    /// photons of the benchmark; see `visit_leaves`).
     pub fn visit_segment_blocks(
         &self,
         ray: &Ray,
@@ -435,19 +527,11 @@ impl Bbh {
             return 0;
         }
         let mut visited = 0u64;
-        // Visits a queued leaf; returns its number of discs.
-        let leaf = |visitor: &mut _, (q, start, len): (u32, u32, u32)| {
-            let q = q as usize;
-            let n = (len as usize).div_ceil(4);
-            BlockVisitor::visit(
-                visitor,
-                Visit::Leaf {
-                    start,
-                    len,
-                    quads: &self.quads[q..q + n],
-                },
-            );
-            len as u64
+        let spheres = SphereLanes {
+            o: [o.x, o.y, o.z].map(f32x4::splat),
+            w: [ray.dir.x, ray.dir.y, ray.dir.z].map(f32x4::splat),
+            seg: [seg0, seg1],
+            slack: f32x4::splat(slack),
         };
         // The stack without a branch per push: every lane's wide node is written and the top
         // advances only past the overlapped inner ones; `top & (STACK - 1)` never wraps
@@ -458,6 +542,7 @@ impl Bbh {
         // batches at most `BATCH - 1 + 8` wait and 4 more are written past the tail.
         let mut queue = [(0u32, 0u32, 0u32); QUEUE];
         let (mut head, mut tail) = (0usize, 0usize);
+        let mut list = [QuadRef::default(); QUAD_LIST];
         let sentinel = (self.wide.len() - 1) as u32;
         while top > 0 {
             let mut ids = [sentinel; 2];
@@ -499,16 +584,57 @@ impl Bbh {
                 }
             }
             if tail - head >= BATCH {
-                for k in head..head + BATCH {
-                    visited += leaf(visitor, queue[k & (QUEUE - 1)]);
-                }
+                let batch: [_; BATCH] = std::array::from_fn(|i| queue[(head + i) & (QUEUE - 1)]);
+                visited += self.visit_leaves(&spheres, &batch, &mut list, visitor);
                 head += BATCH;
             }
         }
-        for k in head..tail {
-            visited += leaf(visitor, queue[k & (QUEUE - 1)]);
+        // Fewer than `BATCH` remain (a batch runs as soon as `BATCH` wait).
+        let rest: [_; BATCH] = std::array::from_fn(|i| queue[(head + i) & (QUEUE - 1)]);
+        visited + self.visit_leaves(&spheres, &rest[..tail - head], &mut list, visitor)
+    }
+
+    /// The leaf stage of a traversal, on at most `BATCH` queued leaves `(sphere record, first
+    /// slot, discs)`: reads all their records first, then tests each leaf's quad spheres in
+    /// one four-lane step and hands the visitor, in one [`Visit::Quads`], every quad whose
+    /// sphere the segment crosses; returns the disc lanes tested (padding included: it costs
+    /// the same).
+    ///
+    /// Reading the records before the tests puts their cache misses in flight together; read
+    /// by the tests as they came, they were waited for one leaf at a time (measured: see
+    /// docs/benchmarks.md).
+    #[inline(always)]
+    fn visit_leaves(
+        &self,
+        spheres: &SphereLanes,
+        leaves: &[(u32, u32, u32)],
+        list: &mut [QuadRef; QUAD_LIST],
+        visitor: &mut impl BlockVisitor,
+    ) -> u64 {
+        for &(rec, _, len) in leaves {
+            for q in rec..=rec + len.div_ceil(4) {
+                std::hint::black_box(self.quads[q as usize].lanes[0][0]);
+            }
         }
-        visited
+        // Written without a branch, like the stack: every lane's entry is written and the end
+        // advances past the crossed ones only (lanes past a leaf's last quad never are).
+        let mut n = 0usize;
+        for &(rec, start, _) in leaves {
+            let m = spheres.crosses(&self.quads[rec as usize]);
+            for k in 0..4u32 {
+                list[n & (QUAD_LIST - 1)] = QuadRef {
+                    quad: rec + 1 + k,
+                    slot: start + 4 * k,
+                };
+                n += ((m >> k) & 1) as usize;
+            }
+        }
+        let refs = &list[..n.min(QUAD_LIST)];
+        visitor.visit(Visit::Quads {
+            refs,
+            quads: &self.quads,
+        });
+        4 * refs.len() as u64
     }
 }
 
@@ -723,7 +849,8 @@ mod tests {
                 }
             }
             // Own photons and leaf lanes partition the slots: none left out, none twice. A
-            // leaf's blocks hold its discs, lane by lane, and padding that gathers nothing.
+            // leaf's quads hold its discs, lane by lane, and padding that gathers nothing;
+            // its sphere record bounds each quad's discs and no lane past its last quad.
             let mut seen = vec![0u32; n];
             for w in &bbh.wide {
                 for &s in &w.own.slots[..w.own.count as usize] {
@@ -731,8 +858,28 @@ mod tests {
                 }
                 for j in 0..4 {
                     if w.leaves >> j & 1 == 1 {
-                        let quads = &bbh.quads[w.inner[j] as usize..];
-                        for k in 0..(w.len[j] as usize).div_ceil(4) * 4 {
+                        let spheres = bbh.quads[w.inner[j] as usize].lanes;
+                        let n_quads = (w.len[j] as usize).div_ceil(4);
+                        for (k, &r) in spheres[3].iter().enumerate() {
+                            if k >= n_quads {
+                                assert_eq!(r, f32::NEG_INFINITY, "lane {k} past the last quad");
+                                continue;
+                            }
+                            let c = glam::DVec3::new(
+                                spheres[0][k] as f64,
+                                spheres[1][k] as f64,
+                                spheres[2][k] as f64,
+                            );
+                            let first = w.first[j] as usize + 4 * k;
+                            let end = (first + 4).min((w.first[j] + w.len[j]) as usize);
+                            let discs = tree.points()[first..end].iter().zip(&radii[first..end]);
+                            for (x, &rx) in discs {
+                                let reach = (x.as_dvec3() - c).length() + rx as f64;
+                                assert!(reach <= r as f64, "sphere {k} leaves out {x}");
+                            }
+                        }
+                        let quads = &bbh.quads[w.inner[j] as usize + 1..];
+                        for k in 0..n_quads * 4 {
                             let q = quads[k / 4].lanes;
                             let (x, r2) = (
                                 Vec3::new(q[0][k % 4], q[1][k % 4], q[2][k % 4]),
@@ -744,7 +891,7 @@ mod tests {
                                 let r = radii[s as usize];
                                 assert_eq!((x, r2), (tree.points()[s as usize], r * r));
                             } else {
-                                assert_eq!(r2, 0.0, "padding lane {k} of a leaf of {}", w.len[j]);
+                                assert_eq!(r2, -1.0, "padding lane {k} of a leaf of {}", w.len[j]);
                             }
                         }
                     }
