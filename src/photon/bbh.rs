@@ -40,12 +40,13 @@ pub const LEAF_SCAN: u32 = 16;
 /// balanced tree of 2^66 photons; `build` checks it).
 const STACK: usize = 256;
 
-/// Leaves a traversal tests per batch (see [`Bbh::visit_segment_blocks`]; 8 and 24 measured
-/// no different).
-const BATCH: usize = 16;
+/// Leaves a traversal tests per batch (see [`Bbh::visit_segment_blocks`]). With their records
+/// read ahead of the tests, 32 measured ~3% faster than 16 at 1e6 photons (more misses in
+/// flight at once), 64 no faster again.
+const BATCH: usize = 32;
 
 /// Entries of the traversal's leaf queue: a power of two above `BATCH - 1 + 8 + 4`.
-const QUEUE: usize = 32;
+const QUEUE: usize = 64;
 
 /// Entries of a leaf batch's quad list: a power of two, at least `4 BATCH` (each leaf has at
 /// most four quads).
@@ -611,9 +612,12 @@ impl Bbh {
         list: &mut [QuadRef; QUAD_LIST],
         visitor: &mut impl BlockVisitor,
     ) -> u64 {
-        for &(rec, _, len) in leaves {
-            for q in rec..=rec + len.div_ceil(4) {
-                std::hint::black_box(self.quads[q as usize].lanes[0][0]);
+        // Five lines a leaf whatever its length (its sphere record and up to four quads; past
+        // the end, the next leaf's), so the loop has no branch to mispredict.
+        let last = self.quads.len() - 1;
+        for &(rec, _, _) in leaves {
+            for k in 0..5 {
+                std::hint::black_box(self.quads[(rec as usize + k).min(last)].lanes[0][0]);
             }
         }
         // Written without a branch, like the stack: every lane's entry is written and the end
