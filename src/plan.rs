@@ -41,10 +41,12 @@ pub const BYTES_PER_TRACED_PHOTON: u64 = 68;
 /// once the wide nodes exist) and the wide nodes (~5 per photon measured: 240 bytes per wide
 /// node, one per ~48 photons), rounded up to 32.
 pub const BYTES_PER_BBH_NODE: u64 = 32;
-/// Bytes per photon of the photon discs: radius and radius squared (8), the BBH's leaf quads
+/// Bytes per photon of the photon discs: radius and radius squared (8), the BBH's leaf records
 /// (copies of `[x, y, z, r^2]`, 64 bytes per 4 discs, leaves of 8-16 padded to a multiple of
-/// 4: 16-21, made after the kD-tree boxes are freed, so 16 here with the node's rounding),
-/// and a BBH node.
+/// 4, and one 64-byte record of quad spheres per leaf: 20-29) and a BBH node. The leaf
+/// records are made after the kD-tree boxes are freed, so the build's peak is the larger of
+/// boxes and wide nodes (~29) and wide nodes and leaf records (~25-34): the 16 here and the
+/// node's 32 cover both.
 /// (Embree's BVH needs more, [`BYTES_PER_EMBREE_DISC`].) Measured peak RSS at 1e7 photons:
 /// docs/benchmarks.md.
 pub const BYTES_PER_DISC_NODE: u64 = 8 + 16 + BYTES_PER_BBH_NODE;

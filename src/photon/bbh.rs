@@ -488,8 +488,8 @@ impl Bbh {
     ///   and are tested `BATCH` at a time, so the disc tests run in a loop of fixed length
     ///   instead of one whose length (0 to 4 leaves per node) mispredicted about once a node.
     ///
-    /// A leaf's quad spheres skip about a third of its quads (35% of the quads at 1e6
-    /// photons of the benchmark; see `visit_leaves`).
+    /// A leaf's quad spheres spare about 40% of its quads the disc test (at 1e6 photons of
+    /// the benchmark, 2.25 of a leaf's 4 quads remain; see docs/benchmarks.md).
     pub fn visit_segment_blocks(
         &self,
         ray: &Ray,
