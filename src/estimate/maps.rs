@@ -139,12 +139,13 @@ fn disc_lanes(
 }
 
 /// The gathered discs of a gather, in gather order, with room to spare: the branch-free
-/// writers fill up to a leaf's worth of entries past the last hit, so the storage beyond
-/// [`len`](Self::len) is scratch, kept initialised and reused across [`clear`](Self::clear)s
-/// (re-filling it per segment cost more than the disc tests, measured). 256 entries to start
-/// with, doubled when a gather needs more; a plain `Vec`, not a `SmallVec`, whose every access
-/// tested which storage it was in (callgrind). The beam estimate keeps one per thread across
-/// rays (see [`crate::estimate::beam::Beam::gather_segment`]).
+/// writers fill up to a batch of quads' worth of entries past the last hit, so the storage
+/// beyond [`len`](Self::len) is scratch, kept initialised and reused across
+/// [`clear`](Self::clear)s (re-filling it per segment cost more than the disc tests,
+/// measured). 256 entries to start with, doubled when a gather needs more; a plain `Vec`, not
+/// a `SmallVec`, whose every access tested which storage it was in (callgrind). The beam
+/// estimate keeps one per thread across rays (see
+/// [`crate::estimate::beam::Beam::gather_segment`]).
 #[derive(Clone, Debug)]
 pub struct Hits {
     slots: Vec<Gathered>,

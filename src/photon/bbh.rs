@@ -52,8 +52,8 @@ const QUEUE: usize = 64;
 /// most four quads).
 const QUAD_LIST: usize = 4 * BATCH;
 
-/// No wide node below this lane: an unused lane (a leaf lane's `inner` holds its first
-/// quad), and the slot of an own photon's padding lane.
+/// No wide node below this lane: an unused lane (a leaf lane's `inner` holds its sphere
+/// record), and the slot of an own photon's padding lane.
 const NO_NODE: u32 = u32::MAX;
 
 /// One wide node: the boxes of up to four kD-tree subtrees (structure of arrays, so one
@@ -67,7 +67,8 @@ struct Wide {
     /// First slot and length of each lane's kD-tree subtree.
     first: [u32; 4],
     len: [u32; 4],
-    /// The wide node of an inner lane; for a leaf lane, its first [`LeafBlock`].
+    /// The wide node of an inner lane; for a leaf lane, its sphere record in `Bbh::quads`
+    /// (its quads follow).
     inner: [u32; 4],
     /// The photons the node tests itself.
     own: OwnDiscs,
@@ -360,7 +361,8 @@ impl Bbh {
                 .fold(0.0f64, f64::max);
             let mut r32 = r as f32;
             if (r32 as f64) < r {
-                // The next f32 up (`r32 > 0` here; `f32::next_up` is newer than the MSRV).
+                // The next f32 up (`r32` is finite and not negative; `f32::next_up` is newer
+                // than the MSRV).
                 r32 = f32::from_bits(r32.to_bits() + 1);
             }
             for (a, v) in [c.x, c.y, c.z, r32].into_iter().enumerate() {
@@ -418,9 +420,9 @@ impl Bbh {
     /// Visits every photon the segment `ray.origin + t ray.dir`, `t in [tmin, tmax]`, may
     /// gather: the own photons of every wide node reached, and every slot of every leaf quad
     /// whose sphere the segment crosses in a leaf whose box it overlaps (boxes, spheres and
-    /// segment padded by a few ulps, see `SLACK_EPSILONS`); calls `visit(slot)` for each (the caller runs `disc_hit` on that
-    /// photon) and returns the number of slots visited. `ray.dir` must be the unit `w` given
-    /// to `disc_hit`. No slot is visited twice.
+    /// segment padded by a few ulps, see `SLACK_EPSILONS`); calls `visit(slot)` for each (the
+    /// caller runs `disc_hit` on that photon) and returns the number of slots visited.
+    /// `ray.dir` must be the unit `w` given to `disc_hit`. No slot is visited twice.
     ///
     /// Wide nodes are visited depth first, two a step, from a fixed stack of `STACK` entries
     /// (`build` checks the depth), leaves in batches (see
@@ -539,9 +541,9 @@ impl Bbh {
         // (`build` checks the depth against `STACK`) and only spares the bounds checks.
         let mut stack = [0u32; STACK];
         let mut top = 1usize;
-        // Overlapped leaves, `(first quad, first slot, discs)`, in a ring: between two
-        // batches at most `BATCH - 1 + 8` wait and 4 more are written past the tail.
-        let mut queue = [(0u32, 0u32, 0u32); QUEUE];
+        // Overlapped leaves, `(sphere record, first slot)`, in a ring: between two batches at
+        // most `BATCH - 1 + 8` wait and 4 more are written past the tail.
+        let mut queue = [(0u32, 0u32); QUEUE];
         let (mut head, mut tail) = (0usize, 0usize);
         let mut list = [QuadRef::default(); QUAD_LIST];
         let sentinel = (self.wide.len() - 1) as u32;
@@ -569,7 +571,7 @@ impl Bbh {
             for (w, m) in ws.iter().zip(ms) {
                 let leaves = m & w.leaves;
                 for j in 0..4 {
-                    queue[tail & (QUEUE - 1)] = (w.inner[j], w.first[j], w.len[j]);
+                    queue[tail & (QUEUE - 1)] = (w.inner[j], w.first[j]);
                     tail += ((leaves >> j) & 1) as usize;
                 }
             }
@@ -596,7 +598,7 @@ impl Bbh {
     }
 
     /// The leaf stage of a traversal, on at most `BATCH` queued leaves `(sphere record, first
-    /// slot, discs)`: reads all their records first, then tests each leaf's quad spheres in
+    /// slot)`: reads all their records first, then tests each leaf's quad spheres in
     /// one four-lane step and hands the visitor, in one [`Visit::Quads`], every quad whose
     /// sphere the segment crosses; returns the disc lanes tested (padding included: it costs
     /// the same).
@@ -608,14 +610,14 @@ impl Bbh {
     fn visit_leaves(
         &self,
         spheres: &SphereLanes,
-        leaves: &[(u32, u32, u32)],
+        leaves: &[(u32, u32)],
         list: &mut [QuadRef; QUAD_LIST],
         visitor: &mut impl BlockVisitor,
     ) -> u64 {
         // Five lines a leaf whatever its length (its sphere record and up to four quads; past
         // the end, the next leaf's), so the loop has no branch to mispredict.
         let last = self.quads.len() - 1;
-        for &(rec, _, _) in leaves {
+        for &(rec, _) in leaves {
             for k in 0..5 {
                 std::hint::black_box(self.quads[(rec as usize + k).min(last)].lanes[0][0]);
             }
@@ -623,7 +625,7 @@ impl Bbh {
         // Written without a branch, like the stack: every lane's entry is written and the end
         // advances past the crossed ones only (lanes past a leaf's last quad never are).
         let mut n = 0usize;
-        for &(rec, start, _) in leaves {
+        for &(rec, start) in leaves {
             let m = spheres.crosses(&self.quads[rec as usize]);
             for k in 0..4u32 {
                 list[n & (QUAD_LIST - 1)] = QuadRef {
