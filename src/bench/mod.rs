@@ -13,8 +13,9 @@
 //! - `rays_per_s`, `ns_per_disc`: the full beam estimate of every camera ray's first segment
 //!   ([`Beam::gather_segment`]: medium intervals, traversal, disc tests and contributions),
 //!   divided by rays and by gathered discs.
-//! - `candidates_per_disc`: nodes (BBH), callbacks (Embree) or photons (brute) tested per
-//!   gathered disc.
+//! - `candidates_per_disc`: discs tested per gathered disc: for the BBH its nodes' own
+//!   photons and every lane of every leaf quad tested (padding included), for Embree its
+//!   callbacks, for brute force every photon.
 //! - `floor_ns_per_disc`: the same rays' contributions evaluated from precomputed disc lists
 //!   ([`DiscTerms::contribution`] on every `(slot, hit)`: kernel, transmittance, phase,
 //!   power): the work any method must do, with the search taken away.
@@ -100,7 +101,7 @@ pub struct BenchRow {
     /// sharing the cores, unlike the wall-clock columns.
     pub cpu_ns_per_disc: f64,
     pub floor_cpu_ns_per_disc: f64,
-    /// Nodes, callbacks or photons tested per gathered disc.
+    /// Discs tested (BBH lanes, Embree callbacks, brute-force photons) per gathered disc.
     pub candidates_per_disc: f64,
     /// Gather time over floor time: the median over the timing's rounds of one gather pass
     /// over the floor pass next to it (see `time_interleaved`).
