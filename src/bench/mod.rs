@@ -281,7 +281,7 @@ fn time_interleaved(
     gather();
     floor();
     let mut best = [f64::INFINITY; 2];
-    let mut total = [0.0f64; 2];
+    let mut gather_total = 0.0f64;
     let mut cpu = [0.0f64; 2];
     let mut ratios = Vec::new();
     let mut rounds = 0u32;
@@ -295,13 +295,13 @@ fn time_interleaved(
             pass();
             let s = t.elapsed().as_secs_f64();
             cpu[i] += process_cpu_seconds() - c;
-            total[i] += s;
             best[i] = best[i].min(s);
             pass_s[i] = s;
         }
         ratios.push(pass_s[0] / pass_s[1]);
+        gather_total += pass_s[0];
         rounds += 1;
-        if total[0] >= min_seconds && (rounds >= 5 || best[0] >= min_seconds) {
+        if gather_total >= min_seconds && (rounds >= 5 || best[0] >= min_seconds) {
             let time = |i: usize| PassTime {
                 wall: best[i],
                 cpu: cpu[i] / rounds as f64,

@@ -7,7 +7,7 @@ use std::time::Instant;
 use crate::embree::{Device, DiscScene, EmbreeError};
 use crate::math::{Aabb, Ray, Vec3};
 use crate::photon::bbh::{Bbh, BlockVisitor, Visit};
-use crate::photon::disc::{disc_hit, DiscHit, Gathered};
+use crate::photon::disc::{disc_hit, project_lanes, DiscHit, Gathered};
 use crate::photon::map::PhotonMap;
 use crate::photon::radius::{adaptive_radii_cancellable, fixed_radii};
 use crate::photon::trace::{trace_photons_cancellable, MapKind, TraceSettings};
@@ -116,11 +116,10 @@ impl BlockVisitor for BlockGather<'_> {
     }
 }
 
-/// [`disc_hit`]'s arithmetic lane by lane over four discs: `[x, y, z, r^2]` of the discs,
-/// the ray's origin and unit direction, and `[tmin, tmax]`, each splat over the lanes.
-/// Returns `t`, `d2` and the mask of gathered lanes. The same expressions in the same order
-/// as `disc_hit` (`wide` fuses nothing, nor do glam's Vec3 ops), so every lane rounds exactly
-/// as the scalar test does.
+/// [`disc_hit`] lane by lane over four discs: `[x, y, z, r^2]` of the discs, the ray's
+/// origin and unit direction, and `[tmin, tmax]`, each splat over the lanes. Returns `t`,
+/// `d2` (from [`project_lanes`], which rounds as `disc_hit` does) and the mask of gathered
+/// lanes.
 #[inline(always)]
 fn disc_lanes(
     disc: [f32x4; 4],
@@ -130,10 +129,7 @@ fn disc_lanes(
 ) -> (f32x4, f32x4, f32x4) {
     use wide::{CmpGt, CmpLt};
     let [x, y, z, r2] = disc;
-    let (vx, vy, vz) = (x - o[0], y - o[1], z - o[2]);
-    let t = vx * w[0] + vy * w[1] + vz * w[2];
-    let (px, py, pz) = (vx - w[0] * t, vy - w[1] * t, vz - w[2] * t);
-    let d2 = px * px + py * py + pz * pz;
+    let (t, d2) = project_lanes([x, y, z], o, w);
     let hit = t.cmp_gt(range[0]) & t.cmp_lt(range[1]) & d2.cmp_lt(r2);
     (t, d2, hit)
 }

@@ -170,12 +170,8 @@ impl SphereLanes {
     fn crosses(&self, rec: &LeafQuad) -> u32 {
         use wide::{f32x4, CmpGt, CmpLt};
         let [cx, cy, cz, r] = rec.lanes.map(f32x4::new);
-        let (o, w) = (self.o, self.w);
         let r = r + self.slack;
-        let (vx, vy, vz) = (cx - o[0], cy - o[1], cz - o[2]);
-        let t = vx * w[0] + vy * w[1] + vz * w[2];
-        let (px, py, pz) = (vx - w[0] * t, vy - w[1] * t, vz - w[2] * t);
-        let d2 = px * px + py * py + pz * pz;
+        let (t, d2) = super::disc::project_lanes([cx, cy, cz], self.o, self.w);
         let hit = t.cmp_gt(self.seg[0] - r) & t.cmp_lt(self.seg[1] + r) & d2.cmp_lt(r * r);
         hit.move_mask() as u32
     }

@@ -67,6 +67,24 @@ pub fn disc_hit(origin: Vec3, w: Vec3, tmin: f32, tmax: f32, x: Vec3, r2: f32) -
     (d2 < r2).then_some(DiscHit { t, d2 })
 }
 
+/// [`disc_hit`]'s projection lane by lane over four points `[x, y, z]`: the ray parameter `t`
+/// of each point's projection onto the line `o + t w` (unit `w`) and its squared distance
+/// `d2` from it, `o` and `w` splat over the lanes. The same expressions in the same order as
+/// `disc_hit` (`wide` fuses nothing, nor do glam's Vec3 ops), so every lane rounds exactly as
+/// the scalar test does. Shared by the beam gather's disc test and the BBH's quad spheres.
+#[inline(always)]
+pub fn project_lanes(
+    p: [wide::f32x4; 3],
+    o: [wide::f32x4; 3],
+    w: [wide::f32x4; 3],
+) -> (wide::f32x4, wide::f32x4) {
+    let [x, y, z] = p;
+    let (vx, vy, vz) = (x - o[0], y - o[1], z - o[2]);
+    let t = vx * w[0] + vy * w[1] + vz * w[2];
+    let (px, py, pz) = (vx - w[0] * t, vy - w[1] * t, vz - w[2] * t);
+    (t, px * px + py * py + pz * pz)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
