@@ -26,6 +26,7 @@ pub mod photon;
 pub mod plan;
 pub mod render;
 pub mod rng;
+pub mod sampler;
 pub mod scene;
 pub mod stats;
 pub mod sweep;

@@ -7,7 +7,7 @@ use std::f32::consts::PI;
 
 use crate::geometry::TriMesh;
 use crate::math::{Frame, Ray, Rgb, Vec3};
-use crate::rng::Rng;
+use crate::sampler::Sampler;
 use crate::scene::LightDesc;
 
 /// An emissive shape: its triangles with an area cdf for uniform area sampling.
@@ -120,17 +120,26 @@ impl AreaLight {
         *self.cdf.last().unwrap_or(&0.0)
     }
 
-    /// A uniformly distributed point on the shape and its unit normal.
-    pub fn sample_point(&self, u: (f32, f32, f32)) -> (Vec3, Vec3) {
+    /// A uniformly distributed point on the shape and its unit normal. `u.0` picks the
+    /// triangle by area and, rescaled to its share of the area, places the point with `u.1`:
+    /// two numbers, so a stratified pair stays stratified over the whole shape.
+    pub fn sample_point(&self, u: (f32, f32)) -> (Vec3, Vec3) {
         let target = u.0 * self.area();
         let i = self
             .cdf
             .partition_point(|&c| c <= target)
             .min(self.triangles.len() - 1);
+        let before = if i == 0 { 0.0 } else { self.cdf[i - 1] };
+        let share = self.cdf[i] - before;
+        let u0 = if share > 0.0 {
+            ((target - before) / share).clamp(0.0, 1.0)
+        } else {
+            0.5
+        };
         let [a, b, c] = self.triangles[i];
         // Uniform triangle sampling (square-root parametrisation).
-        let s = u.1.sqrt();
-        let (b0, b1) = (1.0 - s, u.2 * s);
+        let s = u0.sqrt();
+        let (b0, b1) = (1.0 - s, u.1 * s);
         let p = a * b0 + b * b1 + c * (1.0 - b0 - b1);
         let n = (b - a).cross(c - a).normalize();
         (p, n)
@@ -183,8 +192,8 @@ impl Light {
         }
     }
 
-    /// Samples incident light at `p` (next-event estimation).
-    pub fn sample_li(&self, p: Vec3, u: (f32, f32, f32)) -> Option<LightSample> {
+    /// Samples incident light at `p` (next-event estimation) from the pair `u`.
+    pub fn sample_li(&self, p: Vec3, u: (f32, f32)) -> Option<LightSample> {
         match self {
             Light::Point {
                 position,
@@ -251,13 +260,13 @@ impl Light {
 
     /// Emits a photon: origin and direction sampled in proportion to emitted power, with
     /// `power = Le cos / (pdf_pos pdf_dir)` so that its expectation is [`power`](Self::power).
-    pub fn sample_emission(&self, rng: &mut Rng) -> Option<Emission> {
+    pub fn sample_emission(&self, sampler: &mut Sampler) -> Option<Emission> {
         match self {
             Light::Point {
                 position,
                 intensity,
             } => {
-                let dir = uniform_sphere(rng.next_2d());
+                let dir = uniform_sphere(sampler.next_2d());
                 Some(Emission {
                     ray: Ray::new(*position, dir),
                     power: *intensity * (4.0 * PI),
@@ -271,9 +280,10 @@ impl Light {
                 cos_start,
             } => {
                 // Uniform in the cone's solid angle, weighted by the falloff.
-                let cos = 1.0 - rng.next_f32() * (1.0 - cos_cone);
+                let (u1, u2) = sampler.next_2d();
+                let cos = 1.0 - u1 * (1.0 - cos_cone);
                 let sin = (1.0 - cos * cos).max(0.0).sqrt();
-                let phi = 2.0 * PI * rng.next_f32();
+                let phi = 2.0 * PI * u2;
                 let local = Vec3::new(sin * phi.cos(), sin * phi.sin(), cos);
                 let dir = Frame::from_normal(*axis).to_world(local).normalize();
                 let solid_angle = 2.0 * PI * (1.0 - cos_cone);
@@ -284,9 +294,9 @@ impl Light {
                 })
             }
             Light::Area(a) => {
-                let (p, n) = a.sample_point((rng.next_f32(), rng.next_f32(), rng.next_f32()));
+                let (p, n) = a.sample_point(sampler.next_2d());
                 // Cosine-weighted direction: Le cos / (1/A * cos/pi) = pi A Le.
-                let (u1, u2) = rng.next_2d();
+                let (u1, u2) = sampler.next_2d();
                 let r = u1.sqrt();
                 let phi = 2.0 * PI * u2;
                 let local = Vec3::new(r * phi.cos(), r * phi.sin(), (1.0 - u1).max(0.0).sqrt());
@@ -303,7 +313,7 @@ impl Light {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::rng::Domain;
+    use crate::rng::{Domain, Rng};
     use crate::scene::Geometry;
 
     #[test]
@@ -329,7 +339,7 @@ mod tests {
         }
         assert!((l.power().x as f64 / sum - 1.0).abs() < 1e-3);
         // Emission sampling averages to the same power.
-        let mut rng = Rng::new(0, Domain::Test, 0);
+        let mut rng = Sampler::independent(Rng::new(0, Domain::Test, 0));
         let m = 200_000;
         let mean: f64 = (0..m)
             .map(|_| l.sample_emission(&mut rng).unwrap().power.x as f64)
@@ -355,9 +365,7 @@ mod tests {
         let m = 200_000;
         let mut est = 0.0f64;
         for _ in 0..m {
-            if let Some(s) =
-                l.sample_li(Vec3::ZERO, (rng.next_f32(), rng.next_f32(), rng.next_f32()))
-            {
+            if let Some(s) = l.sample_li(Vec3::ZERO, rng.next_2d()) {
                 est += (s.weight.x * s.wi.y) as f64;
             }
         }

@@ -42,7 +42,7 @@ enum Command {
         #[arg(short = 'o', long = "output")]
         output: Vec<PathBuf>,
         /// Override integrator.estimator.
-        #[arg(long, value_parser = ["beam", "conventional", "path"])]
+        #[arg(long, value_parser = ["beam", "conventional", "path", "analytic"])]
         estimator: Option<String>,
         /// Override any scene key by its dotted path, e.g. medium.0.g=0.8 (repeatable).
         #[arg(long = "set", value_name = "KEY=VALUE")]

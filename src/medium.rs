@@ -11,9 +11,12 @@
 
 use smallvec::SmallVec;
 
-use crate::math::{Aabb, Ray, Rgb, Vec3};
-use crate::phase::HenyeyGreenstein;
-use crate::rng::Rng;
+use crate::math::{Aabb, DVec3, Ray, Rgb, Vec3};
+use crate::phase::{HenyeyGreenstein, PhaseToward};
+use crate::sampler::Sampler;
+
+/// The largest f32 below 1.
+const ONE_MINUS_EPSILON: f32 = 1.0 - f32::EPSILON / 2.0;
 use crate::scene::Scene;
 
 /// One homogeneous medium.
@@ -45,6 +48,98 @@ pub enum FreeFlight {
     Scatter { t: f32, medium: u32, weight: Rgb },
     /// The segment was crossed; `weight = Tr(segment) / P(crossing)`.
     Pass { weight: Rgb },
+}
+
+/// The optical depth along a ray from its origin, as a function of `t`: the ray's medium
+/// pieces, each `sigma_t` over `[start, start + length]`, so that
+/// `tau(t) = sum_k sigma_t,k clamp(t - start_k, 0, length_k)` (f32: the pieces are few and
+/// each term is exact to f32 precision; `length` may be infinite, `t` never is).
+///
+/// Built once per camera segment and evaluated per photon disc: the beam estimate's
+/// transmittance `Tr(0, t_i)` to a disc anywhere on the segment, inside a medium or not.
+#[derive(Clone, Debug, Default)]
+pub struct DepthProfile {
+    pieces: SmallVec<[DepthPiece; 4]>,
+    grey: bool,
+}
+
+/// One medium piece of a [`DepthProfile`].
+#[derive(Clone, Copy, Debug)]
+pub struct DepthPiece {
+    start: f32,
+    length: f32,
+    sigma_t: Rgb,
+}
+
+impl DepthPiece {
+    /// This piece's optical depth up to `t`, first channel (the grey case).
+    #[inline(always)]
+    pub fn grey_at(&self, t: f32) -> f32 {
+        self.sigma_t.x * (t - self.start).max(0.0).min(self.length)
+    }
+}
+
+impl DepthProfile {
+    /// Optical depth at `t >= 0` (finite), per channel.
+    #[inline]
+    pub fn at(&self, t: f32) -> Rgb {
+        let mut tau = Rgb::ZERO;
+        for p in &self.pieces {
+            tau += p.sigma_t * (t - p.start).max(0.0).min(p.length);
+        }
+        tau
+    }
+
+    /// Optical depth at `t` of a grey profile ([`Self::is_grey`]): the first channel of
+    /// [`Self::at`].
+    #[inline]
+    pub fn grey_at(&self, t: f32) -> f32 {
+        self.pieces.iter().map(|p| p.grey_at(t)).sum()
+    }
+
+    /// The one piece of a grey profile that has exactly one (a ray through one medium, the
+    /// common case), for loops over discs that vectorise.
+    #[inline]
+    pub fn single_grey_piece(&self) -> Option<DepthPiece> {
+        match self.pieces.as_slice() {
+            [p] if self.grey => Some(*p),
+            _ => None,
+        }
+    }
+
+    /// Whether every piece has equal `sigma_t` in all channels (one transmittance serves all
+    /// three).
+    pub fn is_grey(&self) -> bool {
+        self.grey
+    }
+}
+
+/// [`Media::phases_toward`]: `p(w_in, w_out)` of the medium a photon scattered in.
+#[derive(Clone, Debug)]
+pub struct PhasesToward {
+    phases: SmallVec<[PhaseToward; 2]>,
+}
+
+impl PhasesToward {
+    /// The phase function of every photon, when all media share one.
+    #[inline]
+    pub fn single(&self) -> Option<&PhaseToward> {
+        match self.phases.as_slice() {
+            [p] => Some(p),
+            _ => None,
+        }
+    }
+
+    /// `p(w_in, w_out)` (1/sr) in medium `medium` for the unit propagation direction `w_in`.
+    #[inline]
+    pub fn eval(&self, medium: u16, w_in: Vec3) -> f32 {
+        let p = if self.phases.len() == 1 {
+            &self.phases[0]
+        } else {
+            &self.phases[medium as usize]
+        };
+        p.eval(w_in)
+    }
 }
 
 /// Every medium of a scene.
@@ -186,6 +281,43 @@ impl Media {
         out
     }
 
+    /// The optical depth profile of `ray` (unit direction) over `[0, tmax]`: see
+    /// [`DepthProfile`]. Pieces with `sigma_t = 0` are left out.
+    pub fn depth_profile(&self, ray: &Ray, tmax: f32) -> DepthProfile {
+        let mut profile = DepthProfile {
+            pieces: SmallVec::new(),
+            grey: true,
+        };
+        for iv in self.intervals(ray, 0.0, tmax) {
+            let sigma_t = self.media[iv.medium as usize].sigma_t;
+            if sigma_t.max_element() > 0.0 {
+                profile.grey &= sigma_t.x == sigma_t.y && sigma_t.y == sigma_t.z;
+                profile.pieces.push(DepthPiece {
+                    start: iv.t0,
+                    length: iv.t1 - iv.t0,
+                    sigma_t,
+                });
+            }
+        }
+        profile
+    }
+
+    /// Every medium's phase function towards the fixed unit direction `w_out`, for the
+    /// photon estimates: one entry when all media share it (the common case, where a photon's
+    /// medium need not be looked up).
+    pub fn phases_toward(&self, w_out: Vec3) -> PhasesToward {
+        let first = self
+            .media
+            .first()
+            .map_or(HenyeyGreenstein::new(0.0), |m| m.phase);
+        let phases = if self.media.iter().all(|m| m.phase.g() == first.g()) {
+            smallvec::smallvec![first.toward(w_out)]
+        } else {
+            self.media.iter().map(|m| m.phase.toward(w_out)).collect()
+        };
+        PhasesToward { phases }
+    }
+
     /// Optical depth `integral sigma_t dt` over `[tmin, tmax]` (unit-length `ray.dir`).
     pub fn optical_depth(&self, ray: &Ray, tmin: f32, tmax: f32) -> Rgb {
         let mut tau = Rgb::ZERO;
@@ -193,6 +325,83 @@ impl Media {
             tau += optical_depth(self.media[iv.medium as usize].sigma_t, iv.t1 - iv.t0);
         }
         tau
+    }
+
+    /// Optical depth along the straight segment from `from` to `to`, in f64 throughout: for
+    /// quadratures, whose adaptive refinement needs an integrand free of f32 rounding noise.
+    pub fn optical_depth_between(&self, from: DVec3, to: DVec3) -> DVec3 {
+        let d = to - from;
+        let len = d.length();
+        if !(len > 0.0) {
+            return DVec3::ZERO;
+        }
+        let (mut tau, mut inside) = (DVec3::ZERO, 0.0);
+        for &i in &self.bounded {
+            let m = &self.media[i as usize];
+            let b = m.bounds.expect("bounded medium has bounds");
+            let (lo, hi) = (b.min.as_dvec3(), b.max.as_dvec3());
+            let (mut t0, mut t1) = (0.0f64, 1.0f64);
+            for axis in 0..3 {
+                if d[axis] == 0.0 {
+                    if from[axis] < lo[axis] || from[axis] > hi[axis] {
+                        t1 = -1.0;
+                    }
+                    continue;
+                }
+                let a = (lo[axis] - from[axis]) / d[axis];
+                let c = (hi[axis] - from[axis]) / d[axis];
+                t0 = t0.max(a.min(c));
+                t1 = t1.min(a.max(c));
+            }
+            if t1 > t0 {
+                let piece = (t1 - t0) * len;
+                tau += m.sigma_t.as_dvec3() * piece;
+                inside += piece;
+            }
+        }
+        if let Some(g) = self.global {
+            tau += self.media[g as usize].sigma_t.as_dvec3() * (len - inside).max(0.0);
+        }
+        tau
+    }
+
+    /// The density with which [`sample_free_flight`](Self::sample_free_flight) on
+    /// `[0, tmax]` of `ray` (unit direction) scatters at `t < tmax`:
+    /// `mean_c sigma_t,c(t) Tr_c(0, t)` (0 where no medium is).
+    pub fn free_flight_pdf(&self, ray: &Ray, t: f32) -> f32 {
+        let mut tau = Rgb::ZERO;
+        for iv in self.intervals(ray, 0.0, f32::INFINITY) {
+            let m = &self.media[iv.medium as usize];
+            if t < iv.t0 {
+                return 0.0;
+            }
+            if t <= iv.t1 {
+                tau += optical_depth(m.sigma_t, t - iv.t0);
+                return (m.sigma_t * exp_neg(tau)).dot(Rgb::splat(1.0 / 3.0));
+            }
+            tau += optical_depth(m.sigma_t, iv.t1 - iv.t0);
+        }
+        0.0
+    }
+
+    /// The medium of `ray` at parameter `t` (the interval that holds it), if any.
+    pub fn medium_along(&self, ray: &Ray, t: f32) -> Option<u32> {
+        self.intervals(ray, 0.0, f32::INFINITY)
+            .into_iter()
+            .find(|iv| t >= iv.t0 && t <= iv.t1)
+            .map(|iv| iv.medium)
+    }
+
+    /// The smallest range `[t0, t1]` of `[0, tmax]` of `ray` that holds every piece of a
+    /// scattering medium, if any: where scattering events can happen.
+    pub fn scattering_range(&self, ray: &Ray, tmax: f32) -> Option<(f32, f32)> {
+        let mut range: Option<(f32, f32)> = None;
+        for iv in self.intervals(ray, 0.0, tmax) {
+            if self.media[iv.medium as usize].sigma_s.max_element() > 0.0 {
+                range = Some(range.map_or((iv.t0, iv.t1), |(a, _)| (a, iv.t1)));
+            }
+        }
+        range
     }
 
     /// Transmittance `Tr = exp(-integral sigma_t dt)` over `[tmin, tmax]`, in [0, 1].
@@ -208,7 +417,13 @@ impl Media {
     /// `sigma_t,c(t) Tr_c(t)`; the weights use the channel-averaged ("hero", one-sample MIS)
     /// pdf `p(t) = mean_c sigma_t,c(t) Tr_c(t)` and `P(cross) = mean_c Tr_c(tmax)`, so chromatic
     /// media stay unbiased and every weight is finite.
-    pub fn sample_free_flight(&self, ray: &Ray, tmin: f32, tmax: f32, rng: &mut Rng) -> FreeFlight {
+    pub fn sample_free_flight(
+        &self,
+        ray: &Ray,
+        tmin: f32,
+        tmax: f32,
+        sampler: &mut Sampler,
+    ) -> FreeFlight {
         if self.is_empty() {
             return FreeFlight::Pass { weight: Rgb::ONE };
         }
@@ -227,9 +442,22 @@ impl Media {
                 weight: exp_neg(tau),
             };
         }
-        let channel = ((rng.next_f32() * 3.0) as usize).min(2);
+        // One number picks both the channel and the distance (its fraction within the
+        // channel's third), so a photon path's free flight takes one sample dimension: grey
+        // media (all channels alike) use it for the distance alone.
+        let u = sampler.next_1d();
+        let grey = intervals.iter().all(|iv| {
+            let st = self.media[iv.medium as usize].sigma_t;
+            st.x == st.y && st.y == st.z
+        });
+        let (channel, u) = if grey {
+            (0, u)
+        } else {
+            let c = ((u * 3.0) as usize).min(2);
+            (c, (u * 3.0 - c as f32).clamp(0.0, ONE_MINUS_EPSILON))
+        };
         // Target optical depth in the chosen channel; 1 - u in (0, 1] keeps ln finite.
-        let mut remaining = -(1.0 - rng.next_f32()).ln();
+        let mut remaining = -(1.0 - u).ln();
         let mut tau = Rgb::ZERO;
         for iv in &intervals {
             let m = &self.media[iv.medium as usize];
@@ -268,7 +496,7 @@ impl Media {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::rng::Domain;
+    use crate::rng::{Domain, Rng};
 
     fn medium(sa: f32, ss: f32, bounds: Option<Aabb>) -> Medium {
         Medium {
@@ -334,7 +562,7 @@ mod tests {
         med.sigma_t = med.sigma_a + med.sigma_s;
         let m = media(vec![med], Some(0));
         let ray = Ray::new(Vec3::ZERO, Vec3::X);
-        let mut rng = Rng::new(0, Domain::Test, 9);
+        let mut rng = Sampler::independent(Rng::new(0, Domain::Test, 9));
         let n = 200_000;
         let mut sum = Rgb::ZERO.as_dvec3();
         for _ in 0..n {
@@ -359,7 +587,7 @@ mod tests {
         // E[sum over Scatter of weight] = integral sigma_s Tr dt = (sigma_s/sigma_t)(1 - e^{-sigma_t L}).
         let m = media(vec![medium(0.3, 0.7, None)], Some(0));
         let ray = Ray::new(Vec3::ZERO, Vec3::Y);
-        let mut rng = Rng::new(0, Domain::Test, 10);
+        let mut rng = Sampler::independent(Rng::new(0, Domain::Test, 10));
         let n = 200_000;
         let mut sum = 0.0f64;
         for _ in 0..n {

@@ -1,8 +1,8 @@
 //! The render driver: plan, build the world and photon maps, run the estimator over the
 //! image in parallel, and record what happened.
 //!
-//! Determinism: every pixel sample draws from its own stream `(seed, pixel * spp + sample)`
-//! and pixels are independent, so the image is bit-identical for any thread count. Pixel sums
+//! Determinism: sample `s` of pixel `p` draws the pixel's scrambled Sobol samples and then
+//! its own stream `(seed, p * spp + s)` (see [`crate::sampler`]), and pixels are independent, so the image is bit-identical for any thread count. Pixel sums
 //! are f64 (up to thousands of samples of widely varying magnitude).
 
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
@@ -16,11 +16,12 @@ use crate::estimate::conventional::Conventional;
 use crate::estimate::maps::PhotonMaps;
 use crate::estimate::photon_path::photon_path_radiance;
 use crate::estimate::photon_path::VolumeEstimate;
-use crate::estimate::{path, Counters};
+use crate::estimate::{analytic, path, Counters};
 use crate::image::Image;
 use crate::math::{Ray, Rgb};
 use crate::plan::Plan;
 use crate::rng::{Domain, Rng};
+use crate::sampler::Sampler;
 use crate::scene::{EstimatorKind, Scene};
 use crate::stats::Stats;
 use crate::world::World;
@@ -128,6 +129,13 @@ impl Prepared {
     pub fn new(scene: Scene, options: &RenderOptions) -> Result<Prepared, RenderError> {
         let plan = Plan::new(&scene);
         plan.check_memory().map_err(RenderError::TooLarge)?;
+        if scene.integrator.estimator == EstimatorKind::Analytic {
+            if let Some(why) = analytic::unsupported(&scene) {
+                return Err(RenderError::Settings(format!(
+                    "`integrator.estimator` = \"analytic\": {why}"
+                )));
+            }
+        }
         let (pool, threads) = thread_pool(options.threads)?;
         let mut stats = Stats::new(&scene, &plan, threads);
         let device = Device::new()?;
@@ -137,7 +145,10 @@ impl Prepared {
                 p(name, done, total);
             }
         };
-        let maps = if scene.integrator.estimator == EstimatorKind::Path {
+        let maps = if matches!(
+            scene.integrator.estimator,
+            EstimatorKind::Path | EstimatorKind::Analytic
+        ) {
             None
         } else {
             Some(pool.install(|| {
@@ -186,16 +197,18 @@ impl Prepared {
     /// One radiance sample of the scene's estimator along `ray` (unit direction), drawing from
     /// the stream `(seed, Camera, stream)`.
     pub fn radiance(&self, ray: Ray, stream: u64, counters: &mut Counters) -> Rgb {
-        let mut rng = Rng::new(self.scene.render.seed, Domain::Camera, stream);
-        self.sample(ray, &mut rng, counters)
+        let rng = Rng::new(self.scene.render.seed, Domain::Camera, stream);
+        let mut sampler = Sampler::independent(rng);
+        self.sample(ray, &mut sampler, counters)
     }
 
-    fn sample(&self, ray: Ray, rng: &mut Rng, c: &mut Counters) -> Rgb {
+    fn sample(&self, ray: Ray, sampler: &mut Sampler, c: &mut Counters) -> Rgb {
         let i = &self.scene.integrator;
         let max_depth = self.scene.render.max_depth;
         match (&self.maps, i.estimator) {
+            (_, EstimatorKind::Analytic) => analytic::single_scatter_radiance(&self.world, &ray),
             (None, _) | (_, EstimatorKind::Path) => {
-                path::path_radiance(&self.world, ray, max_depth, rng, c)
+                path::path_radiance(&self.world, ray, max_depth, sampler, c)
             }
             (Some(maps), EstimatorKind::Conventional) => {
                 let est = Conventional {
@@ -203,11 +216,11 @@ impl Prepared {
                     k: i.k,
                     radius: i.radius,
                 };
-                photon_path_radiance(&self.world, maps, &est, ray, max_depth, i.k, rng, c)
+                photon_path_radiance(&self.world, maps, &est, ray, max_depth, i.k, sampler, c)
             }
             (Some(maps), EstimatorKind::Beam) => {
                 let est = Beam { kernel: i.kernel };
-                photon_path_radiance(&self.world, maps, &est, ray, max_depth, i.k, rng, c)
+                photon_path_radiance(&self.world, maps, &est, ray, max_depth, i.k, sampler, c)
             }
         }
     }
@@ -228,7 +241,7 @@ impl Prepared {
         let est = Beam {
             kernel: self.scene.integrator.kernel,
         };
-        let mut rng = Rng::new(0, Domain::Camera, 0);
+        let mut sampler = Sampler::independent(Rng::new(0, Domain::Camera, 0));
         Some(est.segment(
             &self.world,
             maps,
@@ -236,7 +249,7 @@ impl Prepared {
             tmin,
             tmax,
             self.scene.render.max_depth,
-            &mut rng,
+            &mut sampler,
             counters,
         ))
     }
@@ -245,12 +258,12 @@ impl Prepared {
     pub fn render(&self, options: &RenderOptions) -> Result<RenderOutput, RenderError> {
         let start = Instant::now();
         let spp = match self.scene.integrator.estimator {
-            EstimatorKind::Path => self.scene.integrator.path_spp,
+            EstimatorKind::Path | EstimatorKind::Analytic => self.scene.integrator.path_spp,
             _ => self.scene.render.spp,
         };
         let (image, counters) = self.pool.install(|| {
-            render_pixels(&self.scene, spp, options, |ray, rng, c| {
-                self.sample(ray, rng, c)
+            render_pixels(&self.scene, spp, options, |ray, sampler, c| {
+                self.sample(ray, sampler, c)
             })
         })?;
         let mut stats = self.stats.clone();
@@ -272,8 +285,9 @@ impl Prepared {
     }
 }
 
-/// Runs `sample` for every pixel sample (box filter: uniform positions over the pixel) and
-/// averages. `sample` gets the camera ray and the sample's own random stream.
+/// Runs `sample` for every pixel sample (box filter: positions over the pixel from its
+/// (0,2)-sequence) and averages. `sample` gets the camera ray and the sample's sampler, whose
+/// first pair placed the sample in the pixel.
 pub fn render_pixels<F>(
     scene: &Scene,
     spp: u32,
@@ -281,7 +295,7 @@ pub fn render_pixels<F>(
     sample: F,
 ) -> Result<(Image, Counters), RenderError>
 where
-    F: Fn(Ray, &mut Rng, &mut Counters) -> Rgb + Sync,
+    F: Fn(Ray, &mut Sampler, &mut Counters) -> Rgb + Sync,
 {
     let (w, h) = (scene.render.width, scene.render.height);
     let camera = crate::camera::Camera::new(&scene.camera, w, h);
@@ -309,10 +323,10 @@ where
                 let pixel = j as u64 * w as u64 + i as u64;
                 let mut sum = glam::DVec3::ZERO;
                 for s in 0..spp {
-                    let mut rng = Rng::new(seed, Domain::Camera, pixel * spp as u64 + s as u64);
-                    let (dx, dy) = rng.next_2d();
+                    let mut sampler = Sampler::pixel(seed, Domain::Camera, pixel, s, spp);
+                    let (dx, dy) = sampler.next_2d();
                     let ray = camera.ray(i as f32 + dx, j as f32 + dy);
-                    let l = sample(ray, &mut rng, &mut c);
+                    let l = sample(ray, &mut sampler, &mut c);
                     if l.is_finite() && l.min_element() >= 0.0 {
                         sum += l.as_dvec3();
                     } else {

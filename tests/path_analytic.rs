@@ -7,6 +7,7 @@ use beamrad::estimate::path::path_radiance;
 use beamrad::estimate::Counters;
 use beamrad::math::{Ray, Vec3};
 use beamrad::rng::{Domain, Rng};
+use beamrad::sampler::Sampler;
 use beamrad::world::World;
 use common::*;
 
@@ -14,8 +15,8 @@ fn estimate(world: &World, ray: Ray, max_depth: u32, n: usize, stream: u64) -> V
     let mut c = Counters::default();
     (0..n)
         .map(|i| {
-            let mut rng = Rng::new(stream, Domain::Test, i as u64);
-            path_radiance(world, ray, max_depth, &mut rng, &mut c).x as f64
+            let mut sampler = Sampler::independent(Rng::new(stream, Domain::Test, i as u64));
+            path_radiance(world, ray, max_depth, &mut sampler, &mut c).x as f64
         })
         .collect()
 }
@@ -62,8 +63,8 @@ fn absorbing_medium_in_front_of_an_emitter() {
         let ray = Ray::new(Vec3::new(0.0, 0.0, -1.0), Vec3::Z);
         let sa = scene.media[0].sigma_a;
         let mut c = Counters::default();
-        let mut rng = Rng::new(0, Domain::Test, 0);
-        let l = path_radiance(&world, ray, 4, &mut rng, &mut c);
+        let mut sampler = Sampler::independent(Rng::new(0, Domain::Test, 0));
+        let l = path_radiance(&world, ray, 4, &mut sampler, &mut c);
         for ch in 0..3 {
             let expect = 2.0 * (-(sa[ch] as f64) * 2.0).exp();
             let got = l[ch] as f64;

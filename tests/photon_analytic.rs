@@ -64,77 +64,73 @@ fn estimate(scene: &Scene, rays: &[Ray]) -> Vec<f64> {
         .collect()
 }
 
-/// On the analytic scene, at 400k photons and k = 32: the beam estimate has relMSE < 1e-3, the
-/// conventional one < 2e-3, both decrease from 100k to 400k photons and both have a mean bias
-/// within 3%; for isotropic, forward and backward scattering.
+/// Mean relMSE and mean bias of `scene` over the seeds 1..=4 (photon maps and camera samples
+/// change with the seed): a lucky or unlucky seed can neither pass nor fail a test alone.
+fn over_seeds(scene: &Scene, rays: &[Ray], exact: &[f64]) -> (f64, f64) {
+    let seeds = 1..=4u64;
+    let n = seeds.clone().count() as f64;
+    let (mut relmse, mut bias) = (0.0, 0.0);
+    for seed in seeds {
+        let mut s = scene.clone();
+        s.render.seed = seed;
+        let (e, b) = errors(&estimate(&s, rays), exact);
+        relmse += e / n;
+        bias += b / n;
+    }
+    (relmse, bias)
+}
+
+/// On the analytic scene, k = 32, means over 4 seeds: the beam estimate's relMSE is below
+/// 8e-5 at 400k photons and lower than at 100k, its mean bias within 0.6%; the conventional
+/// estimate's relMSE is below 6e-5 and its bias within 2%; for isotropic, forward and
+/// backward scattering.
 ///
-/// At equal photon count and equal k the two estimates are close: measured (12x12 rays, one
-/// photon map) beam 2.3e-4 / 2.6e-4 / 1.8e-4 against conventional at step 0.01
-/// 1.8e-4 / 2.7e-4 / 1.5e-4 for g = 0 / 0.7 / -0.6. The beam estimate is not uniformly lower
-/// here: its advantage is time (no marching; see docs/results.md) and freedom from marching
-/// noise, which this smooth scene at a fine step does not show. So the test pins what holds:
-/// the beam error stays within 1.3x of a fine-step conventional estimate.
+/// Measured (12x12 rays): beam 1.4e-5 to 2.8e-5 at 400k with bias <= 0.3%; with independent
+/// (not quasi-random) photons it was 1.8e-4 to 2.7e-4, so the bound also guards the photon
+/// sequence. The conventional estimate's bias comes out near -1%: its k-NN density counts the
+/// k - 1 photons inside the sphere through the k-th, exact for Poisson-distributed photons,
+/// while quasi-random photons are more even than Poisson ones (docs/accuracy.md).
 #[test]
-fn single_scattering_beam_and_conventional_converge_to_quadrature() {
+fn single_scattering_over_seeds_converges_to_quadrature() {
     for g in ["0.0", "0.7", "-0.6"] {
-        let base = load(
-            "single-scatter.toml",
-            &[("medium.0.g", g), ("integrator.k", "32")],
-        );
+        let scene = |est: &str, n: &str| {
+            load(
+                "single-scatter.toml",
+                &[
+                    ("medium.0.g", g),
+                    ("integrator.k", "32"),
+                    ("integrator.estimator", est),
+                    ("integrator.volume_photons", n),
+                ],
+            )
+        };
+        let base = scene("beam", "100000");
         let rays = grid_rays(&base, 12);
         let exact = quadrature(&base, &rays);
-        let mut results = Vec::new();
-        for est in ["beam", "conventional"] {
-            let mut row = Vec::new();
-            for n in ["100000", "400000"] {
-                let scene = load(
-                    "single-scatter.toml",
-                    &[
-                        ("medium.0.g", g),
-                        ("integrator.k", "32"),
-                        ("integrator.estimator", est),
-                        ("integrator.volume_photons", n),
-                    ],
-                );
-                let (relmse, bias) = errors(&estimate(&scene, &rays), &exact);
-                eprintln!(
-                    "g = {g:>4} {est:>12} {n:>6} photons: relMSE {relmse:.3e}, bias {:+.2}%",
-                    100.0 * bias
-                );
-                row.push((relmse, bias));
-            }
-            results.push(row);
+        let beam_100k = over_seeds(&base, &rays, &exact);
+        let beam = over_seeds(&scene("beam", "400000"), &rays, &exact);
+        let conv = over_seeds(&scene("conventional", "400000"), &rays, &exact);
+        for (label, (relmse, bias)) in [
+            ("beam 100k", beam_100k),
+            ("beam 400k", beam),
+            ("conventional 400k", conv),
+        ] {
+            eprintln!(
+                "g = {g:>4} {label:>18}: relMSE {relmse:.3e}, bias {:+.2}%",
+                100.0 * bias
+            );
         }
-        let (beam, conv) = (&results[0], &results[1]);
+        assert!(beam.0 < 8e-5, "g = {g}: beam relMSE {:.3e} at 400k", beam.0);
         assert!(
-            beam[1].0 < 1e-3,
-            "g = {g}: beam relMSE {:.3e} at 400k",
-            beam[1].0
+            beam.0 < beam_100k.0,
+            "g = {g}: beam relMSE does not decrease from 100k to 400k photons"
         );
+        assert!(beam.1.abs() < 0.006, "g = {g}: beam bias {:.4}", beam.1);
+        assert!(conv.0 < 6e-5, "g = {g}: conventional relMSE {:.3e}", conv.0);
         assert!(
-            conv[1].0 < 2e-3,
-            "g = {g}: conventional relMSE {:.3e} at 400k",
-            conv[1].0
-        );
-        assert!(
-            beam[1].0 < beam[0].0,
-            "g = {g}: beam relMSE does not decrease with photon count"
-        );
-        assert!(
-            conv[1].0 < conv[0].0,
-            "g = {g}: conventional relMSE does not decrease with photon count"
-        );
-        assert!(
-            beam[1].1.abs() < 0.03 && conv[1].1.abs() < 0.03,
-            "g = {g}: bias beam {:.3} conventional {:.3}",
-            beam[1].1,
-            conv[1].1
-        );
-        assert!(
-            beam[1].0 < 1.3 * conv[1].0,
-            "g = {g}: beam {:.3e} against conventional {:.3e}",
-            beam[1].0,
-            conv[1].0
+            conv.1.abs() < 0.02,
+            "g = {g}: conventional bias {:.4}",
+            conv.1
         );
     }
 }

@@ -166,6 +166,7 @@ fn cloud(n: usize, offset: Vec3) -> PhotonMap {
                 direction: Vec3::Z,
                 power: Rgb::ONE,
                 depth: 1,
+                medium: 0,
             }
         })
         .collect();

@@ -23,6 +23,7 @@ use beamrad::photon::disc::disc_hit;
 use beamrad::photon::map::{Photon, PhotonMap};
 use beamrad::render::{render, render_pixels, Prepared, RenderOptions};
 use beamrad::rng::{Domain, Rng};
+use beamrad::sampler::Sampler;
 use beamrad::scene::{parse_str, Backend, LightDesc, Override, Scene};
 use beamrad::stats::Stats;
 use common::{mean_and_stderr, single_scatter_quadrature};
@@ -140,11 +141,11 @@ fn slab_absorption_exact(scene: &Scene, tau: f64, spp: u32) -> Vec<f64> {
     (0..w as u64 * h as u64)
         .map(|pixel| {
             let (i, j) = (pixel % w as u64, pixel / w as u64);
-            (0..spp as u64)
+            (0..spp)
                 .map(|s| {
-                    let mut rng =
-                        Rng::new(scene.render.seed, Domain::Camera, pixel * spp as u64 + s);
-                    let (dx, dy) = rng.next_2d();
+                    let mut sampler =
+                        Sampler::pixel(scene.render.seed, Domain::Camera, pixel, s, spp);
+                    let (dx, dy) = sampler.next_2d();
                     let ray = camera.ray(i as f32 + dx, j as f32 + dy);
                     2.0 * (-tau / ray.dir.z as f64).exp()
                 })
@@ -185,7 +186,12 @@ fn optical_thickness_from_1e_minus_8_to_1e4_conservative_with_deep_paths() {
             }
             if label.contains("path") {
                 // Only one source, of radiance 2, and no surface: radiance never exceeds it.
-                assert!(m <= 2.0 * (1.0 + 1e-6), "{label}: {m}");
+                // The estimate's mean may exceed it, by noise, by at most what single
+                // scattering along the rays can add in a thin slab (tau times the source):
+                // the equiangular samples add that to every camera sample, while the light
+                // scattering removes shows only in the rare samples whose free flight ends in
+                // the slab.
+                assert!(m <= 2.0 * (1.0 + tau.min(1e-3) + 1e-6), "{label}: {m}");
             }
         }
     }
@@ -394,10 +400,11 @@ fn offset_by_1e6_beam_matches_the_unshifted_scene() {
     for (backend, e, e0) in shifted_scene_errors(1e6, 1.0) {
         for (k, (e, e0)) in e.iter().zip(&e0).enumerate() {
             // Positions at 1e6 are rounded to 1/16 in f32, which moves each photon and so the
-            // k-NN radii: the error stays at the level of the estimator's own noise with
-            // 20000 photons (|e0| up to 0.15), within 6 points of the unshifted one.
+            // k-NN radii (and undoes the evenness of the quasi-random photons): the error
+            // stays at the level of the estimator's own noise with 20000 photons (|e0| up to
+            // 0.05 measured), below 8% and within 10 points of the unshifted one.
             assert!(
-                (e - e0).abs() < 0.06,
+                e.abs() < 0.08 && (e - e0).abs() < 0.1,
                 "{backend:?}, ray {k}: relative error {e:.4} vs {e0:.4} unshifted"
             );
         }
@@ -627,6 +634,7 @@ fn exactly_coincident_photons_through_every_backend() {
             direction: Vec3::Z,
             power: Vec3::ONE,
             depth: 1,
+            medium: 0,
         };
         n
     ];
@@ -657,18 +665,21 @@ fn accumulation_of_1e8_contributions_stays_within_1e_minus_6() {
     scene.render.width = 1;
     scene.render.height = 1;
     let n: u32 = 100_000_000;
-    let value = |rng: &mut Rng| -> f32 { 10f32.powf(24.0 * rng.next_f32() - 12.0) };
+    let value = |sampler: &mut Sampler| -> f32 { 10f32.powf(24.0 * sampler.next_1d() - 12.0) };
     let opts = RenderOptions {
         threads: Some(1),
         ..Default::default()
     };
-    let (image, _) = render_pixels(&scene, n, &opts, |_, rng, _| Vec3::splat(value(rng))).unwrap();
-    // Reference: the same 1e8 values (same streams, after the two pixel offsets), Neumaier sum.
+    let (image, _) = render_pixels(&scene, n, &opts, |_, sampler, _| {
+        Vec3::splat(value(sampler))
+    })
+    .unwrap();
+    // Reference: the same 1e8 values (same samples, after the pixel offsets), Neumaier sum.
     let (mut sum, mut comp, mut f32_sum) = (0.0f64, 0.0f64, 0.0f32);
-    for s in 0..n as u64 {
-        let mut rng = Rng::new(scene.render.seed, Domain::Camera, s);
-        rng.next_2d();
-        let x = value(&mut rng);
+    for s in 0..n {
+        let mut sampler = Sampler::pixel(scene.render.seed, Domain::Camera, 0, s, n);
+        sampler.next_2d();
+        let x = value(&mut sampler);
         f32_sum += x;
         let x = x as f64;
         let t = sum + x;
@@ -741,6 +752,7 @@ fn far_photons_gather_exactly_as_near_ones() {
             direction: Vec3::Z,
             power: Vec3::ONE,
             depth: 1,
+            medium: 0,
         })
         .collect();
     let far_photons: Vec<Photon> = photons

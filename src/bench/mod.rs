@@ -11,7 +11,7 @@
 //! # What is measured
 //! - `build_s`: the backend's hierarchy build alone (BBH boxes or Embree BVH) from the radii.
 //! - `rays_per_s`, `ns_per_disc`: the full beam estimate of every camera ray's first segment
-//!   ([`Beam::gather_segment`]: medium intervals, traversal, disc tests and contributions),
+//!   ([`Beam::gather_segment`]: traversal, disc tests and contributions),
 //!   divided by rays and by gathered discs.
 //! - `candidates_per_disc`: discs tested per gathered disc: for the BBH its nodes' own
 //!   photons and every lane of every leaf quad tested (padding included), for Embree its
@@ -342,12 +342,11 @@ fn gather_all(w: &Workload, map: &PhotonMap, discs: &PhotonDiscs) -> (f64, Count
     (sum, total)
 }
 
-/// The disc lists of every camera ray's segment intervals, gathered once: the input of the
-/// floor.
+/// The disc lists of every camera ray's segment, gathered once: the input of the floor.
 struct DiscLists {
-    /// Per interval: its constants and the range of its hits in `hits`.
+    /// Per segment: its constants and the range of its hits in `hits`.
     segments: Vec<(DiscTerms, std::ops::Range<usize>)>,
-    /// Per tile: the range of its intervals in `segments`.
+    /// Per tile: the range of its segments in `segments`.
     tiles: Vec<std::ops::Range<usize>>,
     hits: Vec<Gathered>,
 }
@@ -364,14 +363,12 @@ impl DiscLists {
         for tile in w.rays.chunks((TILE * TILE) as usize) {
             let first = lists.segments.len();
             for r in tile {
-                for iv in w.world.media.intervals(&r.ray, 0.0, r.tmax) {
-                    let terms = DiscTerms::new(&w.world, &r.ray, &iv, kernel, max_depth);
-                    let start = lists.hits.len();
-                    discs.gather(map, &r.ray, iv.t0, iv.t1, |slot, hit| {
-                        lists.hits.push(Gathered::new(slot, hit));
-                    });
-                    lists.segments.push((terms, start..lists.hits.len()));
-                }
+                let terms = DiscTerms::new(&w.world, &r.ray, r.tmax, kernel, max_depth);
+                let start = lists.hits.len();
+                discs.gather(map, &r.ray, 0.0, r.tmax, |slot, hit| {
+                    lists.hits.push(Gathered::new(slot, hit));
+                });
+                lists.segments.push((terms, start..lists.hits.len()));
             }
             lists.tiles.push(first..lists.segments.len());
         }

@@ -8,16 +8,18 @@
 //! `L_b ~ sum_i K(d_i, r_i) Tr(0, t_i) p(w_i, -w) Phi_i`,
 //! where `K` is a 2D kernel normalised over the photon's disc of radius `r_i` facing the ray,
 //! `d_i` the photon's distance from the ray and `t_i` its projection on it. The sum runs over
-//! discs with `t_i` inside the segment (see [`crate::photon::disc::disc_hit`]); it is
-//! accumulated in f64 per ray; the transmittance `Tr` is evaluated in f32 (see
-//! [`transmittance_f32`]).
+//! discs with `t_i` inside the camera segment (see [`crate::photon::disc::disc_hit`]),
+//! inside a medium or not, with the ray's transmittance to `t_i` and the phase function of the
+//! photon's medium ([`DiscTerms`]); it is accumulated in f64 per ray; the transmittance `Tr`
+//! is evaluated in f32 (see [`transmittance_f32`]).
 
 use std::f64::consts::PI;
 
 use smallvec::SmallVec;
 
-use crate::math::{Ray, Rgb};
-use crate::rng::Rng;
+use crate::math::{Ray, Rgb, Vec3};
+use crate::medium::{DepthProfile, PhasesToward};
+use crate::sampler::Sampler;
 use crate::scene::Kernel;
 use crate::world::World;
 
@@ -48,38 +50,37 @@ pub struct Beam {
     pub kernel: Kernel,
 }
 
-/// The per-segment constants of the beam estimate's per-disc work on one medium interval
-/// `[t0, t1]` of a ray: everything in `K(d_i, r_i) Tr(0, t_i) p(w_i, -w) Phi_i` that does not
+/// The per-segment constants of the beam estimate's per-disc work on one camera segment
+/// `[tmin, tmax]`: everything in `K(d_i, r_i) Tr(0, t_i) p(w_i, -w) Phi_i` that does not
 /// depend on the photon. Shared by [`Beam`] and the benchmark's floor (`crate::bench`), so both
 /// time exactly the same arithmetic.
-#[derive(Clone, Copy, Debug)]
+///
+/// The transmittance is the ray's own from its origin to `t_i` wherever `t_i` lies (the optical
+/// depth profile of the media it crosses, [`DepthProfile`]), and the phase function the one of
+/// the medium the photon scattered in: a disc that straddles a medium's boundary delivers all
+/// of its power, also to rays that pass outside the medium.
+#[derive(Clone, Debug)]
 pub struct DiscTerms {
-    /// Optical depth from the ray origin to `t0`.
-    tau0: glam::DVec3,
-    sigma_t: glam::DVec3,
-    t0: f32,
-    /// The phase function towards `-w` (the direction the in-scattered light leaves towards
-    /// the camera), its per-ray constants hoisted: f32 for `|g| <= 0.999`, f64 beyond.
-    phase: crate::phase::PhaseToward,
+    depth: DepthProfile,
+    /// The phase functions towards `-w` (the direction the in-scattered light leaves towards
+    /// the camera), their per-ray constants hoisted: f32 for `|g| <= 0.999`, f64 beyond.
+    phases: PhasesToward,
     kernel: Kernel,
     max_photon_depth: u32,
 }
 
 impl DiscTerms {
-    /// The constants of the interval `iv` of `ray` in `world`.
+    /// The constants of the segment of `ray` (unit direction) ending at `tmax`, in `world`.
     pub fn new(
         world: &World,
         ray: &Ray,
-        iv: &crate::medium::Interval,
+        tmax: f32,
         kernel: Kernel,
         max_photon_depth: u32,
     ) -> DiscTerms {
-        let medium = world.media.get(iv.medium);
         DiscTerms {
-            tau0: world.media.optical_depth(ray, 0.0, iv.t0).as_dvec3(),
-            sigma_t: medium.sigma_t.as_dvec3(),
-            t0: iv.t0,
-            phase: medium.phase.toward(-ray.dir),
+            depth: world.media.depth_profile(ray, tmax),
+            phases: world.media.phases_toward(-ray.dir),
             kernel,
             max_photon_depth,
         }
@@ -99,31 +100,23 @@ impl DiscTerms {
         if map.depths[i] as u32 > self.max_photon_depth {
             return None;
         }
-        let tau = self.tau0 + self.sigma_t * (hit.t - self.t0) as f64;
-        // A grey medium (the common case) needs one exp, not three.
-        let tr_f32 = |tau: f64| transmittance_f32(tau as f32) as f64;
-        let tr = if tau.x == tau.y && tau.y == tau.z {
-            glam::DVec3::splat(tr_f32(tau.x))
-        } else {
-            glam::DVec3::new(tr_f32(tau.x), tr_f32(tau.y), tr_f32(tau.z))
-        };
-        Some(self.contribution_with(map, radii2, slot, hit, tr))
+        let p = self.phases.eval(map.media[i], map.directions[i]);
+        Some(self.contribution_with(map, radii2, slot, hit, self.transmittance(hit.t), p))
     }
 
-    /// Whether the medium is grey (equal `sigma_t` and optical depth in all channels), so one
+    /// Whether the media along the segment are grey (equal `sigma_t` in all channels), so one
     /// transmittance per disc serves all three: see [`Self::grey_transmittance`].
     #[inline]
     pub fn is_grey(&self) -> bool {
-        let (a, s) = (self.tau0, self.sigma_t);
-        a.x == a.y && a.y == a.z && s.x == s.y && s.y == s.z
+        self.depth.is_grey()
     }
 
-    /// The transmittance `Tr(0, t)` of a grey medium ([`Self::is_grey`]) at `t`, exactly as
-    /// [`Self::contribution`] computes it: branch-free, so a loop over a segment's discs
-    /// vectorises.
+    /// The transmittance `Tr(0, t)` of a grey segment ([`Self::is_grey`]) at `t`, exactly as
+    /// [`Self::contribution`] computes it: branch-free for a single medium piece, so a loop
+    /// over a segment's discs vectorises.
     #[inline]
     pub fn grey_transmittance(&self, t: f32) -> f32 {
-        transmittance_f32((self.tau0.x + self.sigma_t.x * (t - self.t0) as f64) as f32)
+        transmittance_f32(self.depth.grey_at(t))
     }
 
     /// The sum of the contributions of one segment's gathered discs `hits` and how many
@@ -137,34 +130,81 @@ impl DiscTerms {
         hits: &[Gathered],
         trs: &mut SmallVec<[f32; 256]>,
     ) -> (glam::DVec3, u64) {
+        // The two cases monomorphise the loops: no per-disc test of how many phases there are.
+        match self.phases.single() {
+            Some(p) => self.evaluate_with(map, radii2, hits, trs, |_, w| p.eval(w)),
+            None => self.evaluate_with(map, radii2, hits, trs, |i, w| {
+                self.phases.eval(map.media[i], w)
+            }),
+        }
+    }
+
+    #[inline(always)]
+    fn evaluate_with(
+        &self,
+        map: &PhotonMap,
+        radii2: &[f32],
+        hits: &[Gathered],
+        trs: &mut SmallVec<[f32; 256]>,
+        phase: impl Fn(usize, Vec3) -> f32,
+    ) -> (glam::DVec3, u64) {
         let mut sum = glam::DVec3::ZERO;
         let mut counted = 0u64;
         if self.is_grey() {
             trs.clear();
-            trs.extend(hits.iter().map(|g| self.grey_transmittance(g.hit().t)));
+            match self.depth.single_grey_piece() {
+                Some(piece) => trs.extend(
+                    hits.iter()
+                        .map(|g| transmittance_f32(piece.grey_at(g.hit().t))),
+                ),
+                None => trs.extend(hits.iter().map(|g| self.grey_transmittance(g.hit().t))),
+            }
             for (&g, &tr) in hits.iter().zip(trs.iter()) {
                 let (slot, hit) = (g.slot, g.hit());
-                if map.depths[slot as usize] as u32 > self.max_photon_depth {
+                let i = slot as usize;
+                if map.depths[i] as u32 > self.max_photon_depth {
                     continue;
                 }
                 counted += 1;
-                sum +=
-                    self.contribution_with(map, radii2, slot, hit, glam::DVec3::splat(tr as f64));
+                let p = phase(i, map.directions[i]);
+                sum += self.contribution_with(
+                    map,
+                    radii2,
+                    slot,
+                    hit,
+                    glam::DVec3::splat(tr as f64),
+                    p,
+                );
             }
         } else {
             for &g in hits {
                 let (slot, hit) = (g.slot, g.hit());
-                if let Some(v) = self.contribution(map, radii2, slot, hit) {
-                    counted += 1;
-                    sum += v;
+                let i = slot as usize;
+                if map.depths[i] as u32 > self.max_photon_depth {
+                    continue;
                 }
+                counted += 1;
+                let p = phase(i, map.directions[i]);
+                sum += self.contribution_with(map, radii2, slot, hit, self.transmittance(hit.t), p);
             }
         }
         (sum, counted)
     }
 
-    /// [`Self::contribution`] given the transmittance `tr` to the photon (the same result when
-    /// `tr` is the one `contribution` computes).
+    /// `Tr(0, t)` per channel (one exp when the optical depth is grey there).
+    #[inline]
+    fn transmittance(&self, t: f32) -> glam::DVec3 {
+        let tau = self.depth.at(t);
+        if tau.x == tau.y && tau.y == tau.z {
+            glam::DVec3::splat(transmittance_f32(tau.x) as f64)
+        } else {
+            tau.to_array().map(|t| transmittance_f32(t) as f64).into()
+        }
+    }
+
+    /// [`Self::contribution`] given the transmittance `tr` to the photon and its phase
+    /// function value `p` towards the camera (the same result when both are the ones
+    /// `contribution` computes).
     // Always inlined: out of line, the call was ~15% of its own cost (callgrind).
     #[inline(always)]
     pub fn contribution_with(
@@ -174,11 +214,11 @@ impl DiscTerms {
         slot: u32,
         hit: DiscHit,
         tr: glam::DVec3,
+        p: f32,
     ) -> glam::DVec3 {
         let i = slot as usize;
         let k = kernel(self.kernel, hit.d2 as f64, radii2[i] as f64);
-        let p = self.phase.eval(map.directions[i]) as f64;
-        tr * map.powers[i].as_dvec3() * (k * p)
+        tr * map.powers[i].as_dvec3() * (k * p as f64)
     }
 }
 
@@ -226,7 +266,7 @@ impl VolumeEstimate for Beam {
         tmin: f32,
         tmax: f32,
         max_photon_depth: u32,
-        _rng: &mut Rng,
+        _sampler: &mut Sampler,
         c: &mut Counters,
     ) -> Rgb {
         let Some(discs) = &maps.discs else {
@@ -280,10 +320,14 @@ impl Beam {
         // on which thread ran which ray.
         HITS.with(|h| {
             let hits = &mut *h.borrow_mut();
-            for iv in world.media.intervals(ray, tmin, tmax) {
-                let terms = DiscTerms::new(world, ray, &iv, self.kernel, max_photon_depth);
-                hits.clear();
-                c.nodes_visited += discs.gather_into(map, ray, iv.t0, iv.t1, hits);
+            hits.clear();
+            // The whole segment, not only its medium intervals: a disc of a bounded medium's
+            // photon reaches beyond the medium by up to its radius, and rays that pass there
+            // must gather it, or the medium loses power at its boundary (a bias of the order
+            // of the radius).
+            c.nodes_visited += discs.gather_into(map, ray, tmin, tmax, hits);
+            if !hits.is_empty() {
+                let terms = DiscTerms::new(world, ray, tmax, self.kernel, max_photon_depth);
                 let (s, n) = terms.evaluate(map, &discs.radii2, hits.as_slice(), &mut trs);
                 sum += s;
                 gathered += n;

@@ -1,9 +1,12 @@
 //! Radiance estimators: `path` (the reference), and the photon-map estimators `conventional`
 //! (ray marching) and `beam` (the beam radiance estimate).
 
+pub mod analytic;
 pub mod beam;
 pub mod conventional;
+pub mod equiangular;
 pub mod maps;
+pub mod mis;
 pub mod path;
 pub mod photon_path;
 pub mod surface;

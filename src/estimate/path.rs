@@ -7,33 +7,42 @@
 //! the continuation, multiple importance sampling (power heuristic) between light sampling and
 //! phase/BSDF sampling for area lights, and Russian roulette after three events.
 //!
+//! Single scattering in media has a third strategy: on every segment that crosses a
+//! scattering medium, one distance per light drawn by equiangular sampling towards it (or
+//! towards a point drawn on an area light; Kulla & Fajardo 2012), with its light sample.
+//! Distance sampling finds the light near a point light or in a thin spot beam only by chance
+//! (the integrand grows as `1 / d^2` there, the free-flight density does not); equiangular
+//! sampling follows the `1 / d^2`. The three are combined by the power heuristic over their
+//! densities per unit distance and solid angle ([`single_scatter_weight`]), so the estimate
+//! stays unbiased and takes each strategy where it is best.
+//!
 //! Depth: every medium scattering and every surface interaction (specular ones included) is
 //! one event; next-event estimation at the d-th event forms a path of d events, so it runs
 //! while d <= max_depth, and emission seen after d events is counted for d <= max_depth.
 //!
 //! [`Media::sample_free_flight`]: crate::medium::Media::sample_free_flight
 
+use crate::light::Light;
 use crate::material::Transport;
 use crate::math::{Ray, Rgb, Vec3};
 use crate::medium::FreeFlight;
 use crate::phase::HenyeyGreenstein;
-use crate::rng::Rng;
+use crate::sampler::Sampler;
 use crate::world::World;
 
+use super::equiangular::EquiangularSegment;
+use super::mis::{power_heuristic, power_heuristic_of};
 use super::surface::{direct_light, next_event, Mis, Scatter};
 use super::Counters;
 
-/// Power heuristic weight of strategy `a` against `b` (Veach 1997, eq. 9.13, beta = 2).
-#[inline]
-pub fn power_heuristic(a: f32, b: f32) -> f32 {
-    let (a2, b2) = (a * a, b * b);
-    if a2 + b2 > 0.0 && (a2 + b2).is_finite() {
-        a2 / (a2 + b2)
-    } else if a.is_infinite() {
-        1.0
-    } else {
-        0.0
-    }
+/// A scattering vertex in a medium, for the MIS weights against equiangular sampling: the
+/// segment it was sampled on (restricted to where its media scatter), its `t` there and the
+/// free-flight density of that `t`.
+#[derive(Clone, Copy)]
+struct MediumVertex {
+    segment: EquiangularSegment,
+    t: f32,
+    pdf_distance: f32,
 }
 
 /// Where the last direction was sampled, for MIS when the path then hits an emitter.
@@ -41,28 +50,135 @@ pub fn power_heuristic(a: f32, b: f32) -> f32 {
 enum Previous {
     /// The camera, or a specular bounce: emission is counted with weight 1.
     Delta,
-    /// A phase or diffuse sample from `point` with solid-angle pdf `pdf`.
-    Sampled { point: Vec3, pdf: f32 },
+    /// A phase or diffuse sample from `point` with solid-angle pdf `pdf`; `medium` when the
+    /// point is a medium scattering vertex.
+    Sampled {
+        point: Vec3,
+        pdf: f32,
+        medium: Option<MediumVertex>,
+    },
 }
 
-/// Next-event estimation from a point in a medium: [`next_event`] with the phase function as
-/// the scattering value and as the MIS pdf (phase sampling draws exactly from it).
+/// The position of a light sample for equiangular sampling: the light itself, or a point
+/// drawn uniformly on an area light (with its normal).
+fn light_point(light: &Light, sampler: &mut Sampler) -> (Vec3, Option<Vec3>) {
+    match light {
+        Light::Point { position, .. } | Light::Spot { position, .. } => (*position, None),
+        Light::Area(a) => {
+            let (q, n) = a.sample_point(sampler.next_2d());
+            (q, Some(n))
+        }
+    }
+}
+
+/// The MIS weight of a single-scattering light sample at a medium vertex among the three
+/// strategies that find it (densities per unit `t` and solid angle): distance sampling then
+/// light sampling (`pdf_distance * pdf_light`), distance sampling then phase sampling
+/// (`pdf_distance * pdf_phase`, area lights only: `pdf_light` finite) and equiangular
+/// sampling towards a light point (`pdf_equiangular * pdf_light`). `strategy` is the index of
+/// the one that drew the sample. Delta lights (`pdf_light = 0`, a delta) leave the first and
+/// third, with the light's delta cancelling.
+fn single_scatter_weight(
+    strategy: usize,
+    pdf_distance: f32,
+    pdf_equiangular: f32,
+    pdf_light: f32,
+    pdf_phase: f32,
+) -> f32 {
+    let pdfs = if pdf_light > 0.0 {
+        [
+            pdf_distance * pdf_light,
+            pdf_distance * pdf_phase,
+            pdf_equiangular * pdf_light,
+        ]
+    } else {
+        [pdf_distance, 0.0, pdf_equiangular]
+    };
+    power_heuristic_of(pdfs[strategy], &pdfs)
+}
+
+/// Next-event estimation from a point in a medium at `vertex` of its segment: [`next_event`]
+/// with the phase function as the scattering value, each light sample weighted against phase
+/// sampling and equiangular sampling.
 fn direct_in_medium(
     world: &World,
-    p: Vec3,
+    vertex: &MediumVertex,
     w_in: Vec3,
     phase: &HenyeyGreenstein,
-    rng: &mut Rng,
+    sampler: &mut Sampler,
     c: &mut Counters,
 ) -> Rgb {
-    next_event(world, p, rng, c, |ls| {
+    let p = vertex.segment.ray.at(vertex.t);
+    next_event(world, p, sampler, c, |ls| {
         let f = phase.eval(w_in, ls.wi);
-        (f > 0.0).then_some(Scatter {
+        let pdf_e = vertex.segment.pdf(ls.point, vertex.t);
+        (f > 0.0).then(|| Scatter {
             f: Rgb::splat(f),
             from: p,
-            mis_pdf: Some(f),
+            weight: single_scatter_weight(0, vertex.pdf_distance, pdf_e, ls.pdf, f),
         })
     })
+}
+
+/// Single scattering along `segment` by equiangular sampling, one sample per light:
+/// `sum_lights Tr(0, t) sigma_s(t) p L_i(t) w / pdf_e(t)`, `t` drawn towards the light (or a
+/// point of an area light), each weighted against the distance-sampled vertex's light and
+/// phase samples (see [`single_scatter_weight`]). Carries no path throughput: the caller
+/// multiplies.
+fn equiangular_direct(
+    world: &World,
+    segment: &EquiangularSegment,
+    sampler: &mut Sampler,
+    c: &mut Counters,
+) -> Rgb {
+    let ray = &segment.ray;
+    let mut sum = Rgb::ZERO;
+    for light in &world.lights {
+        let (point, normal) = light_point(light, sampler);
+        let u = sampler.next_1d();
+        let Some((t, pdf_e)) = segment.sample(point, u) else {
+            continue;
+        };
+        let Some(medium) = world.media.medium_along(ray, t) else {
+            continue;
+        };
+        let m = world.media.get(medium);
+        if m.sigma_s.max_element() <= 0.0 {
+            continue;
+        }
+        let x = ray.at(t);
+        let (incident, pdf_light) = match (light, normal) {
+            (Light::Area(a), Some(n)) => {
+                let d = point - x;
+                let dist2 = d.length_squared();
+                let cos_l = -(d / dist2.sqrt()).dot(n);
+                if !(cos_l > 0.0 && dist2 > 0.0) {
+                    continue;
+                }
+                // Uniform area sampling seen from x: pdf_light = d^2 / (cos_l A).
+                let pdf_light = dist2 / (cos_l * a.area());
+                (a.emission / pdf_light, pdf_light)
+            }
+            _ => match light.sample_li(x, (0.5, 0.5)) {
+                Some(ls) => (ls.weight, 0.0),
+                None => continue,
+            },
+        };
+        let wi = (point - x).normalize_or_zero();
+        let f = m.phase.eval(ray.dir, wi);
+        if !(f > 0.0) || incident.max_element() <= 0.0 {
+            continue;
+        }
+        c.rays += 1;
+        if !world.unoccluded(x, point) {
+            continue;
+        }
+        let pdf_d = world.media.free_flight_pdf(ray, t);
+        let w = single_scatter_weight(2, pdf_d, pdf_e, pdf_light, f);
+        let tr = world.media.transmittance(ray, 0.0, t) * world.transmittance(x, point);
+        sum += tr * m.sigma_s * incident * (f * w / pdf_e);
+    }
+    sum
 }
 
 /// One path-traced radiance sample along the camera ray `ray` (unit direction).
@@ -70,7 +186,7 @@ pub fn path_radiance(
     world: &World,
     mut ray: Ray,
     max_depth: u32,
-    rng: &mut Rng,
+    sampler: &mut Sampler,
     c: &mut Counters,
 ) -> Rgb {
     let mut radiance = Rgb::ZERO;
@@ -81,7 +197,16 @@ pub fn path_radiance(
         c.rays += 1;
         let hit = world.intersect(&ray, f32::INFINITY);
         let tmax = hit.map_or(f32::INFINITY, |h| h.t);
-        match world.media.sample_free_flight(&ray, 0.0, tmax, rng) {
+        let segment = world
+            .media
+            .scattering_range(&ray, tmax)
+            .map(|(ta, tb)| EquiangularSegment { ray, ta, tb });
+        if let Some(seg) = &segment {
+            if depth < max_depth {
+                radiance += beta * equiangular_direct(world, seg, sampler, c);
+            }
+        }
+        match world.media.sample_free_flight(&ray, 0.0, tmax, sampler) {
             FreeFlight::Scatter { t, medium, weight } => {
                 beta *= weight;
                 depth += 1;
@@ -90,11 +215,17 @@ pub fn path_radiance(
                 }
                 let p = ray.at(t);
                 let phase = world.media.get(medium).phase;
-                radiance += beta * direct_in_medium(world, p, ray.dir, &phase, rng, c);
-                let s = phase.sample(ray.dir, rng.next_2d());
+                let vertex = MediumVertex {
+                    segment: segment.unwrap_or(EquiangularSegment { ray, ta: t, tb: t }),
+                    t,
+                    pdf_distance: world.media.free_flight_pdf(&ray, t),
+                };
+                radiance += beta * direct_in_medium(world, &vertex, ray.dir, &phase, sampler, c);
+                let s = phase.sample(ray.dir, sampler.next_2d());
                 previous = Previous::Sampled {
                     point: p,
                     pdf: s.pdf,
+                    medium: Some(vertex),
                 };
                 ray = Ray::new(p, s.dir);
             }
@@ -104,8 +235,18 @@ pub fn path_radiance(
                 let emission = world.emission[h.shape as usize];
                 if emission.max_element() > 0.0 && ray.dir.dot(h.ng) < 0.0 {
                     let w = match (previous, world.light_of_shape[h.shape as usize]) {
-                        (Previous::Sampled { point, pdf }, Some(l)) => {
-                            power_heuristic(pdf, world.lights[l as usize].pdf_li(point, h.p, h.ng))
+                        (Previous::Sampled { point, pdf, medium }, Some(l)) => {
+                            let pdf_light = world.lights[l as usize].pdf_li(point, h.p, h.ng);
+                            match medium {
+                                Some(v) => single_scatter_weight(
+                                    1,
+                                    v.pdf_distance,
+                                    v.segment.pdf(h.p, v.t),
+                                    pdf_light,
+                                    pdf,
+                                ),
+                                None => power_heuristic(pdf, pdf_light),
+                            }
                         }
                         _ => 1.0,
                     };
@@ -127,11 +268,11 @@ pub fn path_radiance(
                             wo,
                             &bsdf,
                             Mis::WithBsdfSampling,
-                            rng,
+                            sampler,
                             c,
                         );
                 }
-                let u = (rng.next_f32(), rng.next_f32(), rng.next_f32());
+                let u = sampler.next_3d();
                 let Some(s) = bsdf.sample(wo, h.ns, u, Transport::Radiance) else {
                     break;
                 };
@@ -142,6 +283,7 @@ pub fn path_radiance(
                     Previous::Sampled {
                         point: h.p,
                         pdf: s.pdf,
+                        medium: None,
                     }
                 };
                 ray = Ray::new(world.offset(h.p, h.ng, s.wi), s.wi);
@@ -149,7 +291,7 @@ pub fn path_radiance(
         }
         if depth >= 3 {
             let q = beta.max_element().min(0.95);
-            if !(q > 0.0) || rng.next_f32() >= q {
+            if !(q > 0.0) || sampler.next_1d() >= q {
                 break;
             }
             beta /= q;

@@ -10,7 +10,7 @@
 
 use crate::material::Transport;
 use crate::math::{Ray, Rgb};
-use crate::rng::Rng;
+use crate::sampler::Sampler;
 use crate::world::World;
 
 use super::maps::PhotonMaps;
@@ -29,7 +29,7 @@ pub trait VolumeEstimate: Sync {
         tmin: f32,
         tmax: f32,
         max_photon_depth: u32,
-        rng: &mut Rng,
+        sampler: &mut Sampler,
         c: &mut Counters,
     ) -> Rgb;
 }
@@ -42,7 +42,7 @@ pub fn photon_path_radiance(
     mut ray: Ray,
     max_depth: u32,
     k: usize,
-    rng: &mut Rng,
+    sampler: &mut Sampler,
     c: &mut Counters,
 ) -> Rgb {
     let mut radiance = Rgb::ZERO;
@@ -54,7 +54,7 @@ pub fn photon_path_radiance(
         let tmax = hit.map_or(f32::INFINITY, |h| h.t);
         if !maps.volume.is_empty() && events < max_depth {
             radiance +=
-                beta * volume.segment(world, maps, &ray, 0.0, tmax, max_depth - events, rng, c);
+                beta * volume.segment(world, maps, &ray, 0.0, tmax, max_depth - events, sampler, c);
         }
         let Some(h) = hit else { break };
         beta *= world.media.transmittance(&ray, 0.0, h.t);
@@ -72,7 +72,7 @@ pub fn photon_path_radiance(
         let bsdf = world.bsdfs[h.shape as usize];
         let wo = -ray.dir;
         if bsdf.is_diffuse() {
-            let direct = direct_light(world, h.p, h.ng, h.ns, wo, &bsdf, Mis::Off, rng, c);
+            let direct = direct_light(world, h.p, h.ng, h.ns, wo, &bsdf, Mis::Off, sampler, c);
             let indirect = indirect_from_photons(
                 &maps.surface,
                 h.p,
@@ -86,7 +86,7 @@ pub fn photon_path_radiance(
             radiance += beta * (direct + indirect);
             break;
         }
-        let u = (rng.next_f32(), rng.next_f32(), rng.next_f32());
+        let u = sampler.next_3d();
         let Some(s) = bsdf.sample(wo, h.ns, u, Transport::Radiance) else {
             break;
         };

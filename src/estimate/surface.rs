@@ -9,10 +9,10 @@ use crate::material::Bsdf;
 use crate::math::{Rgb, Vec3};
 use crate::photon::kdtree::Neighbor;
 use crate::photon::map::PhotonMap;
-use crate::rng::Rng;
+use crate::sampler::Sampler;
 use crate::world::World;
 
-use super::path::power_heuristic;
+use super::mis::power_heuristic;
 use super::Counters;
 
 thread_local! {
@@ -31,29 +31,28 @@ pub enum Mis {
 
 /// What next-event estimation needs from the point it lights, for one light sample: the
 /// scattering value towards the camera side (BSDF times cosine, or the phase function), the
-/// origin of the shadow ray, and the pdf of the point's own sampling strategy for the
-/// power-heuristic MIS weight (`None`: the light sample is the only strategy).
+/// origin of the shadow ray, and the sample's MIS weight (1 when light sampling is the only
+/// strategy).
 pub struct Scatter {
     pub f: Rgb,
     pub from: Vec3,
-    pub mis_pdf: Option<f32>,
+    pub weight: f32,
 }
 
 /// Next-event estimation to every light, one sample each:
-/// `sum_lights f Li Tr V w / pdf_light`, with `w` the power heuristic against `mis_pdf` for
-/// area lights and 1 for delta lights. `scatter` returns `None` for a sample the point cannot
-/// scatter (no shadow ray is traced then). Shared by surfaces and media.
+/// `sum_lights f Li Tr V w / pdf_light`, with `w` the weight `scatter` gives the sample.
+/// `scatter` returns `None` for a sample the point cannot scatter (no shadow ray is traced
+/// then). Shared by surfaces and media.
 pub fn next_event(
     world: &World,
     p: Vec3,
-    rng: &mut Rng,
+    sampler: &mut Sampler,
     c: &mut Counters,
     scatter: impl Fn(&LightSample) -> Option<Scatter>,
 ) -> Rgb {
     let mut sum = Rgb::ZERO;
     for light in &world.lights {
-        let u = (rng.next_f32(), rng.next_f32(), rng.next_f32());
-        let Some(ls) = light.sample_li(p, u) else {
+        let Some(ls) = light.sample_li(p, sampler.next_2d()) else {
             continue;
         };
         let Some(s) = scatter(&ls) else {
@@ -63,11 +62,7 @@ pub fn next_event(
         if !world.unoccluded(s.from, ls.point) {
             continue;
         }
-        let w = match s.mis_pdf {
-            Some(pdf) if ls.pdf > 0.0 => power_heuristic(ls.pdf, pdf),
-            _ => 1.0,
-        };
-        sum += s.f * ls.weight * world.transmittance(s.from, ls.point) * w;
+        sum += s.f * ls.weight * world.transmittance(s.from, ls.point) * s.weight;
     }
     sum
 }
@@ -82,10 +77,10 @@ pub fn direct_light(
     wo: Vec3,
     bsdf: &Bsdf,
     mis: Mis,
-    rng: &mut Rng,
+    sampler: &mut Sampler,
     c: &mut Counters,
 ) -> Rgb {
-    next_event(world, p, rng, c, |ls| {
+    next_event(world, p, sampler, c, |ls| {
         let f = bsdf.eval(wo, ls.wi, ns);
         if f == Rgb::ZERO || ls.wi.dot(ng) * wo.dot(ng) <= 0.0 {
             return None;
@@ -93,7 +88,11 @@ pub fn direct_light(
         Some(Scatter {
             f: f * ls.wi.dot(ns).abs(),
             from: world.offset(p, ng, ls.wi),
-            mis_pdf: (mis == Mis::WithBsdfSampling).then(|| bsdf.pdf(wo, ls.wi, ns)),
+            weight: if mis == Mis::WithBsdfSampling && ls.pdf > 0.0 {
+                power_heuristic(ls.pdf, bsdf.pdf(wo, ls.wi, ns))
+            } else {
+                1.0
+            },
         })
     })
 }

@@ -20,6 +20,9 @@ pub struct Photon {
     pub power: Rgb,
     /// Index of the interaction at which it was stored (1 = first), <= max_depth.
     pub depth: u8,
+    /// The medium it scattered in (volume photons; 0 for surface photons): its phase
+    /// function is the one the estimates apply, wherever the camera ray meets its disc.
+    pub medium: u16,
 }
 
 /// Photons in kD-tree order.
@@ -30,6 +33,8 @@ pub struct PhotonMap {
     /// Power per photon, already scaled by `1 / paths_emitted`.
     pub powers: Vec<Rgb>,
     pub depths: Vec<u8>,
+    /// Per photon: [`Photon::medium`].
+    pub media: Vec<u16>,
     pub paths_emitted: u64,
 }
 
@@ -54,11 +59,13 @@ impl PhotonMap {
             .map(|&i| (photons[i as usize].power.as_dvec3() * scale).as_vec3())
             .collect();
         let depths = order.iter().map(|&i| photons[i as usize].depth).collect();
+        let media = order.iter().map(|&i| photons[i as usize].medium).collect();
         PhotonMap {
             tree,
             directions,
             powers,
             depths,
+            media,
             paths_emitted,
         }
     }
@@ -86,7 +93,8 @@ impl PhotonMap {
         self.tree.bytes()
             + (self.directions.len() * std::mem::size_of::<Vec3>()
                 + self.powers.len() * std::mem::size_of::<Rgb>()
-                + self.depths.len()) as u64
+                + self.depths.len()
+                + self.media.len() * std::mem::size_of::<u16>()) as u64
     }
 
     /// Total stored power (f64 sum).

@@ -3,7 +3,11 @@
 //! specular surfaces, and store volume photons at every medium scattering event and surface
 //! photons on diffuse surfaces after at least one interaction.
 //!
-//! Determinism: path `j` always draws stream `(seed, domain, j)`, paths run in fixed-size
+//! Sampling: path `j` is point `j` of a scrambled Halton sequence (see [`crate::sampler`]):
+//! its first dimensions (light, emission, free flights, scattering directions) are spread
+//! evenly over all paths, so the stored photons are far more even than independent ones.
+//!
+//! Determinism: path `j` always draws point `j` and stream `(seed, domain, j)`, paths run in fixed-size
 //! batches whose results are concatenated in path order, and tracing stops at the first path
 //! whose photons bring the count to the target. The map is therefore identical for every
 //! thread count. Stored count >= target (the last path keeps all its photons, so no path is
@@ -18,7 +22,8 @@ use crate::material::Transport;
 use crate::math::{average, Ray};
 use crate::medium::FreeFlight;
 use crate::photon::map::Photon;
-use crate::rng::{Domain, Rng};
+use crate::rng::Domain;
+use crate::sampler::{HaltonTable, Sampler};
 use crate::world::World;
 
 /// Which photons a pass stores.
@@ -54,6 +59,8 @@ const BATCH: u64 = 1024;
 struct LightChooser {
     cdf: Vec<f32>,
     probs: Vec<f32>,
+    /// The light, when only one has power.
+    only: Option<usize>,
 }
 
 impl LightChooser {
@@ -74,8 +81,13 @@ impl LightChooser {
                 acc as f32
             })
             .collect();
-        let probs = w.iter().map(|x| (x / total) as f32).collect();
-        Some(LightChooser { cdf, probs })
+        let probs: Vec<f32> = w.iter().map(|x| (x / total) as f32).collect();
+        let mut emitting = (0..probs.len()).filter(|&i| probs[i] > 0.0);
+        let only = match (emitting.next(), emitting.next()) {
+            (Some(i), None) => Some(i),
+            _ => None,
+        };
+        Some(LightChooser { cdf, probs, only })
     }
 
     fn choose(&self, u: f32) -> usize {
@@ -95,11 +107,16 @@ fn trace_path(
     world: &World,
     chooser: &LightChooser,
     s: &TraceSettings,
-    rng: &mut Rng,
+    sampler: &mut Sampler,
     out: &mut Vec<Photon>,
 ) {
-    let li = chooser.choose(rng.next_f32());
-    let Some(em) = world.lights[li].sample_emission(rng) else {
+    // A single light that emits needs no choice, and its emission gets the sequence's first
+    // dimensions (so zero-power lights beside it change nothing).
+    let li = match chooser.only {
+        Some(i) => i,
+        None => chooser.choose(sampler.next_1d()),
+    };
+    let Some(em) = world.lights[li].sample_emission(sampler) else {
         return;
     };
     let mut beta = em.power / chooser.probs[li];
@@ -119,7 +136,7 @@ fn trace_path(
     loop {
         let hit = world.intersect(&ray, f32::INFINITY);
         let tmax = hit.map_or(f32::INFINITY, |h| h.t);
-        match world.media.sample_free_flight(&ray, 0.0, tmax, rng) {
+        match world.media.sample_free_flight(&ray, 0.0, tmax, sampler) {
             FreeFlight::Scatter { t, medium, weight } => {
                 beta *= weight;
                 depth += 1;
@@ -133,9 +150,14 @@ fn trace_path(
                         direction: ray.dir,
                         power: beta,
                         depth: depth.min(255) as u8,
+                        medium: medium as u16,
                     });
                 }
-                let ps = world.media.get(medium).phase.sample(ray.dir, rng.next_2d());
+                let ps = world
+                    .media
+                    .get(medium)
+                    .phase
+                    .sample(ray.dir, sampler.next_2d());
                 ray = Ray::new(p, ps.dir);
             }
             FreeFlight::Pass { weight } => {
@@ -156,9 +178,10 @@ fn trace_path(
                         direction: ray.dir,
                         power: beta,
                         depth: depth.min(255) as u8,
+                        medium: 0,
                     });
                 }
-                let u = (rng.next_f32(), rng.next_f32(), rng.next_f32());
+                let u = sampler.next_3d();
                 let Some(bs) = bsdf.sample(-ray.dir, h.ns, u, Transport::Power) else {
                     return;
                 };
@@ -173,7 +196,7 @@ fn trace_path(
             return;
         }
         if q < 1.0 {
-            if rng.next_f32() >= q {
+            if sampler.next_1d() >= q {
                 return;
             }
             beta /= q;
@@ -211,6 +234,7 @@ pub fn trace_photons_cancellable(
         MapKind::Volume => Domain::VolumePhoton,
         MapKind::Surface => Domain::SurfacePhoton,
     };
+    let halton = HaltonTable::new(settings.seed, domain);
     // Tracing stops at the first path that reaches the target, and a path stores at most
     // `max_depth` photons, so this never grows: no doubling to 2x the map at 1e8 photons.
     result
@@ -235,8 +259,8 @@ pub fn trace_photons_cancellable(
                 let mut per_path = Vec::with_capacity((last - first) as usize);
                 for j in first..last {
                     let before = photons.len();
-                    let mut rng = Rng::new(settings.seed, domain, j);
-                    trace_path(world, &chooser, settings, &mut rng, &mut photons);
+                    let mut sampler = Sampler::photon_path(&halton, domain, j);
+                    trace_path(world, &chooser, settings, &mut sampler, &mut photons);
                     per_path.push((photons.len() - before) as u32);
                 }
                 (photons, per_path)

@@ -61,6 +61,9 @@ pub enum EstimatorKind {
     Conventional,
     /// Unbiased volumetric path tracing: the reference.
     Path,
+    /// Single scattering by quadrature, exact up to the quadrature's 1e-9 (an extension):
+    /// only for scenes of point and spot lights in media with no surfaces and `max_depth = 1`.
+    Analytic,
 }
 
 impl EstimatorKind {
@@ -69,6 +72,7 @@ impl EstimatorKind {
             EstimatorKind::Beam => "beam",
             EstimatorKind::Conventional => "conventional",
             EstimatorKind::Path => "path",
+            EstimatorKind::Analytic => "analytic",
         }
     }
 }

@@ -76,6 +76,8 @@ impl std::str::FromStr for Override {
 const MAX_IMAGE_SIZE: u32 = 32768;
 /// Largest photon count or neighbour count.
 const MAX_COUNT: usize = u32::MAX as usize;
+/// Most `[[medium]]` tables in a scene.
+pub const MAX_MEDIA: usize = u16::MAX as usize + 1;
 
 /// Reads and validates the scene at `path`, with `overrides` applied in order.
 pub fn load(path: &Path, overrides: &[Override]) -> Result<Scene> {
@@ -152,6 +154,16 @@ fn build_scene(cx: &Context<'_>, root: &Item) -> Result<Scene> {
         None => IntegratorSettings::default(),
     };
     let media = each_table(&root, "medium", parse_medium)?;
+    if media.len() > MAX_MEDIA {
+        return Err(cx.error(
+            "medium",
+            None,
+            format!(
+                "{} media: at most {MAX_MEDIA} (photons record their medium in 16 bits)",
+                media.len()
+            ),
+        ));
+    }
     check_media(cx, &media, &root)?;
     let global_medium = match root.get("scene") {
         Some(f) => parse_scene_table(&f.table()?, &media)?,
@@ -266,6 +278,7 @@ fn parse_integrator(t: &Tbl<'_>) -> Result<IntegratorSettings> {
                     ("beam", EstimatorKind::Beam),
                     ("conventional", EstimatorKind::Conventional),
                     ("path", EstimatorKind::Path),
+                    ("analytic", EstimatorKind::Analytic),
                 ],
             )
         })?,

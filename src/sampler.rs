@@ -1,0 +1,386 @@
+//! Sample sequences: the numbers every Monte Carlo decision draws.
+//!
+//! - **Camera samples** ([`Sampler::pixel`]): each pixel's samples are an Owen-scrambled
+//!   Sobol (0,2)-sequence (Burley 2020, "Practical Hash-based Owen Scrambling"): every call of
+//!   [`Sampler::next_2d`] draws the first two Sobol dimensions, every [`Sampler::next_1d`]
+//!   the first, each call with its own scramble and its own shuffle of the sample index, so
+//!   that every 1D and 2D projection is stratified over the pixel's samples while different
+//!   calls stay independent ("padding"). For `spp = 2^m` the pixel positions form a
+//!   (0, m, 2)-net: one sample in every elementary interval of area `1/spp`. After
+//!   [`PIXEL_CALLS`] calls (deep path vertices, where stratification no longer pays) the
+//!   sampler continues with the pixel sample's own PCG stream.
+//! - **Photon paths** ([`Sampler::photon_path`]): path `j` is point `j` of a Halton sequence
+//!   whose digits are randomly permuted per dimension and digit position (the seed picks the
+//!   permutations; Faure & Tezuka's random digit scrambling, as pbrt-v4's
+//!   `PermuteDigits`), so the first dimensions of all paths together (light, emission
+//!   direction, free-flight distance, first scattering direction) are a low-discrepancy set:
+//!   the photons' positions are far more even than independent ones, and a density estimate
+//!   over them has much less noise at equal photon count (Keller's quasi-Monte Carlo photon
+//!   tracing). Beyond [`HALTON_DIMS`] dimensions the path's own PCG stream takes over.
+//!
+//! Every sample is a function of `(seed, pixel, sample)` or `(seed, path)` alone, so images
+//! and photon maps do not depend on the thread count. Values are in `[0, 1)`.
+
+use crate::rng::{Domain, Rng};
+
+/// Calls of a pixel sample answered by the scrambled Sobol sequence; later calls use PCG.
+pub const PIXEL_CALLS: u32 = 32;
+/// Dimensions of a photon path answered by the scrambled Halton sequence.
+pub const HALTON_DIMS: usize = 24;
+/// The first [`HALTON_DIMS`] primes: the Halton bases.
+const PRIMES: [u64; HALTON_DIMS] = [
+    2, 3, 5, 7, 11, 13, 17, 19, 23, 29, 31, 37, 41, 43, 47, 53, 59, 61, 67, 71, 73, 79, 83, 89,
+];
+/// The largest f32 below 1.
+const ONE_MINUS_EPSILON: f32 = 1.0 - f32::EPSILON / 2.0;
+
+/// Where a sampler's numbers come from.
+#[derive(Clone, Debug)]
+enum Sequence<'a> {
+    /// A pixel sample: `index` of the pixel's scrambled Sobol samples, `key` the pixel's.
+    Pixel { key: u32, index: u32 },
+    /// Photon path `index` of the scrambled Halton sequence.
+    Halton { table: &'a HaltonTable, index: u64 },
+    /// PCG only.
+    Independent,
+}
+
+/// A stream of uniform numbers in `[0, 1)` for one camera sample or photon path.
+#[derive(Clone, Debug)]
+pub struct Sampler<'a> {
+    sequence: Sequence<'a>,
+    /// Calls (pixel) or dimensions (Halton) drawn so far.
+    dim: u32,
+    rng: Rng,
+}
+
+impl<'a> Sampler<'a> {
+    /// Sample `sample` of pixel `pixel` (row-major index) for `seed`: scrambled Sobol, then
+    /// the PCG stream `(seed, domain, pixel * spp + sample)`.
+    pub fn pixel(seed: u64, domain: Domain, pixel: u64, sample: u32, spp: u32) -> Sampler<'a> {
+        let key = mix32(seed ^ mix64(pixel ^ ((domain as u64) << 56)));
+        Sampler {
+            sequence: Sequence::Pixel { key, index: sample },
+            dim: 0,
+            rng: Rng::new(seed, domain, pixel * spp as u64 + sample as u64),
+        }
+    }
+
+    /// Photon path `path` of `table`'s scrambled Halton sequence, then the PCG stream
+    /// `(seed, domain, path)`.
+    pub fn photon_path(table: &'a HaltonTable, domain: Domain, path: u64) -> Sampler<'a> {
+        Sampler {
+            sequence: Sequence::Halton { table, index: path },
+            dim: 0,
+            rng: Rng::new(table.seed, domain, path),
+        }
+    }
+
+    /// Independent samples from `rng` (tests, and callers with no sequence to follow).
+    pub fn independent(rng: Rng) -> Sampler<'static> {
+        Sampler {
+            sequence: Sequence::Independent,
+            dim: 0,
+            rng,
+        }
+    }
+
+    /// One number in `[0, 1)`.
+    #[inline]
+    pub fn next_1d(&mut self) -> f32 {
+        match self.sequence {
+            Sequence::Pixel { key, index } if self.dim < PIXEL_CALLS => {
+                let k = mix32(key as u64 ^ ((self.dim as u64) << 32));
+                self.dim += 1;
+                let j = owen_scramble(index, k);
+                to_unit(owen_scramble(j.reverse_bits(), k ^ 0x5bd1_e995))
+            }
+            Sequence::Halton { table, index } if (self.dim as usize) < HALTON_DIMS => {
+                let d = self.dim as usize;
+                self.dim += 1;
+                table.sample(d, index)
+            }
+            _ => self.rng.next_f32(),
+        }
+    }
+
+    /// Two numbers in `[0, 1)`, stratified jointly (a (0,2)-sequence) for pixel samples.
+    #[inline]
+    pub fn next_2d(&mut self) -> (f32, f32) {
+        match self.sequence {
+            Sequence::Pixel { key, index } if self.dim < PIXEL_CALLS => {
+                let k = mix32(key as u64 ^ ((self.dim as u64) << 32));
+                self.dim += 1;
+                let j = owen_scramble(index, k);
+                let x = owen_scramble(j.reverse_bits(), k ^ 0x5bd1_e995);
+                let y = owen_scramble(sobol_dim1(j), k ^ 0x68e3_1da4);
+                (to_unit(x), to_unit(y))
+            }
+            _ => (self.next_1d(), self.next_1d()),
+        }
+    }
+
+    /// Three numbers: a 2D pair and a 1D one.
+    #[inline]
+    pub fn next_3d(&mut self) -> (f32, f32, f32) {
+        let (a, b) = self.next_2d();
+        (a, b, self.next_1d())
+    }
+}
+
+/// The random digit permutations of a scrambled Halton sequence for one seed: for each
+/// dimension `d` (base `PRIMES[d]`) and digit position `k`, a permutation of the digits.
+#[derive(Clone, Debug)]
+pub struct HaltonTable {
+    seed: u64,
+    /// Per dimension: `digits` permutations of `0..base`, concatenated.
+    permutations: Vec<Vec<u8>>,
+    /// Per dimension and digit position `k`: the value of the permuted zeros from `k` on, so
+    /// that a radical inverse stops at the index's last non-zero digit.
+    tails: Vec<Vec<f64>>,
+}
+
+impl HaltonTable {
+    /// The permutations for `seed`, with enough digit positions for path indices below 2^48
+    /// and for f32 precision.
+    pub fn new(seed: u64, domain: Domain) -> HaltonTable {
+        let mut permutations = Vec::with_capacity(HALTON_DIMS);
+        let mut tails = Vec::with_capacity(HALTON_DIMS);
+        for (d, &b) in PRIMES.iter().enumerate() {
+            // b^n > 2^48: every digit of any index, and far below f32 spacing of the result.
+            let n = (48.0 / (b as f64).log2()).ceil() as usize;
+            let mut rng = Rng::new(seed, domain, 0x4841_4c54_0000_0000 | d as u64);
+            let mut table = Vec::with_capacity(n * b as usize);
+            for _ in 0..n {
+                let mut p: Vec<u8> = (0..b as u8).collect();
+                for i in (1..p.len()).rev() {
+                    let j = ((rng.next_u32() as u64 * (i as u64 + 1)) >> 32) as usize;
+                    p.swap(i, j);
+                }
+                table.extend_from_slice(&p);
+            }
+            let mut tail = vec![0.0f64; n + 1];
+            for k in (0..n).rev() {
+                let zero = table[k * b as usize] as f64;
+                tail[k] = tail[k + 1] + zero * (b as f64).powi(-(k as i32) - 1);
+            }
+            permutations.push(table);
+            tails.push(tail);
+        }
+        HaltonTable {
+            seed,
+            permutations,
+            tails,
+        }
+    }
+
+    /// Dimension `d` of point `index`: the radical inverse of `index` in base `PRIMES[d]`
+    /// with every digit (leading zeros included) replaced by its permutation.
+    #[inline]
+    fn sample(&self, d: usize, index: u64) -> f32 {
+        let (p, t) = (&self.permutations[d], &self.tails[d]);
+        // A constant base per arm, so the divisions become multiplications.
+        macro_rules! arms {
+            ($($i:literal)*) => {
+                match d {
+                    $($i => permuted_radical_inverse::<{ PRIMES[$i] }>(index, p, t),)*
+                    _ => unreachable!("dimension below HALTON_DIMS"),
+                }
+            };
+        }
+        arms!(0 1 2 3 4 5 6 7 8 9 10 11 12 13 14 15 16 17 18 19 20 21 22 23)
+    }
+}
+
+#[inline]
+fn permuted_radical_inverse<const B: u64>(mut index: u64, permutation: &[u8], tail: &[f64]) -> f32 {
+    let inv_base = 1.0 / B as f64;
+    let mut scale = inv_base;
+    let mut value = 0.0f64;
+    let mut k = 0;
+    while index != 0 && k + 1 < tail.len() {
+        let digit = (index % B) as usize;
+        index /= B;
+        value += permutation[k * B as usize + digit] as f64 * scale;
+        scale *= inv_base;
+        k += 1;
+    }
+    ((value + tail[k]) as f32).min(ONE_MINUS_EPSILON)
+}
+
+/// Sobol's second dimension of `index` (32-bit fraction): the XOR of the direction numbers
+/// `v_0 = 2^31`, `v_k = v_{k-1} ^ (v_{k-1} >> 1)` of its set bits. With the first dimension
+/// (`index.reverse_bits()`) it is a (0,2)-sequence.
+#[inline]
+fn sobol_dim1(mut index: u32) -> u32 {
+    let mut v = 1u32 << 31;
+    let mut x = 0u32;
+    while index != 0 {
+        if index & 1 != 0 {
+            x ^= v;
+        }
+        index >>= 1;
+        v ^= v >> 1;
+    }
+    x
+}
+
+/// Nested uniform (Owen) scrambling of the bits of `x`, most significant first, keyed by
+/// `seed`: the Laine-Karras hash on the reversed bits with Burley's constants (each output bit
+/// depends only on the input bits at and above it, so stratification is kept).
+#[inline]
+fn owen_scramble(x: u32, seed: u32) -> u32 {
+    let mut v = x.reverse_bits();
+    v = v.wrapping_add(seed);
+    v ^= v.wrapping_mul(0x6c50_b47c);
+    v ^= v.wrapping_mul(0xb82f_1e52);
+    v ^= v.wrapping_mul(0xc7af_e638);
+    v ^= v.wrapping_mul(0x8d22_f6e6);
+    v.reverse_bits()
+}
+
+/// The top 24 bits of a 32-bit fraction as an f32 in `[0, 1)`.
+#[inline]
+fn to_unit(x: u32) -> f32 {
+    (x >> 8) as f32 * (1.0 / 16_777_216.0)
+}
+
+/// SplitMix64's finaliser.
+#[inline]
+fn mix64(mut z: u64) -> u64 {
+    z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+    z ^ (z >> 31)
+}
+
+#[inline]
+fn mix32(z: u64) -> u32 {
+    (mix64(z) >> 32) as u32
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Every elementary interval of area `1/n` (`2^a x 2^b` boxes, `a + b = log2 n`) holds
+    /// exactly one of the points.
+    fn is_02_net(points: &[(f32, f32)]) -> bool {
+        let m = points.len().trailing_zeros();
+        (0..=m).all(|a| {
+            let (nx, ny) = (1usize << a, 1usize << (m - a));
+            let mut seen = vec![false; points.len()];
+            points.iter().all(|&(x, y)| {
+                let cell = (x * nx as f32) as usize * ny + (y * ny as f32) as usize;
+                !std::mem::replace(&mut seen[cell], true)
+            })
+        })
+    }
+
+    #[test]
+    fn pixel_samples_are_02_nets_in_every_2d_call_and_stratified_in_1d() {
+        for spp in [1u32, 4, 16, 64, 256] {
+            for pixel in [0u64, 1, 77, 1 << 40] {
+                let mut samplers: Vec<Sampler> = (0..spp)
+                    .map(|s| Sampler::pixel(9, Domain::Camera, pixel, s, spp))
+                    .collect();
+                for call in 0..6 {
+                    if call % 2 == 0 {
+                        let pts: Vec<(f32, f32)> =
+                            samplers.iter_mut().map(|s| s.next_2d()).collect();
+                        assert!(is_02_net(&pts), "spp {spp} pixel {pixel} call {call}");
+                    } else {
+                        let mut bins = vec![0; spp as usize];
+                        for s in &mut samplers {
+                            bins[(s.next_1d() * spp as f32) as usize] += 1;
+                        }
+                        assert!(bins.iter().all(|&b| b == 1), "spp {spp} call {call}");
+                    }
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn pixel_calls_and_pixels_are_decorrelated() {
+        // Two calls of one pixel, and one call of two pixels, must not give the same points.
+        let a: Vec<(f32, f32)> = (0..16)
+            .map(|s| Sampler::pixel(1, Domain::Camera, 5, s, 16).next_2d())
+            .collect();
+        let b: Vec<(f32, f32)> = (0..16)
+            .map(|s| {
+                let mut x = Sampler::pixel(1, Domain::Camera, 5, s, 16);
+                x.next_2d();
+                x.next_2d()
+            })
+            .collect();
+        let c: Vec<(f32, f32)> = (0..16)
+            .map(|s| Sampler::pixel(1, Domain::Camera, 6, s, 16).next_2d())
+            .collect();
+        assert_ne!(a, b);
+        assert_ne!(a, c);
+        // The mean of x*y over many pixels' first calls: 1/4 if x and y are uncorrelated.
+        let mut sum = 0.0f64;
+        let n = 4096;
+        for p in 0..n {
+            let (x, y) = Sampler::pixel(3, Domain::Camera, p, 0, 1).next_2d();
+            sum += (x * y) as f64;
+        }
+        assert!((sum / n as f64 - 0.25).abs() < 0.01, "{}", sum / n as f64);
+    }
+
+    #[test]
+    fn deep_pixel_calls_fall_back_to_the_pcg_stream() {
+        let mut s = Sampler::pixel(2, Domain::Camera, 3, 1, 4);
+        for _ in 0..PIXEL_CALLS {
+            s.next_1d();
+        }
+        let mut rng = Rng::new(2, Domain::Camera, 3 * 4 + 1);
+        assert_eq!(s.next_1d(), rng.next_f32());
+    }
+
+    #[test]
+    fn halton_dimensions_are_stratified_and_jointly_even() {
+        let table = HaltonTable::new(7, Domain::VolumePhoton);
+        // 1D: the first b^2 points of dimension d fill the b^2 bins once each.
+        for (d, &b) in PRIMES.iter().enumerate().take(8) {
+            let n = (b * b) as usize;
+            let mut bins = vec![0; n];
+            for i in 0..n as u64 {
+                bins[(table.sample(d, i) * n as f32) as usize] += 1;
+            }
+            assert!(bins.iter().all(|&c| c == 1), "dimension {d}");
+        }
+        // 2D: 2^3 x 3^2 points of dimensions 0 and 1, one in each of the 8 x 9 boxes.
+        let mut seen = [false; 72];
+        for i in 0..72u64 {
+            let (x, y) = (table.sample(0, i), table.sample(1, i));
+            let cell = (x * 8.0) as usize * 9 + (y * 9.0) as usize;
+            assert!(!std::mem::replace(&mut seen[cell], true), "point {i}");
+        }
+    }
+
+    #[test]
+    fn halton_paths_follow_the_sequence_then_pcg_and_seeds_differ() {
+        let table = HaltonTable::new(1, Domain::VolumePhoton);
+        let mut s = Sampler::photon_path(&table, Domain::VolumePhoton, 12);
+        let first: Vec<f32> = (0..HALTON_DIMS).map(|_| s.next_1d()).collect();
+        for (d, &x) in first.iter().enumerate() {
+            assert_eq!(x, table.sample(d, 12));
+            assert!((0.0..1.0).contains(&x));
+        }
+        let mut rng = Rng::new(1, Domain::VolumePhoton, 12);
+        assert_eq!(s.next_1d(), rng.next_f32());
+        let other = HaltonTable::new(2, Domain::VolumePhoton);
+        assert_ne!(table.sample(0, 12), other.sample(0, 12));
+    }
+
+    #[test]
+    fn halton_means_are_uniform_over_many_points() {
+        let table = HaltonTable::new(5, Domain::SurfacePhoton);
+        for d in [0, 5, 13, 23] {
+            let n = 100_000u64;
+            let mean: f64 = (0..n).map(|i| table.sample(d, i) as f64).sum::<f64>() / n as f64;
+            assert!((mean - 0.5).abs() < 1e-3, "dimension {d}: {mean}");
+        }
+    }
+}
