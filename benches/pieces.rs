@@ -35,6 +35,7 @@ fn benches(c: &mut Criterion) {
             max_depth: scene.render.max_depth,
             seed: 0,
             max_paths: 1 << 30,
+            sequence: scene.integrator.photon_sampler,
         },
         &|_, _| {},
     );

@@ -18,17 +18,17 @@ pub fn describe(scene: &Scene, plan: &Plan) -> String {
     );
     let _ = writeln!(
         s,
-        "estimator  {} (backend {}, k {}, radius {}, step {}, kernel {:?}, path_spp {})",
+        "estimator  {} (backend {}, k {}, radius {}, step {}, kernel {}, path_spp {})",
         i.estimator.name(),
         i.backend.name(),
         i.k,
         if i.radius > 0.0 {
             i.radius.to_string()
         } else {
-            "adaptive".into()
+            format!("adaptive ({})", i.radius_rule.name())
         },
         i.step,
-        i.kernel,
+        i.kernel.name(),
         i.path_spp
     );
     let _ = writeln!(

@@ -4,7 +4,7 @@
 //! photons (and no marching or gathering), no diffuse surface or `surface_photons = 0` or
 //! `max_depth = 1` means no surface photon map, the `path` estimator uses no photon maps.
 
-use crate::scene::{EstimatorKind, MaterialKind, Scene};
+use crate::scene::{EstimatorKind, MaterialKind, RadiusRule, Scene};
 
 /// One stage of the pipeline and whether it runs.
 #[derive(Clone, Debug, PartialEq, Eq)]
@@ -124,10 +124,19 @@ impl Plan {
             (Ok(_), EstimatorKind::Beam) if scene.integrator.radius > 0.0 => {
                 Ok(format!("fixed radius {}", scene.integrator.radius))
             }
-            (Ok(_), EstimatorKind::Beam) => Ok(format!(
-                "adaptive radius from the k = {} nearest photons",
-                scene.integrator.k
-            )),
+            (Ok(_), EstimatorKind::Beam) => {
+                let k = scene.integrator.k;
+                let (m, _) = crate::photon::radius::rule_search(scene.integrator.radius_rule, k);
+                Ok(match scene.integrator.radius_rule {
+                    RadiusRule::Knn => format!("adaptive radius from the k = {k} nearest photons"),
+                    RadiusRule::KnnExtrapolated => format!(
+                        "adaptive radius from the {m} nearest photons, extrapolated to k = {k}"
+                    ),
+                    RadiusRule::AreaRatio => format!(
+                        "adaptive radius from the {m} nearest photons, scaled by area to k = {k}"
+                    ),
+                })
+            }
             (Ok(_), _) => Err("the conventional estimate searches neighbours at each step".into()),
             (Err(_), _) => Err("no volume photon map".into()),
         };

@@ -22,7 +22,7 @@ use crate::math::{Ray, Rgb};
 use crate::plan::Plan;
 use crate::rng::{Domain, Rng};
 use crate::sampler::Sampler;
-use crate::scene::{EstimatorKind, Scene};
+use crate::scene::{EstimatorKind, SampleSequence, Scene};
 use crate::stats::Stats;
 use crate::world::World;
 
@@ -300,6 +300,7 @@ where
     let (w, h) = (scene.render.width, scene.render.height);
     let camera = crate::camera::Camera::new(&scene.camera, w, h);
     let seed = scene.render.seed;
+    let sequence = scene.integrator.sampler;
     let rows_done = AtomicU64::new(0);
     let cancelled = AtomicBool::new(false);
     let mut image = Image::new(w, h);
@@ -323,7 +324,16 @@ where
                 let pixel = j as u64 * w as u64 + i as u64;
                 let mut sum = glam::DVec3::ZERO;
                 for s in 0..spp {
-                    let mut sampler = Sampler::pixel(seed, Domain::Camera, pixel, s, spp);
+                    let mut sampler = match sequence {
+                        SampleSequence::QuasiRandom => {
+                            Sampler::pixel(seed, Domain::Camera, pixel, s, spp)
+                        }
+                        SampleSequence::Independent => Sampler::independent(Rng::new(
+                            seed,
+                            Domain::Camera,
+                            pixel * spp as u64 + s as u64,
+                        )),
+                    };
                     let (dx, dy) = sampler.next_2d();
                     let ray = camera.ray(i as f32 + dx, j as f32 + dy);
                     let l = sample(ray, &mut sampler, &mut c);

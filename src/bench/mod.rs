@@ -225,6 +225,7 @@ impl Workload {
             max_depth: self.scene.render.max_depth,
             seed: 0,
             max_paths: (photons as u64).saturating_mul(1000).max(1 << 20),
+            sequence: self.scene.integrator.photon_sampler,
         };
         let traced = trace_photons(&self.world, &settings, &|_, _| {});
         PhotonMap::build(&traced.photons, traced.paths_emitted)

@@ -18,8 +18,8 @@ use crate::embree::MAX_COORDINATE;
 use crate::math::{Rgb, Vec3};
 use crate::scene::mesh::{check_mesh, TriMesh};
 use crate::scene::{
-    parse_str, CameraDesc, Geometry, IntegratorSettings, Kernel, LightDesc, MaterialDesc,
-    MaterialKind, MediumDesc, RenderSettings, Scene, SceneError,
+    parse_str, CameraDesc, Geometry, IntegratorSettings, LightDesc, MaterialDesc, MaterialKind,
+    MediumDesc, RenderSettings, SampleSequence, Scene, SceneError,
 };
 
 /// What scene errors name as the file of an in-memory scene.
@@ -122,9 +122,15 @@ impl SceneBuilder {
         t["step"] = value(f64::from(i.step));
         t["backend"] = value(i.backend.name());
         t["path_spp"] = count(i.path_spp.into());
-        t["kernel"] = value(match i.kernel {
-            Kernel::Constant => "constant",
-            Kernel::Biweight => "biweight",
+        t["kernel"] = value(i.kernel.name());
+        t["radius_rule"] = value(i.radius_rule.name());
+        t["sampler"] = value(match i.sampler {
+            SampleSequence::QuasiRandom => "sobol",
+            SampleSequence::Independent => "independent",
+        });
+        t["photon_sampler"] = value(match i.photon_sampler {
+            SampleSequence::QuasiRandom => "halton",
+            SampleSequence::Independent => "independent",
         });
         doc["integrator"] = Item::Table(t);
         if let Some(name) = &self.global_medium {

@@ -352,6 +352,10 @@ pub unsafe extern "C" fn beamrad_scene_set_integrator(
                 "beamrad_kernel",
                 &[(0, Kernel::Constant), (1, Kernel::Biweight)],
             )?,
+            // Not in the C struct (its layout is the ABI): hosts get the library's default.
+            radius_rule: IntegratorSettings::default().radius_rule,
+            sampler: IntegratorSettings::default().sampler,
+            photon_sampler: IntegratorSettings::default().photon_sampler,
         };
         scene.edit(|b| {
             b.integrator = integrator;

@@ -13,7 +13,7 @@ use crate::photon::radius::{adaptive_radii_cancellable, fixed_radii};
 use crate::photon::trace::{trace_photons_cancellable, MapKind, TraceSettings};
 use crate::plan::Plan;
 use crate::render::RenderError;
-use crate::scene::{Backend, Scene};
+use crate::scene::{Backend, RadiusRule, Scene};
 use crate::stats::{MapStats, Stats};
 use crate::world::World;
 use wide::{f32x4, i32x4};
@@ -217,6 +217,7 @@ impl Hits {
 #[derive(Clone, Copy, Debug)]
 pub struct DiscSettings {
     pub radius: f32,
+    pub rule: RadiusRule,
     pub k: usize,
     pub extent: f32,
     pub backend: Backend,
@@ -246,6 +247,7 @@ impl PhotonDiscs {
     ) -> Result<PhotonDiscs, EmbreeError> {
         let settings = DiscSettings {
             radius,
+            rule: RadiusRule::Knn,
             k,
             extent,
             backend,
@@ -266,6 +268,7 @@ impl PhotonDiscs {
     ) -> Result<Option<PhotonDiscs>, EmbreeError> {
         let DiscSettings {
             radius,
+            rule,
             k,
             extent,
             backend,
@@ -275,7 +278,7 @@ impl PhotonDiscs {
             fixed_radii(map.len(), radius)
         } else {
             let (min, fallback) = (MIN_RADIUS_RELATIVE * extent, 0.1 * extent);
-            match adaptive_radii_cancellable(&map.tree, k, min, fallback, progress, cancel) {
+            match adaptive_radii_cancellable(&map.tree, rule, k, min, fallback, progress, cancel) {
                 Some(r) => r,
                 None => return Ok(None),
             }
@@ -437,6 +440,7 @@ impl PhotonMaps {
                 // Enough for any scene that stores photons at all; one that stores almost
                 // none ends with a small map instead of tracing forever.
                 max_paths: (target as u64).saturating_mul(1000).max(1 << 20),
+                sequence: scene.integrator.photon_sampler,
             };
             trace_photons_cancellable(
                 world,
@@ -483,6 +487,7 @@ impl PhotonMaps {
         let discs = if plan.runs("hierarchy") && !volume.is_empty() {
             let settings = DiscSettings {
                 radius: scene.integrator.radius,
+                rule: scene.integrator.radius_rule,
                 k: scene.integrator.k,
                 extent,
                 backend: scene.integrator.backend,

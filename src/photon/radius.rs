@@ -7,6 +7,7 @@ use rayon::prelude::*;
 
 use super::kdtree::{KdTree, KthScratch};
 use crate::math::Vec3;
+use crate::scene::RadiusRule;
 
 /// Queries per rayon task: consecutive tree slots are spatially close (pre-order subtrees are
 /// contiguous), so a task's queries share cache lines of the tree.
@@ -34,15 +35,47 @@ const CHUNK: usize = 256;
 /// Each photon's radius depends only on the point set, so the parallel result is
 /// deterministic.
 pub fn adaptive_radii(tree: &KdTree, k: usize, min_radius: f32, fallback_radius: f32) -> Vec<f32> {
-    adaptive_radii_cancellable(tree, k, min_radius, fallback_radius, &|_, _| {}, None)
-        .expect("no cancel flag, so never cancelled")
+    adaptive_radii_cancellable(
+        tree,
+        RadiusRule::Knn,
+        k,
+        min_radius,
+        fallback_radius,
+        &|_, _| {},
+        None,
+    )
+    .expect("no cancel flag, so never cancelled")
 }
 
-/// [`adaptive_radii`] reporting `progress(done, total)` photons now and then (from worker
-/// threads) and stopping early, with `None`, once `cancel` is set: at 1e8 photons the pass
-/// takes minutes. The radii do not depend on either.
+/// How many neighbours a rule searches, and the factor its radius is scaled by, for `k`.
+///
+/// - [`RadiusRule::Knn`]: `k` and 1 (see [`adaptive_radii`]).
+/// - [`RadiusRule::KnnExtrapolated`]: `m = max(1, floor(sqrt(k)))` and `(k / m)^(1/3)`. For a
+///   locally uniform density the ball through the m-th neighbour holds m photons and a ball
+///   holding k is `(k / m)^(1/3)` times wider, so the radius has the expectation of `Knn`'s
+///   and the same consistency (`r ~ n^(-1/3)` at fixed k), from a search of `sqrt(k)`
+///   photons: the pass costs `O(sqrt(k))` per photon instead of `O(k)`, at the price of a
+///   noisier radius (that of an `m`-NN distance).
+/// - [`RadiusRule::AreaRatio`]: `m` as above and `(k / m)^(1/2)`: Mitsuba 0.5/0.6's rule,
+///   which scales the m-th distance as if the density were 2D. Its discs are `(k/m)^(1/6)`
+///   wider than `Knn`'s (2.2x the area at k = 120): a ball holding about `k^(5/4)` photons.
+///   Still consistent (every radius shrinks like `n^(-1/3)` at fixed k), but blurrier.
+pub fn rule_search(rule: RadiusRule, k: usize) -> (usize, f32) {
+    let m = ((k as f64).sqrt().floor() as usize).clamp(1, k.max(1));
+    match rule {
+        RadiusRule::Knn => (k, 1.0),
+        RadiusRule::KnnExtrapolated => (m, (k as f32 / m as f32).cbrt()),
+        RadiusRule::AreaRatio => (m, (k as f32 / m as f32).sqrt()),
+    }
+}
+
+/// [`adaptive_radii`] for any [`RadiusRule`], reporting `progress(done, total)` photons now
+/// and then (from worker threads) and stopping early, with `None`, once `cancel` is set: at
+/// 1e8 photons the pass takes minutes. The radii do not depend on either.
+#[allow(clippy::too_many_arguments)]
 pub fn adaptive_radii_cancellable(
     tree: &KdTree,
+    rule: RadiusRule,
     k: usize,
     min_radius: f32,
     fallback_radius: f32,
@@ -59,9 +92,10 @@ pub fn adaptive_radii_cancellable(
             if cancelled() {
                 return;
             }
-            adaptive_radii_into(
+            radii_into(
                 tree,
                 chunk * CHUNK,
+                rule,
                 k,
                 min_radius,
                 fallback_radius,
@@ -89,17 +123,42 @@ pub fn adaptive_radii_into(
     out: &mut [f32],
     scratch: &mut KthScratch,
 ) {
+    radii_into(
+        tree,
+        first,
+        RadiusRule::Knn,
+        k,
+        min_radius,
+        fallback_radius,
+        out,
+        scratch,
+    );
+}
+
+#[allow(clippy::too_many_arguments)]
+fn radii_into(
+    tree: &KdTree,
+    first: usize,
+    rule: RadiusRule,
+    k: usize,
+    min_radius: f32,
+    fallback_radius: f32,
+    out: &mut [f32],
+    scratch: &mut KthScratch,
+) {
+    let (search, scale) = rule_search(rule, k);
     let mut previous = None;
     for (j, r) in out.iter_mut().enumerate() {
-        *r = adaptive_radius(
+        let d = adaptive_radius(
             tree,
             first + j,
-            k,
-            min_radius,
+            search,
+            0.0,
             fallback_radius,
             &mut previous,
             scratch,
         );
+        *r = (d * scale).max(min_radius);
     }
 }
 
@@ -190,13 +249,29 @@ mod tests {
             most.fetch_max(done, Ordering::Relaxed);
         };
         let go_on = AtomicBool::new(false);
-        let radii = adaptive_radii_cancellable(&tree, 8, 1e-6, 0.1, &progress, Some(&go_on));
+        let radii = adaptive_radii_cancellable(
+            &tree,
+            RadiusRule::Knn,
+            8,
+            1e-6,
+            0.1,
+            &progress,
+            Some(&go_on),
+        );
         assert_eq!(radii, Some(adaptive_radii(&tree, 8, 1e-6, 0.1)));
         assert!(calls.load(Ordering::Relaxed) >= 2, "progress along the way");
         assert!(most.load(Ordering::Relaxed) <= 40_000);
         let stop = AtomicBool::new(true);
         assert_eq!(
-            adaptive_radii_cancellable(&tree, 8, 1e-6, 0.1, &|_, _| {}, Some(&stop)),
+            adaptive_radii_cancellable(
+                &tree,
+                RadiusRule::Knn,
+                8,
+                1e-6,
+                0.1,
+                &|_, _| {},
+                Some(&stop)
+            ),
             None
         );
     }
@@ -214,6 +289,60 @@ mod tests {
                 );
             }
         }
+    }
+
+    /// The rule's radii against the oracle: the m-th distance times the rule's factor.
+    #[test]
+    fn extrapolated_rules_match_brute_force_and_knn_on_average() {
+        let pts = random_points(3000, 5);
+        let tree = KdTree::build(&pts);
+        let rules = [RadiusRule::KnnExtrapolated, RadiusRule::AreaRatio];
+        for rule in rules {
+            for k in [1usize, 16, 120] {
+                let (m, scale) = rule_search(rule, k);
+                assert_eq!(m, ((k as f64).sqrt() as usize).max(1));
+                let radii = adaptive_radii_cancellable(&tree, rule, k, 1e-4, 0.5, &|_, _| {}, None)
+                    .unwrap();
+                for (i, &r) in radii.iter().enumerate().step_by(7) {
+                    let expect = (brute_radius(tree.points(), i, m, 0.0, 0.5) * scale).max(1e-4);
+                    assert_eq!(r, expect, "{rule:?} k = {k}, i = {i}");
+                }
+            }
+        }
+        // A uniform cloud: the extrapolated rule's mean radius is k-NN's within 5% (interior
+        // photons only, farther from the box [0,4]x[0,2]x[0,1]'s faces than the radii, ~0.18:
+        // at the edge neither rule sees a uniform density).
+        let tree = KdTree::build(&random_points(20_000, 6));
+        let k = 64;
+        let mean = |rule| {
+            let radii =
+                adaptive_radii_cancellable(&tree, rule, k, 0.0, 1.0, &|_, _| {}, None).unwrap();
+            let inner: Vec<f32> = tree
+                .points()
+                .iter()
+                .zip(&radii)
+                .filter(|(p, _)| {
+                    let d = (**p - Vec3::new(2.0, 1.0, 0.5)).abs();
+                    d.x < 1.7 && d.y < 0.7 && d.z < 0.28
+                })
+                .map(|(_, &r)| r)
+                .collect();
+            inner.iter().sum::<f32>() / inner.len() as f32
+        };
+        let (knn, ext, area) = (
+            mean(RadiusRule::Knn),
+            mean(RadiusRule::KnnExtrapolated),
+            mean(RadiusRule::AreaRatio),
+        );
+        assert!(
+            (ext / knn - 1.0).abs() < 0.05,
+            "knn {knn} vs extrapolated {ext}"
+        );
+        // The area ratio's discs are (k/m)^(1/6) = 8^(1/6) = 1.41 times wider.
+        assert!(
+            (area / knn / 8f32.powf(1.0 / 6.0) - 1.0).abs() < 0.05,
+            "area {area}"
+        );
     }
 
     #[test]

@@ -22,8 +22,9 @@ use crate::material::Transport;
 use crate::math::{average, Ray};
 use crate::medium::FreeFlight;
 use crate::photon::map::Photon;
-use crate::rng::Domain;
+use crate::rng::{Domain, Rng};
 use crate::sampler::{HaltonTable, Sampler};
+use crate::scene::SampleSequence;
 use crate::world::World;
 
 /// Which photons a pass stores.
@@ -43,6 +44,8 @@ pub struct TraceSettings {
     pub seed: u64,
     /// Give up after this many paths (a scene where photons almost never land).
     pub max_paths: u64,
+    /// Quasi-random (scrambled Halton) or independent paths.
+    pub sequence: SampleSequence,
 }
 
 /// Stored photons and the number of paths emitted to get them.
@@ -234,7 +237,8 @@ pub fn trace_photons_cancellable(
         MapKind::Volume => Domain::VolumePhoton,
         MapKind::Surface => Domain::SurfacePhoton,
     };
-    let halton = HaltonTable::new(settings.seed, domain);
+    let halton = (settings.sequence == SampleSequence::QuasiRandom)
+        .then(|| HaltonTable::new(settings.seed, domain));
     // Tracing stops at the first path that reaches the target, and a path stores at most
     // `max_depth` photons, so this never grows: no doubling to 2x the map at 1e8 photons.
     result
@@ -259,7 +263,10 @@ pub fn trace_photons_cancellable(
                 let mut per_path = Vec::with_capacity((last - first) as usize);
                 for j in first..last {
                     let before = photons.len();
-                    let mut sampler = Sampler::photon_path(&halton, domain, j);
+                    let mut sampler = match &halton {
+                        Some(table) => Sampler::photon_path(table, domain, j),
+                        None => Sampler::independent(Rng::new(settings.seed, domain, j)),
+                    };
                     trace_path(world, &chooser, settings, &mut sampler, &mut photons);
                     per_path.push((photons.len() - before) as u32);
                 }

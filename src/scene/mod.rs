@@ -107,6 +107,50 @@ pub enum Kernel {
     Biweight,
 }
 
+impl Kernel {
+    pub fn name(self) -> &'static str {
+        match self {
+            Kernel::Constant => "constant",
+            Kernel::Biweight => "biweight",
+        }
+    }
+}
+
+/// How adaptive photon radii follow the local photon density (extension key
+/// `integrator.radius_rule`); see [`crate::photon::radius`].
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum RadiusRule {
+    /// The distance to the k-th nearest other photon.
+    Knn,
+    /// The distance to the `m = floor(sqrt(k))`-th nearest, times `(k / m)^(1/3)`: the same
+    /// expected radius as `Knn` for a locally uniform 3D density, from a search of `sqrt(k)`
+    /// photons instead of `k`.
+    KnnExtrapolated,
+    /// The distance to the `m = floor(sqrt(k))`-th nearest, times `(k / m)^(1/2)`: the rule of
+    /// Mitsuba 0.5/0.6's beam radiance estimate (an area ratio; larger discs than `Knn`).
+    AreaRatio,
+}
+
+impl RadiusRule {
+    pub fn name(self) -> &'static str {
+        match self {
+            RadiusRule::Knn => "knn",
+            RadiusRule::KnnExtrapolated => "knn-extrapolated",
+            RadiusRule::AreaRatio => "area-ratio",
+        }
+    }
+}
+
+/// Where the numbers of camera samples or photon paths come from (extension keys
+/// `integrator.sampler` and `integrator.photon_sampler`); see [`crate::sampler`].
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum SampleSequence {
+    /// Low-discrepancy: per-pixel Owen-scrambled Sobol (camera), scrambled Halton (photons).
+    QuasiRandom,
+    /// Independent PCG streams (what every sample used before; for comparisons).
+    Independent,
+}
+
 /// `[integrator]`.
 #[derive(Clone, Debug, PartialEq)]
 pub struct IntegratorSettings {
@@ -125,6 +169,12 @@ pub struct IntegratorSettings {
     /// Samples per pixel of the `path` estimator.
     pub path_spp: u32,
     pub kernel: Kernel,
+    /// How adaptive radii (`radius = 0`) follow the k nearest photons.
+    pub radius_rule: RadiusRule,
+    /// Camera samples (and the `path` reference's first dimensions).
+    pub sampler: SampleSequence,
+    /// Photon paths.
+    pub photon_sampler: SampleSequence,
 }
 
 impl Default for IntegratorSettings {
@@ -139,6 +189,9 @@ impl Default for IntegratorSettings {
             backend: Backend::Bbh,
             path_spp: 64,
             kernel: Kernel::Constant,
+            radius_rule: RadiusRule::Knn,
+            sampler: SampleSequence::QuasiRandom,
+            photon_sampler: SampleSequence::QuasiRandom,
         }
     }
 }

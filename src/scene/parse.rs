@@ -42,7 +42,8 @@ use self::access::{suggestion, Context, Field, Result, Tbl};
 use super::mesh::{load_mesh, MeshTransform};
 use super::{
     Backend, CameraDesc, EstimatorKind, Geometry, IntegratorSettings, Kernel, LightDesc,
-    MaterialDesc, MaterialKind, MediumDesc, RenderSettings, Scene, SceneError, ShapeDesc,
+    MaterialDesc, MaterialKind, MediumDesc, RadiusRule, RenderSettings, SampleSequence, Scene,
+    SceneError, ShapeDesc,
 };
 use crate::math::{Aabb, Vec3};
 
@@ -268,6 +269,9 @@ fn parse_integrator(t: &Tbl<'_>) -> Result<IntegratorSettings> {
         "backend",
         "path_spp",
         "kernel",
+        "radius_rule",
+        "sampler",
+        "photon_sampler",
     ])?;
     let d = IntegratorSettings::default();
     Ok(IntegratorSettings {
@@ -310,6 +314,34 @@ fn parse_integrator(t: &Tbl<'_>) -> Result<IntegratorSettings> {
                 &[
                     ("constant", Kernel::Constant),
                     ("biweight", Kernel::Biweight),
+                ],
+            )
+        })?,
+        radius_rule: t.opt("radius_rule", d.radius_rule, |f| {
+            f.choice(
+                "radius_rule",
+                &[
+                    ("knn", RadiusRule::Knn),
+                    ("knn-extrapolated", RadiusRule::KnnExtrapolated),
+                    ("area-ratio", RadiusRule::AreaRatio),
+                ],
+            )
+        })?,
+        sampler: t.opt("sampler", d.sampler, |f| {
+            f.choice(
+                "sampler",
+                &[
+                    ("sobol", SampleSequence::QuasiRandom),
+                    ("independent", SampleSequence::Independent),
+                ],
+            )
+        })?,
+        photon_sampler: t.opt("photon_sampler", d.photon_sampler, |f| {
+            f.choice(
+                "photon_sampler",
+                &[
+                    ("halton", SampleSequence::QuasiRandom),
+                    ("independent", SampleSequence::Independent),
                 ],
             )
         })?,
