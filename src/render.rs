@@ -12,7 +12,7 @@ use rayon::prelude::*;
 
 use crate::embree::{Device, EmbreeError};
 use crate::estimate::beam::Beam;
-use crate::estimate::conventional::Conventional;
+use crate::estimate::conventional::{self, Conventional};
 use crate::estimate::maps::PhotonMaps;
 use crate::estimate::photon_path::photon_path_radiance;
 use crate::estimate::photon_path::VolumeEstimate;
@@ -98,29 +98,26 @@ fn thread_pool(threads: Option<usize>) -> Result<(rayon::ThreadPool, usize), Ren
     Ok((pool, n))
 }
 
-/// Most marching steps one camera ray may take through the volume photons' extent.
-pub const MAX_MARCH_STEPS: f64 = 1e6;
-
-/// Refuses a conventional estimate whose step would take more than [`MAX_MARCH_STEPS`] steps
-/// across the scene (a render that would never finish), before rendering.
-fn check_march(scene: &Scene, world: &World, maps: &PhotonMaps) -> Result<(), RenderError> {
+/// Refuses a conventional render that cannot finish, by what its march will really do (see
+/// [`conventional::march_cost`]), before rendering.
+fn check_march(
+    scene: &Scene,
+    world: &World,
+    maps: &PhotonMaps,
+    threads: usize,
+) -> Result<(), RenderError> {
     if scene.integrator.estimator != EstimatorKind::Conventional || maps.volume_bounds.is_empty() {
         return Ok(());
     }
-    // The march runs through the photons' bounds (grown by the search radius) up to the first
-    // surface: the scene's own extent bounds it where surfaces enclose the medium, the photons'
-    // where rays escape. The smaller is the scale a sane step is measured against.
-    let extent = (maps.volume_bounds.diagonal().length() as f64)
-        .min(world.bounds.diagonal().length() as f64);
-    let step = scene.integrator.step as f64;
-    let steps = extent / step;
-    if steps > MAX_MARCH_STEPS {
-        return Err(RenderError::Settings(format!(
-            "`integrator.step` = {step:e} would march {steps:.1e} steps per ray across the scene's extent of {extent:.3e} (at most {MAX_MARCH_STEPS:e}): use a step of at least {:.3e}",
-            extent / MAX_MARCH_STEPS
-        )));
-    }
-    Ok(())
+    let i = &scene.integrator;
+    let est = Conventional {
+        step: i.step,
+        k: i.k,
+        radius: i.radius,
+    };
+    let (w, h) = (scene.render.width, scene.render.height);
+    let cost = conventional::march_cost(world, maps, &est, w, h, scene.render.spp, threads);
+    conventional::check_march_cost(&cost, i.step, threads).map_err(RenderError::Settings)
 }
 
 impl Prepared {
@@ -164,7 +161,7 @@ impl Prepared {
             })?)
         };
         if let Some(m) = &maps {
-            check_march(&scene, &world, m)?;
+            check_march(&scene, &world, m, threads)?;
         }
         Ok(Prepared {
             scene,

@@ -426,3 +426,78 @@ fn bench_json_prints_one_row_per_backend_and_refuses_zero_photons() {
     assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
     assert!(stderr(&o).starts_with("error:"), "{}", stderr(&o));
 }
+
+/// Marches that could never finish are refused from what they would really do, quickly, with
+/// exit 2 and the key to change: fog that fills all space so thinly (sigma_s = 1e-8) that its
+/// photons spread over 1e8 units (the beam estimate renders it), and a fixed search radius of
+/// 1e6 that makes every step visit every photon. Both used to run for more than 5 minutes.
+#[test]
+fn marches_that_cannot_finish_are_refused_and_the_beam_estimate_renders_them() {
+    let dir = tempfile::tempdir().unwrap();
+    let fog = dir.path().join("empty-fog.toml");
+    std::fs::write(
+        &fog,
+        r#"
+[render]
+width = 32
+height = 24
+[camera]
+from = [0, 1, -4]
+to = [0, 0.5, 0]
+fov = 45
+[integrator]
+volume_photons = 20000
+surface_photons = 0
+[scene]
+medium = "air"
+[[medium]]
+name = "air"
+sigma_a = [0, 0, 0]
+sigma_s = [1e-8, 1e-8, 1e-8]
+[[shape]]
+type = "quad"
+origin = [-2, 0, -2]
+edge_u = [0, 0, 4]
+edge_v = [4, 0, 0]
+[[light]]
+type = "point"
+position = [0, 2, 0]
+intensity = [5, 5, 5]
+"#,
+    )
+    .unwrap();
+    let fog = fog.to_string_lossy().into_owned();
+    let single = scenes().join("single-scatter.toml");
+    let single = single.to_string_lossy().into_owned();
+    let cases: [&[&str]; 2] = [
+        &[&fog],
+        &[
+            &single,
+            "--set",
+            "integrator.radius=1e6",
+            "--set",
+            "integrator.volume_photons=20000",
+        ],
+    ];
+    for case in cases {
+        let mut args = vec!["render"];
+        args.extend_from_slice(case);
+        args.extend_from_slice(&["--estimator", "conventional", "-o", "out.exr"]);
+        let start = std::time::Instant::now();
+        let o = beamrad(&args, dir.path());
+        let err = stderr(&o);
+        assert_eq!(o.status.code(), Some(2), "{case:?}: {err}");
+        assert!(
+            err.contains("integrator.step") && err.contains("steps per camera ray"),
+            "{case:?}: {err}"
+        );
+        assert!(!dir.path().join("out.exr").exists());
+        eprintln!(
+            "{case:?}: refused after {:.1} s",
+            start.elapsed().as_secs_f64()
+        );
+    }
+    let o = beamrad(&["render", &fog, "-o", "beam.exr", "--quiet"], dir.path());
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    assert!(dir.path().join("beam.exr").exists());
+}

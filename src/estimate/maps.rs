@@ -9,11 +9,12 @@ use crate::math::{Aabb, Ray, Vec3};
 use crate::photon::bbh::{Bbh, BlockVisitor, Visit};
 use crate::photon::disc::{disc_hit, project_lanes, DiscHit, Gathered};
 use crate::photon::map::PhotonMap;
+use crate::photon::occupancy::{Occupancy, Reach};
 use crate::photon::radius::{adaptive_radii_cancellable, fixed_radii};
 use crate::photon::trace::{trace_photons_cancellable, MapKind, TraceSettings};
 use crate::plan::Plan;
 use crate::render::RenderError;
-use crate::scene::{Backend, RadiusRule, Scene};
+use crate::scene::{Backend, EstimatorKind, RadiusRule, Scene};
 use crate::stats::{MapStats, Stats};
 use crate::world::World;
 use wide::{f32x4, i32x4};
@@ -231,6 +232,9 @@ pub struct PhotonMaps {
     pub discs: Option<PhotonDiscs>,
     /// Bounds of the volume photons grown by their largest radius (empty when none).
     pub volume_bounds: Aabb,
+    /// Where the volume photons are, for the conventional estimator's march (built for it
+    /// only).
+    pub occupancy: Option<Occupancy>,
 }
 
 impl PhotonDiscs {
@@ -520,11 +524,22 @@ impl PhotonMaps {
                 volume_bounds.max + Vec3::splat(grow),
             );
         }
+        let occupancy = (scene.integrator.estimator == EstimatorKind::Conventional
+            && !volume.is_empty())
+        .then(|| {
+            let reach = if scene.integrator.radius > 0.0 {
+                Reach::Radius(scene.integrator.radius)
+            } else {
+                Reach::Nearest(scene.integrator.k)
+            };
+            Occupancy::build(&volume.tree, reach)
+        });
         Ok(PhotonMaps {
             volume,
             surface,
             discs,
             volume_bounds,
+            occupancy,
         })
     }
 }

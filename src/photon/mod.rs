@@ -9,5 +9,6 @@ pub mod bbh;
 pub mod disc;
 pub mod kdtree;
 pub mod map;
+pub mod occupancy;
 pub mod radius;
 pub mod trace;

@@ -42,7 +42,8 @@ pub struct TraceSettings {
     pub target: usize,
     pub max_depth: u32,
     pub seed: u64,
-    /// Give up after this many paths (a scene where photons almost never land).
+    /// Give up after this many paths, or as soon as the yield so far says the target lies
+    /// beyond them (a scene where photons almost never land).
     pub max_paths: u64,
     /// Quasi-random (scrambled Halton) or independent paths.
     pub sequence: SampleSequence,
@@ -296,6 +297,17 @@ pub fn trace_photons_cancellable(
         );
         let stored = result.photons.len().max(1) as f64;
         let needed = settings.target.saturating_sub(result.photons.len()) as f64;
+        // A scene that stores almost nothing (a surface map where photons can hardly land
+        // twice) would spend the whole path budget for a map that never fills: once the
+        // yield so far says the target lies beyond `max_paths`, keep what was stored. Past
+        // 2^20 paths only, so an unlucky first round does not decide; the same rule on the
+        // same results for any thread count.
+        if needed > 0.0
+            && next_path >= 1 << 20
+            && next_path as f64 + needed * next_path as f64 / stored > settings.max_paths as f64
+        {
+            break;
+        }
         let estimate = (needed * next_path as f64 / stored * 1.05) as u64 + BATCH;
         round_paths = estimate.clamp(BATCH, BATCH * 1024);
     }

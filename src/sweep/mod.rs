@@ -23,7 +23,7 @@ pub use reference::{Reference, ReferenceNoise};
 pub use report::{ReportContext, Row};
 
 use crate::compare::{compare, CompareError};
-use crate::estimate::conventional::Conventional;
+use crate::estimate::conventional::{self, Conventional};
 use crate::estimate::photon_path::photon_path_radiance;
 use crate::image::{Image, ImageError};
 use crate::render::{render_pixels, Prepared, RenderError, RenderOptions};
@@ -182,7 +182,11 @@ fn map_key(c: &Config) -> String {
             c.radius,
             c.seed
         ),
-        _ => format!("conventional N={} seed={}", c.volume_photons, c.seed),
+        // The march's occupancy boxes grow by the search radius or the k-NN reach.
+        _ => format!(
+            "conventional N={} k={} r={} seed={}",
+            c.volume_photons, c.k, c.radius, c.seed
+        ),
     }
 }
 
@@ -232,10 +236,18 @@ fn render_config(
                 .build()
                 .map_err(|e| format!("error: {e}"))?;
             let maps = p.maps().ok_or("error: no photon maps were built")?;
+            let threads = options
+                .threads
+                .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+            let (w, h) = (scene.render.width, scene.render.height);
+            let cost =
+                conventional::march_cost(p.world(), maps, &est, w, h, scene.render.spp, threads);
+            conventional::check_march_cost(&cost, i.step, threads)
+                .map_err(|e| format!("refused: {e}"))?;
             let (max_depth, k) = (scene.render.max_depth, i.k);
             pool.install(|| {
-                render_pixels(&scene, scene.render.spp, options, |ray, rng, c| {
-                    photon_path_radiance(p.world(), maps, &est, ray, max_depth, k, rng, c)
+                render_pixels(&scene, scene.render.spp, options, |ray, sampler, c| {
+                    photon_path_radiance(p.world(), maps, &est, ray, max_depth, k, sampler, c)
                 })
             })
             .map_err(|e| format!("error: {e}"))?
