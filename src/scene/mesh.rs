@@ -12,7 +12,7 @@
 
 use std::path::Path;
 
-use glam::{Mat3, Quat};
+use glam::{DMat4, Mat3, Quat};
 
 use crate::math::Vec3;
 
@@ -24,13 +24,17 @@ pub(crate) struct TriMesh {
 }
 
 /// The `transform` table of a mesh shape: `p' = R (S p) + t`, scale first, then the rotation
-/// about `axis` by `angle_deg` (right-handed), then the translation.
+/// about `axis` by `angle_deg` (right-handed), then the translation; or (an extension) a
+/// general affine `matrix`, which replaces the three.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub(crate) struct MeshTransform {
     pub scale: Vec3,
     /// Unit axis and angle in degrees.
     pub rotate: Option<(Vec3, f32)>,
     pub translate: Vec3,
+    /// `p' = M p` (column vectors, last row `[0, 0, 0, 1]`), applied in f64 and rounded once:
+    /// the form a Mitsuba `toWorld` takes.
+    pub matrix: Option<DMat4>,
 }
 
 impl Default for MeshTransform {
@@ -39,6 +43,7 @@ impl Default for MeshTransform {
             scale: Vec3::ONE,
             rotate: None,
             translate: Vec3::ZERO,
+            matrix: None,
         }
     }
 }
@@ -46,6 +51,9 @@ impl Default for MeshTransform {
 impl MeshTransform {
     /// Applies the transform to one point.
     pub fn apply(&self, p: Vec3) -> Vec3 {
+        if let Some(m) = self.matrix {
+            return m.transform_point3(p.as_dvec3()).as_vec3();
+        }
         let rotation = match self.rotate {
             Some((axis, deg)) => Mat3::from_quat(Quat::from_axis_angle(axis, deg.to_radians())),
             None => Mat3::IDENTITY,
@@ -88,6 +96,40 @@ pub(crate) fn load_mesh(path: &Path, transform: &MeshTransform) -> Result<TriMes
         ));
     }
     Ok(mesh)
+}
+
+/// An inline mesh (`positions` and `triangles` of a `mesh` shape): `transform` applied, then
+/// the rules of a mesh file (at least one triangle, indices in range, finite vertices).
+pub(crate) fn inline_mesh(
+    positions: Vec<Vec3>,
+    indices: Vec<[u32; 3]>,
+    transform: &MeshTransform,
+) -> Result<TriMesh, String> {
+    let mut mesh = TriMesh { positions, indices };
+    check_mesh(&mesh).map_err(|e| e.replace("the file has", "the mesh has"))?;
+    for p in &mut mesh.positions {
+        *p = transform.apply(*p);
+    }
+    if let Some(i) = mesh.positions.iter().position(|p| !p.is_finite()) {
+        return Err(format!("vertex {i} is not finite after the transform"));
+    }
+    Ok(mesh)
+}
+
+/// The affine matrix of `rows` (row-major, as written), or why it is not one.
+pub(crate) fn affine_matrix(rows: [[f64; 4]; 4]) -> Result<DMat4, String> {
+    if rows[3] != [0.0, 0.0, 0.0, 1.0] {
+        return Err(format!(
+            "the last row must be [0, 0, 0, 1] (an affine transform), found {:?}",
+            rows[3]
+        ));
+    }
+    let m = DMat4::from_cols_array_2d(&rows).transpose();
+    let det = m.determinant();
+    if det == 0.0 || !det.is_finite() {
+        return Err("the matrix is singular: the mesh would collapse".into());
+    }
+    Ok(m)
 }
 
 /// At least one triangle, indices in range, finite vertices.
@@ -595,8 +637,31 @@ element face 1\nproperty list uchar uint vertex_index\nend_header\n0 0 0 1 0 0 0
             scale: Vec3::new(2.0, 1.0, 1.0),
             rotate: Some((Vec3::Z, 90.0)),
             translate: Vec3::new(0.0, 0.0, 5.0),
+            matrix: None,
         };
         let p = t.apply(Vec3::X);
         assert!((p - Vec3::new(0.0, 2.0, 5.0)).length() < 1e-5, "{p}");
+    }
+
+    #[test]
+    fn a_matrix_is_row_major_and_affine() {
+        let rows = [
+            [0.0, -1.0, 0.0, 1.0],
+            [1.0, 0.0, 0.0, 2.0],
+            [0.0, 0.0, 2.0, 3.0],
+            [0.0, 0.0, 0.0, 1.0],
+        ];
+        let t = MeshTransform {
+            matrix: Some(affine_matrix(rows).unwrap()),
+            ..MeshTransform::default()
+        };
+        assert_eq!(t.apply(Vec3::X), Vec3::new(1.0, 3.0, 3.0));
+        assert_eq!(t.apply(Vec3::Z), Vec3::new(1.0, 2.0, 5.0));
+        let mut projective = rows;
+        projective[3] = [0.0, 0.0, 1.0, 1.0];
+        assert!(affine_matrix(projective).unwrap_err().contains("last row"));
+        let mut flat = rows;
+        flat[2] = [0.0, 0.0, 0.0, 3.0];
+        assert!(affine_matrix(flat).unwrap_err().contains("singular"));
     }
 }

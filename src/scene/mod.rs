@@ -8,9 +8,13 @@ use std::path::PathBuf;
 use crate::math::{Aabb, Rgb, Vec3};
 
 pub(crate) mod mesh;
+mod mitsuba;
+pub(crate) mod origins;
 mod parse;
+mod read;
 
-pub use parse::{load, parse_str, Override};
+pub use parse::Override;
+pub use read::{load, parse_str, read_file, read_str, Format, Loaded, Note};
 
 /// A whole scene, as the renderer sees it.
 #[derive(Clone, Debug)]
@@ -185,6 +189,7 @@ pub enum Geometry {
     Mesh {
         positions: Vec<Vec3>,
         indices: Vec<[u32; 3]>,
+        /// The mesh file; empty for an inline mesh (or one built in memory).
         file: PathBuf,
     },
 }
@@ -221,7 +226,8 @@ pub struct SceneError {
     pub file: PathBuf,
     /// 1-based line and column, where the parser knows them.
     pub location: Option<(usize, usize)>,
-    /// Dotted key path, e.g. `medium.0.g` or `render.width`.
+    /// Dotted key path, e.g. `medium.0.g` or `render.width`; for a Mitsuba scene, the XML
+    /// element (`<float name="g">`), with the key in the reason.
     pub key: String,
     pub reason: String,
 }

@@ -11,6 +11,11 @@
 //! - `integrator.kernel = "constant" | "biweight"`: the 2D kernel over a photon disc
 //!   (default `"constant"`).
 //! - `integrator.backend = "brute"`: besides `"bbh"` and `"embree"`, the O(n) oracle loop.
+//! - A mesh `transform` may be `{ matrix = [[a, b, c, d], [e, f, g, h], [i, j, k, l],
+//!   [0, 0, 0, 1]] }`: a general affine transform (row-major, `p' = M p`), instead of
+//!   `scale`/`rotate`/`translate`; the form a Mitsuba `toWorld` takes.
+//! - A `mesh` shape may give its triangles inline, `positions = [[x, y, z], ...]` and
+//!   `triangles = [[i, j, k], ...]` (0-based), instead of a `file`; the same rules apply.
 //!
 //! # Defaults and choices the contract leaves open
 //! - `[render]`: `spp = 1`, `seed = 0`, `max_depth = 16`; `[camera]`: `type = "perspective"`,
@@ -34,12 +39,13 @@
 mod access;
 mod overrides;
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 use toml_edit::{ImDocument, Item};
 
 use self::access::{suggestion, Context, Field, Result, Tbl};
-use super::mesh::{load_mesh, MeshTransform};
+use super::mesh::{affine_matrix, inline_mesh, load_mesh, MeshTransform};
+use super::origins::Origins;
 use super::{
     Backend, CameraDesc, EstimatorKind, Geometry, IntegratorSettings, Kernel, LightDesc,
     MaterialDesc, MaterialKind, MediumDesc, RenderSettings, Scene, SceneError, ShapeDesc,
@@ -79,23 +85,24 @@ const MAX_COUNT: usize = u32::MAX as usize;
 /// Most `[[medium]]` tables in a scene.
 pub const MAX_MEDIA: usize = u16::MAX as usize + 1;
 
-/// Reads and validates the scene at `path`, with `overrides` applied in order.
-pub fn load(path: &Path, overrides: &[Override]) -> Result<Scene> {
-    let text = std::fs::read_to_string(path).map_err(|e| SceneError {
-        file: path.to_path_buf(),
-        location: None,
-        key: String::new(),
-        reason: format!("cannot read the scene file: {e}"),
-    })?;
-    parse_str(&text, path, overrides)
-}
-
-/// Validates scene text; `path` names it in errors and anchors relative mesh paths.
-pub fn parse_str(text: &str, path: &Path, overrides: &[Override]) -> Result<Scene> {
-    let mut cx = Context {
+/// Validates TOML scene text; `path` names it in errors and anchors relative mesh paths.
+pub(super) fn parse_toml(text: &str, path: &Path, overrides: &[Override]) -> Result<Scene> {
+    if let Some(o) = overrides.iter().find(|o| o.key.starts_with('$')) {
+        return Err(SceneError {
+            file: path.to_path_buf(),
+            location: None,
+            key: o.key.clone(),
+            reason: format!(
+                "`{}={}` sets a Mitsuba scene parameter (`-D`), but this is a TOML scene",
+                o.key, o.value
+            ),
+        });
+    }
+    let cx = Context {
         file: path,
         text,
         overridden: Vec::new(),
+        origins: None,
     };
     let document = ImDocument::parse(text).map_err(|e| {
         let location = e.span().and_then(|s| cx.line_col(s.start));
@@ -109,7 +116,34 @@ pub fn parse_str(text: &str, path: &Path, overrides: &[Override]) -> Result<Scen
             ),
         }
     })?;
-    let mut root = document.into_item();
+    build_with_overrides(cx, document.into_item(), overrides)
+}
+
+/// Validates a scene document that another reader made (a translated Mitsuba scene), with
+/// `overrides` applied exactly as to a file. `origins` says where each key came from, so
+/// that errors name the source file, line:column and element; `path` anchors relative mesh
+/// paths.
+pub(super) fn parse_document(
+    root: Item,
+    path: &Path,
+    origins: &Origins,
+    overrides: &[Override],
+) -> Result<Scene> {
+    let cx = Context {
+        file: path,
+        text: "",
+        overridden: Vec::new(),
+        origins: Some(origins),
+    };
+    build_with_overrides(cx, root, overrides)
+}
+
+fn build_with_overrides(
+    mut cx: Context<'_>,
+    mut root: Item,
+    overrides: &[Override],
+) -> Result<Scene> {
+    let path = cx.file;
     for o in overrides {
         overrides::apply(&mut root, o).map_err(|reason| SceneError {
             file: path.to_path_buf(),
@@ -503,7 +537,7 @@ fn parse_shape(t: &Tbl<'_>, materials: &[MaterialDesc], base_dir: &Path) -> Resu
         ShapeType::Quad => &["origin", "edge_u", "edge_v"],
         ShapeType::Box => &["min", "max"],
         ShapeType::Sphere => &["center", "radius"],
-        ShapeType::Mesh => &["file", "transform"],
+        ShapeType::Mesh => &["file", "transform", "positions", "triangles"],
     };
     let known: Vec<&str> = ["type", "material", "emission"]
         .into_iter()
@@ -562,14 +596,38 @@ fn parse_shape(t: &Tbl<'_>, materials: &[MaterialDesc], base_dir: &Path) -> Resu
     })
 }
 
-/// `file` (relative to the scene file) and the optional `transform`.
+/// `file` (relative to the scene file) or inline `positions` and `triangles`, and the
+/// optional `transform`.
 fn parse_mesh(t: &Tbl<'_>, base_dir: &Path) -> Result<Geometry> {
-    let file_field = t.req("file")?;
-    let file = base_dir.join(file_field.name()?);
     let transform = match t.get("transform") {
         Some(f) => parse_transform(&f.table()?)?,
         None => MeshTransform::default(),
     };
+    if t.get("file").is_none() && t.get("positions").is_some() {
+        let positions = t.req("positions")?;
+        let triangles = t.req("triangles")?;
+        let mesh = inline_mesh(
+            positions.vec3_list()?,
+            triangles.index_triples()?,
+            &transform,
+        )
+        .map_err(|reason| positions.error(reason))?;
+        return Ok(Geometry::Mesh {
+            positions: mesh.positions,
+            indices: mesh.indices,
+            file: PathBuf::new(),
+        });
+    }
+    for inline in ["positions", "triangles"] {
+        if t.get(inline).is_some() {
+            return Err(t.error(
+                inline,
+                format!("`{inline}` gives an inline mesh: it needs `positions` and `triangles` and no `file`"),
+            ));
+        }
+    }
+    let file_field = t.req("file")?;
+    let file = base_dir.join(file_field.name()?);
     let mesh = load_mesh(&file, &transform).map_err(|reason| file_field.error(reason))?;
     Ok(Geometry::Mesh {
         positions: mesh.positions,
@@ -579,7 +637,23 @@ fn parse_mesh(t: &Tbl<'_>, base_dir: &Path) -> Result<Geometry> {
 }
 
 fn parse_transform(t: &Tbl<'_>) -> Result<MeshTransform> {
-    t.check_keys(&["scale", "rotate", "translate"])?;
+    t.check_keys(&["scale", "rotate", "translate", "matrix"])?;
+    if let Some(f) = t.get("matrix") {
+        if let Some(other) = ["scale", "rotate", "translate"]
+            .into_iter()
+            .find(|k| t.get(k).is_some())
+        {
+            return Err(t.error(
+                other,
+                format!("`{other}` and `matrix` exclude each other (fold it into the matrix)"),
+            ));
+        }
+        let matrix = affine_matrix(f.matrix4()?).map_err(|reason| f.error(reason))?;
+        return Ok(MeshTransform {
+            matrix: Some(matrix),
+            ..MeshTransform::default()
+        });
+    }
     let scale = match t.get("scale") {
         Some(f) => {
             let s = if f.item.as_array().is_some() {
@@ -610,6 +684,7 @@ fn parse_transform(t: &Tbl<'_>) -> Result<MeshTransform> {
         scale,
         rotate,
         translate: t.opt("translate", Vec3::ZERO, Field::vec3)?,
+        matrix: None,
     })
 }
 

@@ -8,6 +8,7 @@ use std::path::Path;
 use toml_edit::{Item, TableLike, Value};
 
 use crate::math::{Rgb, Vec3};
+use crate::scene::origins::Origins;
 use crate::scene::SceneError;
 
 /// What every error needs: the file, its text (for line:column) and the keys set by `--set`.
@@ -16,6 +17,9 @@ pub(super) struct Context<'a> {
     pub text: &'a str,
     /// `(key, value)` of every `--set`, the key's components trimmed.
     pub overridden: Vec<(String, String)>,
+    /// For a document translated from another format (no text, no spans): where each key
+    /// came from. Errors then name that file, line:column and element.
+    pub origins: Option<&'a Origins>,
 }
 
 impl Context<'_> {
@@ -59,7 +63,23 @@ impl Context<'_> {
                 reason.push_str(&format!(" (from `--set {o}={value}`)"));
                 None
             }
-            None => span.and_then(|s| self.line_col(s.start)),
+            None => {
+                if let Some(origins) = self.origins {
+                    // The key is ours, not the user's: name their element, and the key in
+                    // passing (it is what `--set` would change).
+                    let origin = origins.find(key);
+                    if !key.is_empty() {
+                        reason.push_str(&format!(" (beamrad's `{key}`)"));
+                    }
+                    return SceneError {
+                        file: origin.file.clone(),
+                        location: Some((origin.line, origin.col)),
+                        key: origin.element.clone(),
+                        reason,
+                    };
+                }
+                span.and_then(|s| self.line_col(s.start))
+            }
         };
         SceneError {
             file: self.file.to_path_buf(),
@@ -334,6 +354,65 @@ impl<'a> Field<'a> {
         )))
     }
 
+    /// An array of arrays of `N` finite numbers each (`what` names one element), with
+    /// errors naming the element's index.
+    fn rows<const N: usize, T>(
+        &self,
+        what: &str,
+        read: impl Fn(&Value) -> std::result::Result<T, String>,
+    ) -> Result<Vec<[T; N]>>
+    where
+        T: Copy + Default,
+    {
+        let array = self
+            .value("an array")?
+            .as_array()
+            .ok_or_else(|| self.expected("an array"))?;
+        let mut out = Vec::with_capacity(array.len().min(1 << 20));
+        for (i, row) in array.iter().enumerate() {
+            let bad = |reason: String| {
+                self.cx
+                    .error(&self.path, row.span(), format!("element {i}: {reason}"))
+            };
+            let items = row
+                .as_array()
+                .filter(|a| a.len() == N)
+                .ok_or_else(|| bad(format!("expected {what}")))?;
+            let mut v = [T::default(); N];
+            for (slot, x) in v.iter_mut().zip(items.iter()) {
+                *slot = read(x).map_err(&bad)?;
+            }
+            out.push(v);
+        }
+        Ok(out)
+    }
+
+    /// `[[x, y, z], ...]`, finite (an inline mesh's `positions`).
+    pub fn vec3_list(&self) -> Result<Vec<Vec3>> {
+        let rows = self.rows::<3, f32>("an array of 3 numbers [x, y, z]", number)?;
+        Ok(rows.into_iter().map(Vec3::from_array).collect())
+    }
+
+    /// `[[i, j, k], ...]` of integers in `0..2^32` (an inline mesh's `triangles`).
+    pub fn index_triples(&self) -> Result<Vec<[u32; 3]>> {
+        self.rows::<3, u32>("an array of 3 vertex indices [i, j, k]", |v| match v {
+            Value::Integer(i) => u32::try_from(*i.value())
+                .map_err(|_| format!("vertex index {} is out of range", i.value())),
+            other => Err(format!("expected an integer, found {}", value_type(other))),
+        })
+    }
+
+    /// `[[a, b, c, d], ...]`: four rows of four finite numbers in full precision.
+    pub fn matrix4(&self) -> Result<[[f64; 4]; 4]> {
+        let rows = self.rows::<4, f64>("an array of 4 numbers (a matrix row)", number_f64)?;
+        <[[f64; 4]; 4]>::try_from(rows).map_err(|rows| {
+            self.error(format!(
+                "expected 4 rows of 4 numbers, found {} rows",
+                rows.len()
+            ))
+        })
+    }
+
     /// A finite number (TOML integer or float) as f32.
     pub fn f32(&self) -> Result<f32> {
         let value = self.value("a number")?;
@@ -431,8 +510,8 @@ impl<'a> Field<'a> {
     }
 }
 
-/// A TOML number as a finite f32.
-fn number(value: &Value) -> std::result::Result<f32, String> {
+/// A TOML number as a finite f64.
+fn number_f64(value: &Value) -> std::result::Result<f64, String> {
     let x = match value {
         Value::Integer(i) => *i.value() as f64,
         Value::Float(f) => *f.value(),
@@ -441,6 +520,12 @@ fn number(value: &Value) -> std::result::Result<f32, String> {
     if !x.is_finite() {
         return Err(format!("must be a finite number, found {x}"));
     }
+    Ok(x)
+}
+
+/// A TOML number as a finite f32.
+fn number(value: &Value) -> std::result::Result<f32, String> {
+    let x = number_f64(value)?;
     let y = x as f32;
     if !y.is_finite() {
         return Err(format!("{x} is too large for a 32-bit float"));
@@ -469,6 +554,7 @@ mod tests {
             file: Path::new("x.toml"),
             text: "a = 1\nbé = 2\n",
             overridden: Vec::new(),
+            origins: None,
         };
         assert_eq!(cx.line_col(0), Some((1, 1)));
         assert_eq!(cx.line_col(6), Some((2, 1)));

@@ -4,6 +4,11 @@
 use std::path::{Path, PathBuf};
 
 use super::*;
+use crate::scene::load;
+
+fn parse_str(text: &str, path: &Path, overrides: &[Override]) -> Result<Scene> {
+    parse_toml(text, path, overrides)
+}
 
 /// The smallest valid scene: image, camera, one point light.
 const MINIMAL: &str = r#"

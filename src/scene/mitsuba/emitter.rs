@@ -1,0 +1,159 @@
+//! `<emitter>` -> `[[light]]` (point, spot) or a shape's `emission` (area).
+//!
+//! Units agree: a point or spot `intensity` is W/sr in both renderers (a spot's is its
+//! peak, on its axis), an area light's `radiance` is W/(m^2 sr), emitted on the side its
+//! normal faces. A single-valued `<spectrum>` is grey (Mitsuba 0.6 multiplies an emitter's by
+//! its D65 white, which in RGB is grey of luminance 1 up to rounding).
+//!
+//! A spot light points along its local +z: `position = M 0`, `to = position + M z`;
+//! `cutoffAngle` (default 20) is beamrad's `cone` and `beamWidth` (default 3/4 of it) its
+//! `falloff_start`. Between them Mitsuba ramps linearly in angle, beamrad by a smoothstep in
+//! the cosine: the same hard-edged spot when `beamWidth = cutoffAngle`, else a warning.
+
+use glam::DVec3;
+
+use super::document::Element;
+use super::plugin::{Child, Plugin, Reader, Result};
+
+/// A point or spot light.
+pub(super) struct Light<'d> {
+    pub spot: Option<Spot>,
+    pub position: DVec3,
+    pub intensity: DVec3,
+    /// The medium Mitsuba says the light sits in.
+    pub medium: Option<Child<'d>>,
+    pub el: &'d Element,
+    pub intensity_el: &'d Element,
+    pub position_el: &'d Element,
+    pub cone_el: &'d Element,
+}
+
+pub(super) struct Spot {
+    pub to: DVec3,
+    pub cone_deg: f64,
+    pub falloff_start_deg: f64,
+}
+
+fn ignore_common(p: &Plugin<'_, '_>) {
+    p.ignore(
+        &["sampling_weight"],
+        "light sampling only (the estimate is the same)",
+    );
+}
+
+/// A top-level `<emitter>`: point or spot.
+pub(super) fn light<'d>(r: &Reader<'d>, el: &'d Element) -> Result<Light<'d>> {
+    let p = Plugin::new(r, el)?;
+    let spot = match p.ty.as_str() {
+        "point" => false,
+        "spot" => true,
+        "area" => {
+            return Err(p.error(
+                "an area emitter belongs inside the <shape> that emits (Mitsuba requires it too)",
+            ))
+        }
+        other => {
+            return Err(p.error(format!(
+                "emitter type \"{other}\" is not supported (beamrad's lights are point, spot \
+                 and area emitters){}",
+                match other {
+                    "envmap" | "constant" | "sky" | "sun" | "sunsky" => ": no environment light",
+                    "directional" | "collimated" => ": no light at infinity",
+                    _ => "",
+                }
+            )))
+        }
+    };
+    let (intensity, intensity_el) = p.spectrum("intensity")?.unwrap_or((DVec3::ONE, el));
+    let position = p.point("position")?;
+    let transform = p.transform("to_world")?;
+    let (position, position_el, dir) = match (position, transform) {
+        (Some(_), Some((_, t_el))) => {
+            return Err(r.error(t_el, "give `position` or `toWorld`, not both"));
+        }
+        (Some((pos, pos_el)), None) => (pos, pos_el, DVec3::Z),
+        (None, Some((t, t_el))) => (
+            t.matrix.transform_point3(DVec3::ZERO),
+            t_el,
+            t.matrix.transform_vector3(DVec3::Z),
+        ),
+        (None, None) => (DVec3::ZERO, el, DVec3::Z),
+    };
+    let mut cone_el = el;
+    let spot = if spot {
+        if let Some(t_el) = p.prop("texture") {
+            return Err(r.error(t_el, "a projected texture is not supported"));
+        }
+        if p.take_one("texture")?.is_some() {
+            return Err(p.error("a projected texture is not supported"));
+        }
+        let (cutoff, c_el) = p.float("cutoff_angle")?.unwrap_or((20.0, el));
+        cone_el = c_el;
+        let beam = p.float_or("beam_width", cutoff * 0.75)?;
+        if beam > cutoff {
+            return Err(p.error(format!(
+                "beamWidth ({beam}) exceeds cutoffAngle ({cutoff}) (Mitsuba asserts it does not)"
+            )));
+        }
+        if beam < cutoff {
+            p.warn(format!(
+                "between beamWidth {beam} and cutoffAngle {cutoff} deg Mitsuba's spot falls off \
+                 linearly in angle, beamrad's by a smoothstep in the cosine"
+            ));
+        }
+        let dir = dir
+            .try_normalize()
+            .ok_or_else(|| p.error("the spot's direction is zero"))?;
+        Some(Spot {
+            to: position + dir,
+            cone_deg: cutoff,
+            falloff_start_deg: beam,
+        })
+    } else {
+        None
+    };
+    ignore_common(&p);
+    let medium = p.take_one("medium")?;
+    p.finish()?;
+    p.note(match &spot {
+        None => format!("-> point light at {position}, intensity {intensity} W/sr"),
+        Some(s) => format!(
+            "-> spot light at {position} towards {}, intensity {intensity} W/sr, cone {} deg, \
+             falloff from {} deg",
+            s.to, s.cone_deg, s.falloff_start_deg
+        ),
+    });
+    Ok(Light {
+        spot,
+        position,
+        intensity,
+        medium,
+        el,
+        intensity_el,
+        position_el,
+        cone_el,
+    })
+}
+
+/// A `<shape>`'s `<emitter type="area">`: its radiance (default 1) and the element.
+pub(super) fn area<'d>(r: &Reader<'d>, el: &'d Element) -> Result<(DVec3, &'d Element)> {
+    let p = Plugin::new(r, el)?;
+    if p.ty != "area" {
+        return Err(p.error(format!(
+            "a <shape> emits only through an area emitter (type=\"area\"), found \"{}\"",
+            p.ty
+        )));
+    }
+    if p.has("to_world") {
+        return Err(p.error(
+            "an area emitter takes its shape's transform (Mitsuba refuses toWorld here too)",
+        ));
+    }
+    let (radiance, radiance_el) = p.spectrum("radiance")?.unwrap_or((DVec3::ONE, el));
+    ignore_common(&p);
+    p.finish()?;
+    p.note(format!(
+        "-> the shape's emission, radiance {radiance} W/(m^2 sr)"
+    ));
+    Ok((radiance, radiance_el))
+}

@@ -1,0 +1,49 @@
+//! The Mitsuba XML reader: Mitsuba 0.6 and 3 scene files -> the same validated [`Scene`] as
+//! the TOML reader produces (one model, two readers).
+//!
+//! The file is parsed into an element tree (`document.rs`: includes, `<default>`, `$name`),
+//! translated element by element into beamrad's scene document (`translate.rs` and the
+//! modules it calls, one per kind of element), and that document is validated by the TOML
+//! reader's own checks (`parse.rs`), with `--set` overrides applied exactly as to a file.
+//! Errors name the XML file, line:column and element; the translation's own refusals (what
+//! beamrad does not render) say why. Every element read leaves a note of what it became,
+//! and every approximation a warning (`beamrad info` lists them).
+//!
+//! The subset and its mapping: `docs/mitsuba.md`.
+
+mod bsdf;
+mod camera;
+mod document;
+mod emitter;
+mod integrator;
+mod medium;
+mod plugin;
+mod shape;
+mod transform;
+mod translate;
+
+use std::path::Path;
+
+use super::parse::parse_document;
+use super::{Format, Loaded, Override, SceneError};
+
+/// Reads the Mitsuba scene `text` of `path`. Overrides whose key starts with `$` are scene
+/// parameters (`-D name=value`); the others apply to the translated scene like `--set`.
+pub(super) fn read(text: &str, path: &Path, overrides: &[Override]) -> Result<Loaded, SceneError> {
+    let (defines, sets): (Vec<&Override>, Vec<&Override>) =
+        overrides.iter().partition(|o| o.key.starts_with('$'));
+    let defines: Vec<(String, String)> = defines
+        .into_iter()
+        .map(|o| (o.key[1..].to_string(), o.value.clone()))
+        .collect();
+    let sets: Vec<Override> = sets.into_iter().cloned().collect();
+    let doc = document::load(text, path, &defines)?;
+    let t = translate::translate(&doc)?;
+    let scene = parse_document(t.document, path, &t.origins, &sets)?;
+    Ok(Loaded {
+        scene,
+        format: Format::Mitsuba,
+        notes: t.notes,
+        output_extension: Some(t.output_extension),
+    })
+}
