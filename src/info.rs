@@ -3,7 +3,7 @@
 use std::fmt::Write;
 
 use crate::plan::Plan;
-use crate::scene::{Geometry, LightDesc, MaterialKind, Scene};
+use crate::scene::{Geometry, LightDesc, MaterialKind, Note, Scene};
 
 /// A human-readable description of `scene` and its pipeline `plan`.
 pub fn describe(scene: &Scene, plan: &Plan) -> String {
@@ -77,6 +77,9 @@ pub fn describe(scene: &Scene, plan: &Plan) -> String {
             Geometry::Quad { .. } => "quad".to_string(),
             Geometry::Box { .. } => "box".to_string(),
             Geometry::Sphere { .. } => "sphere".to_string(),
+            Geometry::Mesh { indices, file, .. } if file.as_os_str().is_empty() => {
+                format!("mesh (inline, {} triangles)", indices.len())
+            }
             Geometry::Mesh { indices, file, .. } => {
                 format!("mesh {} ({} triangles)", file.display(), indices.len())
             }
@@ -111,5 +114,31 @@ pub fn describe(scene: &Scene, plan: &Plan) -> String {
         "memory     about {:.1} MiB",
         plan.estimated_bytes as f64 / (1u64 << 20) as f64
     );
+    s
+}
+
+/// How a translated scene file was read (`notes` of a Mitsuba scene): every element and
+/// what it became, then the approximations, one per line.
+pub fn describe_notes(notes: &[Note]) -> String {
+    let mut s = String::new();
+    if notes.is_empty() {
+        return s;
+    }
+    let warnings = notes.iter().filter(|n| n.warning).count();
+    let _ = writeln!(
+        s,
+        "read       {} elements noted, {warnings} approximation{}",
+        notes.len() - warnings,
+        if warnings == 1 { "" } else { "s" }
+    );
+    for n in notes.iter().filter(|n| !n.warning) {
+        let _ = writeln!(s, "  {n}");
+    }
+    if warnings > 0 {
+        let _ = writeln!(s, "warnings");
+        for n in notes.iter().filter(|n| n.warning) {
+            let _ = writeln!(s, "  {n}");
+        }
+    }
     s
 }

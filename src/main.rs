@@ -14,7 +14,7 @@ use beamrad::compare::{compare, Crop};
 use beamrad::image::{Image, ImageFormat};
 use beamrad::plan::Plan;
 use beamrad::render::{render, RenderError, RenderOptions};
-use beamrad::scene::{self, Override, Scene};
+use beamrad::scene::{self, Format, Loaded, Override};
 
 #[derive(Parser)]
 #[command(
@@ -31,11 +31,13 @@ struct Cli {
 enum Command {
     /// Render a scene to an image.
     #[command(
-        after_help = "Examples:\n  beamrad render scenes/smoky-box.toml -o box.exr\n  beamrad render scenes/smoky-box.toml --estimator path --spp 16 -o ref.exr --stats s.json\n  beamrad render scene.toml --set integrator.volume_photons=200000 --set medium.0.g=0.8 -o out.png"
+        after_help = "Examples:\n  beamrad render scenes/smoky-box.toml -o box.exr\n  beamrad render scenes/smoky-box.toml --estimator path --spp 16 -o ref.exr --stats s.json\n  beamrad render scene.toml --set integrator.volume_photons=200000 --set medium.0.g=0.8 -o out.png\n  beamrad render scenes/smoky-box-mitsuba.xml -D spp=16 -o box.exr"
     )]
     Render {
-        /// The scene file (TOML).
+        /// The scene file: beamrad TOML or Mitsuba XML (by extension, or --format).
         scene: PathBuf,
+        #[command(flatten)]
+        source: SourceArgs,
         /// Output image; the extension picks the format (.exr, .pfm, .hdr, .png, .jpg). Repeat
         /// to write several formats of one render. Default: the scene's name with .exr, in the
         /// current folder.
@@ -64,9 +66,14 @@ enum Command {
         quiet: bool,
     },
     /// Validate a scene and print what a render would do.
-    #[command(after_help = "Example:\n  beamrad info scenes/smoky-box.toml")]
+    #[command(
+        after_help = "Examples:\n  beamrad info scenes/smoky-box.toml\n  beamrad info scenes/smoky-box-mitsuba.xml   (also lists how each XML element was read)"
+    )]
     Info {
+        /// The scene file: beamrad TOML or Mitsuba XML (by extension, or --format).
         scene: PathBuf,
+        #[command(flatten)]
+        source: SourceArgs,
         #[arg(long = "set", value_name = "KEY=VALUE")]
         set: Vec<String>,
     },
@@ -114,8 +121,10 @@ enum Command {
         after_help = "Without --reference, a `path` reference is rendered in two halves (to estimate its own noise) and cached in the output folder.\n\nExamples:\n  beamrad sweep scenes/lighthouse.toml --preset quick --out sweep-lighthouse\n  beamrad sweep scenes/smoky-box.toml --preset full --seeds 4 --out sweep-box\n  beamrad sweep scenes/smoky-box.toml --reference ref.exr --out sweep-box"
     )]
     Sweep {
-        /// The scene file (TOML).
+        /// The scene file: beamrad TOML or Mitsuba XML (by extension, or --format).
         scene: PathBuf,
+        #[command(flatten)]
+        source: SourceArgs,
         /// Reference image (EXR/PFM/HDR) to compare with; its size sets the renders' size.
         #[arg(long)]
         reference: Option<PathBuf>,
@@ -135,6 +144,40 @@ enum Command {
         #[arg(long, short = 'q')]
         quiet: bool,
     },
+}
+
+/// How to read the scene file: its format and a Mitsuba scene's parameters.
+#[derive(clap::Args)]
+struct SourceArgs {
+    /// The scene format: toml or mitsuba (default: by the extension, .toml or .xml, else by
+    /// the content).
+    #[arg(long, value_name = "FORMAT", value_parser = ["toml", "mitsuba"])]
+    format: Option<String>,
+    /// Set a Mitsuba scene parameter ($name in the XML), as Mitsuba's own -D (repeatable).
+    #[arg(short = 'D', value_name = "NAME=VALUE")]
+    define: Vec<String>,
+}
+
+impl SourceArgs {
+    fn format(&self) -> Option<Format> {
+        self.format.as_deref().and_then(|f| f.parse().ok())
+    }
+
+    /// `-D name=value` as the `$name` overrides the scene readers take.
+    fn defines(&self) -> Result<Vec<Override>, Failure> {
+        self.define
+            .iter()
+            .map(|d| match d.split_once('=') {
+                Some((k, v)) if !k.trim().is_empty() => Ok(Override {
+                    key: format!("${}", k.trim()),
+                    value: v.to_string(),
+                }),
+                _ => Err(usage(format!(
+                    "-D {d}: expected NAME=VALUE, e.g. -D spp=16"
+                ))),
+            })
+            .collect()
+    }
 }
 
 /// A failure with its exit code.
@@ -169,6 +212,7 @@ fn main() -> ExitCode {
     let result = match cli.command {
         Command::Render {
             scene,
+            source,
             output,
             estimator,
             set,
@@ -177,9 +221,14 @@ fn main() -> ExitCode {
             threads,
             stats,
             quiet,
-        } => render_overrides(&set, estimator, spp, seed)
-            .and_then(|o| cmd_render(&scene, &o, output, threads, stats, quiet)),
-        Command::Info { scene, set } => parse_overrides(&set).and_then(|o| cmd_info(&scene, &o)),
+        } => source.defines().and_then(|mut o| {
+            o.extend(render_overrides(&set, estimator, spp, seed)?);
+            cmd_render(&scene, source.format(), &o, output, threads, stats, quiet)
+        }),
+        Command::Info { scene, source, set } => source.defines().and_then(|mut o| {
+            o.extend(parse_overrides(&set)?);
+            cmd_info(&scene, source.format(), &o)
+        }),
         Command::Compare {
             test,
             reference,
@@ -196,13 +245,16 @@ fn main() -> ExitCode {
         } => cmd_bench(photons, &backend, threads, json, resolution, quiet),
         Command::Sweep {
             scene,
+            source,
             reference,
             preset,
             out,
             seeds,
             threads,
             quiet,
-        } => cmd_sweep(&scene, reference, &preset, out, seeds, threads, quiet),
+        } => cmd_sweep(
+            &scene, &source, reference, &preset, out, seeds, threads, quiet,
+        ),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
@@ -256,8 +308,12 @@ fn parse_overrides(set: &[String]) -> Result<Vec<Override>, Failure> {
         .collect()
 }
 
-fn load_scene(path: &Path, overrides: &[Override]) -> Result<Scene, Failure> {
-    scene::load(path, overrides).map_err(|e| usage(e.to_string()))
+fn load_scene(
+    path: &Path,
+    format: Option<Format>,
+    overrides: &[Override],
+) -> Result<Loaded, Failure> {
+    scene::read_file(path, format, overrides).map_err(|e| usage(e.to_string()))
 }
 
 /// A progress bar on stderr while a terminal is attached and not `--quiet`.
@@ -276,21 +332,29 @@ fn progress_bar(quiet: bool) -> Option<indicatif::ProgressBar> {
     Some(bar)
 }
 
+#[allow(clippy::too_many_arguments)]
 fn cmd_render(
     scene_path: &Path,
+    format: Option<Format>,
     overrides: &[Override],
     mut outputs: Vec<PathBuf>,
     threads: Option<usize>,
     stats_path: Option<PathBuf>,
     quiet: bool,
 ) -> Result<(), Failure> {
-    let scene = load_scene(scene_path, overrides)?;
+    let loaded = load_scene(scene_path, format, overrides)?;
     if outputs.is_empty() {
         let stem = scene_path
             .file_stem()
             .map_or_else(|| "out".into(), |s| s.to_os_string());
-        outputs.push(PathBuf::from(stem).with_extension("exr"));
+        outputs.push(PathBuf::from(stem).with_extension(loaded.output_extension.unwrap_or("exr")));
     }
+    if !quiet {
+        for n in loaded.notes.iter().filter(|n| n.warning) {
+            eprintln!("warning: {n}");
+        }
+    }
+    let scene = loaded.scene;
     for o in &outputs {
         ImageFormat::from_path(o).map_err(|e| usage(e.to_string()))?;
     }
@@ -396,10 +460,15 @@ fn cmd_render(
     Ok(())
 }
 
-fn cmd_info(scene_path: &Path, overrides: &[Override]) -> Result<(), Failure> {
-    let scene = load_scene(scene_path, overrides)?;
-    let plan = Plan::new(&scene);
-    print!("{}", beamrad::info::describe(&scene, &plan));
+fn cmd_info(
+    scene_path: &Path,
+    format: Option<Format>,
+    overrides: &[Override],
+) -> Result<(), Failure> {
+    let loaded = load_scene(scene_path, format, overrides)?;
+    let plan = Plan::new(&loaded.scene);
+    print!("{}", beamrad::info::describe(&loaded.scene, &plan));
+    print!("{}", beamrad::info::describe_notes(&loaded.notes));
     Ok(())
 }
 
@@ -506,8 +575,10 @@ fn cmd_bench(
     Ok(())
 }
 
+#[allow(clippy::too_many_arguments)]
 fn cmd_sweep(
     scene_path: &Path,
+    source_args: &SourceArgs,
     reference: Option<PathBuf>,
     preset: &str,
     out: Option<PathBuf>,
@@ -534,7 +605,32 @@ fn cmd_sweep(
             return Err(usage(format!("--reference {}: no such file", r.display())));
         }
     }
-    let source = SceneSource::load(scene_path).map_err(to_failure)?;
+    // Built here rather than by `SceneSource::load` so that a Mitsuba scene's `-D`
+    // parameters reach every configuration (as base overrides, `$name=value`).
+    let text = std::fs::read_to_string(scene_path).map_err(|e| {
+        usage(format!(
+            "{}: cannot read the scene file: {e}",
+            scene_path.display()
+        ))
+    })?;
+    if let Some(f) = source_args.format() {
+        let detected = Format::detect(scene_path, &text);
+        if f != detected {
+            return Err(usage(format!(
+                "{}: sweep reads this file as {} (by its name or content); --format {} needs a \
+                 file named .{}",
+                scene_path.display(),
+                detected.name(),
+                f.name(),
+                if f == Format::Toml { "toml" } else { "xml" }
+            )));
+        }
+    }
+    let source = SceneSource {
+        path: scene_path.to_path_buf(),
+        text,
+        base: source_args.defines()?,
+    };
     let scene = source.scene(&[]).map_err(|e| usage(e.to_string()))?;
     let out = out.unwrap_or_else(|| {
         let stem = scene_path
