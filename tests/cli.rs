@@ -426,3 +426,87 @@ fn bench_json_prints_one_row_per_backend_and_refuses_zero_photons() {
     assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
     assert!(stderr(&o).starts_with("error:"), "{}", stderr(&o));
 }
+
+/// Issue 17's acceptance: the Mitsuba 0.6 smoky box (a point light, smoke inside a cube with
+/// a null BSDF, the photon mapper) renders with `beamrad render box.xml -o box.exr`, and its
+/// `path` render is byte for byte its TOML twin's.
+#[test]
+fn a_mitsuba_scene_renders_and_its_path_render_matches_the_toml_twin() {
+    let dir = tempfile::tempdir().unwrap();
+    let xml = scenes().join("smoky-box-mitsuba.xml");
+    let twin = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/mitsuba/smoky-box-mitsuba.toml");
+    std::fs::copy(&xml, dir.path().join("box.xml")).unwrap();
+    let small = [
+        "--set",
+        "integrator.volume_photons=3000",
+        "--set",
+        "integrator.surface_photons=1000",
+    ];
+    let mut args = vec!["render", "box.xml", "-D", "res=16", "-o", "box.exr"];
+    args.extend(small);
+    let o = beamrad(&args, dir.path());
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(dir.path().join("box.exr").is_file());
+    assert!(stderr(&o).contains("warning: "), "the approximations are shown");
+    // The default output is named after the scene and the film's format.
+    let o = beamrad(&["render", "box.xml", "-D", "res=8", "-q"], dir.path());
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(dir.path().join("box.exr").is_file());
+    assert_eq!(stderr(&o), "", "--quiet silences the warnings");
+
+    let path = |scene: &Path, out: &str| {
+        let s = scene.to_string_lossy().into_owned();
+        let o = beamrad(
+            &[
+                "render", &s, "--estimator", "path", "--set", "integrator.path_spp=2", "--set",
+                "render.width=16", "--set", "render.height=12", "-o", out, "-q",
+            ],
+            dir.path(),
+        );
+        assert!(o.status.success(), "{}", stderr(&o));
+        std::fs::read(dir.path().join(out)).unwrap()
+    };
+    assert_eq!(path(&xml, "xml.pfm"), path(&twin, "toml.pfm"));
+}
+
+#[test]
+fn mitsuba_errors_exit_2_with_one_line_naming_file_line_and_element() {
+    let dir = tempfile::tempdir().unwrap();
+    let text = "<scene version=\"0.6.0\">\n  <sensor type=\"perspective\"/>\n  <emitter \
+                type=\"point\"/>\n  <shape type=\"sphere\">\n    <bsdf type=\"roughplastic\"/>\n  \
+                </shape>\n</scene>\n";
+    std::fs::write(dir.path().join("bad.xml"), text).unwrap();
+    for cmd in ["render", "info"] {
+        let o = beamrad(&[cmd, "bad.xml", "-o", "bad.exr"][..if cmd == "info" { 2 } else { 4 }], dir.path());
+        assert_eq!(o.status.code(), Some(2));
+        let e = stderr(&o);
+        assert_eq!(e.lines().count(), 1, "{e}");
+        assert!(
+            e.starts_with("error: bad.xml:5:5: `<bsdf type=\"roughplastic\">`: BSDF type"),
+            "{e}"
+        );
+        assert!(!dir.path().join("bad.exr").exists());
+    }
+    // The format by name: an XML file called .scene, and --format forcing TOML on it.
+    std::fs::write(dir.path().join("odd.scene"), text).unwrap();
+    let o = beamrad(&["info", "odd.scene"], dir.path());
+    assert!(stderr(&o).contains("odd.scene:5:5"), "{}", stderr(&o));
+    let o = beamrad(&["info", "odd.scene", "--format", "toml"], dir.path());
+    assert!(stderr(&o).contains("TOML syntax error"), "{}", stderr(&o));
+    let o = beamrad(&["info", "odd.scene", "-D", "novalue"], dir.path());
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("-D novalue: expected NAME=VALUE"));
+    let o = beamrad(&["info", "odd.scene", "-D", "spp=4"], dir.path());
+    assert!(stderr(&o).contains("never uses `$spp`"), "{}", stderr(&o));
+}
+
+#[test]
+fn info_lists_how_each_mitsuba_element_was_read() {
+    let o = beamrad(&["info", "smoky-box-mitsuba.xml"], &scenes());
+    assert!(o.status.success(), "{}", stderr(&o));
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert!(out.contains("read       "), "{out}");
+    assert!(out.contains("<shape type=\"cube\">: -> the box of medium \"smoke\""), "{out}");
+    assert!(out.contains("warnings\n"), "{out}");
+    assert!(out.contains("sqrt(k)"), "{out}");
+}

@@ -323,6 +323,97 @@ fn scene_parser_survives_mutated_scenes() {
     eprintln!("scene parser: {} mutated scenes accepted", accepted.get());
 }
 
+/// XML fragments a mutation inserts (`$v` becomes one of [`NUMBERS`]).
+const XML_SNIPPETS: &[&str] = &[
+    r#"<float name="g" value="$v"/>"#,
+    r#"<float name="fov" value="$v"/>"#,
+    r#"<integer name="width" value="$v"/>"#,
+    r#"<integer name="maxDepth" value="$v"/>"#,
+    r#"<rgb name="reflectance" value="$v"/>"#,
+    r#"<rgb name="sigmaS" value="$v, 1, 1"/>"#,
+    r#"<point name="center" value="$v"/>"#,
+    r#"<transform name="toWorld"><scale value="$v"/></transform>"#,
+    r#"<transform name="toWorld"><rotate x="1" angle="$v"/></transform>"#,
+    r#"<transform name="toWorld"><matrix value="1 0 0 0 0 1 0 0 0 0 1 0 0 0 0 $v"/></transform>"#,
+    r#"<transform name="toWorld"><lookat origin="0,0,0" target="0,0,$v"/></transform>"#,
+    r#"<default name="res" value="$v"/>"#,
+    "<shape type=\"cube\">",
+    "<shape type=\"disk\"><emitter type=\"area\"/></shape>",
+    "</shape>",
+    "<bsdf type=\"null\"/>",
+    "<ref id=\"smoke\"/>",
+    "<ref name=\"interior\" id=\"smoke\"/>",
+    "<ref name=\"exterior\" id=\"fog\"/>",
+    "<include filename=\"fuzz.xml\"/>",
+    "<medium type=\"homogeneous\" id=\"x\"/>",
+    "<emitter type=\"spot\"/>",
+    "<!DOCTYPE x [<!ENTITY a \"aaaa\">]>",
+    "<![CDATA[x]]>",
+    "&amp;",
+    "$res",
+    "<scene version=\"3.0.0\">",
+];
+
+/// A text mutation of an XML scene: like [`apply`], with XML fragments for the inserted keys.
+fn apply_xml(text: &str, m: &TextMutation) -> String {
+    if let TextMutation::InsertKey(l, k, v) = m {
+        let mut lines: Vec<&str> = text.lines().collect();
+        let snippet = XML_SNIPPETS[k % XML_SNIPPETS.len()].replace("$v", NUMBERS[v % NUMBERS.len()]);
+        let at = l % (lines.len() + 1);
+        lines.insert(at, &snippet);
+        return lines.join("\n");
+    }
+    apply(text, m)
+}
+
+/// The Mitsuba reader on mutated XML scenes: no panic, no hang; what is accepted is valid and
+/// renders; what is refused names the file.
+#[test]
+fn mitsuba_reader_survives_mutated_scenes() {
+    let seeds: Vec<String> = vec![
+        std::fs::read_to_string(Path::new(MANIFEST).join("scenes/smoky-box-mitsuba.xml")).unwrap(),
+        std::fs::read_to_string(Path::new(MANIFEST).join("tests/mitsuba/spot-v3.xml"))
+            .unwrap()
+            .replace("../../src/scene/testdata/", ""),
+    ];
+    let scene_path = testdata().join("fuzz.xml");
+    let strategy = (
+        0..seeds.len(),
+        proptest::collection::vec(text_mutation(), 1..4),
+        any::<bool>(),
+    );
+    let accepted = std::cell::Cell::new(0u32);
+    runner(cases(300), 4)
+        .run(&strategy, |(seed, mutations, try_render)| {
+            let mut text = seeds[seed].clone();
+            for m in &mutations {
+                text = apply_xml(&text, m);
+            }
+            match parse_str(&text, &scene_path, &[]) {
+                Ok(scene) => {
+                    check_valid(&scene);
+                    let plan = Plan::new(&scene);
+                    let _ = beamrad::info::describe(&scene, &plan);
+                    if try_render && plan.check_memory().is_ok() {
+                        render_small(&scene);
+                    }
+                    accepted.set(accepted.get() + 1);
+                }
+                Err(e) => {
+                    if std::env::var("FUZZ_VERBOSE").is_ok() {
+                        eprintln!("refused: {e}");
+                    }
+                    assert!(!e.reason.is_empty());
+                    assert!(e.to_string().contains("fuzz.xml"), "{e}");
+                    assert!(!e.to_string().contains('\n'), "one line: {e}");
+                }
+            }
+            Ok(())
+        })
+        .unwrap();
+    eprintln!("mitsuba reader: {} mutated scenes accepted", accepted.get());
+}
+
 #[derive(Clone, Debug)]
 enum ByteMutation {
     Truncate(usize),

@@ -37,13 +37,41 @@ pub(super) fn read(text: &str, path: &Path, overrides: &[Override]) -> Result<Lo
         .map(|o| (o.key[1..].to_string(), o.value.clone()))
         .collect();
     let sets: Vec<Override> = sets.into_iter().cloned().collect();
-    let doc = document::load(text, path, &defines)?;
-    let t = translate::translate(&doc)?;
-    let scene = parse_document(t.document, path, &t.origins, &sets)?;
+    let doc = document::load(text, path, &defines).map_err(one_line_error)?;
+    let t = translate::translate(&doc).map_err(one_line_error)?;
+    let scene = parse_document(t.document, path, &t.origins, &sets).map_err(one_line_error)?;
+    let mut notes = t.notes;
+    for n in &mut notes {
+        n.element = one_line(&n.element);
+        n.text = one_line(&n.text);
+    }
     Ok(Loaded {
         scene,
         format: Format::Mitsuba,
-        notes: t.notes,
+        notes,
         output_extension: Some(t.output_extension),
     })
+}
+
+/// `s` with control characters escaped: messages quote the file's text (attribute values may
+/// hold `&#10;`), and an error is one line.
+fn one_line(s: &str) -> String {
+    if !s.contains(char::is_control) {
+        return s.to_string();
+    }
+    s.chars()
+        .map(|c| {
+            if c.is_control() {
+                c.escape_default().to_string()
+            } else {
+                c.to_string()
+            }
+        })
+        .collect()
+}
+
+fn one_line_error(mut e: SceneError) -> SceneError {
+    e.key = one_line(&e.key);
+    e.reason = one_line(&e.reason);
+    e
 }

@@ -1,0 +1,563 @@
+//! The Mitsuba XML reader (issue 17): XML scenes and their hand-written TOML twins give the
+//! same `Scene` and bit-identical images; every mapping that converts a value is checked
+//! against its formula; every refusal names the file, line and element.
+
+use std::path::{Path, PathBuf};
+
+use beamrad::render::{render, RenderOptions};
+use beamrad::scene::{self, Geometry, LightDesc, Loaded, Override, Scene, SceneError};
+
+fn manifest() -> &'static Path {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+}
+
+fn sets(overrides: &[(&str, &str)]) -> Vec<Override> {
+    overrides
+        .iter()
+        .map(|(k, v)| Override {
+            key: k.to_string(),
+            value: v.to_string(),
+        })
+        .collect()
+}
+
+fn read(path: &Path, overrides: &[(&str, &str)]) -> Loaded {
+    scene::read_file(path, None, &sets(overrides)).unwrap_or_else(|e| panic!("{e}"))
+}
+
+/// Every field but `source`.
+fn assert_same_scene(a: &Scene, b: &Scene) {
+    assert_eq!(a.render, b.render);
+    assert_eq!(a.camera, b.camera);
+    assert_eq!(a.integrator, b.integrator);
+    assert_eq!(a.media, b.media);
+    assert_eq!(a.global_medium, b.global_medium);
+    assert_eq!(a.materials, b.materials);
+    assert_eq!(a.shapes.len(), b.shapes.len());
+    for (i, (x, y)) in a.shapes.iter().zip(&b.shapes).enumerate() {
+        assert_eq!(x, y, "shape {i}");
+    }
+    assert_eq!(a.lights, b.lights);
+}
+
+fn assert_same_image(a: &Scene, b: &Scene) {
+    let options = RenderOptions {
+        threads: Some(2),
+        ..Default::default()
+    };
+    let ia = render(a, &options).unwrap().image;
+    let ib = render(b, &options).unwrap().image;
+    assert_eq!((ia.width, ia.height), (ib.width, ib.height));
+    let bits = |v: &beamrad::math::Vec3| v.to_array().map(f32::to_bits);
+    assert!(
+        ia.pixels.iter().zip(&ib.pixels).all(|(p, q)| bits(p) == bits(q)),
+        "images differ"
+    );
+    assert!(ia.pixels.iter().any(|p| p.max_element() > 0.0), "a black image");
+}
+
+#[test]
+fn the_smoky_box_reads_as_its_toml_twin() {
+    let xml = read(&manifest().join("scenes/smoky-box-mitsuba.xml"), &[]);
+    let toml = read(&manifest().join("tests/mitsuba/smoky-box-mitsuba.toml"), &[]);
+    assert_same_scene(&xml.scene, &toml.scene);
+    assert_eq!(xml.format, scene::Format::Mitsuba);
+    assert_eq!(xml.output_extension, Some("exr"));
+    // The two approximations the docs promise: the caustic map and the radius rule.
+    let warnings: Vec<&str> = xml
+        .notes
+        .iter()
+        .filter(|n| n.warning)
+        .map(|n| n.text.as_str())
+        .collect();
+    assert_eq!(warnings.len(), 2, "{warnings:?}");
+    assert!(warnings.iter().any(|w| w.contains("sqrt(k)")));
+}
+
+#[test]
+fn the_smoky_box_renders_bit_for_bit_as_its_toml_twin() {
+    let small = [
+        ("render.width", "20"),
+        ("render.height", "16"),
+        ("integrator.volume_photons", "4000"),
+        ("integrator.surface_photons", "2000"),
+    ];
+    let xml_path = manifest().join("scenes/smoky-box-mitsuba.xml");
+    let toml_path = manifest().join("tests/mitsuba/smoky-box-mitsuba.toml");
+    for estimator in ["\"beam\"", "\"path\""] {
+        let mut o = small.to_vec();
+        o.push(("integrator.estimator", estimator));
+        o.push(("integrator.path_spp", "2"));
+        let a = read(&xml_path, &o).scene;
+        let b = read(&toml_path, &o).scene;
+        assert_same_scene(&a, &b);
+        assert_same_image(&a, &b);
+    }
+}
+
+#[test]
+fn a_mitsuba_3_scene_reads_and_renders_as_its_toml_twin() {
+    let xml = read(&manifest().join("tests/mitsuba/spot-v3.xml"), &[]);
+    let toml = read(&manifest().join("tests/mitsuba/spot-v3.toml"), &[]);
+    assert_same_scene(&xml.scene, &toml.scene);
+    assert_same_image(&xml.scene, &toml.scene);
+    assert_eq!(xml.output_extension, Some("pfm"));
+    // The conductor is one-sided in Mitsuba; beamrad's mirror is not.
+    assert!(xml
+        .notes
+        .iter()
+        .any(|n| n.warning && n.element.contains("conductor")));
+}
+
+/// A 0.6 scene around `body` (a camera looking along +z from the origin, 8x6 pixels, a
+/// point light), with `body` starting on line 4.
+fn scene06(body: &str) -> String {
+    format!(
+        "<scene version=\"0.6.0\">\n<sensor type=\"perspective\"><film type=\"hdrfilm\"><integer \
+         name=\"width\" value=\"8\"/><integer name=\"height\" value=\"6\"/></film></sensor>\n\
+         <emitter type=\"point\"><point name=\"position\" x=\"0\" y=\"0\" z=\"2\"/></emitter>\n\
+         {body}\n</scene>\n"
+    )
+}
+
+fn parse(text: &str, overrides: &[(&str, &str)]) -> Result<Loaded, SceneError> {
+    scene::read_str(
+        text,
+        &manifest().join("tests/mitsuba/t.xml"),
+        None,
+        &sets(overrides),
+    )
+}
+
+fn ok(text: &str) -> Loaded {
+    parse(text, &[]).unwrap_or_else(|e| panic!("{e}"))
+}
+
+/// Refused at `line`, with `needle` in the message, naming the file and line.
+#[track_caller]
+fn refused(text: &str, overrides: &[(&str, &str)], line: usize, needle: &str) {
+    let e = parse(text, overrides).expect_err("refused");
+    let shown = e.to_string();
+    assert!(shown.contains(needle), "{shown}");
+    assert!(shown.contains("t.xml"), "{shown}");
+    assert_eq!(e.location.map(|l| l.0), Some(line), "{shown}");
+    assert!(!shown.contains('\n'), "one line: {shown}");
+}
+
+#[test]
+fn every_unsupported_element_is_refused_with_its_line() {
+    let cases: &[(&str, &str)] = &[
+        (
+            r#"<shape type="sphere"><bsdf type="diffuse"><texture name="reflectance" type="checkerboard"/></bsdf></shape>"#,
+            "textures are not supported",
+        ),
+        (
+            r#"<shape type="sphere"><bsdf type="roughplastic"/></shape>"#,
+            "BSDF type \"roughplastic\" is not supported",
+        ),
+        (
+            r#"<shape type="sphere"><bsdf type="thindielectric"/></shape>"#,
+            "\"thindielectric\" is not supported",
+        ),
+        (r#"<emitter type="envmap"/>"#, "no environment light"),
+        (r#"<emitter type="directional"/>"#, "no light at infinity"),
+        (
+            r#"<medium type="heterogeneous" id="m"/><shape type="cube"><ref name="interior" id="m"/></shape>"#,
+            "heterogeneous media are not supported yet",
+        ),
+        (
+            r#"<medium type="homogeneous" id="m"><string name="material" value="Ketchup"/></medium><shape type="cube"><ref name="interior" id="m"/></shape>"#,
+            "preset medium",
+        ),
+        (
+            r#"<medium type="homogeneous" id="m"><rgb name="sigmaA" value="1"/></medium><shape type="cube"><ref name="interior" id="m"/></shape>"#,
+            "give both sigmaA and sigmaS",
+        ),
+        (
+            r#"<medium type="homogeneous" id="m"><rgb name="sigmaA" value="1"/><rgb name="sigmaS" value="1"/><phase type="rayleigh"/></medium><shape type="cube"><ref name="interior" id="m"/></shape>"#,
+            "phase function \"rayleigh\"",
+        ),
+        (
+            r#"<shape type="serialized"><string name="filename" value="a.serialized"/></shape>"#,
+            "no maintained Rust reader",
+        ),
+        (r#"<shape type="cylinder"/>"#, "shape type \"cylinder\""),
+        (r#"<shape type="shapegroup"/>"#, "shape type \"shapegroup\""),
+        (
+            r#"<shape type="sphere"><transform name="toWorld"><scale x="2"/></transform></shape>"#,
+            "an ellipsoid is not supported",
+        ),
+        (
+            r#"<shape type="sphere"><animation name="toWorld"/></shape>"#,
+            "animated transforms",
+        ),
+        (
+            r#"<shape type="sphere"><float name="radiuss" value="1"/></shape>"#,
+            "unknown or unsupported parameter `radiuss`",
+        ),
+        (
+            r#"<shape type="sphere"><transform name="to_world"/></shape>"#,
+            "camelCase",
+        ),
+        (
+            r#"<shape type="sphere"><float name="radius" value="$r"/></shape>"#,
+            "`$r` is not defined",
+        ),
+        (r#"<shape type="sphere"><ref id="nothing"/></shape>"#, "no element has id"),
+        (r#"<foo/>"#, "unknown element <foo>"),
+        (r#"<integrator type="bdpt"/>"#, "integrator \"bdpt\" is not supported"),
+        (
+            r#"<integrator type="path"><boolean name="hideEmitters" value="true"/></integrator>"#,
+            "hideEmitters is not supported",
+        ),
+        (
+            r#"<integrator type="volpath"><integer name="maxDepth" value="1"/></integrator>"#,
+            "maxDepth 1",
+        ),
+        (
+            r#"<medium type="homogeneous" id="m"><rgb name="sigmaA" value="1"/><rgb name="sigmaS" value="1"/></medium><shape type="sphere"><ref name="interior" id="m"/></shape>"#,
+            "beamrad's media fill axis-aligned boxes",
+        ),
+        (
+            r#"<shape type="sphere"><bsdf type="null"/><emitter type="area"/></shape>"#,
+            "a null BSDF on an emitting shape",
+        ),
+        (
+            r#"<shape type="sphere"><bsdf type="diffuse"><spectrum name="reflectance" value="400:0.1, 700:0.5"/></bsdf></shape>"#,
+            "beamrad renders RGB",
+        ),
+        (
+            r#"<shape type="sphere"><bsdf type="diffuse"><blackbody name="reflectance" temperature="3000"/></bsdf></shape>"#,
+            "black-body",
+        ),
+        (r#"<sensor type="perspective"/>"#, "a second <sensor>"),
+        (
+            r#"<shape type="obj"><string name="filename" value="missing.obj"/></shape>"#,
+            "cannot read mesh",
+        ),
+        (
+            r#"<include filename="no-such-file.xml"/>"#,
+            "cannot read",
+        ),
+        (
+            r#"<shape type="sphere"><bsdf type="diffuse"><rgb name="reflectance" value="1.5, 0, 0"/></bsdf></shape>"#,
+            "must be in [0, 1] per channel",
+        ),
+        (
+            r#"<medium type="homogeneous" id="m"><rgb name="sigmaA" value="1"/><rgb name="sigmaS" value="1"/><phase type="hg"><float name="g" value="1"/></phase></medium><shape type="cube"><ref name="interior" id="m"/><bsdf type="null"/></shape>"#,
+            "must be in (-1, 1)",
+        ),
+    ];
+    for (body, needle) in cases {
+        refused(&scene06(body), &[], 4, needle);
+    }
+}
+
+#[test]
+fn shared_validation_errors_name_the_xml_element_and_the_key() {
+    let text = scene06(
+        "<medium type=\"homogeneous\" id=\"m\"><rgb name=\"sigmaA\" value=\"1\"/><rgb \
+         name=\"sigmaS\" value=\"1\"/>\n<phase type=\"hg\">\n<float name=\"g\" value=\"-1\"/>\
+         </phase></medium><shape type=\"cube\"><ref name=\"interior\" id=\"m\"/><bsdf \
+         type=\"null\"/></shape>",
+    );
+    let e = parse(&text, &[]).unwrap_err();
+    assert_eq!(e.key, "<float name=\"g\">");
+    assert_eq!(e.location, Some((6, 1)));
+    assert!(e.reason.contains("(beamrad's `medium.0.g`)"), "{e}");
+}
+
+#[test]
+fn scene_level_refusals() {
+    let no_sensor = "<scene version=\"0.6.0\">\n<emitter type=\"point\"/>\n</scene>";
+    refused(no_sensor, &[], 1, "no <sensor>");
+    let no_light = "<scene version=\"0.6.0\">\n<sensor type=\"perspective\"/>\n</scene>";
+    refused(no_light, &[], 1, "no emitter");
+    let mirrored = scene06("").replace(
+        "<sensor type=\"perspective\">",
+        "<sensor type=\"perspective\"><transform name=\"toWorld\"><scale x=\"-1\"/></transform>",
+    );
+    refused(&mirrored, &[], 2, "mirrors the image");
+    let ortho = scene06("").replace("perspective", "orthographic");
+    refused(&ortho, &[], 2, "pinhole perspective camera");
+    let crop = scene06("").replace(
+        "value=\"6\"/>",
+        "value=\"6\"/><integer name=\"cropWidth\" value=\"4\"/>",
+    );
+    refused(&crop, &[], 2, "a crop window");
+    let ldr = scene06("").replace("hdrfilm", "ldrfilm");
+    refused(&ldr, &[], 2, "linear images");
+    let dup = scene06(r#"<bsdf type="diffuse" id="a"/><bsdf type="diffuse" id="a"/>"#);
+    refused(&dup, &[], 4, "duplicate id \"a\"");
+    refused("<scene version=\"0.6.0\">\n<shape>\n</scene>", &[], 3, "XML syntax error");
+    refused("<scene version=\"1.0.0\"/>", &[], 1, "0.4-0.6 and 2-3");
+    let e = parse(&scene06(""), &[("$unused", "1")]).unwrap_err();
+    assert!(e.reason.contains("never uses `$unused`"), "{e}");
+    // A --set value is checked like the file's and says where it came from.
+    let e = parse(&scene06(""), &[("render.width", "0")]).unwrap_err();
+    assert!(e.reason.contains("--set render.width=0"), "{e}");
+}
+
+#[test]
+fn includes_defaults_aliases_and_defines() {
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::write(
+        dir.path().join("materials.xml"),
+        "<scene version=\"3.0.0\">\n<default name=\"refl\" value=\"0.25\"/>\n<bsdf \
+         type=\"diffuse\" id=\"grey\"><rgb name=\"reflectance\" value=\"$refl\"/></bsdf>\n<alias \
+         id=\"grey\" as=\"gray\"/>\n</scene>",
+    )
+    .unwrap();
+    let main = dir.path().join("main.xml");
+    std::fs::write(
+        &main,
+        scene06(
+            "<include filename=\"materials.xml\"/><default name=\"r\" value=\"0.5\"/><shape \
+             type=\"sphere\"><float name=\"radius\" value=\"$r\"/><ref id=\"gray\"/></shape>",
+        ),
+    )
+    .unwrap();
+    let s = read(&main, &[]).scene;
+    assert_eq!(
+        s.shapes[0].geometry,
+        Geometry::Sphere {
+            center: beamrad::math::Vec3::ZERO,
+            radius: 0.5
+        }
+    );
+    assert_eq!(s.materials[0].name, "grey");
+    let s = read(&main, &[("$r", "2"), ("$refl", "0.75")]).scene;
+    assert_eq!(s.shapes[0].geometry, Geometry::Sphere {
+        center: beamrad::math::Vec3::ZERO,
+        radius: 2.0
+    });
+    assert_eq!(
+        s.materials[0].kind,
+        scene::MaterialKind::Diffuse {
+            reflectance: beamrad::math::Vec3::splat(0.75)
+        }
+    );
+    // An error inside the included file names that file and its line.
+    std::fs::write(
+        dir.path().join("materials.xml"),
+        "<scene version=\"3.0.0\">\n\n<bsdf type=\"plastic\" id=\"gray\"/>\n</scene>",
+    )
+    .unwrap();
+    let e = scene::read_file(&main, None, &[]).unwrap_err();
+    assert!(e.file.ends_with("materials.xml"), "{e}");
+    assert_eq!(e.location, Some((3, 1)));
+    // A file that includes itself.
+    std::fs::write(&main, scene06("<include filename=\"main.xml\"/>")).unwrap();
+    let e = scene::read_file(&main, None, &[]).unwrap_err();
+    assert!(e.reason.contains("includes itself"), "{e}");
+}
+
+/// The vertical field of view for a `fov` along `axis` of a `w`x`h` film.
+fn vertical_fov(fov: &str, axis: Option<&str>, w: u32, h: u32) -> f32 {
+    let axis = axis.map_or(String::new(), |a| {
+        format!("<string name=\"fovAxis\" value=\"{a}\"/>")
+    });
+    let text = scene06("").replace(
+        "<sensor type=\"perspective\">",
+        &format!("<sensor type=\"perspective\">{fov}{axis}"),
+    );
+    let text = text
+        .replace("value=\"8\"", &format!("value=\"{w}\""))
+        .replace("value=\"6\"", &format!("value=\"{h}\""));
+    ok(&text).scene.camera.fov_deg
+}
+
+#[test]
+fn fields_of_view_convert_to_vertical() {
+    let fov = r#"<float name="fov" value="60"/>"#;
+    let t = (30f64).to_radians().tan();
+    let deg = |tan_half: f64| (2.0 * tan_half.atan()).to_degrees() as f32;
+    assert_eq!(vertical_fov(fov, Some("y"), 40, 20), 60.0);
+    assert_eq!(vertical_fov(fov, None, 40, 20), deg(t / 2.0));
+    assert_eq!(vertical_fov(fov, Some("x"), 40, 20), deg(t / 2.0));
+    assert_eq!(vertical_fov(fov, Some("smaller"), 40, 20), 60.0);
+    assert_eq!(vertical_fov(fov, Some("larger"), 40, 20), deg(t / 2.0));
+    assert_eq!(vertical_fov(fov, Some("smaller"), 20, 40), deg(t * 2.0));
+    // The diagonal: tan(v/2) = tan(d/2) h / sqrt(w^2 + h^2).
+    assert_eq!(vertical_fov(fov, Some("diagonal"), 30, 40), deg(t * 40.0 / 50.0));
+    // Mitsuba's default: a 50 mm lens on 35 mm film, along the diagonal.
+    let d = (36f64 * 36.0 + 24.0 * 24.0).sqrt() / 100.0;
+    let v = vertical_fov("", None, 30, 40);
+    assert!((v - deg(d * 40.0 / 50.0)).abs() < 1e-5, "{v}");
+}
+
+#[test]
+fn a_camera_matrix_is_the_same_camera_as_its_lookat() {
+    let with = |transform: &str| {
+        let text = scene06("").replace(
+            "<sensor type=\"perspective\">",
+            &format!("<sensor type=\"perspective\"><transform name=\"toWorld\">{transform}</transform>"),
+        );
+        ok(&text).scene.camera
+    };
+    let look = with(r#"<lookat origin="1, 2, 3" target="1, 2, 4" up="0, 1, 0"/>"#);
+    let moved = with(r#"<translate x="1" y="2" z="3"/>"#);
+    assert_eq!((look.from, look.to, look.up), (moved.from, moved.to, moved.up));
+    // A quarter turn about y: the camera looks along +x.
+    let turned = with(r#"<rotate y="1" angle="90"/>"#);
+    assert_eq!(turned.to, beamrad::math::Vec3::X);
+    refused(
+        &scene06("").replace(
+            "<sensor type=\"perspective\">",
+            "<sensor type=\"perspective\"><transform name=\"toWorld\"><lookat origin=\"0,0,0\" target=\"0,0,1\"/></transform>",
+        ),
+        &[],
+        2,
+        "without `up`",
+    );
+}
+
+#[test]
+fn shapes_map_exactly_or_with_a_warning() {
+    // A cube turned a quarter about y is still a box; turned by 30 degrees, a mesh.
+    let box_of = |angle: &str| {
+        let l = ok(&scene06(&format!(
+            "<shape type=\"cube\"><transform name=\"toWorld\"><scale x=\"2\"/><rotate y=\"1\" \
+             angle=\"{angle}\"/></transform></shape>"
+        )));
+        l.scene.shapes[0].geometry.clone()
+    };
+    assert_eq!(
+        box_of("90"),
+        Geometry::Box {
+            min: beamrad::math::Vec3::new(-1.0, -1.0, -2.0),
+            max: beamrad::math::Vec3::new(1.0, 1.0, 2.0)
+        }
+    );
+    let Geometry::Mesh {
+        positions, indices, ..
+    } = box_of("30")
+    else {
+        panic!("a mesh")
+    };
+    assert_eq!((positions.len(), indices.len()), (8, 12));
+    for t in &indices {
+        let [a, b, c] = t.map(|i| positions[i as usize]);
+        assert!((b - a).cross(c - a).dot(a + b + c) > 0.0, "outward");
+    }
+    // A disk: 64 triangles of the disk's area, facing +z, with a warning.
+    let l = ok(&scene06(
+        r#"<shape type="disk"><transform name="toWorld"><scale value="0.5"/></transform><emitter type="area"/></shape>"#,
+    ));
+    let Geometry::Mesh {
+        positions, indices, ..
+    } = &l.scene.shapes[0].geometry
+    else {
+        panic!("a mesh")
+    };
+    let area: f32 = indices
+        .iter()
+        .map(|t| {
+            let [a, b, c] = t.map(|i| positions[i as usize]);
+            (b - a).cross(c - a).z / 2.0
+        })
+        .sum();
+    assert!((area - std::f32::consts::PI * 0.25).abs() < 1e-5, "{area}");
+    assert!(l.notes.iter().any(|n| n.warning && n.text.contains("64-sided")));
+    // A mirrored rectangle keeps Mitsuba's normal (+z turned by the inverse transpose).
+    let l = ok(&scene06(
+        r#"<shape type="rectangle"><transform name="toWorld"><scale x="-1"/></transform></shape>"#,
+    ));
+    let Geometry::Quad { edge_u, edge_v, .. } = l.scene.shapes[0].geometry else {
+        panic!("a quad")
+    };
+    assert!(edge_u.cross(edge_v).z > 0.0);
+}
+
+#[test]
+fn lights_and_materials_convert_as_documented() {
+    let l = ok(&scene06(
+        r#"<emitter type="spot"><transform name="toWorld"><lookat origin="0,0,0" target="0,0,-1"/></transform></emitter>
+<shape type="sphere"><bsdf type="dielectric"/></shape>
+<shape type="sphere"><bsdf type="conductor"><rgb name="eta" value="2"/><rgb name="k" value="0"/></bsdf></shape>
+<shape type="sphere"><bsdf type="diffuse"/></shape>"#,
+    ));
+    let LightDesc::Spot {
+        cone_deg,
+        falloff_start_deg,
+        to,
+        ..
+    } = l.scene.lights[1]
+    else {
+        panic!("a spot")
+    };
+    assert_eq!((cone_deg, falloff_start_deg), (20.0, 15.0));
+    assert_eq!(to, beamrad::math::Vec3::new(0.0, 0.0, -1.0));
+    let kinds: Vec<_> = l.scene.materials.iter().map(|m| m.kind.clone()).collect();
+    assert_eq!(
+        kinds[0],
+        scene::MaterialKind::Dielectric {
+            ior: (1.5046f64 / 1.000277) as f32
+        }
+    );
+    // eta = 2 in air (1.000277), k = 0: F0 = ((n - 1) / (n + 1))^2.
+    let n = 2.0 / 1.000277f64;
+    let f0 = ((n - 1.0) * (n - 1.0) / ((n + 1.0) * (n + 1.0))) as f32;
+    assert_eq!(
+        kinds[1],
+        scene::MaterialKind::Mirror {
+            reflectance: beamrad::math::Vec3::splat(f0)
+        }
+    );
+    assert_eq!(
+        kinds[2],
+        scene::MaterialKind::Diffuse {
+            reflectance: beamrad::math::Vec3::splat(0.5)
+        }
+    );
+    let warned = |what: &str| l.notes.iter().any(|n| n.warning && n.text.contains(what));
+    assert!(warned("smoothstep"), "the spot's falloff");
+    assert!(warned("Fresnel"), "the conductor");
+    assert!(warned("black seen from behind"), "a bare diffuse");
+    assert!(warned("Gaussian"), "the default reconstruction filter");
+}
+
+#[test]
+fn media_coefficients_convert_as_documented() {
+    let medium = |inner: &str, version: &str| {
+        let text = scene06(&format!(
+            "<medium type=\"homogeneous\" id=\"m\">{inner}</medium><shape type=\"cube\"><ref \
+             name=\"interior\" id=\"m\"/><bsdf type=\"null\"/></shape>"
+        ))
+        .replace("0.6.0", version);
+        ok(&text).scene.media[0].clone()
+    };
+    let m = medium(
+        r#"<rgb name="sigmaT" value="2"/><rgb name="albedo" value="0.25"/><float name="scale" value="2"/>"#,
+        "0.6.0",
+    );
+    assert_eq!((m.sigma_a.x, m.sigma_s.x, m.g), (3.0, 1.0, 0.0));
+    let m = medium(
+        r#"<rgb name="sigmaA" value="1"/><rgb name="sigmaS" value="2"/><float name="g" value="0.5"/>"#,
+        "0.6.0",
+    );
+    assert_eq!((m.sigma_a.x, m.sigma_s.x, m.g), (1.0, 1.0, 0.0), "reduced sigma_s");
+    let m = medium(r#"<phase type="hg"/>"#, "3.0.0");
+    assert_eq!((m.sigma_a.x, m.sigma_s.x, m.g), (0.25, 0.75, 0.8), "Mitsuba 3's defaults");
+}
+
+#[test]
+fn set_overrides_apply_to_the_translated_scene() {
+    let path = manifest().join("scenes/smoky-box-mitsuba.xml");
+    let s = read(&path, &[("integrator.k", "7"), ("$res", "16")]).scene;
+    assert_eq!((s.integrator.k, s.render.width), (7, 16));
+    let e = scene::read_file(&path, None, &sets(&[("medium.0.g", "2")])).unwrap_err();
+    assert!(e.reason.contains("--set medium.0.g=2"), "{e}");
+    let e = scene::read_file(&path, None, &sets(&[("medium.9.g", "0")])).unwrap_err();
+    assert!(e.reason.contains("out of range"), "{e}");
+}
+
+#[test]
+fn the_format_is_chosen_by_extension_content_or_name() {
+    let dir = tempfile::tempdir().unwrap();
+    let odd: PathBuf = dir.path().join("box.scene");
+    std::fs::write(&odd, scene06("")).unwrap();
+    assert_eq!(read(&odd, &[]).format, scene::Format::Mitsuba);
+    let e = scene::read_file(&odd, Some(scene::Format::Toml), &[]).unwrap_err();
+    assert!(e.reason.contains("TOML syntax error"), "{e}");
+}
