@@ -50,6 +50,7 @@ use super::{
     Backend, CameraDesc, EstimatorKind, Geometry, IntegratorSettings, Kernel, LightDesc,
     MaterialDesc, MaterialKind, MediumDesc, RenderSettings, Scene, SceneError, ShapeDesc,
 };
+use crate::embree::MAX_COORDINATE;
 use crate::math::{Aabb, Vec3};
 
 /// One `--set KEY=VALUE` override, applied to the document before validation.
@@ -577,6 +578,10 @@ fn parse_shape(t: &Tbl<'_>, materials: &[MaterialDesc], base_dir: &Path) -> Resu
         ShapeType::Mesh => parse_mesh(t, base_dir)?,
     };
 
+    if let Some(reason) = out_of_range(&geometry) {
+        return Err(t.error("", reason));
+    }
+
     let material = match t.get("material") {
         Some(field) => {
             let name = field.name()?;
@@ -593,6 +598,36 @@ fn parse_shape(t: &Tbl<'_>, materials: &[MaterialDesc], base_dir: &Path) -> Resu
         geometry,
         material,
         emission: t.opt("emission", Vec3::ZERO, Field::colour)?,
+    })
+}
+
+/// Why `geometry` reaches beyond the coordinates the ray tracer takes, if it does: every
+/// point of a shape must stay within `MAX_COORDINATE` (1e18; Embree's limit) of the origin.
+fn out_of_range(geometry: &Geometry) -> Option<String> {
+    let far = |p: Vec3| !(p.abs().max_element() <= MAX_COORDINATE);
+    let (what, bad) = match geometry {
+        Geometry::Quad {
+            origin,
+            edge_u,
+            edge_v,
+        } => (
+            "a corner",
+            [*origin, *origin + *edge_u, *origin + *edge_v, *origin + *edge_u + *edge_v]
+                .into_iter()
+                .any(far),
+        ),
+        Geometry::Box { min, max } => ("a corner", far(*min) || far(*max)),
+        Geometry::Sphere { center, radius } => (
+            "its extent",
+            far(*center + Vec3::splat(*radius)) || far(*center - Vec3::splat(*radius)),
+        ),
+        Geometry::Mesh { positions, .. } => ("a vertex", positions.iter().copied().any(far)),
+    };
+    bad.then(|| {
+        format!(
+            "{what} of the shape lies beyond {MAX_COORDINATE:e} from the origin (the largest \
+             coordinate the ray tracer takes)"
+        )
     })
 }
 

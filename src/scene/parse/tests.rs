@@ -1110,3 +1110,38 @@ fn load_reads_a_scene_file_with_a_mesh() {
         "{err}"
     );
 }
+
+#[test]
+fn shapes_beyond_the_ray_tracers_range_are_refused() {
+    let quad = "[[shape]]\ntype = \"quad\"\norigin = [9223372036854775807, 0, 0]\nedge_u = [1, 0, \
+                0]\nedge_v = [0, 1, 0]\n";
+    expect_err(&format!("{MINIMAL}{quad}"), "shape.0", "beyond 1e18");
+    let sphere = "[[shape]]\ntype = \"sphere\"\ncenter = [0, 0, 0]\nradius = 2e18\n";
+    expect_err(&format!("{MINIMAL}{sphere}"), "shape.0", "its extent");
+}
+
+#[test]
+fn inline_meshes_and_matrix_transforms() {
+    let mesh = "[[shape]]\ntype = \"mesh\"\npositions = [[0, 0, 0], [1, 0, 0], [0, 1, 0]]\n\
+                triangles = [[0, 1, 2]]\ntransform = { matrix = [[2, 0, 0, 1], [0, 2, 0, 0], [0, \
+                0, 2, 0], [0, 0, 0, 1]] }\n";
+    let s = parse(&format!("{MINIMAL}{mesh}")).unwrap();
+    let Geometry::Mesh {
+        positions, file, ..
+    } = &s.shapes[0].geometry
+    else {
+        panic!("a mesh")
+    };
+    assert_eq!(positions[1], Vec3::new(3.0, 0.0, 0.0));
+    assert!(file.as_os_str().is_empty());
+    let bad = mesh.replace("[[0, 1, 2]]", "[[0, 1, 3]]");
+    expect_err(&format!("{MINIMAL}{bad}"), "shape.0.positions", "vertex 3");
+    let bad = mesh.replace("triangles = [[0, 1, 2]]\n", "");
+    expect_err(&format!("{MINIMAL}{bad}"), "shape.0.triangles", "missing");
+    let bad = mesh.replace("[0, 0, 0, 1]] }", "[0, 0, 1, 1]] }");
+    expect_err(&format!("{MINIMAL}{bad}"), "shape.0.transform.matrix", "last row");
+    let bad = mesh.replace("matrix = ", "scale = 2, matrix = ");
+    expect_err(&format!("{MINIMAL}{bad}"), "shape.0.transform.scale", "exclude");
+    let both = mesh.replace("positions", "file = \"quad.obj\"\npositions");
+    assert!(parse(&format!("{MINIMAL}{both}")).is_err());
+}
