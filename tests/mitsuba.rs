@@ -561,3 +561,34 @@ fn the_format_is_chosen_by_extension_content_or_name() {
     let e = scene::read_file(&odd, Some(scene::Format::Toml), &[]).unwrap_err();
     assert!(e.reason.contains("TOML syntax error"), "{e}");
 }
+
+/// `beamrad_scene_load` reads `.xml` through the same reader, `$name` keys as parameters.
+#[test]
+fn the_c_api_loads_a_mitsuba_scene() {
+    use beamrad::capi::scene as cscene;
+    use std::ffi::CString;
+    let path = CString::new(
+        manifest()
+            .join("scenes/smoky-box-mitsuba.xml")
+            .to_string_lossy()
+            .into_owned(),
+    )
+    .unwrap();
+    let keys = [c"$res".as_ptr(), c"integrator.k".as_ptr()];
+    let values = [c"24".as_ptr(), c"8".as_ptr()];
+    let mut s = std::ptr::null_mut();
+    let (mut w, mut h) = (0u32, 0u32);
+    // SAFETY: valid C strings and out-pointers, as the header requires.
+    unsafe {
+        assert_eq!(
+            cscene::beamrad_scene_load(path.as_ptr(), keys.as_ptr(), values.as_ptr(), 2, &mut s),
+            beamrad::capi::ErrorCode::Ok
+        );
+        assert_eq!(
+            cscene::beamrad_scene_get_image_size(s, &mut w, &mut h),
+            beamrad::capi::ErrorCode::Ok
+        );
+        assert_eq!(cscene::beamrad_scene_release(s), beamrad::capi::ErrorCode::Ok);
+    }
+    assert_eq!((w, h), (24, 24));
+}

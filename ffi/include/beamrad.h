@@ -158,10 +158,11 @@ typedef int (*beamrad_progress_fn)(void* user, const char* stage, uint64_t done,
 /* ---------------------------------------------------------------------------------------- */
 /* Scenes                                                                                   */
 
-/* Reads and validates a scene file (scene format version 1), with optional overrides applied
- * first, like the CLI's --set: keys[i] = values[i], e.g. "integrator.volume_photons" and
- * "200000" (keys and values may be NULL when override_count is 0). The scene comes back
- * committed. BEAMRAD_ERROR_IO: the file cannot be read; BEAMRAD_ERROR_SCENE: it is invalid
+/* Reads and validates a scene file (scene format version 1, or a Mitsuba 0.6/3 XML scene:
+ * .xml, see docs/mitsuba.md), with optional overrides applied first, like the CLI's --set:
+ * keys[i] = values[i], e.g. "integrator.volume_photons" and "200000" (keys and values may be
+ * NULL when override_count is 0); a key "$name" sets a Mitsuba scene parameter, like the
+ * CLI's -D name=value. The scene comes back committed. BEAMRAD_ERROR_IO: the file cannot be read; BEAMRAD_ERROR_SCENE: it is invalid
  * (the message gives file:line:column, key and reason). */
 beamrad_error beamrad_scene_load(const char* path, const char* const* keys,
                                  const char* const* values, size_t override_count,

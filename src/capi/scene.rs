@@ -113,8 +113,9 @@ pub unsafe fn scene_ref_count(scene: *const SceneHandle) -> usize {
     unsafe { ref_count(scene) }
 }
 
-/// `beamrad_scene_load`: reads and validates a scene file, with optional `--set`-style
-/// overrides (`keys[i] = values[i]`, e.g. `"integrator.volume_photons"`, `"200000"`).
+/// `beamrad_scene_load`: reads and validates a scene file (TOML, or Mitsuba XML by its
+/// extension or content), with optional `--set`-style overrides (`keys[i] = values[i]`, e.g.
+/// `"integrator.volume_photons"`, `"200000"`; a key `"$name"` sets a Mitsuba parameter).
 ///
 /// # Safety
 /// `path` is a C string; `keys` and `values` point to `override_count` C strings each (may be
