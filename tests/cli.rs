@@ -447,7 +447,10 @@ fn a_mitsuba_scene_renders_and_its_path_render_matches_the_toml_twin() {
     let o = beamrad(&args, dir.path());
     assert!(o.status.success(), "{}", stderr(&o));
     assert!(dir.path().join("box.exr").is_file());
-    assert!(stderr(&o).contains("warning: "), "the approximations are shown");
+    assert!(
+        stderr(&o).contains("warning: "),
+        "the approximations are shown"
+    );
     // The default output is named after the scene and the film's format.
     let o = beamrad(&["render", "box.xml", "-D", "res=8", "-q"], dir.path());
     assert!(o.status.success(), "{}", stderr(&o));
@@ -458,8 +461,19 @@ fn a_mitsuba_scene_renders_and_its_path_render_matches_the_toml_twin() {
         let s = scene.to_string_lossy().into_owned();
         let o = beamrad(
             &[
-                "render", &s, "--estimator", "path", "--set", "integrator.path_spp=2", "--set",
-                "render.width=16", "--set", "render.height=12", "-o", out, "-q",
+                "render",
+                &s,
+                "--estimator",
+                "path",
+                "--set",
+                "integrator.path_spp=2",
+                "--set",
+                "render.width=16",
+                "--set",
+                "render.height=12",
+                "-o",
+                out,
+                "-q",
             ],
             dir.path(),
         );
@@ -477,7 +491,10 @@ fn mitsuba_errors_exit_2_with_one_line_naming_file_line_and_element() {
                 </shape>\n</scene>\n";
     std::fs::write(dir.path().join("bad.xml"), text).unwrap();
     for cmd in ["render", "info"] {
-        let o = beamrad(&[cmd, "bad.xml", "-o", "bad.exr"][..if cmd == "info" { 2 } else { 4 }], dir.path());
+        let o = beamrad(
+            &[cmd, "bad.xml", "-o", "bad.exr"][..if cmd == "info" { 2 } else { 4 }],
+            dir.path(),
+        );
         assert_eq!(o.status.code(), Some(2));
         let e = stderr(&o);
         assert_eq!(e.lines().count(), 1, "{e}");
@@ -506,7 +523,10 @@ fn info_lists_how_each_mitsuba_element_was_read() {
     assert!(o.status.success(), "{}", stderr(&o));
     let out = String::from_utf8_lossy(&o.stdout);
     assert!(out.contains("read       "), "{out}");
-    assert!(out.contains("<shape type=\"cube\">: -> the box of medium \"smoke\""), "{out}");
+    assert!(
+        out.contains("<shape type=\"cube\">: -> the box of medium \"smoke\""),
+        "{out}"
+    );
     assert!(out.contains("warnings\n"), "{out}");
     assert!(out.contains("sqrt(k)"), "{out}");
 }

@@ -358,7 +358,8 @@ const XML_SNIPPETS: &[&str] = &[
 fn apply_xml(text: &str, m: &TextMutation) -> String {
     if let TextMutation::InsertKey(l, k, v) = m {
         let mut lines: Vec<&str> = text.lines().collect();
-        let snippet = XML_SNIPPETS[k % XML_SNIPPETS.len()].replace("$v", NUMBERS[v % NUMBERS.len()]);
+        let snippet =
+            XML_SNIPPETS[k % XML_SNIPPETS.len()].replace("$v", NUMBERS[v % NUMBERS.len()]);
         let at = l % (lines.len() + 1);
         lines.insert(at, &snippet);
         return lines.join("\n");

@@ -50,16 +50,25 @@ fn assert_same_image(a: &Scene, b: &Scene) {
     assert_eq!((ia.width, ia.height), (ib.width, ib.height));
     let bits = |v: &beamrad::math::Vec3| v.to_array().map(f32::to_bits);
     assert!(
-        ia.pixels.iter().zip(&ib.pixels).all(|(p, q)| bits(p) == bits(q)),
+        ia.pixels
+            .iter()
+            .zip(&ib.pixels)
+            .all(|(p, q)| bits(p) == bits(q)),
         "images differ"
     );
-    assert!(ia.pixels.iter().any(|p| p.max_element() > 0.0), "a black image");
+    assert!(
+        ia.pixels.iter().any(|p| p.max_element() > 0.0),
+        "a black image"
+    );
 }
 
 #[test]
 fn the_smoky_box_reads_as_its_toml_twin() {
     let xml = read(&manifest().join("scenes/smoky-box-mitsuba.xml"), &[]);
-    let toml = read(&manifest().join("tests/mitsuba/smoky-box-mitsuba.toml"), &[]);
+    let toml = read(
+        &manifest().join("tests/mitsuba/smoky-box-mitsuba.toml"),
+        &[],
+    );
     assert_same_scene(&xml.scene, &toml.scene);
     assert_eq!(xml.format, scene::Format::Mitsuba);
     assert_eq!(xml.output_extension, Some("exr"));
@@ -203,9 +212,15 @@ fn every_unsupported_element_is_refused_with_its_line() {
             r#"<shape type="sphere"><float name="radius" value="$r"/></shape>"#,
             "`$r` is not defined",
         ),
-        (r#"<shape type="sphere"><ref id="nothing"/></shape>"#, "no element has id"),
+        (
+            r#"<shape type="sphere"><ref id="nothing"/></shape>"#,
+            "no element has id",
+        ),
         (r#"<foo/>"#, "unknown element <foo>"),
-        (r#"<integrator type="bdpt"/>"#, "integrator \"bdpt\" is not supported"),
+        (
+            r#"<integrator type="bdpt"/>"#,
+            "integrator \"bdpt\" is not supported",
+        ),
         (
             r#"<integrator type="path"><boolean name="hideEmitters" value="true"/></integrator>"#,
             "hideEmitters is not supported",
@@ -235,10 +250,7 @@ fn every_unsupported_element_is_refused_with_its_line() {
             r#"<shape type="obj"><string name="filename" value="missing.obj"/></shape>"#,
             "cannot read mesh",
         ),
-        (
-            r#"<include filename="no-such-file.xml"/>"#,
-            "cannot read",
-        ),
+        (r#"<include filename="no-such-file.xml"/>"#, "cannot read"),
         (
             r#"<shape type="sphere"><bsdf type="diffuse"><rgb name="reflectance" value="1.5, 0, 0"/></bsdf></shape>"#,
             "must be in [0, 1] per channel",
@@ -289,7 +301,12 @@ fn scene_level_refusals() {
     refused(&ldr, &[], 2, "linear images");
     let dup = scene06(r#"<bsdf type="diffuse" id="a"/><bsdf type="diffuse" id="a"/>"#);
     refused(&dup, &[], 4, "duplicate id \"a\"");
-    refused("<scene version=\"0.6.0\">\n<shape>\n</scene>", &[], 3, "XML syntax error");
+    refused(
+        "<scene version=\"0.6.0\">\n<shape>\n</scene>",
+        &[],
+        3,
+        "XML syntax error",
+    );
     refused("<scene version=\"1.0.0\"/>", &[], 1, "0.4-0.6 and 2-3");
     let e = parse(&scene06(""), &[("$unused", "1")]).unwrap_err();
     assert!(e.reason.contains("never uses `$unused`"), "{e}");
@@ -327,10 +344,13 @@ fn includes_defaults_aliases_and_defines() {
     );
     assert_eq!(s.materials[0].name, "grey");
     let s = read(&main, &[("$r", "2"), ("$refl", "0.75")]).scene;
-    assert_eq!(s.shapes[0].geometry, Geometry::Sphere {
-        center: beamrad::math::Vec3::ZERO,
-        radius: 2.0
-    });
+    assert_eq!(
+        s.shapes[0].geometry,
+        Geometry::Sphere {
+            center: beamrad::math::Vec3::ZERO,
+            radius: 2.0
+        }
+    );
     assert_eq!(
         s.materials[0].kind,
         scene::MaterialKind::Diffuse {
@@ -379,7 +399,10 @@ fn fields_of_view_convert_to_vertical() {
     assert_eq!(vertical_fov(fov, Some("larger"), 40, 20), deg(t / 2.0));
     assert_eq!(vertical_fov(fov, Some("smaller"), 20, 40), deg(t * 2.0));
     // The diagonal: tan(v/2) = tan(d/2) h / sqrt(w^2 + h^2).
-    assert_eq!(vertical_fov(fov, Some("diagonal"), 30, 40), deg(t * 40.0 / 50.0));
+    assert_eq!(
+        vertical_fov(fov, Some("diagonal"), 30, 40),
+        deg(t * 40.0 / 50.0)
+    );
     // Mitsuba's default: a 50 mm lens on 35 mm film, along the diagonal.
     let d = (36f64 * 36.0 + 24.0 * 24.0).sqrt() / 100.0;
     let v = vertical_fov("", None, 30, 40);
@@ -391,13 +414,18 @@ fn a_camera_matrix_is_the_same_camera_as_its_lookat() {
     let with = |transform: &str| {
         let text = scene06("").replace(
             "<sensor type=\"perspective\">",
-            &format!("<sensor type=\"perspective\"><transform name=\"toWorld\">{transform}</transform>"),
+            &format!(
+                "<sensor type=\"perspective\"><transform name=\"toWorld\">{transform}</transform>"
+            ),
         );
         ok(&text).scene.camera
     };
     let look = with(r#"<lookat origin="1, 2, 3" target="1, 2, 4" up="0, 1, 0"/>"#);
     let moved = with(r#"<translate x="1" y="2" z="3"/>"#);
-    assert_eq!((look.from, look.to, look.up), (moved.from, moved.to, moved.up));
+    assert_eq!(
+        (look.from, look.to, look.up),
+        (moved.from, moved.to, moved.up)
+    );
     // A quarter turn about y: the camera looks along +x.
     let turned = with(r#"<rotate y="1" angle="90"/>"#);
     assert_eq!(turned.to, beamrad::math::Vec3::X);
@@ -458,7 +486,10 @@ fn shapes_map_exactly_or_with_a_warning() {
         })
         .sum();
     assert!((area - std::f32::consts::PI * 0.25).abs() < 1e-5, "{area}");
-    assert!(l.notes.iter().any(|n| n.warning && n.text.contains("64-sided")));
+    assert!(l
+        .notes
+        .iter()
+        .any(|n| n.warning && n.text.contains("64-sided")));
     // A mirrored rectangle keeps Mitsuba's normal (+z turned by the inverse transpose).
     let l = ok(&scene06(
         r#"<shape type="rectangle"><transform name="toWorld"><scale x="-1"/></transform></shape>"#,
@@ -536,9 +567,17 @@ fn media_coefficients_convert_as_documented() {
         r#"<rgb name="sigmaA" value="1"/><rgb name="sigmaS" value="2"/><float name="g" value="0.5"/>"#,
         "0.6.0",
     );
-    assert_eq!((m.sigma_a.x, m.sigma_s.x, m.g), (1.0, 1.0, 0.0), "reduced sigma_s");
+    assert_eq!(
+        (m.sigma_a.x, m.sigma_s.x, m.g),
+        (1.0, 1.0, 0.0),
+        "reduced sigma_s"
+    );
     let m = medium(r#"<phase type="hg"/>"#, "3.0.0");
-    assert_eq!((m.sigma_a.x, m.sigma_s.x, m.g), (0.25, 0.75, 0.8), "Mitsuba 3's defaults");
+    assert_eq!(
+        (m.sigma_a.x, m.sigma_s.x, m.g),
+        (0.25, 0.75, 0.8),
+        "Mitsuba 3's defaults"
+    );
 }
 
 #[test]
@@ -588,7 +627,10 @@ fn the_c_api_loads_a_mitsuba_scene() {
             cscene::beamrad_scene_get_image_size(s, &mut w, &mut h),
             beamrad::capi::ErrorCode::Ok
         );
-        assert_eq!(cscene::beamrad_scene_release(s), beamrad::capi::ErrorCode::Ok);
+        assert_eq!(
+            cscene::beamrad_scene_release(s),
+            beamrad::capi::ErrorCode::Ok
+        );
     }
     assert_eq!((w, h), (24, 24));
 }

@@ -612,9 +612,14 @@ fn out_of_range(geometry: &Geometry) -> Option<String> {
             edge_v,
         } => (
             "a corner",
-            [*origin, *origin + *edge_u, *origin + *edge_v, *origin + *edge_u + *edge_v]
-                .into_iter()
-                .any(far),
+            [
+                *origin,
+                *origin + *edge_u,
+                *origin + *edge_v,
+                *origin + *edge_u + *edge_v,
+            ]
+            .into_iter()
+            .any(far),
         ),
         Geometry::Box { min, max } => ("a corner", far(*min) || far(*max)),
         Geometry::Sphere { center, radius } => (

@@ -232,7 +232,7 @@ fn field_of_view<'d>(p: &Plugin<'_, 'd>, aspect: f64) -> Result<(f64, &'d Elemen
                     format!("focalLength `{text}` is not a length like \"50mm\""),
                 )
             })?;
-        if p.el as *const _ == el as *const _ {
+        if std::ptr::eq(p.el, el) {
             p.note("no fov: Mitsuba's default 50mm focal length (35 mm film diagonal)");
         }
         (

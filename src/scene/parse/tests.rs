@@ -1139,9 +1139,17 @@ fn inline_meshes_and_matrix_transforms() {
     let bad = mesh.replace("triangles = [[0, 1, 2]]\n", "");
     expect_err(&format!("{MINIMAL}{bad}"), "shape.0.triangles", "missing");
     let bad = mesh.replace("[0, 0, 0, 1]] }", "[0, 0, 1, 1]] }");
-    expect_err(&format!("{MINIMAL}{bad}"), "shape.0.transform.matrix", "last row");
+    expect_err(
+        &format!("{MINIMAL}{bad}"),
+        "shape.0.transform.matrix",
+        "last row",
+    );
     let bad = mesh.replace("matrix = ", "scale = 2, matrix = ");
-    expect_err(&format!("{MINIMAL}{bad}"), "shape.0.transform.scale", "exclude");
+    expect_err(
+        &format!("{MINIMAL}{bad}"),
+        "shape.0.transform.scale",
+        "exclude",
+    );
     let both = mesh.replace("positions", "file = \"quad.obj\"\npositions");
     assert!(parse(&format!("{MINIMAL}{both}")).is_err());
 }
