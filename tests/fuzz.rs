@@ -283,23 +283,36 @@ fn render_small(scene: &Scene) {
         .all(|p| p.is_finite() && p.min_element() >= 0.0));
 }
 
-#[test]
-fn scene_parser_survives_mutated_scenes() {
-    let seeds = seeds();
-    let scene_path = testdata().join("fuzz.toml");
+/// Runs `cases` mutated texts of `seeds` (each mutated by `mutate` one to three times)
+/// through the scene readers as `scene_path`: what is accepted must be valid (and renders,
+/// half of the time), what is refused must carry a reason naming the file (on one line when
+/// `one_line`). Returns how many were accepted.
+fn fuzz_scene_texts(
+    seeds: &[String],
+    scene_path: &Path,
+    cases: u32,
+    rng_seed: u8,
+    mutate: fn(&str, &TextMutation) -> String,
+    one_line: bool,
+) -> u32 {
+    let name = scene_path
+        .file_name()
+        .unwrap()
+        .to_string_lossy()
+        .into_owned();
     let strategy = (
         0..seeds.len(),
         proptest::collection::vec(text_mutation(), 1..4),
         any::<bool>(),
     );
     let accepted = std::cell::Cell::new(0u32);
-    runner(cases(500), 1)
+    runner(cases, rng_seed)
         .run(&strategy, |(seed, mutations, try_render)| {
             let mut text = seeds[seed].clone();
             for m in &mutations {
-                text = apply(&text, m);
+                text = mutate(&text, m);
             }
-            match parse_str(&text, &scene_path, &[]) {
+            match parse_str(&text, scene_path, &[]) {
                 Ok(scene) => {
                     check_valid(&scene);
                     let plan = Plan::new(&scene);
@@ -314,13 +327,27 @@ fn scene_parser_survives_mutated_scenes() {
                         eprintln!("refused: {e}");
                     }
                     assert!(!e.reason.is_empty());
-                    assert!(e.to_string().contains("fuzz.toml"), "{e}");
+                    assert!(e.to_string().contains(&name), "{e}");
+                    assert!(!one_line || !e.to_string().contains('\n'), "one line: {e}");
                 }
             }
             Ok(())
         })
         .unwrap();
-    eprintln!("scene parser: {} mutated scenes accepted", accepted.get());
+    accepted.get()
+}
+
+#[test]
+fn scene_parser_survives_mutated_scenes() {
+    let accepted = fuzz_scene_texts(
+        &seeds(),
+        &testdata().join("fuzz.toml"),
+        cases(500),
+        1,
+        apply,
+        false,
+    );
+    eprintln!("scene parser: {accepted} mutated scenes accepted");
 }
 
 /// XML fragments a mutation inserts (`$v` becomes one of [`NUMBERS`]).
@@ -368,7 +395,7 @@ fn apply_xml(text: &str, m: &TextMutation) -> String {
 }
 
 /// The Mitsuba reader on mutated XML scenes: no panic, no hang; what is accepted is valid and
-/// renders; what is refused names the file.
+/// renders; what is refused names the file, on one line.
 #[test]
 fn mitsuba_reader_survives_mutated_scenes() {
     let seeds: Vec<String> = vec![
@@ -377,42 +404,15 @@ fn mitsuba_reader_survives_mutated_scenes() {
             .unwrap()
             .replace("../../src/scene/testdata/", ""),
     ];
-    let scene_path = testdata().join("fuzz.xml");
-    let strategy = (
-        0..seeds.len(),
-        proptest::collection::vec(text_mutation(), 1..4),
-        any::<bool>(),
+    let accepted = fuzz_scene_texts(
+        &seeds,
+        &testdata().join("fuzz.xml"),
+        cases(300),
+        4,
+        apply_xml,
+        true,
     );
-    let accepted = std::cell::Cell::new(0u32);
-    runner(cases(300), 4)
-        .run(&strategy, |(seed, mutations, try_render)| {
-            let mut text = seeds[seed].clone();
-            for m in &mutations {
-                text = apply_xml(&text, m);
-            }
-            match parse_str(&text, &scene_path, &[]) {
-                Ok(scene) => {
-                    check_valid(&scene);
-                    let plan = Plan::new(&scene);
-                    let _ = beamrad::info::describe(&scene, &plan);
-                    if try_render && plan.check_memory().is_ok() {
-                        render_small(&scene);
-                    }
-                    accepted.set(accepted.get() + 1);
-                }
-                Err(e) => {
-                    if std::env::var("FUZZ_VERBOSE").is_ok() {
-                        eprintln!("refused: {e}");
-                    }
-                    assert!(!e.reason.is_empty());
-                    assert!(e.to_string().contains("fuzz.xml"), "{e}");
-                    assert!(!e.to_string().contains('\n'), "one line: {e}");
-                }
-            }
-            Ok(())
-        })
-        .unwrap();
-    eprintln!("mitsuba reader: {} mutated scenes accepted", accepted.get());
+    eprintln!("mitsuba reader: {accepted} mutated scenes accepted");
 }
 
 #[derive(Clone, Debug)]
