@@ -452,7 +452,9 @@ fn a_mitsuba_scene_renders_and_its_path_render_matches_the_toml_twin() {
         "the approximations are shown"
     );
     // The default output is named after the scene and the film's format.
-    let o = beamrad(&["render", "box.xml", "-D", "res=8", "-q"], dir.path());
+    let mut args = vec!["render", "box.xml", "-D", "res=8", "-q"];
+    args.extend(small);
+    let o = beamrad(&args, dir.path());
     assert!(o.status.success(), "{}", stderr(&o));
     assert!(dir.path().join("box.exr").is_file());
     assert_eq!(stderr(&o), "", "--quiet silences the warnings");
