@@ -107,6 +107,25 @@ impl DepthProfile {
         }
     }
 
+    /// The smallest `t` at which every channel's optical depth reaches `tau` (infinite when
+    /// some channel never does): where a march that stops at zero transmittance stops.
+    pub fn distance_to(&self, tau: f32) -> f32 {
+        (0..3)
+            .map(|c| {
+                let mut before = 0.0f32;
+                for p in &self.pieces {
+                    let sigma = p.sigma_t[c];
+                    let piece = if sigma > 0.0 { sigma * p.length } else { 0.0 };
+                    if sigma > 0.0 && before + piece >= tau {
+                        return p.start + (tau - before) / sigma;
+                    }
+                    before += piece;
+                }
+                f32::INFINITY
+            })
+            .fold(0.0f32, f32::max)
+    }
+
     /// Whether every piece has equal `sigma_t` in all channels (one transmittance serves all
     /// three).
     pub fn is_grey(&self) -> bool {

@@ -283,23 +283,36 @@ fn render_small(scene: &Scene) {
         .all(|p| p.is_finite() && p.min_element() >= 0.0));
 }
 
-#[test]
-fn scene_parser_survives_mutated_scenes() {
-    let seeds = seeds();
-    let scene_path = testdata().join("fuzz.toml");
+/// Runs `cases` mutated texts of `seeds` (each mutated by `mutate` one to three times)
+/// through the scene readers as `scene_path`: what is accepted must be valid (and renders,
+/// half of the time), what is refused must carry a reason naming the file (on one line when
+/// `one_line`). Returns how many were accepted.
+fn fuzz_scene_texts(
+    seeds: &[String],
+    scene_path: &Path,
+    cases: u32,
+    rng_seed: u8,
+    mutate: fn(&str, &TextMutation) -> String,
+    one_line: bool,
+) -> u32 {
+    let name = scene_path
+        .file_name()
+        .unwrap()
+        .to_string_lossy()
+        .into_owned();
     let strategy = (
         0..seeds.len(),
         proptest::collection::vec(text_mutation(), 1..4),
         any::<bool>(),
     );
     let accepted = std::cell::Cell::new(0u32);
-    runner(cases(500), 1)
+    runner(cases, rng_seed)
         .run(&strategy, |(seed, mutations, try_render)| {
             let mut text = seeds[seed].clone();
             for m in &mutations {
-                text = apply(&text, m);
+                text = mutate(&text, m);
             }
-            match parse_str(&text, &scene_path, &[]) {
+            match parse_str(&text, scene_path, &[]) {
                 Ok(scene) => {
                     check_valid(&scene);
                     let plan = Plan::new(&scene);
@@ -314,13 +327,92 @@ fn scene_parser_survives_mutated_scenes() {
                         eprintln!("refused: {e}");
                     }
                     assert!(!e.reason.is_empty());
-                    assert!(e.to_string().contains("fuzz.toml"), "{e}");
+                    assert!(e.to_string().contains(&name), "{e}");
+                    assert!(!one_line || !e.to_string().contains('\n'), "one line: {e}");
                 }
             }
             Ok(())
         })
         .unwrap();
-    eprintln!("scene parser: {} mutated scenes accepted", accepted.get());
+    accepted.get()
+}
+
+#[test]
+fn scene_parser_survives_mutated_scenes() {
+    let accepted = fuzz_scene_texts(
+        &seeds(),
+        &testdata().join("fuzz.toml"),
+        cases(500),
+        1,
+        apply,
+        false,
+    );
+    eprintln!("scene parser: {accepted} mutated scenes accepted");
+}
+
+/// XML fragments a mutation inserts (`$v` becomes one of [`NUMBERS`]).
+const XML_SNIPPETS: &[&str] = &[
+    r#"<float name="g" value="$v"/>"#,
+    r#"<float name="fov" value="$v"/>"#,
+    r#"<integer name="width" value="$v"/>"#,
+    r#"<integer name="maxDepth" value="$v"/>"#,
+    r#"<rgb name="reflectance" value="$v"/>"#,
+    r#"<rgb name="sigmaS" value="$v, 1, 1"/>"#,
+    r#"<point name="center" value="$v"/>"#,
+    r#"<transform name="toWorld"><scale value="$v"/></transform>"#,
+    r#"<transform name="toWorld"><rotate x="1" angle="$v"/></transform>"#,
+    r#"<transform name="toWorld"><matrix value="1 0 0 0 0 1 0 0 0 0 1 0 0 0 0 $v"/></transform>"#,
+    r#"<transform name="toWorld"><lookat origin="0,0,0" target="0,0,$v"/></transform>"#,
+    r#"<default name="res" value="$v"/>"#,
+    "<shape type=\"cube\">",
+    "<shape type=\"disk\"><emitter type=\"area\"/></shape>",
+    "</shape>",
+    "<bsdf type=\"null\"/>",
+    "<ref id=\"smoke\"/>",
+    "<ref name=\"interior\" id=\"smoke\"/>",
+    "<ref name=\"exterior\" id=\"fog\"/>",
+    "<include filename=\"fuzz.xml\"/>",
+    "<medium type=\"homogeneous\" id=\"x\"/>",
+    "<emitter type=\"spot\"/>",
+    "<!DOCTYPE x [<!ENTITY a \"aaaa\">]>",
+    "<![CDATA[x]]>",
+    "&amp;",
+    "$res",
+    "<scene version=\"3.0.0\">",
+];
+
+/// A text mutation of an XML scene: like [`apply`], with XML fragments for the inserted keys.
+fn apply_xml(text: &str, m: &TextMutation) -> String {
+    if let TextMutation::InsertKey(l, k, v) = m {
+        let mut lines: Vec<&str> = text.lines().collect();
+        let snippet =
+            XML_SNIPPETS[k % XML_SNIPPETS.len()].replace("$v", NUMBERS[v % NUMBERS.len()]);
+        let at = l % (lines.len() + 1);
+        lines.insert(at, &snippet);
+        return lines.join("\n");
+    }
+    apply(text, m)
+}
+
+/// The Mitsuba reader on mutated XML scenes: no panic, no hang; what is accepted is valid and
+/// renders; what is refused names the file, on one line.
+#[test]
+fn mitsuba_reader_survives_mutated_scenes() {
+    let seeds: Vec<String> = vec![
+        std::fs::read_to_string(Path::new(MANIFEST).join("scenes/smoky-box-mitsuba.xml")).unwrap(),
+        std::fs::read_to_string(Path::new(MANIFEST).join("tests/mitsuba/spot-v3.xml"))
+            .unwrap()
+            .replace("../../src/scene/testdata/", ""),
+    ];
+    let accepted = fuzz_scene_texts(
+        &seeds,
+        &testdata().join("fuzz.xml"),
+        cases(300),
+        4,
+        apply_xml,
+        true,
+    );
+    eprintln!("mitsuba reader: {accepted} mutated scenes accepted");
 }
 
 #[derive(Clone, Debug)]

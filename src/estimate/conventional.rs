@@ -131,12 +131,29 @@ impl VolumeEstimate for Conventional {
 
 /// Most marching steps one camera ray may take through the photons' occupied space.
 pub const MAX_MARCH_STEPS: f64 = 1e6;
-/// The longest render the conventional estimator accepts, by [`march_cost`]'s estimate.
-pub const MAX_MARCH_SECONDS: f64 = 24.0 * 3600.0;
-/// Time per photon a density estimate visits (k-NN candidates or photons within the radius),
-/// per thread: measured on the shipped scenes (2 GHz-class x86-64), rounded down so that the
+/// The longest render the conventional estimator accepts by default, by [`march_cost`]'s
+/// estimate (`BEAMRAD_MARCH_LIMIT=<seconds>` or `off` changes it).
+pub const MAX_MARCH_SECONDS: f64 = 3600.0;
+/// Time per photon a density estimate visits (k-NN results or photons within the radius), per
+/// thread: 20 ns measured with a fixed radius that holds every photon (3.3e9 visits in 66 s
+/// on one thread of this project's 2-vCPU machine); k-NN steps cost more per neighbour, so the
 /// estimate errs towards accepting.
-const SECONDS_PER_PHOTON_VISIT: f64 = 2e-9;
+const SECONDS_PER_PHOTON_VISIT: f64 = 2e-8;
+
+/// The time limit of [`check_march_cost`]: `BEAMRAD_MARCH_LIMIT` (seconds, or `off` for none),
+/// else [`MAX_MARCH_SECONDS`].
+pub fn march_limit() -> Result<Option<f64>, String> {
+    match std::env::var("BEAMRAD_MARCH_LIMIT") {
+        Err(_) => Ok(Some(MAX_MARCH_SECONDS)),
+        Ok(v) if v.trim() == "off" => Ok(None),
+        Ok(v) => match v.trim().parse::<f64>() {
+            Ok(x) if x > 0.0 => Ok(Some(x)),
+            _ => Err(format!(
+                "BEAMRAD_MARCH_LIMIT = {v:?}: expected a number of seconds > 0, or `off`"
+            )),
+        },
+    }
+}
 
 /// What a conventional render's march will do, measured on a grid of 16 x 16 primary camera
 /// rays: the mean steps per ray through the photons' occupied space (see
@@ -173,6 +190,12 @@ pub fn march_cost(
             let Some((a, b)) = maps.volume_bounds.clip(&ray, ray.dir.recip(), 0.0, tmax) else {
                 continue;
             };
+            // The march also stops where the transmittance underflows to 0 (f32 `exp(-tau)`
+            // for tau > 104).
+            let b = b.min(world.media.depth_profile(&ray, b).distance_to(104.0));
+            if !(b > a) {
+                continue;
+            }
             let spans = match &maps.occupancy {
                 Some(o) => o.spans(&ray, a, b),
                 None => std::iter::once((a, b)).collect(),
@@ -209,8 +232,9 @@ pub fn march_cost(
 
 /// Refuses a conventional render that cannot finish: one whose camera rays would march more
 /// than [`MAX_MARCH_STEPS`] steps each through the photons' occupied space, or whose
-/// [`march_cost`] estimate exceeds [`MAX_MARCH_SECONDS`]. The message names the key to change.
+/// [`march_cost`] estimate exceeds [`march_limit`]. The message names the key to change.
 pub fn check_march_cost(cost: &MarchCost, step: f32, threads: usize) -> Result<(), String> {
+    let limit = march_limit()?;
     let smallest = step as f64 * cost.steps_per_ray / MAX_MARCH_STEPS;
     if cost.steps_per_ray > MAX_MARCH_STEPS {
         return Err(format!(
@@ -218,12 +242,13 @@ pub fn check_march_cost(cost: &MarchCost, step: f32, threads: usize) -> Result<(
             cost.steps_per_ray
         ));
     }
-    if cost.seconds > MAX_MARCH_SECONDS {
+    if limit.is_some_and(|l| cost.seconds > l) {
         return Err(format!(
-            "the conventional estimate would take about {:.1} hours on {threads} thread(s) ({:.1e} steps per camera ray, {:.1e} photons per step): use a larger `integrator.step`, a smaller `integrator.radius` or `integrator.k`, or the beam estimator",
+            "the conventional estimate would take about {:.1} hours on {threads} thread(s) ({:.1e} steps per camera ray, {:.1e} photons per step; the limit is {:.1} hours, BEAMRAD_MARCH_LIMIT=off lifts it): use a larger `integrator.step`, a smaller `integrator.radius` or `integrator.k`, or the beam estimator",
             cost.seconds / 3600.0,
             cost.steps_per_ray,
-            cost.photons_per_step
+            cost.photons_per_step,
+            limit.unwrap_or(0.0) / 3600.0
         ));
     }
     Ok(())
