@@ -43,6 +43,21 @@ impl Camera {
         Ray::new(self.origin, dir)
     }
 
+    /// The image-plane point `(px, py)` whose ray passes through `p` (the inverse of
+    /// [`ray`](Self::ray)), or `None` when `p` is not in front of the camera.
+    pub fn project(&self, p: Vec3) -> Option<(f32, f32)> {
+        let d = p - self.origin;
+        let z = d.dot(self.forward);
+        if z <= 0.0 || !z.is_finite() {
+            return None;
+        }
+        let sx = d.dot(self.right) / z;
+        let sy = d.dot(self.up) / z;
+        let px = (sx / (self.tan_half_fov * self.width / self.height) + 1.0) * 0.5 * self.width;
+        let py = (1.0 - sy / self.tan_half_fov) * 0.5 * self.height;
+        Some((px, py))
+    }
+
     pub fn position(&self) -> Vec3 {
         self.origin
     }
@@ -67,6 +82,20 @@ mod tests {
         let r = cam.ray(320.0, 240.0);
         assert!((r.dir - Vec3::Z).length() < 1e-6);
         assert_eq!(r.origin, Vec3::new(0.0, 1.0, -5.0));
+    }
+
+    #[test]
+    fn project_inverts_ray() {
+        let cam = Camera::new(&desc(), 200, 100);
+        for (px, py) in [(0.0, 0.0), (37.25, 81.5), (199.0, 3.0)] {
+            let r = cam.ray(px, py);
+            let (x, y) = cam.project(r.origin + 7.0 * r.dir).unwrap();
+            assert!(
+                (x - px).abs() < 1e-3 && (y - py).abs() < 1e-3,
+                "{x},{y} vs {px},{py}"
+            );
+        }
+        assert_eq!(cam.project(Vec3::new(0.0, 1.0, -6.0)), None);
     }
 
     #[test]

@@ -24,6 +24,7 @@ pub mod medium;
 pub mod memory;
 pub mod phase;
 pub mod photon;
+pub mod pixel;
 pub mod plan;
 pub mod render;
 pub mod rng;

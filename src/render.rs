@@ -22,6 +22,7 @@ use crate::estimate::{analytic, path, Counters};
 use crate::image::{Crop, Image};
 use crate::math::{Ray, Rgb};
 use crate::memory::AllocError;
+use crate::pixel::LightsInView;
 use crate::plan::{gib, memory_limit, MemoryLimit, Plan};
 use crate::rng::{Domain, Rng};
 use crate::sampler::Sampler;
@@ -367,7 +368,7 @@ impl Prepared {
 }
 
 /// Runs `sample` for every pixel sample (box filter: positions over the pixel from its
-/// (0,2)-sequence) and averages. `sample` gets the camera ray and the sample's sampler, whose
+/// (0,2)-sequence, drawn toward a light in view next to one: [`crate::pixel`]) and averages. `sample` gets the camera ray and the sample's sampler, whose
 /// first pair placed the sample in the pixel.
 pub fn render_pixels<F>(
     scene: &Scene,
@@ -402,6 +403,7 @@ where
         )));
     }
     let camera = crate::camera::Camera::new(&scene.camera, w, h);
+    let lights_in_view = LightsInView::new(scene, &camera);
     let seed = scene.render.seed;
     let sequence = scene.integrator.sampler;
     let rows_done = AtomicU64::new(0);
@@ -428,6 +430,7 @@ where
             for (px, i) in row.iter_mut().zip(crop.x0..crop.x1) {
                 let pixel = j as u64 * w as u64 + i as u64;
                 let mut sum = glam::DVec3::ZERO;
+                let placement = lights_in_view.placement(i, j, spp);
                 for s in 0..spp {
                     let mut sampler = match sequence {
                         SampleSequence::QuasiRandom => {
@@ -439,11 +442,13 @@ where
                             pixel * spp as u64 + s as u64,
                         )),
                     };
-                    let (dx, dy) = sampler.next_2d();
+                    let Some((dx, dy, weight)) = placement.place(s, sampler.next_2d()) else {
+                        continue;
+                    };
                     let ray = camera.ray(i as f32 + dx, j as f32 + dy);
                     let l = sample(ray, &mut sampler, &mut c);
                     if l.is_finite() && l.min_element() >= 0.0 {
-                        sum += l.as_dvec3();
+                        sum += l.as_dvec3() * weight;
                     } else {
                         c.non_finite_samples += 1;
                     }

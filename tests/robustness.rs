@@ -665,6 +665,9 @@ fn accumulation_of_1e8_contributions_stays_within_1e_minus_6() {
     let mut scene = parse(&text, &[]);
     scene.render.width = 1;
     scene.render.height = 1;
+    // Its light would sit in the one pixel, whose samples would then lean toward it
+    // (`beamrad::pixel`): the sum checked here is that of plain uniform samples.
+    scene.lights.clear();
     let n: u32 = 100_000_000;
     let value = |sampler: &mut Sampler| -> f32 { 10f32.powf(24.0 * sampler.next_1d() - 12.0) };
     let opts = RenderOptions {
