@@ -122,34 +122,44 @@ pub const FAST_MAX_ABS_G: f64 = 0.999;
 /// [`HenyeyGreenstein::eval`], see [`FAST_MAX_ABS_G`]); the careful f64 path beyond.
 #[derive(Clone, Copy, Debug)]
 pub enum PhaseToward {
-    Fast {
-        /// `sigma w_out`, so `s = w_in + w_s` is `w_in - w_out` (g >= 0) or `w_in + w_out`.
-        w_s: Vec3,
-        /// `(1 - |g|)^2`.
-        a: f32,
-        abs_g: f32,
-        /// `(1 - g^2) / (4 pi)`.
-        c: f32,
-    },
-    Careful {
-        hg: HenyeyGreenstein,
-        w_out: Vec3,
-    },
+    Fast(FastToward),
+    Careful { hg: HenyeyGreenstein, w_out: Vec3 },
+}
+
+/// The f32 path of [`PhaseToward`] on its own, so a loop over many photons can call it
+/// inline with no per-photon test of the variant.
+#[derive(Clone, Copy, Debug)]
+pub struct FastToward {
+    /// `sigma w_out`, so `s = w_in + w_s` is `w_in - w_out` (g >= 0) or `w_in + w_out`.
+    w_s: Vec3,
+    /// `(1 - |g|)^2`.
+    a: f32,
+    abs_g: f32,
+    /// `(1 - g^2) / (4 pi)`.
+    c: f32,
+}
+
+impl FastToward {
+    /// `p(w_in, w_out)` (1/sr) for a unit propagation direction `w_in`.
+    // Always inlined: as a call inside `PhaseToward::eval` (which the compiler kept out of
+    // line for its f64 branch) it was 13% of the smoke cube's render (perf).
+    #[inline(always)]
+    pub fn eval(&self, w_in: Vec3) -> f32 {
+        let s = w_in + self.w_s;
+        // |s|^2 = 2 (1 -+ cos): the denominator 1 + g^2 - 2 g cos as a sum of non-negative
+        // terms (the f64 path's `denominator`).
+        let d = self.a + self.abs_g * s.length_squared();
+        self.c / (d * d.sqrt())
+    }
 }
 
 impl PhaseToward {
     /// `p(w_in, w_out)` (1/sr) for a unit propagation direction `w_in`.
     #[inline]
     pub fn eval(&self, w_in: Vec3) -> f32 {
-        match *self {
-            PhaseToward::Fast { w_s, a, abs_g, c } => {
-                let s = w_in + w_s;
-                // |s|^2 = 2 (1 -+ cos): the denominator 1 + g^2 - 2 g cos as a sum of
-                // non-negative terms (the f64 path's `denominator`).
-                let d = a + abs_g * s.length_squared();
-                c / (d * d.sqrt())
-            }
-            PhaseToward::Careful { hg, w_out } => hg.eval(w_in, w_out),
+        match self {
+            PhaseToward::Fast(f) => f.eval(w_in),
+            PhaseToward::Careful { hg, w_out } => hg.eval(w_in, *w_out),
         }
     }
 }
@@ -161,12 +171,12 @@ impl HenyeyGreenstein {
         let abs_g = g.abs();
         if abs_g <= FAST_MAX_ABS_G {
             let sigma = if g >= 0.0 { -1.0 } else { 1.0 };
-            PhaseToward::Fast {
+            PhaseToward::Fast(FastToward {
                 w_s: w_out * sigma,
                 a: ((1.0 - abs_g) * (1.0 - abs_g)) as f32,
                 abs_g: abs_g as f32,
                 c: ((1.0 - g) * (1.0 + g) / (4.0 * PI)) as f32,
-            }
+            })
         } else {
             PhaseToward::Careful { hg: *self, w_out }
         }
@@ -279,7 +289,7 @@ mod tests {
             let hg = HenyeyGreenstein::new(g);
             let w_out = rand_dir(&mut rng);
             let toward = hg.toward(w_out);
-            assert!(matches!(toward, PhaseToward::Fast { .. }), "g = {g}");
+            assert!(matches!(toward, PhaseToward::Fast(_)), "g = {g}");
             for j in 0..200 {
                 let w_in = match j % 3 {
                     0 => rand_dir(&mut rng),

@@ -10,8 +10,9 @@
 //! `d_i` the photon's distance from the ray and `t_i` its projection on it. The sum runs over
 //! discs with `t_i` inside the camera segment (see [`crate::photon::disc::disc_hit`]),
 //! inside a medium or not, with the ray's transmittance to `t_i` and the phase function of the
-//! photon's medium ([`DiscTerms`]); it is accumulated in f64 per ray; the transmittance `Tr`
-//! is evaluated in f32 (see [`transmittance_f32`]).
+//! photon's medium ([`DiscTerms`]). The transmittance `Tr` is evaluated in f32 (see
+//! [`transmittance_f32`]); on a grey segment (the common case) the whole term is f32 (the
+//! kernel by [`kernel_f32`]); the sum is accumulated in f64 per ray.
 
 use std::f64::consts::PI;
 
@@ -19,6 +20,7 @@ use smallvec::SmallVec;
 
 use crate::math::{Ray, Rgb, Vec3};
 use crate::medium::{DepthProfile, PhasesToward};
+use crate::phase::PhaseToward;
 use crate::sampler::Sampler;
 use crate::scene::Kernel;
 use crate::world::World;
@@ -40,6 +42,21 @@ pub fn kernel(kind: Kernel, d2: f64, r2: f64) -> f64 {
         Kernel::Biweight => {
             let s = (1.0 - d2 / r2).max(0.0);
             3.0 / PI * s * s / r2
+        }
+    }
+}
+
+/// [`kernel`] in f32, for the per-photon loop of a grey segment: the same expressions,
+/// within a few ulps of it (the radius floor, `1e-6` of the scene's extent, keeps `pi r2` a
+/// normal f32 and `K` finite for any scene whose extent is above `1e-13`).
+#[inline(always)]
+pub fn kernel_f32(kind: Kernel, d2: f32, r2: f32) -> f32 {
+    const PI32: f32 = std::f32::consts::PI;
+    match kind {
+        Kernel::Constant => 1.0 / (PI32 * r2),
+        Kernel::Biweight => {
+            let s = (1.0 - d2 / r2).max(0.0);
+            3.0 / PI32 * s * s / r2
         }
     }
 }
@@ -132,6 +149,9 @@ impl DiscTerms {
     ) -> (glam::DVec3, u64) {
         // The two cases monomorphise the loops: no per-disc test of how many phases there are.
         match self.phases.single() {
+            Some(PhaseToward::Fast(p)) => {
+                self.evaluate_with(map, radii2, hits, trs, |_, w| p.eval(w))
+            }
             Some(p) => self.evaluate_with(map, radii2, hits, trs, |_, w| p.eval(w)),
             None => self.evaluate_with(map, radii2, hits, trs, |i, w| {
                 self.phases.eval(map.media[i], w)
@@ -167,14 +187,12 @@ impl DiscTerms {
                 }
                 counted += 1;
                 let p = phase(i, map.directions[i]);
-                sum += self.contribution_with(
-                    map,
-                    radii2,
-                    slot,
-                    hit,
-                    glam::DVec3::splat(tr as f64),
-                    p,
-                );
+                // The photon's term in f32 (every factor is finite and far from f32's range
+                // ends: K <= 1/(pi r_min^2), p <= 3.2e5, Tr <= 1), only the sum in f64: one
+                // f32 division instead of an f64 one and no widening per factor (measured:
+                // the smoke cube's render 4% faster).
+                let k = kernel_f32(self.kernel, hit.d2, radii2[i]);
+                sum += (map.powers[i] * (tr * k * p)).as_dvec3();
             }
         } else {
             for &g in hits {
