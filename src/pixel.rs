@@ -120,12 +120,15 @@ impl Wedge {
         let corners =
             [(0.0, 0.0), (1.0, 0.0), (0.0, 1.0), (1.0, 1.0)].map(|c| (c.0 - q.0, c.1 - q.1));
         let rho1 = corners.iter().map(|v| v.0.hypot(v.1)).fold(0.0, f64::max);
-        let inside = (0.0..=1.0).contains(&q.0) && (0.0..=1.0).contains(&q.1);
-        let (phi0, dphi) = if inside {
+        let interior = q.0 > 0.0 && q.0 < 1.0 && q.1 > 0.0 && q.1 < 1.0;
+        let (phi0, dphi) = if interior {
             (0.0, TAU)
         } else {
-            // Outside the convex square every corner lies within half a turn of the direction
-            // to its centre, so the corners' angles about that direction bound the wedge.
+            // Outside the open square (on its boundary too: a light on a pixel corner, as
+            // on a symmetric image's centre, is shared by four pixels) every corner lies
+            // within half a turn of the direction to the centre, so the corners' angles about
+            // that direction bound the wedge: a half disc on an edge, a quadrant at a corner,
+            // where a whole disc would put 1/2 or 3/4 of the radial samples outside.
             let m = (0.5 - q.0, 0.5 - q.1);
             let phi_m = m.1.atan2(m.0);
             let (lo, hi) = corners.iter().fold((0.0f64, 0.0f64), |(lo, hi), v| {
@@ -219,8 +222,15 @@ mod tests {
 
     #[test]
     fn the_mixture_is_unbiased_and_cuts_the_variance_of_a_halo() {
-        // q inside the pixel, on its edges and next to a corner.
-        for q in [(0.3, 0.6), (1.0, 0.5), (0.02, 0.97), (0.5, 0.0)] {
+        // q inside the pixel, on its edges, next to a corner and on corners.
+        for q in [
+            (0.3, 0.6),
+            (1.0, 0.5),
+            (0.02, 0.97),
+            (0.5, 0.0),
+            (0.0, 1.0),
+            (1.0, 1.0),
+        ] {
             let lights = LightsInView { points: vec![q] };
             let spp = 8;
             let p = lights.placement(0, 0, spp);
@@ -259,6 +269,20 @@ mod tests {
             var_mixed * 10.0 < var_uniform,
             "{var_mixed} vs {var_uniform}"
         );
+    }
+
+    #[test]
+    fn lights_on_the_boundary_get_a_half_disc_or_a_quadrant() {
+        let wedge = |q: (f64, f64)| match (LightsInView { points: vec![q] }).placement(0, 0, 4) {
+            Placement::TowardLight(w) => w,
+            Placement::Uniform => panic!("{q:?}"),
+        };
+        let eps = 1e-12;
+        assert!((wedge((0.5, 0.5)).dphi - TAU).abs() < eps);
+        assert!((wedge((0.0, 0.4)).dphi - std::f64::consts::PI).abs() < eps);
+        assert!((wedge((1.0, 0.0)).dphi - std::f64::consts::FRAC_PI_2).abs() < eps);
+        let w = wedge((1.0, 1.0));
+        assert!((w.drho - 2f64.sqrt()).abs() < eps && w.rho0 == 0.0);
     }
 
     #[test]
