@@ -128,3 +128,63 @@ fn single_scattering_matches_quadrature() {
         eprintln!("{label}: worst deviation {worst:.2} standard errors");
     }
 }
+
+/// Single scattering of a thin spot beam (3 degrees) crossed far from its lamp: `path` against
+/// the quadrature of the analytic estimator. Equiangular sampling clipped to the cone is what
+/// finds the crossing; toward the lamp alone it is a sliver of the sampled angles.
+#[test]
+fn thin_spot_beam_single_scattering_matches_quadrature() {
+    let device = Device::new().unwrap();
+    let text = r#"
+[render]
+width = 8
+height = 8
+max_depth = 1
+[camera]
+from = [0, 0, -3]
+to = [0, 0, 0]
+fov = 50
+[integrator]
+path_spp = 16
+[scene]
+medium = "fog"
+[[medium]]
+name = "fog"
+sigma_a = [0.02, 0.02, 0.02]
+sigma_s = [0.1, 0.1, 0.1]
+g = 0.3
+[[light]]
+type = "spot"
+position = [-6, 0.5, 4]
+to = [6, 0.2, 1]
+intensity = [500, 500, 500]
+cone = 3
+falloff_start = 2
+"#;
+    let scene = parse(text, "spot-beam.toml", &[]);
+    let world = World::new(&scene, &device).unwrap();
+    let camera = Vec3::new(0.0, 0.0, -3.0);
+    let mut worst_rel_se = 0.0f64;
+    for (k, target) in [
+        Vec3::new(0.0, 0.4, 2.5),
+        Vec3::new(2.0, 0.3, 1.7),
+        Vec3::new(-2.5, 0.45, 3.2),
+    ]
+    .into_iter()
+    .enumerate()
+    {
+        let ray = Ray::new(camera, (target - camera).normalize());
+        let exact = beamrad::estimate::analytic::single_scatter_radiance(&world, &ray).x as f64;
+        assert!(exact > 0.0, "ray {k} misses the beam");
+        let samples = estimate(&world, ray, 1, 20_000, 300 + k as u64);
+        let (mean, se) = mean_and_stderr(&samples);
+        let z = (mean - exact) / se;
+        worst_rel_se = worst_rel_se.max(se / exact);
+        eprintln!("ray {k}: path {mean} +- {se} vs quadrature {exact} ({z:.2} sigma)");
+        assert!(z.abs() < 3.0, "ray {k}: path {mean} +- {se} vs {exact}");
+    }
+    assert!(
+        worst_rel_se < 0.01,
+        "relative standard error {worst_rel_se}"
+    );
+}

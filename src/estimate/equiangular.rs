@@ -8,6 +8,7 @@
 //! `pdf(t) = h / ((theta_b - theta_a) (h^2 + (t - t0)^2))`: exactly proportional to `1 / d^2`,
 //! the singular factor of single scattering near a light. In f64: `h` may be tiny next to `t`.
 
+use crate::light::Light;
 use crate::math::{Ray, Vec3};
 
 /// A ray segment `[ta, tb]` (unit direction; `tb` may be infinite) to sample distances on.
@@ -27,6 +28,33 @@ struct Frame {
 }
 
 impl EquiangularSegment {
+    /// The part of the segment where `light` can light the medium: for a spot light with a
+    /// cone under 90 degrees, the segment clipped to the cone (a convex set, so one interval),
+    /// `None` when the segment misses it; otherwise the whole segment. Sampling only there is
+    /// what finds a thin spot beam crossed by a ray far from the lamp: toward the lamp alone
+    /// the crossing is a sliver of the angles `[theta_a, theta_b]`. The MIS weights stay
+    /// consistent as long as the same clipped segment gives the equiangular density of every
+    /// sample of that light (it is a function of the segment and the light only).
+    pub fn toward(&self, light: &Light) -> Option<EquiangularSegment> {
+        match light {
+            Light::Spot {
+                position,
+                axis,
+                cos_cone,
+                ..
+            } if *cos_cone > 1e-6 => {
+                let (ta, tb) =
+                    cone_interval(&self.ray, self.ta, self.tb, *position, *axis, *cos_cone)?;
+                Some(EquiangularSegment {
+                    ray: self.ray,
+                    ta,
+                    tb,
+                })
+            }
+            _ => Some(*self),
+        }
+    }
+
     fn frame(&self, point: Vec3) -> Option<Frame> {
         let o = self.ray.origin.as_dvec3();
         let w = self.ray.dir.as_dvec3();
@@ -83,10 +111,137 @@ impl EquiangularSegment {
     }
 }
 
+/// The interval of `[ta, tb]` (`tb` may be infinite) where `ray` lies inside the single cone
+/// `(x - apex) . axis >= |x - apex| cos_cone` (`0 < cos_cone <= 1`, unit `axis`), in f64.
+/// The cone is convex, so the points inside form one interval; its ends are among `ta`, `tb`
+/// and the roots of `((v + t w) . a)^2 - c^2 |v + t w|^2 = 0`, and each piece between them is
+/// tested at its middle (robust where the quadratic degenerates: a ray along the cone's side,
+/// or through the apex).
+fn cone_interval(
+    ray: &Ray,
+    ta: f32,
+    tb: f32,
+    apex: Vec3,
+    axis: Vec3,
+    cos_cone: f32,
+) -> Option<(f32, f32)> {
+    if !(tb > ta) {
+        return None;
+    }
+    let (v, w, a) = (
+        ray.origin.as_dvec3() - apex.as_dvec3(),
+        ray.dir.as_dvec3(),
+        axis.as_dvec3(),
+    );
+    let c2 = (cos_cone as f64) * (cos_cone as f64);
+    let inside = |t: f64| {
+        let x = v + w * t;
+        let along = x.dot(a);
+        along > 0.0 && along * along >= c2 * x.length_squared()
+    };
+    let (qa, qb, qc) = (
+        w.dot(a) * w.dot(a) - c2,
+        2.0 * (v.dot(a) * w.dot(a) - c2 * v.dot(w)),
+        v.dot(a) * v.dot(a) - c2 * v.length_squared(),
+    );
+    let (ta, tb) = (ta as f64, tb as f64);
+    let mut points = [ta, f64::INFINITY, f64::INFINITY, f64::INFINITY];
+    let mut n = 1;
+    let mut add = |r: f64| {
+        if r > ta && r < tb {
+            points[n] = r;
+            n += 1;
+        }
+    };
+    let disc = qb * qb - 4.0 * qa * qc;
+    if qa != 0.0 && disc >= 0.0 {
+        // The numerically stable pair of roots.
+        let q = -0.5 * (qb + qb.signum() * disc.sqrt());
+        add(q / qa);
+        if q != 0.0 {
+            add(qc / q);
+        }
+    } else if qa == 0.0 && qb != 0.0 {
+        add(-qc / qb);
+    }
+    points[..n].sort_by(f64::total_cmp);
+    points[n] = tb;
+    let points = &points[..n + 1];
+    let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+    for pair in points.windows(2) {
+        let (p0, p1) = (pair[0], pair[1]);
+        let mid = if p1.is_finite() {
+            0.5 * (p0 + p1)
+        } else {
+            p0 + 1.0 + p0.abs()
+        };
+        if p1 > p0 && inside(mid) {
+            lo = lo.min(p0);
+            hi = hi.max(p1);
+        }
+    }
+    (lo < hi).then_some((lo as f32, hi as f32))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
     use crate::rng::{Domain, Rng};
+
+    #[test]
+    fn the_cone_interval_is_where_the_ray_is_inside_the_cone() {
+        let mut rng = Rng::new(5, Domain::Test, 0);
+        let mut u = || rng.next_f32();
+        let mut met = 0;
+        for case in 0..20_000 {
+            let apex = Vec3::new(u() - 0.5, u() - 0.5, u() - 0.5) * 4.0;
+            let axis = Vec3::new(u() - 0.5, u() - 0.5, u() - 0.5).normalize_or(Vec3::Z);
+            let cos_cone = [0.999, 0.95, 0.7, 0.2][case % 4];
+            let origin = Vec3::new(u() - 0.5, u() - 0.5, u() - 0.5) * 6.0;
+            // Every fourth ray starts at the apex or runs along the axis: the degenerate cases.
+            let dir = match case % 16 {
+                3 => axis,
+                7 => -axis,
+                _ => Vec3::new(u() - 0.5, u() - 0.5, u() - 0.5).normalize_or(Vec3::X),
+            };
+            let origin = if case % 16 == 11 { apex } else { origin };
+            let ray = Ray::new(origin, dir);
+            let (ta, tb) = if case % 2 == 0 {
+                (0.0, 8.0)
+            } else {
+                (0.5, f32::INFINITY)
+            };
+            let inside = |t: f32| {
+                let x = (ray.at(t) - apex).as_dvec3();
+                let along = x.dot(axis.as_dvec3());
+                along > 0.0 && along * along >= (cos_cone as f64).powi(2) * x.length_squared()
+            };
+            let got = cone_interval(&ray, ta, tb, apex, axis, cos_cone);
+            let end = if tb.is_finite() { tb } else { 40.0 };
+            let steps = 4000;
+            for i in 0..steps {
+                let t = ta + (end - ta) * (i as f32 + 0.5) / steps as f32;
+                let within = got.is_some_and(|(lo, hi)| t >= lo && t <= hi);
+                // Away from the interval's ends (f32 rounding there), inside <=> within.
+                let near_end = got.is_some_and(|(lo, hi)| {
+                    (t - lo).abs() < 1e-3 * (1.0 + lo.abs())
+                        || (t - hi).abs() < 1e-3 * (1.0 + hi.abs())
+                });
+                if !near_end {
+                    assert_eq!(
+                        inside(t),
+                        within,
+                        "case {case} t {t}: {got:?} of [{ta}, {tb}]"
+                    );
+                }
+            }
+            if let Some((lo, hi)) = got {
+                assert!(lo >= ta && hi <= tb && lo < hi, "case {case}: {got:?}");
+                met += 1;
+            }
+        }
+        assert!(met > 1000, "only {met} rays met a cone");
+    }
 
     #[test]
     fn the_density_integrates_to_one_and_matches_the_samples() {

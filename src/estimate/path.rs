@@ -9,7 +9,9 @@
 //!
 //! Single scattering in media has a third strategy: on every segment that crosses a
 //! scattering medium, one distance per light drawn by equiangular sampling towards it (or
-//! towards a point drawn on an area light; Kulla & Fajardo 2012), with its light sample.
+//! towards a point drawn on an area light; Kulla & Fajardo 2012), with its light sample; for a
+//! spot light only over the part of the segment inside its cone
+//! ([`EquiangularSegment::toward`]), where a thin beam crossed far from its lamp is.
 //! Distance sampling finds the light near a point light or in a thin spot beam only by chance
 //! (the integrand grows as `1 / d^2` there, the free-flight density does not); equiangular
 //! sampling follows the `1 / d^2`. The three are combined by the power heuristic over their
@@ -109,9 +111,12 @@ fn direct_in_medium(
     c: &mut Counters,
 ) -> Rgb {
     let p = vertex.segment.ray.at(vertex.t);
-    next_event(world, p, sampler, c, |ls| {
+    next_event(world, p, sampler, c, |light, ls| {
         let f = phase.eval(w_in, ls.wi);
-        let pdf_e = vertex.segment.pdf(ls.point, vertex.t);
+        let pdf_e = vertex
+            .segment
+            .toward(light)
+            .map_or(0.0, |s| s.pdf(ls.point, vertex.t));
         (f > 0.0).then(|| Scatter {
             f: Rgb::splat(f),
             from: p,
@@ -136,7 +141,7 @@ fn equiangular_direct(
     for light in &world.lights {
         let (point, normal) = light_point(light, sampler);
         let u = sampler.next_1d();
-        let Some((t, pdf_e)) = segment.sample(point, u) else {
+        let Some((t, pdf_e)) = segment.toward(light).and_then(|s| s.sample(point, u)) else {
             continue;
         };
         let Some(medium) = world.media.medium_along(ray, t) else {

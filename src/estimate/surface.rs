@@ -4,7 +4,7 @@
 use std::cell::RefCell;
 use std::f32::consts::PI;
 
-use crate::light::LightSample;
+use crate::light::{Light, LightSample};
 use crate::material::Bsdf;
 use crate::math::{Rgb, Vec3};
 use crate::photon::kdtree::Neighbor;
@@ -48,14 +48,14 @@ pub fn next_event(
     p: Vec3,
     sampler: &mut Sampler,
     c: &mut Counters,
-    scatter: impl Fn(&LightSample) -> Option<Scatter>,
+    scatter: impl Fn(&Light, &LightSample) -> Option<Scatter>,
 ) -> Rgb {
     let mut sum = Rgb::ZERO;
     for light in &world.lights {
         let Some(ls) = light.sample_li(p, sampler.next_2d()) else {
             continue;
         };
-        let Some(s) = scatter(&ls) else {
+        let Some(s) = scatter(light, &ls) else {
             continue;
         };
         c.rays += 1;
@@ -80,7 +80,7 @@ pub fn direct_light(
     sampler: &mut Sampler,
     c: &mut Counters,
 ) -> Rgb {
-    next_event(world, p, sampler, c, |ls| {
+    next_event(world, p, sampler, c, |_, ls| {
         let f = bsdf.eval(wo, ls.wi, ns);
         if f == Rgb::ZERO || ls.wi.dot(ng) * wo.dot(ng) <= 0.0 {
             return None;
