@@ -143,6 +143,11 @@ enum Command {
         /// Seeds per configuration (default: 2 for quick, 3 for full and paper).
         #[arg(long)]
         seeds: Option<u32>,
+        /// Samples per pixel of each half of the rendered reference (default: the preset's,
+        /// 4 or 8 times the scene's path_spp and at least 1024 or 4096). The report says how
+        /// far the reference resolves the rows, so a reader sees what fewer samples cost.
+        #[arg(long)]
+        reference_spp: Option<u32>,
         /// Worker threads (default: all cores).
         #[arg(long)]
         threads: Option<usize>,
@@ -271,6 +276,7 @@ fn main() -> ExitCode {
             preset,
             out,
             seeds,
+            reference_spp,
             threads,
             report_only,
             quiet,
@@ -281,6 +287,7 @@ fn main() -> ExitCode {
             &preset,
             out,
             seeds,
+            reference_spp,
             threads,
             report_only,
             quiet,
@@ -619,6 +626,10 @@ fn cmd_bench(
     Ok(())
 }
 
+/// The most samples per pixel `--reference-spp` takes: 2^20 per half is days of rendering
+/// for the smallest sweep; more is a typo.
+const MAX_REFERENCE_SPP: u32 = 1 << 20;
+
 #[allow(clippy::too_many_arguments)]
 fn cmd_sweep(
     scene_path: &Path,
@@ -627,6 +638,7 @@ fn cmd_sweep(
     preset: &str,
     out: Option<PathBuf>,
     seeds: Option<u32>,
+    reference_spp: Option<u32>,
     threads: Option<usize>,
     report_only: bool,
     quiet: bool,
@@ -644,6 +656,19 @@ fn cmd_sweep(
     }
     if threads == Some(0) {
         return Err(usage("--threads must be at least 1"));
+    }
+    if let Some(n) = reference_spp {
+        if !(1..=MAX_REFERENCE_SPP).contains(&n) {
+            return Err(usage(format!(
+                "--reference-spp {n}: must be in 1..={MAX_REFERENCE_SPP}"
+            )));
+        }
+        if reference.is_some() {
+            return Err(usage(
+                "--reference-spp sets the samples of a reference the sweep renders; with \
+                 --reference it renders none",
+            ));
+        }
     }
     if let Some(r) = &reference {
         if !r.is_file() {
@@ -731,7 +756,7 @@ fn cmd_sweep(
         out_dir: out,
         width,
         height,
-        reference_spp: preset.reference_spp(&scene),
+        reference_spp: reference_spp.unwrap_or_else(|| preset.reference_spp(&scene)),
         reference,
         threads,
         preset: preset.name().to_string(),

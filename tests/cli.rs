@@ -781,3 +781,38 @@ fn sweep_report_only_rewrites_the_report_from_the_csv_and_names_the_cached_refer
     assert!(md.contains("**at least 10.0x sooner**"), "{md}");
     assert!(out.join("sweep.png").is_file());
 }
+
+#[test]
+fn sweep_refuses_a_reference_spp_it_cannot_use() {
+    let dir = tempfile::tempdir().unwrap();
+    let scene = scenes().join("lit-plane.toml");
+    let scene = scene.to_string_lossy();
+    std::fs::write(dir.path().join("ref.pfm"), b"not read").unwrap();
+    for (args, says) in [
+        (
+            &["sweep", &scene, "--reference-spp", "0"][..],
+            "must be in 1..=",
+        ),
+        (
+            &["sweep", &scene, "--reference-spp", "2000000"][..],
+            "must be in 1..=",
+        ),
+        (
+            &[
+                "sweep",
+                &scene,
+                "--reference-spp",
+                "64",
+                "--reference",
+                "ref.pfm",
+            ][..],
+            "with --reference it renders none",
+        ),
+    ] {
+        let o = beamrad(args, dir.path());
+        let err = stderr(&o);
+        assert_eq!(o.status.code(), Some(2), "{args:?}: {err}");
+        assert!(err.contains(says), "{args:?}: {err}");
+        assert!(!dir.path().join("sweep-lit-plane").exists(), "{args:?}");
+    }
+}
