@@ -6,9 +6,9 @@
 //! holds the light's image-plane projection `q`, that is `1/rho` in the distance `rho` from
 //! `q`: integrable, but its square is not (the variance of a uniform pixel sample diverges
 //! logarithmically), so a few samples per pixel leave a heavy tail there however they are
-//! stratified. The pixel holding `q` (on its closed square) therefore takes half of its samples from a pdf
-//! proportional to `1/rho` over the polar rectangle `[phi0, phi0 + dphi] x [rho0, rho0 + drho]`
-//! around `q` that covers the pixel,
+//! stratified. The pixel holding `q` (on its closed square) therefore takes half of its
+//! samples from a pdf proportional to `1/rho` over the polar rectangle
+//! `[phi0, phi0 + dphi] x [rho0, rho0 + drho]` around `q` that covers the pixel,
 //!
 //! `p_r(x) = 1 / (dphi drho |x - q|)`,
 //!
