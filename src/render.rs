@@ -368,8 +368,9 @@ impl Prepared {
 }
 
 /// Runs `sample` for every pixel sample (box filter: positions over the pixel from its
-/// (0,2)-sequence, drawn toward a light in view next to one: [`crate::pixel`]) and averages. `sample` gets the camera ray and the sample's sampler, whose
-/// first pair placed the sample in the pixel.
+/// (0,2)-sequence, drawn toward a light in view in the pixel that holds it: [`crate::pixel`])
+/// and averages. `sample` gets the camera ray and the sample's sampler, whose first pair
+/// placed the sample in the pixel.
 pub fn render_pixels<F>(
     scene: &Scene,
     spp: u32,
