@@ -66,6 +66,16 @@ fn scratch(name: &str) -> PathBuf {
     dir
 }
 
+/// A command running `exe`, a program built by [`compile`], that loads the libbeamrad.so it
+/// was linked with: cargo's LD_LIBRARY_PATH for test binaries also names `target/<profile>/`,
+/// where an older `cargo build` may have left another libbeamrad.so, and it takes precedence
+/// over the program's RUNPATH.
+fn linked(exe: &Path) -> Command {
+    let mut cmd = Command::new(exe);
+    cmd.env("LD_LIBRARY_PATH", lib_dir());
+    cmd
+}
+
 /// Runs a compiler or program, panicking with its output when it fails.
 fn run(cmd: &mut Command) -> String {
     let out = cmd
@@ -207,7 +217,7 @@ int main(void) {
     .unwrap();
     let exe = dir.join("layout");
     compile(&src, &exe, true);
-    let out = run(&mut Command::new(&exe));
+    let out = run(&mut linked(&exe));
     let v = env!("CARGO_PKG_VERSION");
     use std::mem::{offset_of, size_of};
     let expected = format!(
@@ -342,7 +352,7 @@ fn pipeline_example_linked_shared_and_static_matches_the_rust_api() {
         });
         compile(&source, &exe, shared);
         let image = dir.join(format!("pipeline_{shared}.pfm"));
-        let text = run(Command::new(&exe).arg(&image));
+        let text = run(linked(&exe).arg(&image));
         outputs.push((parse_pipeline(&text), image));
     }
     let (shared, image_path) = &outputs[0];
@@ -408,7 +418,8 @@ fn host_under_ulimit_v(kib: u64, args: &[&str], env: &[(&str, &str)]) -> std::pr
     cmd.arg("-c")
         .arg(format!("ulimit -v {kib} && exec \"$0\" \"$@\""))
         .arg(capi_host())
-        .args(args);
+        .args(args)
+        .env("LD_LIBRARY_PATH", lib_dir());
     for (k, v) in env {
         cmd.env(k, v);
     }
@@ -473,7 +484,7 @@ fn a_panic_prints_nothing_in_the_host_and_comes_back_as_internal_with_its_locati
     // A panic on a library worker thread, under RUST_BACKTRACE=full: Rust's default hook
     // would print "thread ... panicked" and a backtrace on the host's stderr.
     let run = |args: &[&str]| {
-        let o = Command::new(capi_host())
+        let o = linked(capi_host())
             .args(args)
             .env("RUST_BACKTRACE", "full")
             .output()
@@ -548,7 +559,7 @@ fn tiles_from_four_host_processes_assemble_into_the_full_render() {
         .enumerate()
         .map(|(i, window)| {
             let out = dir.join(format!("{i}.pfm"));
-            let child = Command::new(capi_host())
+            let child = linked(capi_host())
                 .arg("render")
                 .arg(&out)
                 .arg(window)
