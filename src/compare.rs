@@ -32,8 +32,6 @@ pub enum CompareError {
     SizeMismatch(u32, u32, u32, u32),
     #[error("crop {0:?} is empty or outside the {1}x{2} image")]
     BadCrop(Crop, u32, u32),
-    #[error("the pixels to compare are empty, outside the {0}x{1} image or weighted <= 0")]
-    BadPixels(u32, u32),
 }
 
 /// Compares `test` against `reference`, optionally inside `crop`.
@@ -54,73 +52,40 @@ pub fn compare(
     if !c.fits(test.width, test.height) {
         return Err(CompareError::BadCrop(c, test.width, test.height));
     }
-    let w = test.width as usize;
-    let pixels = (c.y0..c.y1)
-        .flat_map(move |y| (c.x0..c.x1).map(move |x| (y as usize * w + x as usize, 1.0)));
-    Ok(accumulate(test, reference, pixels))
-}
-
-/// Compares `test` against `reference` over a weighted set of pixels: every metric is the
-/// weighted mean `sum_p w_p e_p / sum_p w_p` (per channel), the estimate of the whole image's
-/// mean that a stratified sample of pixels gives when `w_p` is its stratum's area over the
-/// sample's (see [`crate::sweep::Subset`]); `max_abs` is the largest over the set.
-pub fn compare_weighted(
-    test: &Image,
-    reference: &Image,
-    pixels: &[(usize, f64)],
-) -> Result<ErrorMetrics, CompareError> {
-    if (test.width, test.height) != (reference.width, reference.height) {
-        return Err(CompareError::SizeMismatch(
-            test.width,
-            test.height,
-            reference.width,
-            reference.height,
-        ));
-    }
-    let n = test.pixels.len();
-    if pixels.is_empty() || pixels.iter().any(|&(i, w)| i >= n || !(w > 0.0)) {
-        return Err(CompareError::BadPixels(test.width, test.height));
-    }
-    Ok(accumulate(test, reference, pixels.iter().copied()))
-}
-
-/// The metrics' weighted sums over `pixels` (index, weight), all in f64.
-fn accumulate(
-    test: &Image,
-    reference: &Image,
-    pixels: impl Iterator<Item = (usize, f64)>,
-) -> ErrorMetrics {
     let (mut se, mut rel, mut ae, mut max, mut signed, mut sum_t, mut sum_r) =
         (0.0f64, 0.0, 0.0, 0.0f64, 0.0, 0.0, 0.0);
-    let (mut n, mut weight) = (0u64, 0.0f64);
-    for (i, wt) in pixels {
-        let (t, r) = (test.pixels[i].as_dvec3(), reference.pixels[i].as_dvec3());
-        for ch in 0..3 {
-            let d = t[ch] - r[ch];
-            se += wt * d * d;
-            rel += wt * d * d / (r[ch] * r[ch] + 1e-2);
-            ae += wt * d.abs();
-            max = max.max(d.abs());
-            signed += wt * d;
-            sum_t += wt * t[ch];
-            sum_r += wt * r[ch];
-            n += 1;
-            weight += wt;
+    let mut n = 0u64;
+    for y in c.y0..c.y1 {
+        for x in c.x0..c.x1 {
+            let i = (y * test.width + x) as usize;
+            let (t, r) = (test.pixels[i].as_dvec3(), reference.pixels[i].as_dvec3());
+            for ch in 0..3 {
+                let d = t[ch] - r[ch];
+                se += d * d;
+                rel += d * d / (r[ch] * r[ch] + 1e-2);
+                ae += d.abs();
+                max = max.max(d.abs());
+                signed += d;
+                sum_t += t[ch];
+                sum_r += r[ch];
+                n += 1;
+            }
         }
     }
-    ErrorMetrics {
-        rmse: (se / weight).sqrt(),
-        relmse: rel / weight,
-        mae: ae / weight,
+    let nf = n as f64;
+    Ok(ErrorMetrics {
+        rmse: (se / nf).sqrt(),
+        relmse: rel / nf,
+        mae: ae / nf,
         max_abs: max,
-        mean_signed: signed / weight,
+        mean_signed: signed / nf,
         relative_bias: if sum_r > 0.0 {
             sum_t / sum_r - 1.0
         } else {
             0.0
         },
         samples: n,
-    }
+    })
 }
 
 #[cfg(test)]
@@ -169,24 +134,5 @@ mod tests {
             })
         )
         .is_err());
-    }
-
-    #[test]
-    fn weighted_pixels_make_a_weighted_mean() {
-        let mut a = Image::new(3, 1);
-        let b = Image::new(3, 1);
-        a.pixels = vec![Rgb::splat(1.0), Rgb::splat(2.0), Rgb::splat(4.0)];
-        // Pixel 0 standing for three pixels and pixel 2 for one: mean |d| = (3 + 4) / 4.
-        let e = compare_weighted(&a, &b, &[(0, 3.0), (2, 1.0)]).unwrap();
-        assert!((e.mae - 1.75).abs() < 1e-12);
-        assert!((e.rmse - ((3.0 + 16.0) / 4.0f64).sqrt()).abs() < 1e-12);
-        assert_eq!((e.max_abs, e.samples), (4.0, 6));
-        // Unit weights over every pixel are `compare` itself.
-        let all: Vec<(usize, f64)> = (0..3).map(|i| (i, 1.0)).collect();
-        assert_eq!(compare_weighted(&a, &b, &all), compare(&a, &b, None));
-        assert!(compare_weighted(&a, &b, &[]).is_err());
-        assert!(compare_weighted(&a, &b, &[(3, 1.0)]).is_err());
-        assert!(compare_weighted(&a, &b, &[(0, 0.0)]).is_err());
-        assert!(compare_weighted(&a, &b, &[(0, f64::NAN)]).is_err());
     }
 }

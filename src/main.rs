@@ -148,12 +148,6 @@ enum Command {
         /// far the reference resolves the rows, so a reader sees what fewer samples cost.
         #[arg(long)]
         reference_spp: Option<u32>,
-        /// Render the reference on a stratified sample of the pixels only, one 8x8 tile in
-        /// each block of STRIDE x STRIDE tiles (1/STRIDE^2 of them; default 1: every pixel),
-        /// and measure every error there: at 1024 wide, the way to a reference that resolves
-        /// in the time of a whole one with STRIDE^2 times fewer samples.
-        #[arg(long)]
-        reference_stride: Option<u32>,
         /// Worker threads (default: all cores).
         #[arg(long)]
         threads: Option<usize>,
@@ -283,7 +277,6 @@ fn main() -> ExitCode {
             out,
             seeds,
             reference_spp,
-            reference_stride,
             threads,
             report_only,
             quiet,
@@ -294,7 +287,7 @@ fn main() -> ExitCode {
             &preset,
             out,
             seeds,
-            (reference_spp, reference_stride),
+            reference_spp,
             threads,
             report_only,
             quiet,
@@ -645,7 +638,7 @@ fn cmd_sweep(
     preset: &str,
     out: Option<PathBuf>,
     seeds: Option<u32>,
-    (reference_spp, reference_stride): (Option<u32>, Option<u32>),
+    reference_spp: Option<u32>,
     threads: Option<usize>,
     report_only: bool,
     quiet: bool,
@@ -673,20 +666,6 @@ fn cmd_sweep(
         if reference.is_some() {
             return Err(usage(
                 "--reference-spp sets the samples of a reference the sweep renders; with \
-                 --reference it renders none",
-            ));
-        }
-    }
-    if let Some(s) = reference_stride {
-        if !(1..=sweep::Subset::MAX_STRIDE).contains(&s) {
-            return Err(usage(format!(
-                "--reference-stride {s}: must be in 1..={}",
-                sweep::Subset::MAX_STRIDE
-            )));
-        }
-        if reference.is_some() {
-            return Err(usage(
-                "--reference-stride sets the pixels of a reference the sweep renders; with \
                  --reference it renders none",
             ));
         }
@@ -778,7 +757,6 @@ fn cmd_sweep(
         width,
         height,
         reference_spp: reference_spp.unwrap_or_else(|| preset.reference_spp(&scene)),
-        reference_stride: reference_stride.unwrap_or(1),
         reference,
         threads,
         preset: preset.name().to_string(),

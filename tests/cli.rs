@@ -783,7 +783,7 @@ fn sweep_report_only_rewrites_the_report_from_the_csv_and_names_the_cached_refer
 }
 
 #[test]
-fn sweep_refuses_a_reference_spp_or_stride_it_cannot_use() {
+fn sweep_refuses_a_reference_spp_it_cannot_use() {
     let dir = tempfile::tempdir().unwrap();
     let scene = scenes().join("lit-plane.toml");
     let scene = scene.to_string_lossy();
@@ -807,25 +807,6 @@ fn sweep_refuses_a_reference_spp_or_stride_it_cannot_use() {
                 "ref.pfm",
             ][..],
             "with --reference it renders none",
-        ),
-        (
-            &["sweep", &scene, "--reference-stride", "0"][..],
-            "--reference-stride 0: must be in 1..=64",
-        ),
-        (
-            &["sweep", &scene, "--reference-stride", "65"][..],
-            "must be in 1..=64",
-        ),
-        (
-            &[
-                "sweep",
-                &scene,
-                "--reference-stride",
-                "4",
-                "--reference",
-                "ref.pfm",
-            ][..],
-            "--reference-stride sets the pixels of a reference",
         ),
     ] {
         let o = beamrad(args, dir.path());

@@ -62,7 +62,6 @@ fn tiny_sweep_reports_every_configuration_and_the_failed_one() {
         width: 12,
         height: 8,
         reference_spp: 16,
-        reference_stride: 1,
         reference: None,
         threads: Some(2),
         preset: "custom".into(),
@@ -137,7 +136,6 @@ fn a_given_reference_sets_the_size_and_has_unknown_noise() {
         width: 100,
         height: 100,
         reference_spp: 1,
-        reference_stride: 1,
         reference: Some(reference),
         threads: Some(1),
         preset: "custom".into(),
@@ -169,62 +167,4 @@ fn analytic_scenes_get_the_quadrature_as_their_reference_and_others_path() {
     // Surfaces and multiple scattering: only `path` renders them.
     assert_eq!(est("smoky-box.toml"), "path");
     assert_eq!(est("smoke-cube.toml"), "path");
-}
-
-#[test]
-fn a_strided_reference_is_the_whole_one_on_its_tiles_and_errors_are_measured_there() {
-    let source = SceneSource::load(&scene_path("single-scatter.toml")).unwrap();
-    let options = |dir: &PathBuf, stride| SweepOptions {
-        out_dir: dir.clone(),
-        width: 40,
-        height: 24,
-        reference_spp: 8,
-        reference_stride: stride,
-        reference: None,
-        threads: Some(2),
-        preset: "custom".into(),
-        keep_renders: true,
-        on_row: None,
-        log: None,
-    };
-    let configs = &tiny_configs()[..2];
-    let (whole_dir, tiled_dir) = (out_dir("whole"), out_dir("tiled"));
-    let whole = sweep::run(&source, configs, &options(&whole_dir, 1)).unwrap();
-    let tiled = sweep::run(&source, configs, &options(&tiled_dir, 2)).unwrap();
-    let subset = &tiled.reference.subset;
-    // 40x24 in blocks of 16: 3 x 2 blocks, one tile each, the last column's 8 wide.
-    assert_eq!(subset.tiles.len(), 6);
-    let inside: std::collections::HashSet<usize> = subset.pixels().iter().map(|p| p.0).collect();
-    let (w, r) = (&whole.reference.image, &tiled.reference.image);
-    assert!(w.pixels.iter().any(|p| p.max_element() > 0.0));
-    for i in 0..w.pixels.len() {
-        if inside.contains(&i) {
-            assert_eq!(
-                r.pixels[i], w.pixels[i],
-                "pixel {i}: a tile is a crop of the whole"
-            );
-        } else {
-            assert_eq!(
-                r.pixels[i],
-                beamrad::math::Rgb::ZERO,
-                "pixel {i} is not rendered"
-            );
-        }
-    }
-    // The same renders (same seeds), measured on the tiles: the weighted errors.
-    for (t, a) in tiled.rows.iter().zip(&whole.rows) {
-        let render = beamrad::image::Image::read(
-            &tiled_dir
-                .join("renders")
-                .join(format!("{}.exr", configs[t.seed as usize].file_stem())),
-        )
-        .unwrap();
-        let e = beamrad::compare::compare_weighted(&render, r, &subset.pixels()).unwrap();
-        assert_eq!(t.relmse, e.relmse);
-        assert!(t.relmse != a.relmse, "the tiles are not the whole image");
-    }
-    let md = std::fs::read_to_string(&tiled.markdown).unwrap();
-    assert!(md.contains("on a stratified 1/4 of the pixels"), "{md}");
-    std::fs::remove_dir_all(&whole_dir).unwrap();
-    std::fs::remove_dir_all(&tiled_dir).unwrap();
 }

@@ -19,10 +19,10 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 pub use config::{Config, Preset};
-pub use reference::{Reference, ReferenceNoise, Subset};
+pub use reference::{Reference, ReferenceNoise};
 pub use report::{ReportContext, Row};
 
-use crate::compare::{compare_weighted, CompareError};
+use crate::compare::{compare, CompareError};
 use crate::estimate::conventional::Conventional;
 use crate::estimate::photon_path::{photon_path_radiance, SurfaceShading};
 use crate::image::{Image, ImageError};
@@ -111,9 +111,6 @@ pub struct SweepOptions<'a> {
     pub height: u32,
     /// Samples per pixel of each half of the `path` reference (when none is given).
     pub reference_spp: u32,
-    /// The rendered reference covers [`Subset::new`]`(width, height, reference_stride)` and
-    /// every error is measured there (1: every pixel).
-    pub reference_stride: u32,
     /// A reference image to use instead of rendering one (its noise is then unknown).
     pub reference: Option<PathBuf>,
     /// Worker threads; `None` = all cores.
@@ -300,27 +297,24 @@ fn panic_message(p: Box<dyn std::any::Any + Send>) -> String {
         .unwrap_or_else(|| "unknown panic".into())
 }
 
-/// Per-pixel-channel variance over the images of one group, and in relMSE's weighting, as
-/// the weighted mean over `pixels` (index, weight).
-fn group_variance(images: &[Image], reference: &Image, pixels: &[(usize, f64)]) -> (f64, f64) {
+/// Per-pixel-channel variance over the images of one group, and in relMSE's weighting.
+fn group_variance(images: &[Image], reference: &Image) -> (f64, f64) {
     let n = images.len();
     if n < 2 {
         return (f64::NAN, f64::NAN);
     }
-    let (mut var, mut rel, mut weight) = (0.0f64, 0.0f64, 0.0f64);
-    for &(p, w) in pixels {
-        let r = &reference.pixels[p];
+    let (mut var, mut rel) = (0.0f64, 0.0f64);
+    for (p, r) in reference.pixels.iter().enumerate() {
         for c in 0..3 {
             let xs = images.iter().map(|im| im.pixels[p][c] as f64);
             let mean = xs.clone().sum::<f64>() / n as f64;
             let v = xs.map(|x| (x - mean) * (x - mean)).sum::<f64>() / (n - 1) as f64;
-            var += w * v;
+            var += v;
             let rr = r[c] as f64;
-            rel += w * v / (rr * rr + 1e-2);
-            weight += w;
+            rel += v / (rr * rr + 1e-2);
         }
     }
-    let m = weight.max(1.0);
+    let m = (reference.pixels.len() * 3).max(1) as f64;
     (var / m, rel / m)
 }
 
@@ -370,7 +364,6 @@ pub fn run(
         Some(path) => {
             let image = Image::read(path)?;
             Reference {
-                subset: Subset::new(image.width, image.height, 1),
                 image,
                 estimator: None,
                 noise: None,
@@ -386,7 +379,6 @@ pub fn run(
             opts.width,
             opts.height,
             opts.reference_spp,
-            opts.reference_stride,
             &render_options,
             &log,
         )?,
@@ -408,10 +400,9 @@ pub fn run(
         preset: opts.preset.clone(),
         reference: match &reference.noise {
             Some(n) => format!(
-                "`{}`, {} samples per pixel in two halves{}, `{}`",
+                "`{}`, {} samples per pixel in two halves, `{}`",
                 reference.estimator.unwrap_or("path"),
                 n.spp,
-                reference.subset.describe(),
                 reference.path.display()
             ),
             None => format!("given, `{}`", reference.path.display()),
@@ -425,7 +416,6 @@ pub fn run(
     // The measured MSE holds the reference's own variance too; bias² is what remains.
     let noise_mse = reference.noise.map_or(0.0, |n| n.mse);
     let noise_rel = reference.noise.map_or(0.0, |n| n.relmse);
-    let pixels = reference.subset.pixels();
     let renders = dir.join("renders");
     if opts.keep_renders {
         std::fs::create_dir_all(&renders).map_err(|e| SweepError::io(&renders, e))?;
@@ -486,7 +476,7 @@ pub fn run(
         };
         match result {
             Ok((image, [build, render, cpu_build, cpu_render])) => {
-                match compare_weighted(&image, &reference.image, &pixels) {
+                match compare(&image, &reference.image, None) {
                     Ok(e) if e.rmse.is_finite() && e.relmse.is_finite() => {
                         row.seconds_build = build;
                         row.seconds_render = render;
@@ -517,7 +507,7 @@ pub fn run(
             .get(pos + 1)
             .map_or(true, |&j| configs[j].group() != config.group());
         if last_of_group {
-            let (var, rel_var) = group_variance(&group_images, &reference.image, &pixels);
+            let (var, rel_var) = group_variance(&group_images, &reference.image);
             if !var.is_nan() {
                 let ok: Vec<&Row> = rows
                     .iter()
