@@ -277,6 +277,70 @@ pub struct Media {
     global: Option<u32>,
 }
 
+/// The medium pieces of one ray from `t = 0` on ([`Media::along`]): a path segment asks
+/// for the medium, the free-flight density and the transmittance at several points of it (per
+/// light, for its equiangular sample), and each query would otherwise clip the ray against
+/// every medium's box again. Every answer equals the [`Media`] method's bit for bit: the
+/// pieces of `[0, t]` are these pieces cut at `t`.
+pub struct Along<'a> {
+    media: &'a Media,
+    ray: Ray,
+    intervals: Intervals,
+}
+
+impl Along<'_> {
+    /// [`Media::medium_along`].
+    pub fn medium_at(&self, t: f32) -> Option<u32> {
+        self.intervals
+            .iter()
+            .find(|iv| t >= iv.t0 && t <= iv.t1)
+            .map(|iv| iv.medium)
+    }
+
+    /// [`Media::free_flight_pdf`].
+    pub fn free_flight_pdf(&self, t: f32) -> f32 {
+        let ray = &self.ray;
+        let mut tau = Rgb::ZERO;
+        for iv in &self.intervals {
+            let m = &self.media.media[iv.medium as usize];
+            if t < iv.t0 {
+                return 0.0;
+            }
+            if t <= iv.t1 {
+                let sigma_t = match &m.grid {
+                    Some(g) => {
+                        tau += m.sigma_t * g.density_integral(ray, iv.t0, t);
+                        m.sigma_t * g.density(ray.at(t))
+                    }
+                    None => {
+                        tau += optical_depth(m.sigma_t, t - iv.t0);
+                        m.sigma_t
+                    }
+                };
+                return (sigma_t * exp_neg(tau)).dot(Rgb::splat(1.0 / 3.0));
+            }
+            tau += self.media.piece_depth(ray, iv);
+        }
+        0.0
+    }
+
+    /// [`Media::transmittance`] over `[0, t]`.
+    pub fn transmittance_to(&self, t: f32) -> Rgb {
+        if self.media.is_empty() {
+            return Rgb::ONE;
+        }
+        let mut tau = Rgb::ZERO;
+        for iv in self.intervals.iter().take_while(|iv| iv.t0 < t) {
+            let piece = Interval {
+                t1: iv.t1.min(t),
+                ..*iv
+            };
+            tau += self.media.piece_depth(&self.ray, &piece);
+        }
+        exp_neg(tau)
+    }
+}
+
 /// Optical depth `sigma_t * len` with `0 * inf = 0`.
 #[inline]
 fn optical_depth(sigma_t: Rgb, len: f32) -> Rgb {
@@ -527,36 +591,22 @@ impl Media {
     /// `[0, tmax]` of `ray` (unit direction) scatters at `t < tmax`:
     /// `mean_c sigma_t,c(t) Tr_c(0, t)` (0 where no medium is).
     pub fn free_flight_pdf(&self, ray: &Ray, t: f32) -> f32 {
-        let mut tau = Rgb::ZERO;
-        for iv in self.intervals(ray, 0.0, f32::INFINITY) {
-            let m = &self.media[iv.medium as usize];
-            if t < iv.t0 {
-                return 0.0;
-            }
-            if t <= iv.t1 {
-                let sigma_t = match &m.grid {
-                    Some(g) => {
-                        tau += m.sigma_t * g.density_integral(ray, iv.t0, t);
-                        m.sigma_t * g.density(ray.at(t))
-                    }
-                    None => {
-                        tau += optical_depth(m.sigma_t, t - iv.t0);
-                        m.sigma_t
-                    }
-                };
-                return (sigma_t * exp_neg(tau)).dot(Rgb::splat(1.0 / 3.0));
-            }
-            tau += self.piece_depth(ray, &iv);
-        }
-        0.0
+        self.along(ray).free_flight_pdf(t)
     }
 
     /// The medium of `ray` at parameter `t` (the interval that holds it), if any.
     pub fn medium_along(&self, ray: &Ray, t: f32) -> Option<u32> {
-        self.intervals(ray, 0.0, f32::INFINITY)
-            .into_iter()
-            .find(|iv| t >= iv.t0 && t <= iv.t1)
-            .map(|iv| iv.medium)
+        self.along(ray).medium_at(t)
+    }
+
+    /// The medium pieces of `ray` from `t = 0` on, found once for the many queries at points
+    /// of one path segment (see [`Along`]).
+    pub fn along(&self, ray: &Ray) -> Along<'_> {
+        Along {
+            media: self,
+            ray: *ray,
+            intervals: self.intervals(ray, 0.0, f32::INFINITY),
+        }
     }
 
     /// The smallest range `[t0, t1]` of `[0, tmax]` of `ray` that holds every piece of a
@@ -809,6 +859,62 @@ mod tests {
         let tr = m.transmittance(&ray, 0.0, 10.0);
         let expect = (-(0.1f32 * 8.0 + 1.0 * 2.0)).exp();
         assert!((tr.x - expect).abs() < 1e-6);
+    }
+
+    #[test]
+    fn along_answers_as_the_media_do_bit_for_bit() {
+        // Two boxes (one a grid) in a global medium, rays from inside, outside and between
+        // them: the pieces cut at t are the pieces of [0, t].
+        let (lo, hi) = (Vec3::new(-1.0, -1.0, 2.0), Vec3::new(1.0, 1.0, 4.0));
+        let sa = Rgb::new(0.1, 0.2, 0.3);
+        let ss = Rgb::new(0.5, 0.4, 0.3);
+        let grid = grid_medium(
+            [4, 4, 4],
+            |i, j, k| 0.2 + (i + 2 * j + 3 * k) as f32 * 0.1,
+            lo + Vec3::Z * 4.0,
+            hi + Vec3::Z * 4.0,
+            sa,
+            ss,
+        );
+        let m = media(
+            vec![
+                medium(0.5, 0.5, Some(Aabb::new(lo, hi))),
+                grid,
+                medium(0.05, 0.02, None),
+            ],
+            Some(2),
+        );
+        let mut rng = Rng::new(7, Domain::Test, 0);
+        for _ in 0..200 {
+            let mut u = || rng.next_f32();
+            let o = Vec3::new(u() * 4.0 - 2.0, u() * 4.0 - 2.0, u() * 10.0 - 1.0);
+            let d = Vec3::new(u() - 0.5, u() - 0.5, u() * 2.0 - 0.6);
+            let ray = Ray::new(o, d.normalize());
+            let along = m.along(&ray);
+            for i in 1..40 {
+                let t = i as f32 * 0.37;
+                let tr = m.transmittance(&ray, 0.0, t);
+                let a = along.transmittance_to(t);
+                assert_eq!(
+                    a.to_array().map(f32::to_bits),
+                    tr.to_array().map(f32::to_bits),
+                    "{t}"
+                );
+                // The medium at t is the one [0, t] ends in, and the free-flight density there
+                // is mean_c sigma_t,c(t) Tr_c(0, t).
+                let last = m.intervals(&ray, 0.0, t).last().copied();
+                let medium = along.medium_at(t);
+                assert_eq!(medium, last.map(|iv| iv.medium), "{t}");
+                let expect = medium.map_or(0.0, |k| {
+                    (m.media[k as usize].sigma_t_at(ray.at(t)) * tr).dot(Rgb::splat(1.0 / 3.0))
+                });
+                let pdf = along.free_flight_pdf(t);
+                assert!(
+                    (pdf - expect).abs() <= 1e-5 * expect.max(1e-3),
+                    "{t}: {pdf} vs {expect}"
+                );
+            }
+        }
     }
 
     #[test]

@@ -137,6 +137,7 @@ fn equiangular_direct(
     c: &mut Counters,
 ) -> Rgb {
     let ray = &segment.ray;
+    let along = world.media.along(ray);
     let mut sum = Rgb::ZERO;
     for light in &world.lights {
         let (point, normal) = light_point(light, sampler);
@@ -144,7 +145,7 @@ fn equiangular_direct(
         let Some((t, pdf_e)) = segment.toward(light).and_then(|s| s.sample(point, u)) else {
             continue;
         };
-        let Some(medium) = world.media.medium_along(ray, t) else {
+        let Some(medium) = along.medium_at(t) else {
             continue;
         };
         let m = world.media.get(medium);
@@ -178,9 +179,9 @@ fn equiangular_direct(
         if !world.unoccluded(x, point) {
             continue;
         }
-        let pdf_d = world.media.free_flight_pdf(ray, t);
+        let pdf_d = along.free_flight_pdf(t);
         let w = single_scatter_weight(2, pdf_d, pdf_e, pdf_light, f);
-        let tr = world.media.transmittance(ray, 0.0, t) * world.transmittance(x, point);
+        let tr = along.transmittance_to(t) * world.transmittance(x, point);
         sum += tr * m.sigma_s_at(x) * incident * (f * w / pdf_e);
     }
     sum
