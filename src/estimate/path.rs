@@ -27,7 +27,7 @@
 use crate::light::Light;
 use crate::material::Transport;
 use crate::math::{Ray, Rgb, Vec3};
-use crate::medium::FreeFlight;
+use crate::medium::{Along, FreeFlight};
 use crate::phase::HenyeyGreenstein;
 use crate::sampler::Sampler;
 use crate::world::World;
@@ -129,15 +129,15 @@ fn direct_in_medium(
 /// `sum_lights Tr(0, t) sigma_s(t) p L_i(t) w / pdf_e(t)`, `t` drawn towards the light (or a
 /// point of an area light), each weighted against the distance-sampled vertex's light and
 /// phase samples (see [`single_scatter_weight`]). Carries no path throughput: the caller
-/// multiplies.
+/// multiplies. `along` holds the media of `segment.ray`.
 fn equiangular_direct(
     world: &World,
     segment: &EquiangularSegment,
+    along: &Along,
     sampler: &mut Sampler,
     c: &mut Counters,
 ) -> Rgb {
     let ray = &segment.ray;
-    let along = world.media.along(ray);
     let mut sum = Rgb::ZERO;
     for light in &world.lights {
         let (point, normal) = light_point(light, sampler);
@@ -207,9 +207,12 @@ pub fn path_radiance(
             .media
             .scattering_range(&ray, tmax)
             .map(|(ta, tb)| EquiangularSegment { ray, ta, tb });
-        if let Some(seg) = &segment {
+        // The segment's media, found once for the equiangular samples of every light and for
+        // the distance-sampled vertex's pdf.
+        let along = segment.as_ref().map(|s| world.media.along(&s.ray));
+        if let (Some(seg), Some(along)) = (&segment, &along) {
             if depth < max_depth {
-                radiance += beta * equiangular_direct(world, seg, sampler, c);
+                radiance += beta * equiangular_direct(world, seg, along, sampler, c);
             }
         }
         match world.media.sample_free_flight(&ray, 0.0, tmax, sampler) {
@@ -224,7 +227,10 @@ pub fn path_radiance(
                 let vertex = MediumVertex {
                     segment: segment.unwrap_or(EquiangularSegment { ray, ta: t, tb: t }),
                     t,
-                    pdf_distance: world.media.free_flight_pdf(&ray, t),
+                    pdf_distance: along.as_ref().map_or_else(
+                        || world.media.free_flight_pdf(&ray, t),
+                        |a| a.free_flight_pdf(t),
+                    ),
                 };
                 radiance += beta * direct_in_medium(world, &vertex, ray.dir, &phase, sampler, c);
                 let s = phase.sample(ray.dir, sampler.next_2d());
