@@ -146,7 +146,60 @@ impl AreaLight {
     }
 }
 
+/// The closest point to `p` of the triangle `[a, b, c]` (Ericson, "Real-Time Collision
+/// Detection", 5.1.5: the Voronoi region of `p` among the vertices, edges and face).
+fn closest_on_triangle(p: Vec3, [a, b, c]: [Vec3; 3]) -> Vec3 {
+    let (ab, ac, ap) = (b - a, c - a, p - a);
+    let (d1, d2) = (ab.dot(ap), ac.dot(ap));
+    if d1 <= 0.0 && d2 <= 0.0 {
+        return a;
+    }
+    let bp = p - b;
+    let (d3, d4) = (ab.dot(bp), ac.dot(bp));
+    if d3 >= 0.0 && d4 <= d3 {
+        return b;
+    }
+    let vc = d1 * d4 - d3 * d2;
+    if vc <= 0.0 && d1 >= 0.0 && d3 <= 0.0 {
+        return a + ab * (d1 / (d1 - d3));
+    }
+    let cp = p - c;
+    let (d5, d6) = (ab.dot(cp), ac.dot(cp));
+    if d6 >= 0.0 && d5 <= d6 {
+        return c;
+    }
+    let vb = d5 * d2 - d1 * d6;
+    if vb <= 0.0 && d2 >= 0.0 && d6 <= 0.0 {
+        return a + ac * (d2 / (d2 - d6));
+    }
+    let va = d3 * d6 - d5 * d4;
+    if va <= 0.0 && d4 - d3 >= 0.0 && d5 - d6 >= 0.0 {
+        return b + (c - b) * ((d4 - d3) / ((d4 - d3) + (d5 - d6)));
+    }
+    let denom = va + vb + vc;
+    if !(denom > 0.0) {
+        // A degenerate triangle (kept only with a positive area, so this is rounding).
+        return a;
+    }
+    a + ab * (vb / denom) + ac * (vc / denom)
+}
+
 impl Light {
+    /// The distance from `p` to the light: to its position, or to the nearest point of its
+    /// shape.
+    pub fn distance(&self, p: Vec3) -> f32 {
+        match self {
+            Light::Point { position, .. } | Light::Spot { position, .. } => {
+                (p - *position).length()
+            }
+            Light::Area(a) => a
+                .triangles
+                .iter()
+                .map(|&t| (p - closest_on_triangle(p, t)).length())
+                .fold(f32::INFINITY, f32::min),
+        }
+    }
+
     pub fn from_desc(desc: &LightDesc) -> Light {
         match *desc {
             LightDesc::Point {
@@ -312,6 +365,37 @@ impl Light {
 
 #[cfg(test)]
 mod tests {
+    #[test]
+    fn distance_to_an_area_light_is_to_its_nearest_point() {
+        // A unit square at y = 2 made of two triangles.
+        let (a, b, c, d) = (
+            Vec3::new(0.0, 2.0, 0.0),
+            Vec3::new(1.0, 2.0, 0.0),
+            Vec3::new(1.0, 2.0, 1.0),
+            Vec3::new(0.0, 2.0, 1.0),
+        );
+        let l = Light::Area(AreaLight {
+            shape: 0,
+            emission: Rgb::ONE,
+            triangles: vec![[a, b, c], [a, c, d]],
+            cdf: vec![0.5, 1.0],
+        });
+        let close = |p: Vec3, want: f32| {
+            let got = l.distance(p);
+            assert!((got - want).abs() < 1e-6, "{p}: {got} against {want}");
+        };
+        close(Vec3::new(0.5, 1.5, 0.5), 0.5); // under the face
+        close(Vec3::new(0.3, 2.0, 0.6), 0.0); // on it
+        close(Vec3::new(2.0, 2.0, 0.5), 1.0); // beside an edge
+        close(Vec3::new(-3.0, 2.0, -4.0), 5.0); // beyond a corner
+        close(Vec3::new(1.5, 2.5, 1.5), (0.75f32).sqrt()); // above and beyond a corner
+        let point = Light::Point {
+            position: Vec3::ZERO,
+            intensity: Rgb::ONE,
+        };
+        assert_eq!(point.distance(Vec3::new(3.0, 4.0, 0.0)), 5.0);
+    }
+
     use super::*;
     use crate::rng::{Domain, Rng};
     use crate::scene::Geometry;

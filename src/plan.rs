@@ -149,6 +149,23 @@ impl Plan {
             (Ok(_), _) => Err("only the beam estimate gathers photon discs".into()),
             (Err(_), _) => Err("no volume photon map".into()),
         };
+        let i = &scene.integrator;
+        let irradiance_cache = if !photon_based {
+            Err(format!("the {} estimator does not gather", est.name()))
+        } else if i.final_gather == 0 {
+            Err("integrator.final_gather = 0: the first diffuse hit reads the photon map".into())
+        } else if i.irradiance_cache == 0.0 {
+            Err("integrator.irradiance_cache = 0: every camera sample gathers".into())
+        } else if scene.render.max_depth < 2 {
+            Err("max_depth = 1: no indirect light to gather".into())
+        } else if !diffuse {
+            Err("no diffuse surface to gather at".into())
+        } else {
+            Ok(format!(
+                "final gathers of {} rays at pre-pass points, reused within a = {}",
+                i.final_gather, i.irradiance_cache
+            ))
+        };
         let vol_n = if volume.is_ok() {
             scene.integrator.volume_photons
         } else {
@@ -190,6 +207,7 @@ impl Plan {
             stage("kdtree", kdtree),
             stage("radii", radii),
             stage("hierarchy", hierarchy),
+            stage("irradiance_cache", irradiance_cache),
             PlannedStage {
                 name: "render",
                 run: true,

@@ -15,6 +15,7 @@ use rayon::prelude::*;
 
 use crate::embree::{Device, EmbreeError};
 use crate::estimate::beam::Beam;
+use crate::estimate::cache::{self, IrradianceCache};
 use crate::estimate::conventional::{self, Conventional};
 use crate::estimate::maps::{PhotonError, PhotonMaps};
 use crate::estimate::photon_path::{photon_path_radiance, SurfaceShading, VolumeEstimate};
@@ -141,6 +142,8 @@ pub struct Prepared {
     world: World,
     /// `None` for the `path` estimator.
     maps: Option<PhotonMaps>,
+    /// The final gathers shared between pixels (`integrator.irradiance_cache > 0`).
+    cache: Option<IrradianceCache>,
     /// Build-stage statistics (photon stages); [`render`](Self::render) adds its own.
     stats: Stats,
     pool: rayon::ThreadPool,
@@ -233,11 +236,24 @@ impl Prepared {
         if let Some(m) = &maps {
             check_march(&scene, &world, m, threads)?;
         }
+        let cache = match &maps {
+            Some(m) if plan.runs("irradiance_cache") => {
+                let t = Instant::now();
+                let (cache, c) = pool
+                    .install(|| build_cache(&scene, &world, m, &progress, options.cancel))
+                    .map_err(|_| RenderError::Cancelled)?;
+                stats.record_seconds("irradiance_cache", t.elapsed().as_secs_f64());
+                stats.set_cache(cache.len(), &c);
+                Some(cache)
+            }
+            _ => None,
+        };
         Ok(Prepared {
             scene,
             plan,
             world,
             maps,
+            cache,
             stats,
             pool,
             threads,
@@ -284,12 +300,12 @@ impl Prepared {
             }
             (Some(maps), EstimatorKind::Conventional) => {
                 let est = Conventional::of(i);
-                let shading = SurfaceShading::of(i);
+                let shading = SurfaceShading::of(i).with_cache(self.cache.as_ref());
                 photon_path_radiance(&self.world, maps, &est, ray, max_depth, shading, sampler, c)
             }
             (Some(maps), EstimatorKind::Beam) => {
                 let est = Beam { kernel: i.kernel };
-                let shading = SurfaceShading::of(i);
+                let shading = SurfaceShading::of(i).with_cache(self.cache.as_ref());
                 photon_path_radiance(&self.world, maps, &est, ray, max_depth, shading, sampler, c)
             }
         }
@@ -356,7 +372,7 @@ impl Prepared {
             &counters,
             image.width as u64 * image.height as u64 * spp as u64,
         );
-        let build: f64 = ["photon_trace", "kdtree", "radii", "hierarchy"]
+        let build: f64 = BUILD_STAGES
             .iter()
             .filter_map(|k| stats.seconds.get(*k))
             .sum();
@@ -364,6 +380,38 @@ impl Prepared {
             .seconds
             .insert("total".into(), build + start.elapsed().as_secs_f64());
         Ok(RenderOutput { image, stats })
+    }
+}
+
+/// The stages [`Prepared::new`] runs before rendering, whose seconds a render's total counts.
+const BUILD_STAGES: [&str; 5] = [
+    "photon_trace",
+    "kdtree",
+    "radii",
+    "hierarchy",
+    "irradiance_cache",
+];
+
+/// The irradiance cache of `scene` on `maps`, gathered with the scene's own volume estimate
+/// (see [`IrradianceCache::build`]). Public for the sweep, which renders ray-marching
+/// configurations on maps built for another one.
+pub fn build_cache(
+    scene: &Scene,
+    world: &World,
+    maps: &PhotonMaps,
+    progress: &(dyn Fn(&str, u64, u64) + Sync),
+    cancel: Option<&AtomicBool>,
+) -> Result<(IrradianceCache, Counters), cache::Cancelled> {
+    let i = &scene.integrator;
+    match i.estimator {
+        EstimatorKind::Conventional => {
+            let est = Conventional::of(i);
+            IrradianceCache::build(scene, world, maps, &est, progress, cancel)
+        }
+        _ => {
+            let est = Beam { kernel: i.kernel };
+            IrradianceCache::build(scene, world, maps, &est, progress, cancel)
+        }
     }
 }
 

@@ -12,6 +12,10 @@ pub enum Domain {
     Test = 5,
     /// Final-gather rays (their streams are split from a camera sample's).
     Gather = 6,
+    /// The irradiance cache's pre-pass camera paths (one per pixel).
+    CachePass = 7,
+    /// The gather rays of irradiance cache records (one stream per record and ray).
+    CacheGather = 8,
 }
 
 /// PCG32 (O'Neill 2014, XSH-RR output on a 64-bit LCG).

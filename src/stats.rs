@@ -49,8 +49,18 @@ pub struct Stats {
     pub estimated_bytes: u64,
     /// `integrator.final_gather` (photon-map estimators; 0 = the direct read).
     pub final_gather: u32,
-    /// Final-gather rays traced (also counted in `rays_traced`).
+    /// Final-gather rays traced (also counted in `rays_traced`), the cache's included.
     pub gather_rays: u64,
+    /// Records of the irradiance cache (0 without one).
+    pub cache_records: u64,
+    /// Rays and gather rays of the cache's pre-pass (also counted in `rays_traced` and
+    /// `gather_rays`).
+    pub cache_rays: u64,
+    /// First diffuse hits that no cache record reached (they read the surface map).
+    pub cache_misses: u64,
+    /// The pre-pass's counters, added to the render's.
+    #[serde(skip)]
+    cache_counters: Counters,
 }
 
 impl Stats {
@@ -102,6 +112,10 @@ impl Stats {
             estimated_bytes: plan.estimated_bytes,
             final_gather: scene.integrator.final_gather,
             gather_rays: 0,
+            cache_records: 0,
+            cache_rays: 0,
+            cache_misses: 0,
+            cache_counters: Counters::default(),
         }
     }
 
@@ -113,7 +127,18 @@ impl Stats {
         }
     }
 
+    /// The irradiance cache's size and the work of its pre-pass, `c`.
+    pub fn set_cache(&mut self, records: usize, c: &Counters) {
+        self.cache_records = records as u64;
+        self.cache_rays = c.rays;
+        self.cache_counters = *c;
+    }
+
+    /// The render's work `c` (the cache's pre-pass, if any, added to it).
     pub fn set_counters(&mut self, c: &Counters, camera_samples: u64) {
+        let mut c = *c;
+        c += self.cache_counters;
+        let c = &c;
         self.rays_traced = c.rays;
         self.photon_discs_gathered = c.photons_gathered;
         self.camera_samples = camera_samples;
@@ -123,6 +148,7 @@ impl Stats {
         self.nodes_visited_per_segment_mean = c.nodes_visited as f64 / segs;
         self.non_finite_samples = c.non_finite_samples;
         self.gather_rays = c.gather_rays;
+        self.cache_misses = c.cache_misses;
     }
 
     pub fn to_json(&self) -> String {

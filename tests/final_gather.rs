@@ -110,10 +110,50 @@ fn a_glowing_closed_box_has_its_closed_form_radiance() {
     }
 }
 
+/// With the irradiance cache (`integrator.irradiance_cache`, src/estimate/cache.rs) the
+/// furnace keeps its closed form: every record there holds the same irradiance, so this
+/// checks the records' depth rules and the interpolation's normalisation (a weight counted
+/// twice or a record of the wrong depth would be off by a bounce, 6.7% or 14%). Measured over
+/// seeds 1-4 at 256 rays per record: within +-0.6% at `max_depth` 3 (at 64 rays one seed was
+/// +2.5%: the gather hits' next-event estimation near the walls' edges is heavy-tailed, and
+/// here 64 records serve the whole image). The gathers are the records' alone, and few first
+/// hits miss every record (they read the surface map, also the closed form).
+#[test]
+fn the_irradiance_cache_keeps_the_furnace_closed_form() {
+    for max_depth in [3u32, 2] {
+        let truth = furnace_truth(max_depth);
+        let depth = max_depth.to_string();
+        let scene = furnace(&[
+            ("render.max_depth", depth.as_str()),
+            ("integrator.final_gather", "256"),
+            ("integrator.irradiance_cache", "0.3"),
+            ("render.seed", "1"),
+        ]);
+        let out = run(&scene, None);
+        let m = mean(&out.image);
+        assert!(
+            (m / truth - 1.0).abs() < 0.015,
+            "max_depth {max_depth}: mean {m:.4}, truth {truth:.4}"
+        );
+        let s = &out.stats;
+        assert!(s.cache_records > 0);
+        assert_eq!(s.gather_rays, 256 * s.cache_records);
+        assert!(s.cache_misses < 8 * 8 * 8 / 20, "{} misses", s.cache_misses);
+    }
+}
+
 /// Final gathering gives the same image for any thread count and any crop, bit for bit (the
-/// gather rays draw from their pixel sample's split sampler, never from shared state).
+/// gather rays draw from their pixel sample's split sampler, never from shared state), with
+/// and without the irradiance cache (its records are placed by a pre-pass over the whole
+/// image, in a fixed order, and gathered from their own streams).
 #[test]
 fn final_gathering_is_deterministic_across_thread_counts() {
+    for (gather, cache) in [("4", "0"), ("16", "0.3")] {
+        deterministic_across_threads_and_crops(gather, cache);
+    }
+}
+
+fn deterministic_across_threads_and_crops(gather: &str, cache: &str) {
     let scene = load(
         "smoky-box.toml",
         &[
@@ -122,7 +162,8 @@ fn final_gathering_is_deterministic_across_thread_counts() {
             ("render.spp", "2"),
             ("integrator.volume_photons", "5000"),
             ("integrator.surface_photons", "5000"),
-            ("integrator.final_gather", "4"),
+            ("integrator.final_gather", gather),
+            ("integrator.irradiance_cache", cache),
         ],
     );
     let a = run(&scene, Some(1)).image;
@@ -190,7 +231,9 @@ fn lower_relmse(test: &Image, reference: &[glam::DVec3], w: usize) -> f64 {
 /// gather segment, where no photons lie beyond. A missing or doubled bounce would shift the
 /// mean by more than 10% (the indirect light is over a third of it). The relMSE over those
 /// rows (seeds 1 and 2, each against the reference, whose own noise is 2.0e-3 of it): gathered
-/// 4.5e-3 and 4.2e-3, direct 4.9e-3 and 4.4e-3 at equal camera samples.
+/// 4.5e-3 and 4.2e-3, direct 4.9e-3 and 4.4e-3 at equal camera samples. The irradiance
+/// cache (64 rays per record, a = 0.3) is held to the same bounds: its mean to the
+/// gathered one's, its relMSE below the direct read's.
 #[test]
 fn final_gathering_converges_to_path_in_the_smoky_box() {
     let photons = [
@@ -220,7 +263,7 @@ fn final_gathering_converges_to_path_in_the_smoky_box() {
         .map(|p| p.element_sum())
         .sum::<f64>()
         / (3 * (reference.len() - 5 * w)) as f64;
-    let (mut gathered_err, mut direct_err) = (0.0, 0.0);
+    let (mut gathered_err, mut direct_err, mut cached_err) = (0.0, 0.0, 0.0);
     for seed in [1u64, 2] {
         let seed = seed.to_string();
         let mut over = photons.to_vec();
@@ -230,6 +273,17 @@ fn final_gathering_converges_to_path_in_the_smoky_box() {
         over.pop();
         over.push(("integrator.final_gather", "0"));
         let direct = run(&smoky_box(&over), None).image;
+        over.pop();
+        over.push(("integrator.final_gather", "64"));
+        over.push(("integrator.irradiance_cache", "0.3"));
+        let cached = run(&smoky_box(&over), None).image;
+        let c = lower_mean(&cached) / truth - 1.0;
+        assert!(
+            c.abs() < 0.035,
+            "seed {seed}: cached mean off by {:.2}%",
+            100.0 * c
+        );
+        cached_err += lower_relmse(&cached, &reference, w);
         let (g, d) = (
             lower_mean(&gathered) / truth - 1.0,
             lower_mean(&direct) / truth - 1.0,
@@ -248,6 +302,12 @@ fn final_gathering_converges_to_path_in_the_smoky_box() {
         direct_err += lower_relmse(&direct, &reference, w);
     }
     // The margin is about the reference's own noise, so this is the strict order only.
+    assert!(
+        cached_err < direct_err,
+        "relMSE cached {:.3e}, direct {:.3e}",
+        cached_err / 2.0,
+        direct_err / 2.0
+    );
     assert!(
         gathered_err < direct_err,
         "relMSE gathered {:.3e}, direct {:.3e}",

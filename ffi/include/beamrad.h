@@ -40,6 +40,7 @@
  *   volume_photons, surface_photons      0 .. 4294967295 (a larger uint64_t is refused,
  *   k                                    1 .. 4294967295  and the message shows its value)
  *   final_gather                         0 .. 4096 (beamrad_scene_set_final_gather)
+ *   irradiance_cache                     0 .. 1, 0 = off (beamrad_scene_set_irradiance_cache)
  *   seed                                 any uint64_t
  *   Media per scene                      at most 65536 (photons record theirs in 16 bits)
  *   Mesh vertex_count, triangle_count    1 .. 4294967295 (Embree's 32-bit ids)
@@ -276,7 +277,8 @@ beamrad_error beamrad_scene_set_camera(beamrad_scene* scene, const float from[3]
                                        const float to[3], const float up[3], float fov_deg);
 
 /* Optional (default: beamrad_integrator_settings_default()). Keeps the final-gather count
- * set by beamrad_scene_set_final_gather. */
+ * and the irradiance cache set by beamrad_scene_set_final_gather and
+ * beamrad_scene_set_irradiance_cache. */
 beamrad_error beamrad_scene_set_integrator(beamrad_scene* scene,
                                            const beamrad_integrator_settings* settings);
 
@@ -285,6 +287,13 @@ beamrad_error beamrad_scene_set_integrator(beamrad_scene* scene,
  * map there directly. A call of its own so that beamrad_integrator_settings keeps its layout;
  * beamrad_scene_set_integrator leaves it as it is. Default: the scene file's default. */
 beamrad_error beamrad_scene_set_final_gather(beamrad_scene* scene, uint32_t final_gather);
+
+/* Optional: the scene file's integrator.irradiance_cache, Ward's error bound a in [0, 1]: the
+ * final gathers (of final_gather rays each) are made at points placed by a pre-pass over the
+ * image and shared by the first hits within their reach; 0 (the default) gathers at every
+ * camera sample. Needs final_gather > 0 (BEAMRAD_ERROR_SCENE otherwise; set the
+ * gather count first). A call of its own, kept by beamrad_scene_set_integrator. */
+beamrad_error beamrad_scene_set_irradiance_cache(beamrad_scene* scene, float error);
 
 /* A named material. `reflectance` (float[3], in [0, 1]) for DIFFUSE and MIRROR, may be NULL
  * for DIELECTRIC; `ior` (> 0) for DIELECTRIC, ignored otherwise. Names are unique. */

@@ -237,6 +237,24 @@ impl SceneBuilder {
         Ok(())
     }
 
+    /// `beamrad_scene_set_irradiance_cache`'s value, checked with the `[integrator]` rules.
+    pub fn set_irradiance_cache(&mut self, irradiance_cache: f32) -> Result<(), SceneError> {
+        let integrator = IntegratorSettings {
+            irradiance_cache,
+            ..self.integrator.clone()
+        };
+        let mut p = skeleton();
+        p.integrator = integrator.clone();
+        probe(
+            p,
+            "integrator",
+            "integrator",
+            &[("irradiance_cache", "error")],
+        )?;
+        self.integrator = integrator;
+        Ok(())
+    }
+
     /// `beamrad_scene_add_material`: checked with the `[[material]]` rules and against the
     /// names added so far.
     pub fn add_material(&mut self, material: MaterialDesc) -> Result<(), SceneError> {
@@ -418,6 +436,7 @@ impl SceneBuilder {
         t["backend"] = value(i.backend.name());
         t["path_spp"] = count(i.path_spp.into());
         t["final_gather"] = count(i.final_gather.into());
+        t["irradiance_cache"] = value(f64::from(i.irradiance_cache));
         t["kernel"] = value(i.kernel.name());
         t["radius_rule"] = value(i.radius_rule.name());
         t["sampler"] = value(match i.sampler {

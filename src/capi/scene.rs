@@ -372,13 +372,17 @@ pub unsafe extern "C" fn beamrad_scene_set_integrator(
             radius_rule: IntegratorSettings::default().radius_rule,
             sampler: IntegratorSettings::default().sampler,
             photon_sampler: IntegratorSettings::default().photon_sampler,
-            // Its own call (beamrad_scene_set_final_gather), kept across this one.
+            // Their own calls (beamrad_scene_set_final_gather and
+            // beamrad_scene_set_irradiance_cache), kept across this one.
             final_gather: IntegratorSettings::default().final_gather,
+            irradiance_cache: IntegratorSettings::default().irradiance_cache,
         };
         scene.edit(|b| {
-            let final_gather = b.integrator.final_gather;
+            let (final_gather, irradiance_cache) =
+                (b.integrator.final_gather, b.integrator.irradiance_cache);
             Ok(b.set_integrator(IntegratorSettings {
                 final_gather,
+                irradiance_cache,
                 ..integrator
             })?)
         })
@@ -398,6 +402,23 @@ pub unsafe extern "C" fn beamrad_scene_set_final_gather(
     guard(|| {
         let scene = get_handle(scene)?;
         scene.edit(|b| Ok(b.set_final_gather(final_gather)?))
+    })
+}
+
+/// `beamrad_scene_set_irradiance_cache`: `integrator.irradiance_cache` (Ward's error bound
+/// `a` in `[0, 1]`, 0 = no cache; needs `final_gather > 0`), a call of its own like
+/// `beamrad_scene_set_final_gather`.
+///
+/// # Safety
+/// `scene` is NULL or live.
+#[no_mangle]
+pub unsafe extern "C" fn beamrad_scene_set_irradiance_cache(
+    scene: *mut SceneHandle,
+    error: f32,
+) -> ErrorCode {
+    guard(|| {
+        let scene = get_handle(scene)?;
+        scene.edit(|b| Ok(b.set_irradiance_cache(error)?))
     })
 }
 

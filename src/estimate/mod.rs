@@ -3,6 +3,7 @@
 
 pub mod analytic;
 pub mod beam;
+pub mod cache;
 pub mod conventional;
 pub mod equiangular;
 pub mod gather;
@@ -28,6 +29,8 @@ pub struct Counters {
     pub non_finite_samples: u64,
     /// Final-gather rays traced (each also counted in `rays`).
     pub gather_rays: u64,
+    /// First diffuse hits that found no irradiance-cache record and read the surface map.
+    pub cache_misses: u64,
 }
 
 impl std::ops::AddAssign for Counters {
@@ -39,5 +42,6 @@ impl std::ops::AddAssign for Counters {
         self.max_gathered = self.max_gathered.max(o.max_gathered);
         self.non_finite_samples += o.non_finite_samples;
         self.gather_rays += o.gather_rays;
+        self.cache_misses += o.cache_misses;
     }
 }

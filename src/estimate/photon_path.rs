@@ -23,34 +23,46 @@
 //! With `N = 0` the first diffuse hit reads all the surface photons directly (the direct
 //! read): the same paths, each counted once, estimated by the photon density at `x1`.
 
-use crate::material::Transport;
+use crate::material::{Bsdf, Transport};
 use crate::math::{Ray, Rgb};
 use crate::sampler::Sampler;
 use crate::scene::IntegratorSettings;
 use crate::world::World;
 
+use super::cache::IrradianceCache;
 use super::gather::final_gather;
 use super::maps::PhotonMaps;
 use super::surface::{direct_light, indirect_from_photons, Mis, SurfacePhotons};
 use super::Counters;
 
 /// How the photon-map estimators shade diffuse surfaces.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub struct SurfaceShading {
+#[derive(Clone, Copy, Debug)]
+pub struct SurfaceShading<'a> {
     /// Nearest surface photons per radiance estimate (`integrator.k`).
     pub k: usize,
     /// Gather rays at the first diffuse hit of a camera path; 0 = read the surface photon
     /// map there directly (`integrator.final_gather`).
     pub final_gather: u32,
+    /// Where the first diffuse hit takes its final gather from when `final_gather > 0`: the
+    /// cached gathers near it ([`IrradianceCache`]), or `None` for rays of its own.
+    pub cache: Option<&'a IrradianceCache>,
 }
 
-impl SurfaceShading {
-    /// The scene's settings.
-    pub fn of(i: &IntegratorSettings) -> SurfaceShading {
+impl SurfaceShading<'static> {
+    /// The scene's settings, gathering without a cache.
+    pub fn of(i: &IntegratorSettings) -> SurfaceShading<'static> {
         SurfaceShading {
             k: i.k,
             final_gather: i.final_gather,
+            cache: None,
         }
+    }
+}
+
+impl<'a> SurfaceShading<'a> {
+    /// The same settings, gathering from `cache` where it has records.
+    pub fn with_cache(self, cache: Option<&'a IrradianceCache>) -> SurfaceShading<'a> {
+        SurfaceShading { cache, ..self }
     }
 }
 
@@ -104,6 +116,27 @@ pub fn photon_path_radiance(
     )
 }
 
+/// What a gather ray leaving after `events` camera events returns: the medium's in-scattered
+/// radiance along it by `volume`, with the transmittance, and the light leaving the surface
+/// it lands on, never emission (the module doc's split). Shared by the per-sample gather and
+/// the records of the [`IrradianceCache`].
+pub fn gather_radiance(
+    world: &World,
+    maps: &PhotonMaps,
+    volume: &impl VolumeEstimate,
+    ray: Ray,
+    events: u32,
+    max_depth: u32,
+    shading: SurfaceShading,
+    sampler: &mut Sampler,
+    c: &mut Counters,
+) -> Rgb {
+    let leg = Leg::Gather;
+    follow(
+        world, maps, volume, ray, events, max_depth, shading, leg, sampler, c,
+    )
+}
+
 /// The radiance arriving along `ray` after `events` events of the path so far, as the module
 /// doc splits it between the camera and gather legs.
 fn follow(
@@ -145,11 +178,21 @@ fn follow(
         let wo = -ray.dir;
         if bsdf.is_diffuse() {
             let direct = direct_light(world, h.p, h.ng, h.ns, wo, &bsdf, Mis::Off, sampler, c);
-            let gathers = match leg {
+            let mut gathers = match leg {
                 Leg::Camera => shading.final_gather,
                 Leg::Gather => 0,
             };
-            let which = if gathers > 0 {
+            // The cache's gather near `x1`, or (no record reaches) the direct read there.
+            let mut cached = None;
+            if let (Some(cache), true) = (shading.cache, gathers > 0 && events < max_depth) {
+                let n = if wo.dot(h.ns) < 0.0 { -h.ns } else { h.ns };
+                cached = cache.lookup(h.p, n, events);
+                if cached.is_none() {
+                    c.cache_misses += 1;
+                }
+                gathers = 0;
+            }
+            let which = if gathers > 0 || cached.is_some() {
                 SurfacePhotons::Caustic
             } else {
                 SurfacePhotons::All
@@ -179,22 +222,14 @@ fn follow(
                     sampler,
                     |r, s| {
                         c.gather_rays += 1;
-                        follow(
-                            world,
-                            maps,
-                            volume,
-                            r,
-                            events,
-                            max_depth,
-                            shading,
-                            Leg::Gather,
-                            s,
-                            c,
-                        )
+                        gather_radiance(world, maps, volume, r, events, max_depth, shading, s, c)
                     },
                 )
             } else {
-                Rgb::ZERO
+                match (cached, bsdf) {
+                    (Some(e), Bsdf::Diffuse { reflectance }) => reflectance * e,
+                    _ => Rgb::ZERO,
+                }
             };
             radiance += beta * (direct + photons + gathered);
             break;

@@ -175,6 +175,10 @@ pub struct IntegratorSettings {
     /// Final-gather rays at the first diffuse hit of a camera path (photon-map estimators);
     /// 0 = read the surface photon map there directly. See [`crate::estimate::gather`].
     pub final_gather: u32,
+    /// Ward's error bound `a` of the irradiance cache that shares final gathers between
+    /// nearby first hits; 0 = no cache, every camera sample gathers. See
+    /// [`crate::estimate::cache`].
+    pub irradiance_cache: f32,
     pub kernel: Kernel,
     /// How adaptive radii (`radius = 0`) follow the k nearest photons.
     pub radius_rule: RadiusRule,
@@ -196,6 +200,7 @@ impl Default for IntegratorSettings {
             backend: Backend::Bbh,
             path_spp: 64,
             final_gather: 0,
+            irradiance_cache: 0.0,
             kernel: Kernel::Constant,
             radius_rule: RadiusRule::Knn,
             sampler: SampleSequence::QuasiRandom,

@@ -314,9 +314,10 @@ fn parse_integrator(t: &Tbl<'_>) -> Result<IntegratorSettings> {
         "sampler",
         "photon_sampler",
         "final_gather",
+        "irradiance_cache",
     ])?;
     let d = IntegratorSettings::default();
-    Ok(IntegratorSettings {
+    let settings = IntegratorSettings {
         estimator: t.opt("estimator", d.estimator, |f| {
             f.choice(
                 "estimator",
@@ -352,6 +353,12 @@ fn parse_integrator(t: &Tbl<'_>) -> Result<IntegratorSettings> {
         path_spp: t.opt("path_spp", d.path_spp, |f| f.u32_in(1, u32::MAX))?,
         final_gather: t.opt("final_gather", d.final_gather, |f| {
             f.u32_in(0, MAX_FINAL_GATHER)
+        })?,
+        irradiance_cache: t.opt("irradiance_cache", d.irradiance_cache, |f| {
+            f.f32_where(
+                |a| (0.0..=1.0).contains(&a),
+                "must be in [0, 1] (0 = no cache)",
+            )
         })?,
         kernel: t.opt("kernel", d.kernel, |f| {
             f.choice(
@@ -390,7 +397,15 @@ fn parse_integrator(t: &Tbl<'_>) -> Result<IntegratorSettings> {
                 ],
             )
         })?,
-    })
+    };
+    if settings.irradiance_cache > 0.0 && settings.final_gather == 0 {
+        return Err(t.error(
+            "irradiance_cache",
+            "caches final gathers, so it needs `integrator.final_gather` > 0 (the gather \
+             rays of each cache record)",
+        ));
+    }
+    Ok(settings)
 }
 
 fn parse_scene_table(t: &Tbl<'_>, media: &[MediumDesc]) -> Result<Option<usize>> {
