@@ -18,7 +18,7 @@ pub fn describe(scene: &Scene, plan: &Plan) -> String {
     );
     let _ = writeln!(
         s,
-        "estimator  {} (backend {}, k {}, radius {}, step {}, kernel {}, path_spp {}, final_gather {})",
+        "estimator  {} (backend {}, k {}, radius {}, step {}, kernel {}, path_spp {}, final_gather {}, irradiance_cache {})",
         i.estimator.name(),
         i.backend.name(),
         i.k,
@@ -30,7 +30,8 @@ pub fn describe(scene: &Scene, plan: &Plan) -> String {
         i.step,
         i.kernel.name(),
         i.path_spp,
-        i.final_gather
+        i.final_gather,
+        i.irradiance_cache
     );
     let _ = writeln!(
         s,

@@ -16,6 +16,15 @@ use beamrad::plan::Plan;
 use beamrad::render::{render_region, RenderError, RenderOptions};
 use beamrad::scene::{self, Format, Loaded, Override};
 
+/// `println!` for a command's output on stdout, except that a closed pipe (`beamrad compare a b
+/// | head -1`) ends the output quietly: `println!` panics there, with a backtrace.
+macro_rules! say {
+    ($($arg:tt)*) => {{
+        use std::io::Write as _;
+        let _ = writeln!(std::io::stdout(), $($arg)*);
+    }};
+}
+
 #[derive(Parser)]
 #[command(
     name = "beamrad",
@@ -556,16 +565,16 @@ fn cmd_compare(
         ))
     })?;
     if json {
-        println!(
+        say!(
             "{}",
             serde_json::to_string(&e).map_err(|e| internal(e.to_string()))?
         );
     } else {
-        println!("rmse     {:.6e}", e.rmse);
-        println!("relmse   {:.6e}", e.relmse);
-        println!("mae      {:.6e}", e.mae);
-        println!("max_abs  {:.6e}", e.max_abs);
-        println!("bias     {:+.4}%", 100.0 * e.relative_bias);
+        say!("rmse     {:.6e}", e.rmse);
+        say!("relmse   {:.6e}", e.relmse);
+        say!("mae      {:.6e}", e.mae);
+        say!("max_abs  {:.6e}", e.max_abs);
+        say!("bias     {:+.4}%", 100.0 * e.relative_bias);
     }
     Ok(())
 }
@@ -616,7 +625,7 @@ fn cmd_bench(
         other => internal(other.to_string()),
     })?;
     if json {
-        println!(
+        say!(
             "{}",
             serde_json::to_string_pretty(&report).map_err(|e| internal(e.to_string()))?
         );

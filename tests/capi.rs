@@ -1280,6 +1280,14 @@ fn each_call_is_checked_at_once_and_a_refused_item_is_not_added() {
         ok(scene::beamrad_scene_set_final_gather(s, 4));
         // Kept across a later beamrad_scene_set_integrator (its struct has no such field).
         ok(scene::beamrad_scene_set_integrator(s, &integrator));
+        expect_error(
+            scene::beamrad_scene_set_irradiance_cache(s, 1.5),
+            Scene,
+            "`integrator.irradiance_cache`: must be in [0, 1] (0 = no cache), found 1.5 (argument `error`)",
+        );
+        ok(scene::beamrad_scene_set_irradiance_cache(s, 0.3));
+        ok(scene::beamrad_scene_set_integrator(s, &integrator));
+        ok(scene::beamrad_scene_set_irradiance_cache(s, 0.0));
         ok(scene::beamrad_scene_set_final_gather(s, 0));
 
         // What needs the whole scene, each fixable by a later call (in the parser's order).

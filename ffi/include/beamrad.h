@@ -291,8 +291,8 @@ beamrad_error beamrad_scene_set_final_gather(beamrad_scene* scene, uint32_t fina
 /* Optional: the scene file's integrator.irradiance_cache, Ward's error bound a in [0, 1]: the
  * final gathers (of final_gather rays each) are made at points placed by a pre-pass over the
  * image and shared by the first hits within their reach; 0 (the default) gathers at every
- * camera sample. Needs final_gather > 0 (BEAMRAD_ERROR_SCENE otherwise; set the
- * gather count first). A call of its own, kept by beamrad_scene_set_integrator. */
+ * camera sample; with final_gather = 0 it does nothing. A call of its own, kept by
+ * beamrad_scene_set_integrator. */
 beamrad_error beamrad_scene_set_irradiance_cache(beamrad_scene* scene, float error);
 
 /* A named material. `reflectance` (float[3], in [0, 1]) for DIFFUSE and MIRROR, may be NULL

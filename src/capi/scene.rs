@@ -406,7 +406,7 @@ pub unsafe extern "C" fn beamrad_scene_set_final_gather(
 }
 
 /// `beamrad_scene_set_irradiance_cache`: `integrator.irradiance_cache` (Ward's error bound
-/// `a` in `[0, 1]`, 0 = no cache; needs `final_gather > 0`), a call of its own like
+/// `a` in `[0, 1]`, 0 = no cache; nothing without `final_gather > 0`), a call of its own like
 /// `beamrad_scene_set_final_gather`.
 ///
 /// # Safety

@@ -398,13 +398,9 @@ fn parse_integrator(t: &Tbl<'_>) -> Result<IntegratorSettings> {
             )
         })?,
     };
-    if settings.irradiance_cache > 0.0 && settings.final_gather == 0 {
-        return Err(t.error(
-            "irradiance_cache",
-            "caches final gathers, so it needs `integrator.final_gather` > 0 (the gather \
-             rays of each cache record)",
-        ));
-    }
+    // `irradiance_cache` with `final_gather = 0` is no error: it caches gathers, and there
+    // are none (the plan says so), so `--set integrator.final_gather=0` alone turns a scene's
+    // gathering off.
     Ok(settings)
 }
 

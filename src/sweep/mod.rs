@@ -26,7 +26,10 @@ use crate::compare::{compare, CompareError};
 use crate::estimate::conventional::Conventional;
 use crate::estimate::photon_path::{photon_path_radiance, SurfaceShading};
 use crate::image::{Image, ImageError};
-use crate::render::{check_march, render_pixels, Prepared, RenderError, RenderOptions};
+use crate::plan::Plan;
+use crate::render::{
+    build_cache, check_march, render_pixels, Prepared, RenderError, RenderOptions,
+};
 use crate::scene::{EstimatorKind, Override, Scene, SceneError};
 
 /// Why a sweep as a whole could not run (a single configuration's failure is only a row).
@@ -237,7 +240,13 @@ fn render_config(
     if cache.as_ref().map(|c| &c.key) != Some(&key) {
         *cache = None;
         let (t, cpu) = (Instant::now(), process_cpu_seconds());
-        let prepared = Prepared::new(scene.clone(), options).map_err(|e| format!("error: {e}"))?;
+        // A ray-marching row gathers its irradiance cache with its own step, at render time
+        // (below), so the shared maps are built without one.
+        let mut build = scene.clone();
+        if build.integrator.estimator == EstimatorKind::Conventional {
+            build.integrator.irradiance_cache = 0.0;
+        }
+        let prepared = Prepared::new(build, options).map_err(|e| format!("error: {e}"))?;
         *cache = Some(Cached {
             key,
             prepared,
@@ -261,7 +270,20 @@ fn render_config(
             let maps = p.maps().ok_or("error: no photon maps were built")?;
             check_march(&scene, p.world(), maps, p.threads())
                 .map_err(|e| format!("refused: {e}"))?;
-            let (max_depth, shading) = (scene.render.max_depth, SurfaceShading::of(i));
+            let cache = if Plan::new(&scene).runs("irradiance_cache") {
+                let progress = |name: &str, done: u64, total: u64| {
+                    if let Some(f) = options.progress {
+                        f(name, done, total);
+                    }
+                };
+                let built = pool
+                    .install(|| build_cache(&scene, p.world(), maps, &progress, options.cancel));
+                Some(built.map_err(|_| "error: cancelled".to_string())?.0)
+            } else {
+                None
+            };
+            let max_depth = scene.render.max_depth;
+            let shading = SurfaceShading::of(i).with_cache(cache.as_ref());
             pool.install(|| {
                 render_pixels(&scene, scene.render.spp, options, |ray, sampler, c| {
                     photon_path_radiance(p.world(), maps, &est, ray, max_depth, shading, sampler, c)
