@@ -75,12 +75,15 @@ fn stored_power_per_depth_follows_the_albedo() {
 
 #[test]
 fn thread_count_changes_neither_the_maps_nor_the_image() {
+    // The scene's irradiance cache stays on, with 16 rays per record instead of its 128: the
+    // records' gathers (marching ones for `conventional`) were most of this test's time.
     let small = [
         ("render.width", "24"),
         ("render.height", "24"),
         ("integrator.volume_photons", "30000"),
         ("integrator.surface_photons", "20000"),
         ("integrator.path_spp", "4"),
+        ("integrator.final_gather", "16"),
     ];
     for (est, backend) in [
         ("path", "bbh"),

@@ -22,6 +22,11 @@
 //!
 //! With `N = 0` the first diffuse hit reads all the surface photons directly (the direct
 //! read): the same paths, each counted once, estimated by the photon density at `x1`.
+//!
+//! With an [`IrradianceCache`] (`integrator.irradiance_cache > 0`) the gather rays are not
+//! traced per camera sample: `x1` takes `rho E(x1)` from the cache's records of the same
+//! camera depth, each the mean of `N` gather rays followed exactly as above, or, where no
+//! record reaches, the direct read (all the surface photons at `x1`).
 
 use crate::material::{Bsdf, Transport};
 use crate::math::{Ray, Rgb};
