@@ -816,3 +816,36 @@ fn sweep_refuses_a_reference_spp_it_cannot_use() {
         assert!(!dir.path().join("sweep-lit-plane").exists(), "{args:?}");
     }
 }
+
+/// `beamrad compare a b | head -1`: the reader closes the pipe before beamrad has written (it
+/// is still loading the images), and beamrad ends quietly with success, not with
+/// `println!`'s panic and backtrace (which it did).
+#[test]
+fn output_into_a_closed_pipe_ends_quietly() {
+    let dir = tempfile::tempdir().unwrap();
+    let scene = scenes().join("lit-plane.toml");
+    let args = [
+        "render",
+        scene.to_str().unwrap(),
+        "--set",
+        "render.width=4",
+        "--set",
+        "render.height=4",
+        "-o",
+        "a.pfm",
+        "--quiet",
+    ];
+    let o = beamrad(&args, dir.path());
+    assert!(o.status.success(), "{}", stderr(&o));
+    let mut child = Command::new(env!("CARGO_BIN_EXE_beamrad"))
+        .args(["compare", "a.pfm", "a.pfm"])
+        .current_dir(dir.path())
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    drop(child.stdout.take());
+    let o = child.wait_with_output().unwrap();
+    assert!(o.status.success(), "{:?}: {}", o.status, stderr(&o));
+    assert!(o.stderr.is_empty(), "{}", stderr(&o));
+}

@@ -482,7 +482,9 @@ pub fn markdown(cx: &ReportContext, rows: &[Row]) -> String {
     let _ = writeln!(
         s,
         "Means over seeds; times in seconds (build = photon tracing, kD-trees, radii, \
-         hierarchy; total = build + render, wall clock; CPU = user + system of both, all \
+         hierarchy and, for the beam, the irradiance cache when the scene gathers through one \
+         (ray marching builds its cache in its render time, with its own step); total = \
+         build + render, wall clock; CPU = user + system of both, all \
          threads, what the comparisons below use: a shared machine's load moves it far less). \
          rel bias² = mean relMSE - rel variance (the variance of one render over \
          seeds) - the reference's noise, when two or more seeds finished (it can come out \
