@@ -75,7 +75,7 @@ fn stored_power_per_depth_follows_the_albedo() {
 
 #[test]
 fn thread_count_changes_neither_the_maps_nor_the_image() {
-    // The scene's irradiance cache stays on, with 16 rays per record instead of its 128: the
+    // The scene's irradiance cache stays on, with 16 rays per record instead of its 64: the
     // records' gathers (marching ones for `conventional`) were most of this test's time.
     let small = [
         ("render.width", "24"),

@@ -20,7 +20,7 @@
 //! `spp N` gather rays of a pixel are one stratified set. That alone does not lower the relMSE
 //! at equal time; the irradiance cache ([`super::cache`], `integrator.irradiance_cache`) does,
 //! by making one gather per record of a deterministic pre-pass and sharing it between the
-//! pixels around it (0.39x the direct read's relMSE at equal time on the smoky box).
+//! pixels around it (0.40x the direct read's relMSE in 0.81x the time on the smoky box).
 
 use crate::material::{Bsdf, Transport};
 use crate::math::{Ray, Rgb, Vec3};
