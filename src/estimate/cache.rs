@@ -138,15 +138,19 @@ impl IrradianceCache {
         let mut stride = coarsest_stride(w, h);
         let mut first = true;
         loop {
-            let pixels: Vec<(u32, u32)> = (0..h)
-                .step_by(stride as usize)
-                .flat_map(|j| (0..w).step_by(stride as usize).map(move |i| (i, j)))
-                .filter(|&(i, j)| first || i % (2 * stride) != 0 || j % (2 * stride) != 0)
-                .collect();
-            let sites: Vec<Site> = pixels
+            // Row by row, so that no list of the phase's pixels is made (a quarter of a huge
+            // image's at stride 1); rayon's collect keeps the rows' order.
+            let rows: Vec<u32> = (0..h).step_by(stride as usize).collect();
+            let (cache_ref, camera, job) = (&cache, &camera, &job);
+            let sites: Vec<Site> = rows
                 .par_iter()
-                .filter_map(|&(i, j)| first_diffuse_hit(world, &camera, i, j, w, &job))
-                .filter(|s| !cache.covers(s.p, s.n, s.events))
+                .flat_map_iter(|&j| {
+                    (0..w)
+                        .step_by(stride as usize)
+                        .filter(move |&i| first || i % (2 * stride) != 0 || j % (2 * stride) != 0)
+                        .filter_map(move |i| first_diffuse_hit(world, camera, i, j, w, job))
+                        .filter(|s| !cache_ref.covers(s.p, s.n, s.events))
+                })
                 .collect();
             let base = cache.records.len() as u64;
             let done = AtomicU64::new(0);
