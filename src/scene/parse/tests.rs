@@ -694,6 +694,23 @@ fn integrator_checks() {
         "must be in 0..=4096, found 100000",
     );
     expect_err(&with("final_gather = 2.5"), "integrator.final_gather", "");
+    for bad in ["-0.1", "1.5", "nan", "inf"] {
+        expect_err(
+            &with(&format!("irradiance_cache = {bad}")),
+            "integrator.irradiance_cache",
+            "",
+        );
+    }
+    expect_err(
+        &with("irradiance_cache = 2"),
+        "integrator.irradiance_cache",
+        "must be in [0, 1] (0 = no cache), found 2",
+    );
+    expect_err(
+        &with("irradiance_cache = \"yes\""),
+        "integrator.irradiance_cache",
+        "",
+    );
     let err = expect_err(
         &with("estimator = \"bean\""),
         "integrator.estimator",
