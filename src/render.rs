@@ -240,7 +240,7 @@ impl Prepared {
             Some(m) if plan.runs("irradiance_cache") => {
                 let t = Instant::now();
                 let (cache, c) = pool
-                    .install(|| build_cache(&scene, &world, m, &progress, options.cancel))
+                    .install(|| build_cache(&scene, &world, m, options))
                     .map_err(|_| RenderError::Cancelled)?;
                 stats.record_seconds("irradiance_cache", t.elapsed().as_secs_f64());
                 stats.set_cache(cache.len(), &c);
@@ -399,9 +399,14 @@ pub fn build_cache(
     scene: &Scene,
     world: &World,
     maps: &PhotonMaps,
-    progress: &(dyn Fn(&str, u64, u64) + Sync),
-    cancel: Option<&AtomicBool>,
+    options: &RenderOptions,
 ) -> Result<(IrradianceCache, Counters), cache::Cancelled> {
+    let progress = |name: &str, done: u64, total: u64| {
+        if let Some(p) = options.progress {
+            p(name, done, total);
+        }
+    };
+    let (progress, cancel) = (&progress, options.cancel);
     let i = &scene.integrator;
     match i.estimator {
         EstimatorKind::Conventional => {

@@ -212,11 +212,7 @@ impl SceneBuilder {
             ("step", "settings->step"),
             ("path_spp", "settings->path_spp"),
         ];
-        let mut p = skeleton();
-        p.integrator = integrator.clone();
-        probe(p, "integrator", "integrator", &args)?;
-        self.integrator = integrator;
-        Ok(())
+        self.check_integrator(integrator, &args)
     }
 
     /// `beamrad_scene_set_final_gather`'s value, checked with the `[integrator]` rules.
@@ -225,16 +221,7 @@ impl SceneBuilder {
             final_gather,
             ..self.integrator.clone()
         };
-        let mut p = skeleton();
-        p.integrator = integrator.clone();
-        probe(
-            p,
-            "integrator",
-            "integrator",
-            &[("final_gather", "final_gather")],
-        )?;
-        self.integrator = integrator;
-        Ok(())
+        self.check_integrator(integrator, &[("final_gather", "final_gather")])
     }
 
     /// `beamrad_scene_set_irradiance_cache`'s value, checked with the `[integrator]` rules.
@@ -243,14 +230,19 @@ impl SceneBuilder {
             irradiance_cache,
             ..self.integrator.clone()
         };
+        self.check_integrator(integrator, &[("irradiance_cache", "error")])
+    }
+
+    /// Takes `integrator` once it passes the `[integrator]` rules, naming the C argument
+    /// `args` gives for a key in an error ([`probe`]).
+    fn check_integrator(
+        &mut self,
+        integrator: IntegratorSettings,
+        args: &[(&str, &str)],
+    ) -> Result<(), SceneError> {
         let mut p = skeleton();
         p.integrator = integrator.clone();
-        probe(
-            p,
-            "integrator",
-            "integrator",
-            &[("irradiance_cache", "error")],
-        )?;
+        probe(p, "integrator", "integrator", args)?;
         self.integrator = integrator;
         Ok(())
     }

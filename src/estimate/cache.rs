@@ -197,6 +197,12 @@ impl IrradianceCache {
     /// after `events` camera events: the records' weighted mean (module doc), `None` where no
     /// record of the same depth reaches.
     pub fn lookup(&self, p: Vec3, n: Vec3, events: u32) -> Option<Rgb> {
+        let (sum_w, sum_e) = self.weighted(p, n, events);
+        (sum_w > 0.0).then(|| sum_e / sum_w)
+    }
+
+    /// `(sum_i w_i, sum_i w_i E_i)` over the records of depth `events` at `(p, n)`.
+    fn weighted(&self, p: Vec3, n: Vec3, events: u32) -> (f32, Rgb) {
         let (mut sum_w, mut sum_e) = (0.0f32, Rgb::ZERO);
         for &k in self.grid.at(p) {
             let r = &self.records[k as usize];
@@ -206,7 +212,7 @@ impl IrradianceCache {
                 sum_e += r.e * w;
             }
         }
-        (sum_w > 0.0).then(|| sum_e / sum_w)
+        (sum_w, sum_e)
     }
 
     /// Whether the records of depth `events` already weigh [`COVERED`] at `(p, n)`.
@@ -217,15 +223,7 @@ impl IrradianceCache {
     /// own gather noise passes for disagreement. What the ceiling beside the light needed
     /// was the light-distance bound on `R_i` (module doc).
     fn covers(&self, p: Vec3, n: Vec3, events: u32) -> bool {
-        let weight: f32 = self
-            .grid
-            .at(p)
-            .iter()
-            .map(|&k| &self.records[k as usize])
-            .filter(|r| r.events == events)
-            .map(|r| tent(r, p, n, self.a))
-            .sum();
-        weight >= COVERED
+        self.weighted(p, n, events).0 >= COVERED
     }
 }
 

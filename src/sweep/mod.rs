@@ -271,13 +271,7 @@ fn render_config(
             check_march(&scene, p.world(), maps, p.threads())
                 .map_err(|e| format!("refused: {e}"))?;
             let cache = if Plan::new(&scene).runs("irradiance_cache") {
-                let progress = |name: &str, done: u64, total: u64| {
-                    if let Some(f) = options.progress {
-                        f(name, done, total);
-                    }
-                };
-                let built = pool
-                    .install(|| build_cache(&scene, p.world(), maps, &progress, options.cancel));
+                let built = pool.install(|| build_cache(&scene, p.world(), maps, options));
                 Some(built.map_err(|_| "error: cancelled".to_string())?.0)
             } else {
                 None
