@@ -164,6 +164,11 @@ enum Command {
         /// (of an interrupted sweep, or after an update of the report).
         #[arg(long)]
         report_only: bool,
+        /// Render nothing but the reference (or what is missing of it) into the output folder,
+        /// and stop. It is rendered in pieces of minutes, each kept as it is done, so a long
+        /// reference can be built over several runs: the sweep then finds it cached.
+        #[arg(long, conflicts_with_all = ["reference", "report_only"])]
+        reference_only: bool,
         /// Print nothing but errors.
         #[arg(long, short = 'q')]
         quiet: bool,
@@ -288,6 +293,7 @@ fn main() -> ExitCode {
             reference_spp,
             threads,
             report_only,
+            reference_only,
             quiet,
         } => cmd_sweep(
             &scene,
@@ -298,7 +304,7 @@ fn main() -> ExitCode {
             seeds,
             reference_spp,
             threads,
-            report_only,
+            SweepMode::of(report_only, reference_only),
             quiet,
         ),
     };
@@ -639,6 +645,25 @@ fn cmd_bench(
 /// for the smallest sweep; more is a typo.
 const MAX_REFERENCE_SPP: u32 = 1 << 20;
 
+/// What `beamrad sweep` does: everything, only the report, or only the reference.
+#[derive(Clone, Copy, PartialEq, Eq)]
+enum SweepMode {
+    Run,
+    ReportOnly,
+    ReferenceOnly,
+}
+
+impl SweepMode {
+    /// From the two flags, which clap keeps apart.
+    fn of(report_only: bool, reference_only: bool) -> SweepMode {
+        match (report_only, reference_only) {
+            (true, _) => SweepMode::ReportOnly,
+            (_, true) => SweepMode::ReferenceOnly,
+            _ => SweepMode::Run,
+        }
+    }
+}
+
 #[allow(clippy::too_many_arguments)]
 fn cmd_sweep(
     scene_path: &Path,
@@ -649,7 +674,7 @@ fn cmd_sweep(
     seeds: Option<u32>,
     reference_spp: Option<u32>,
     threads: Option<usize>,
-    report_only: bool,
+    mode: SweepMode,
     quiet: bool,
 ) -> Result<(), Failure> {
     use beamrad::sweep::{self, Preset, SceneSource, SweepError, SweepOptions};
@@ -717,7 +742,7 @@ fn cmd_sweep(
             .map_or_else(|| "scene".into(), |s| s.to_string_lossy().into_owned());
         PathBuf::from(format!("sweep-{stem}"))
     });
-    if report_only {
+    if mode == SweepMode::ReportOnly {
         if !out.join("sweep.csv").is_file() {
             return Err(usage(format!(
                 "--report-only: {} has no sweep.csv",
@@ -746,9 +771,39 @@ fn cmd_sweep(
             eprintln!("{s}");
         }
     };
+    let (width, height) = preset.size(&scene);
+    let reference_spp = reference_spp.unwrap_or_else(|| preset.reference_spp(&scene));
+    if mode == SweepMode::ReferenceOnly {
+        std::fs::create_dir_all(&out)
+            .map_err(|e| usage(format!("--out {}: cannot create it: {e}", out.display())))?;
+        let options = RenderOptions {
+            threads,
+            ..Default::default()
+        };
+        let r = sweep::reference::cached_reference(
+            &source,
+            &out,
+            width,
+            height,
+            reference_spp,
+            &options,
+            &log,
+        )
+        .map_err(to_failure)?;
+        if let (Some(n), false) = (r.noise, quiet) {
+            say!(
+                "reference: {} ({}x{}, {} samples per pixel in two halves), its own relMSE {:.3e}",
+                r.path.display(),
+                width,
+                height,
+                n.spp,
+                n.relmse
+            );
+        }
+        return Ok(());
+    }
     let radius = sweep::typical_radius(&source, threads).map_err(to_failure)?;
     let configs = preset.configs(&scene, seeds.unwrap_or(preset.default_seeds()), radius);
-    let (width, height) = preset.size(&scene);
     let on_row = |r: &sweep::Row, i: usize, n: usize| {
         if chatty {
             eprintln!(
@@ -765,7 +820,7 @@ fn cmd_sweep(
         out_dir: out,
         width,
         height,
-        reference_spp: reference_spp.unwrap_or_else(|| preset.reference_spp(&scene)),
+        reference_spp,
         reference,
         threads,
         preset: preset.name().to_string(),

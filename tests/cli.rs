@@ -782,6 +782,96 @@ fn sweep_report_only_rewrites_the_report_from_the_csv_and_names_the_cached_refer
     assert!(out.join("sweep.png").is_file());
 }
 
+/// `sweep --reference-only` renders the reference in pieces and stops; a run with more samples
+/// keeps the pieces it finds and renders only the rest, and the reference is their mean
+/// weighted by samples.
+#[test]
+fn sweep_reference_only_builds_the_reference_in_pieces_and_a_larger_one_reuses_them() {
+    let dir = tempfile::tempdir().unwrap();
+    let scene = scenes().join("lighthouse.toml");
+    let scene = scene.to_str().unwrap();
+    let run = |spp: &str| {
+        let o = beamrad(
+            &[
+                "sweep",
+                scene,
+                "--out",
+                "sw",
+                "--reference-only",
+                "--reference-spp",
+                spp,
+            ],
+            dir.path(),
+        );
+        assert!(o.status.success(), "{}", stderr(&o));
+        String::from_utf8_lossy(&o.stdout).into_owned()
+    };
+    let files = || {
+        let mut v: Vec<String> = std::fs::read_dir(dir.path().join("sw"))
+            .unwrap()
+            .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+            .collect();
+        v.sort();
+        v
+    };
+    let out = run("2");
+    assert!(
+        out.contains("4 samples per pixel in two halves), its own relMSE"),
+        "{out}"
+    );
+    let first = files();
+    assert_eq!(first.len(), 3, "{first:?}");
+    assert!(!first.iter().any(|f| f == "sweep.csv"), "{first:?}");
+    let half0 = first
+        .iter()
+        .find(|f| f.ends_with(".half0.exr"))
+        .unwrap()
+        .clone();
+    let before = std::fs::read(dir.path().join("sw").join(&half0)).unwrap();
+
+    let out = run("6");
+    assert!(out.contains("12 samples per pixel"), "{out}");
+    let all = files();
+    let later: Vec<&String> = all.iter().filter(|f| f.ends_with(".2+4spp.exr")).collect();
+    assert_eq!(later.len(), 2, "{all:?}");
+    // The first pieces were read, not rendered again.
+    assert_eq!(
+        std::fs::read(dir.path().join("sw").join(&half0)).unwrap(),
+        before
+    );
+    let read = |name: &str| beamrad::image::Image::read(&dir.path().join("sw").join(name)).unwrap();
+    let (a0, b0) = (
+        read(&half0),
+        read(later.iter().find(|f| f.contains(".half0.")).unwrap()),
+    );
+    let (a1, b1) = (
+        read(all.iter().find(|f| f.ends_with(".half1.exr")).unwrap()),
+        read(later.iter().find(|f| f.contains(".half1.")).unwrap()),
+    );
+    let whole = read(
+        all.iter()
+            .find(|f| f.contains("-12spp-") && !f.contains(".half"))
+            .unwrap(),
+    );
+    let mut worst = 0.0f32;
+    for i in 0..whole.pixels.len() {
+        for c in 0..3 {
+            let h0 = (2.0 * a0.pixels[i][c] as f64 + 4.0 * b0.pixels[i][c] as f64) / 6.0;
+            let h1 = (2.0 * a1.pixels[i][c] as f64 + 4.0 * b1.pixels[i][c] as f64) / 6.0;
+            let want = (0.5 * (h0 as f32 + h1 as f32)) as f64;
+            worst =
+                worst.max(((whole.pixels[i][c] as f64 - want).abs() / (want.abs() + 1e-6)) as f32);
+        }
+    }
+    assert!(
+        worst < 1e-5,
+        "the reference is not the pieces' weighted mean: {worst}"
+    );
+    // The pieces differ: each has its own seed.
+    assert_ne!(a0.pixels, b0.pixels);
+    assert_ne!(a0.pixels, a1.pixels);
+}
+
 #[test]
 fn sweep_refuses_a_reference_spp_it_cannot_use() {
     let dir = tempfile::tempdir().unwrap();
@@ -807,6 +897,20 @@ fn sweep_refuses_a_reference_spp_it_cannot_use() {
                 "ref.pfm",
             ][..],
             "with --reference it renders none",
+        ),
+        (
+            &["sweep", &scene, "--reference-only", "--report-only"][..],
+            "cannot be used with",
+        ),
+        (
+            &[
+                "sweep",
+                &scene,
+                "--reference-only",
+                "--reference",
+                "ref.pfm",
+            ][..],
+            "cannot be used with",
         ),
     ] {
         let o = beamrad(args, dir.path());
