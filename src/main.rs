@@ -169,6 +169,12 @@ enum Command {
         /// reference can be built over several runs: the sweep then finds it cached.
         #[arg(long, conflicts_with_all = ["reference", "report_only"])]
         reference_only: bool,
+        /// Render nothing but what the reference lacks: measure the renders the sweep kept in
+        /// the output folder (renders/*.exr) again, against the reference of --reference-spp
+        /// samples (or --reference), and rewrite sweep.csv, sweep.md and sweep.png. The times
+        /// stay those measured; the errors are new.
+        #[arg(long, conflicts_with_all = ["report_only", "reference_only"])]
+        rescore: bool,
         /// Print nothing but errors.
         #[arg(long, short = 'q')]
         quiet: bool,
@@ -294,6 +300,7 @@ fn main() -> ExitCode {
             threads,
             report_only,
             reference_only,
+            rescore,
             quiet,
         } => cmd_sweep(
             &scene,
@@ -304,7 +311,7 @@ fn main() -> ExitCode {
             seeds,
             reference_spp,
             threads,
-            SweepMode::of(report_only, reference_only),
+            SweepMode::of(report_only, reference_only, rescore),
             quiet,
         ),
     };
@@ -645,20 +652,23 @@ fn cmd_bench(
 /// for the smallest sweep; more is a typo.
 const MAX_REFERENCE_SPP: u32 = 1 << 20;
 
-/// What `beamrad sweep` does: everything, only the report, or only the reference.
+/// What `beamrad sweep` does: everything, only the report, only the reference, or measure
+/// the kept renders against the reference again.
 #[derive(Clone, Copy, PartialEq, Eq)]
 enum SweepMode {
     Run,
     ReportOnly,
     ReferenceOnly,
+    Rescore,
 }
 
 impl SweepMode {
-    /// From the two flags, which clap keeps apart.
-    fn of(report_only: bool, reference_only: bool) -> SweepMode {
-        match (report_only, reference_only) {
-            (true, _) => SweepMode::ReportOnly,
-            (_, true) => SweepMode::ReferenceOnly,
+    /// From the three flags, which clap keeps apart.
+    fn of(report_only: bool, reference_only: bool, rescore: bool) -> SweepMode {
+        match (report_only, reference_only, rescore) {
+            (true, _, _) => SweepMode::ReportOnly,
+            (_, true, _) => SweepMode::ReferenceOnly,
+            (_, _, true) => SweepMode::Rescore,
             _ => SweepMode::Run,
         }
     }
@@ -679,9 +689,10 @@ fn cmd_sweep(
 ) -> Result<(), Failure> {
     use beamrad::sweep::{self, Preset, SceneSource, SweepError, SweepOptions};
     let to_failure = |e: SweepError| match e {
-        SweepError::Scene(_) | SweepError::Image(_) | SweepError::Compare(_) => {
-            usage(e.to_string())
-        }
+        SweepError::Scene(_)
+        | SweepError::Image(_)
+        | SweepError::Compare(_)
+        | SweepError::Reference(_) => usage(e.to_string()),
         other => internal(other.to_string()),
     };
     let preset: Preset = preset.parse().map_err(usage)?;
@@ -798,6 +809,54 @@ fn cmd_sweep(
                 height,
                 n.spp,
                 n.relmse
+            );
+        }
+        return Ok(());
+    }
+    if mode == SweepMode::Rescore {
+        if !out.join("sweep.csv").is_file() {
+            return Err(usage(format!(
+                "--rescore: {} has no sweep.csv",
+                out.display()
+            )));
+        }
+        let r = match &reference {
+            Some(path) => sweep::Reference {
+                image: Image::read(path).map_err(|e| usage(e.to_string()))?,
+                estimator: None,
+                noise: None,
+                path: path.clone(),
+            },
+            None => sweep::reference::cached_reference(
+                &source,
+                &out,
+                width,
+                height,
+                reference_spp,
+                &RenderOptions {
+                    threads,
+                    ..Default::default()
+                },
+                &log,
+            )
+            .map_err(to_failure)?,
+        };
+        let cx = sweep::ReportContext {
+            scene: scene_path.display().to_string(),
+            preset: preset.name().to_string(),
+            reference: r.describe(),
+            threads: beamrad::render::thread_count(threads),
+            volume_photons: scene.integrator.volume_photons,
+            k: scene.integrator.k,
+            step: scene.integrator.step,
+        };
+        let rows = sweep::rescore(&out, &r, &cx).map_err(to_failure)?;
+        if !quiet {
+            eprintln!(
+                "sweep: measured {} renders against {}; rewrote {}/sweep.csv, sweep.md and sweep.png",
+                rows.iter().filter(|r| r.ok()).count(),
+                r.describe(),
+                out.display()
             );
         }
         return Ok(());

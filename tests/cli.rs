@@ -902,6 +902,11 @@ fn sweep_refuses_a_reference_spp_it_cannot_use() {
             &["sweep", &scene, "--reference-only", "--report-only"][..],
             "cannot be used with",
         ),
+        (&["sweep", &scene, "--rescore"][..], "has no sweep.csv"),
+        (
+            &["sweep", &scene, "--rescore", "--reference-only"][..],
+            "cannot be used with",
+        ),
         (
             &[
                 "sweep",

@@ -124,6 +124,82 @@ fn tiny_sweep_reports_every_configuration_and_the_failed_one() {
     std::fs::remove_dir_all(&dir).unwrap();
 }
 
+/// `sweep::rescore` measures the kept renders against a reference built after them: errors,
+/// their split over the seeds and the reference's noise are those of the new reference, the
+/// times are those measured, a failed row stays failed, and the CSV on disk says the same.
+#[test]
+fn rescoring_measures_the_kept_renders_against_a_larger_reference() {
+    let source = SceneSource::load(&scene_path("single-scatter.toml")).unwrap();
+    let dir = out_dir("rescore");
+    let configs = tiny_configs();
+    let options = SweepOptions {
+        out_dir: dir.clone(),
+        width: 12,
+        height: 8,
+        reference_spp: 8,
+        reference: None,
+        threads: Some(2),
+        preset: "custom".into(),
+        keep_renders: true,
+        on_row: None,
+        log: None,
+    };
+    let before = sweep::run(&source, &configs, &options).unwrap();
+    let larger =
+        sweep::reference::cached_reference(&source, &dir, 12, 8, 40, &Default::default(), &|_| {})
+            .unwrap();
+    let noise = larger.noise.unwrap();
+    assert_eq!(noise.spp, 80);
+    assert_ne!(larger.image, before.reference.image);
+    let cx = report::ReportContext {
+        scene: "single-scatter".into(),
+        preset: "custom".into(),
+        reference: larger.describe(),
+        threads: 2,
+        volume_photons: 2_000,
+        k: 16,
+        step: 0.05,
+    };
+    let after = sweep::rescore(&dir, &larger, &cx).unwrap();
+    assert_eq!(after.len(), before.rows.len());
+    for (a, b) in after.iter().zip(&before.rows) {
+        assert_eq!((a.group(), a.seed, a.ok()), (b.group(), b.seed, b.ok()));
+        if !b.ok() {
+            assert_eq!(a.status, b.status);
+            continue;
+        }
+        // Times as the CSV kept them (to 1e-4 s).
+        assert!((a.seconds_total - b.seconds_total).abs() <= 5e-5);
+        assert!((a.cpu_seconds - b.cpu_seconds).abs() <= 5e-5);
+        let render = beamrad::image::Image::read(
+            &dir.join("renders").join(format!("{}.exr", b.file_stem())),
+        )
+        .unwrap();
+        let e = beamrad::compare::compare(&render, &larger.image, None).unwrap();
+        assert_eq!((a.relmse, a.rmse), (e.relmse, e.rmse));
+        assert_ne!(a.relmse, b.relmse);
+        assert_eq!(a.ref_relmse_noise, noise.relmse);
+    }
+    // The group of two seeds has its split again, against the new reference's noise.
+    let split: Vec<_> = after.iter().filter(|r| !r.variance.is_nan()).collect();
+    assert_eq!(split.len(), 1);
+    let pair: Vec<_> = after
+        .iter()
+        .filter(|r| r.group() == split[0].group())
+        .collect();
+    let rel = (pair[0].relmse + pair[1].relmse) / 2.0;
+    assert!((split[0].rel_bias2 - (rel - split[0].rel_variance - noise.relmse)).abs() < 1e-12);
+    let csv = report::read_csv(&dir.join("sweep.csv")).unwrap();
+    for (a, b) in csv.iter().zip(&after) {
+        assert!(!b.ok() || (a.relmse - b.relmse).abs() <= 1e-5 * b.relmse);
+    }
+    assert_eq!(
+        sweep::reference::describe_cached(&dir).unwrap(),
+        larger.describe()
+    );
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
 #[test]
 fn a_given_reference_sets_the_size_and_has_unknown_noise() {
     let source = SceneSource::load(&scene_path("single-scatter.toml")).unwrap();

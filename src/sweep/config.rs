@@ -78,28 +78,41 @@ impl Config {
         )
     }
 
-    /// A file-name-safe label, unique within a sweep.
+    /// A file-name-safe label, unique within a sweep (see [`render_stem`]).
     pub fn file_stem(&self) -> String {
-        let s = format!(
-            "{}-{}-n{}-k{}-r{}-s{}-seed{}",
+        render_stem(
             self.estimator.name(),
             self.backend_label(),
             self.volume_photons,
             self.k,
             self.radius,
-            self.step_label(),
-            self.seed
-        );
-        s.chars()
-            .map(|c| {
-                if c.is_ascii_alphanumeric() || c == '-' || c == '.' {
-                    c
-                } else {
-                    '_'
-                }
-            })
-            .collect()
+            &self.step_label(),
+            self.seed,
+        )
     }
+}
+
+/// The file stem of a sweep's kept render (`DIR/renders/<stem>.exr`) from what its row
+/// reports: `<estimator>-<backend>-n<N>-k<k>-r<radius>-s<step>-seed<seed>`, file-name safe.
+pub fn render_stem(
+    estimator: &str,
+    backend: &str,
+    volume_photons: usize,
+    k: usize,
+    radius: f32,
+    step: &str,
+    seed: u64,
+) -> String {
+    format!("{estimator}-{backend}-n{volume_photons}-k{k}-r{radius}-s{step}-seed{seed}")
+        .chars()
+        .map(|c| {
+            if c.is_ascii_alphanumeric() || c == '-' || c == '.' {
+                c
+            } else {
+                '_'
+            }
+        })
+        .collect()
 }
 
 impl fmt::Display for Config {

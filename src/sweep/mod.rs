@@ -334,6 +334,94 @@ fn group_variance(images: &[Image], reference: &Image) -> (f64, f64) {
     (var / m, rel / m)
 }
 
+/// Measures `image` against `reference` into `row`'s errors and marks it `ok`; the status
+/// of the failure otherwise.
+fn score(row: &mut Row, image: &Image, reference: &Image) -> Result<(), String> {
+    match compare(image, reference, None) {
+        Ok(e) if e.rmse.is_finite() && e.relmse.is_finite() => {
+            row.rmse = e.rmse;
+            row.relmse = e.relmse;
+            row.mae = e.mae;
+            row.bias = e.relative_bias;
+            row.status = "ok".into();
+            Ok(())
+        }
+        Ok(_) => Err("error: non-finite error against the reference".into()),
+        Err(e) => Err(format!("error: {e}")),
+    }
+}
+
+/// Splits the error of `row`'s group (`row`, the last of its group, and the earlier rows of
+/// its group in `rows`, whose renders are `images`) into variance over the seeds and bias²:
+/// the measured MSE holds the reference's own variance too, so bias² is what remains.
+fn split_error(row: &mut Row, rows: &[Row], images: &[Image], reference: &Reference) {
+    let (var, rel_var) = group_variance(images, &reference.image);
+    if var.is_nan() {
+        return;
+    }
+    let ok: Vec<&Row> = rows
+        .iter()
+        .chain(std::iter::once(&*row))
+        .filter(|r| r.ok() && r.group() == row.group())
+        .collect();
+    let n = ok.len() as f64;
+    let mse = ok.iter().map(|r| r.rmse * r.rmse).sum::<f64>() / n;
+    let rel = ok.iter().map(|r| r.relmse).sum::<f64>() / n;
+    row.variance = var;
+    row.bias2 = mse - var - reference.noise.map_or(0.0, |n| n.mse);
+    row.rel_variance = rel_var;
+    row.rel_bias2 = rel - rel_var - reference.noise.map_or(0.0, |n| n.relmse);
+}
+
+/// Measures the renders a sweep kept (`dir/renders/<stem>.exr`) against `reference` again
+/// and rewrites `sweep.csv`, `sweep.md` and `sweep.png`: the errors, their split and the
+/// reference's noise are new, the times those measured. This is how a sweep's rows gain a
+/// reference built after them (a longer one, over several runs): the renders are not made
+/// again. A row that had failed stays as it was.
+pub fn rescore(
+    dir: &Path,
+    reference: &Reference,
+    cx: &ReportContext,
+) -> Result<Vec<Row>, SweepError> {
+    let csv = dir.join("sweep.csv");
+    let old = report::read_csv(&csv)?;
+    let size = (reference.image.width, reference.image.height);
+    let mut rows: Vec<Row> = Vec::with_capacity(old.len());
+    let mut images: Vec<Image> = Vec::new();
+    for (i, mut row) in old.iter().cloned().enumerate() {
+        if row.ok() {
+            if (row.width, row.height) != size {
+                return Err(SweepError::Reference(format!(
+                    "{}: its renders are {}x{}, the reference {}x{}",
+                    csv.display(),
+                    row.width,
+                    row.height,
+                    size.0,
+                    size.1
+                )));
+            }
+            let path = dir.join("renders").join(format!("{}.exr", row.file_stem()));
+            let image = Image::read(&path)?;
+            score(&mut row, &image, &reference.image)
+                .map_err(|e| SweepError::Reference(format!("{}: {e}", path.display())))?;
+            row.ref_relmse_noise = reference.noise.map_or(f64::NAN, |n| n.relmse);
+            images.push(image);
+        }
+        if old
+            .get(i + 1)
+            .map_or(true, |next| next.group() != row.group())
+        {
+            split_error(&mut row, &rows, &images, reference);
+            images.clear();
+        }
+        rows.push(row);
+    }
+    report::write_atomically(&csv, report::csv_text(&rows).as_bytes())?;
+    reference::record(dir, reference)?;
+    write_reports(dir, cx, &rows)?;
+    Ok(rows)
+}
+
 /// Rewrites `sweep.md` and `sweep.png` from `rows`.
 pub fn write_reports(
     dir: &Path,
@@ -414,24 +502,14 @@ pub fn run(
     let cx = ReportContext {
         scene: source.path.display().to_string(),
         preset: opts.preset.clone(),
-        reference: match &reference.noise {
-            Some(n) => format!(
-                "`{}`, {} samples per pixel in two halves, `{}`",
-                reference.estimator.unwrap_or("path"),
-                n.spp,
-                reference.path.display()
-            ),
-            None => format!("given, `{}`", reference.path.display()),
-        },
+        reference: reference.describe(),
         threads,
         volume_photons: defaults.integrator.volume_photons,
         k: defaults.integrator.k,
         step: defaults.integrator.step,
     };
+    reference::record(dir, &reference)?;
     let noise = reference.noise.map_or(f64::NAN, |n| n.relmse);
-    // The measured MSE holds the reference's own variance too; bias² is what remains.
-    let noise_mse = reference.noise.map_or(0.0, |n| n.mse);
-    let noise_rel = reference.noise.map_or(0.0, |n| n.relmse);
     let renders = dir.join("renders");
     if opts.keep_renders {
         std::fs::create_dir_all(&renders).map_err(|e| SweepError::io(&renders, e))?;
@@ -492,17 +570,12 @@ pub fn run(
         };
         match result {
             Ok((image, [build, render, cpu_build, cpu_render])) => {
-                match compare(&image, &reference.image, None) {
-                    Ok(e) if e.rmse.is_finite() && e.relmse.is_finite() => {
+                match score(&mut row, &image, &reference.image) {
+                    Ok(()) => {
                         row.seconds_build = build;
                         row.seconds_render = render;
                         row.seconds_total = build + render;
                         row.cpu_seconds = cpu_build + cpu_render;
-                        row.rmse = e.rmse;
-                        row.relmse = e.relmse;
-                        row.mae = e.mae;
-                        row.bias = e.relative_bias;
-                        row.status = "ok".into();
                         if opts.keep_renders {
                             for ext in ["exr", "png"] {
                                 let p = renders.join(format!("{}.{ext}", config.file_stem()));
@@ -513,8 +586,7 @@ pub fn run(
                         }
                         group_images.push(image);
                     }
-                    Ok(_) => row.status = "error: non-finite error against the reference".into(),
-                    Err(e) => row.status = format!("error: {e}"),
+                    Err(status) => row.status = status,
                 }
             }
             Err(status) => row.status = status,
@@ -523,21 +595,7 @@ pub fn run(
             .get(pos + 1)
             .map_or(true, |&j| configs[j].group() != config.group());
         if last_of_group {
-            let (var, rel_var) = group_variance(&group_images, &reference.image);
-            if !var.is_nan() {
-                let ok: Vec<&Row> = rows
-                    .iter()
-                    .chain(std::iter::once(&row))
-                    .filter(|r| r.ok() && r.group() == row.group())
-                    .collect();
-                let n = ok.len() as f64;
-                let mse = ok.iter().map(|r| r.rmse * r.rmse).sum::<f64>() / n;
-                let rel = ok.iter().map(|r| r.relmse).sum::<f64>() / n;
-                row.variance = var;
-                row.bias2 = mse - var - noise_mse;
-                row.rel_variance = rel_var;
-                row.rel_bias2 = rel - rel_var - noise_rel;
-            }
+            split_error(&mut row, &rows, &group_images, &reference);
             group_images.clear();
         }
         csv.append(&row)?;

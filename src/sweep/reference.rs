@@ -46,6 +46,32 @@ pub struct Reference {
     pub path: PathBuf,
 }
 
+impl Reference {
+    /// What the report says the reference is: "`path`, 4096 samples per pixel in two halves,
+    /// `<file>`", or "given, `<file>`".
+    pub fn describe(&self) -> String {
+        match &self.noise {
+            Some(n) => format!(
+                "`{}`, {} samples per pixel in two halves, `{}`",
+                self.estimator.unwrap_or("path"),
+                n.spp,
+                self.path.display()
+            ),
+            None => format!("given, `{}`", self.path.display()),
+        }
+    }
+}
+
+/// The file in a sweep's folder that names the reference its rows were measured against
+/// (for `--report-only`: the folder may hold references of several sizes).
+const RECORD: &str = "reference.txt";
+
+/// Writes [`RECORD`]: `reference`'s [`Reference::describe`].
+pub fn record(dir: &Path, reference: &Reference) -> Result<(), SweepError> {
+    let path = dir.join(RECORD);
+    super::report::write_atomically(&path, format!("{}\n", reference.describe()).as_bytes())
+}
+
 /// The mean of two halves and its noise, as the module documentation derives.
 pub fn from_halves(
     a: &Image,
@@ -120,9 +146,16 @@ pub fn cache_path(
     ))
 }
 
-/// What the reference cached in `dir` is, as the report says it ("`path`, 4096 samples per
-/// pixel in two halves, `<file>`"), from its [`cache_path`] name; `None` when there is none.
+/// What the reference of the sweep in `dir` is, as the report says it ("`path`, 4096 samples
+/// per pixel in two halves, `<file>`"): from [`RECORD`], or for a folder without one (a sweep
+/// before it was written) from the [`cache_path`] name of the reference cached there; `None`
+/// when there is none.
 pub fn describe_cached(dir: &Path) -> Option<String> {
+    if let Ok(text) = std::fs::read_to_string(dir.join(RECORD)) {
+        if !text.trim().is_empty() {
+            return Some(text.trim().to_string());
+        }
+    }
     let name = std::fs::read_dir(dir)
         .ok()?
         .filter_map(|e| e.ok().map(|e| e.file_name().to_string_lossy().into_owned()))

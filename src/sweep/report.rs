@@ -94,6 +94,19 @@ impl Row {
         )
     }
 
+    /// The file stem of this row's kept render (as [`super::Config::file_stem`]).
+    pub fn file_stem(&self) -> String {
+        super::config::render_stem(
+            &self.estimator,
+            &self.backend,
+            self.volume_photons,
+            self.k,
+            self.radius,
+            &self.step,
+            self.seed,
+        )
+    }
+
     /// The estimator and backend: one curve of the plot.
     pub fn curve(&self) -> String {
         if self.backend == "-" {
@@ -239,11 +252,27 @@ impl CsvWriter {
 
     /// Appends `row` and flushes it to the operating system.
     pub fn append(&mut self, row: &Row) -> Result<(), SweepError> {
-        let line: Vec<String> = row.fields().iter().map(|f| quote(f)).collect();
-        writeln!(self.file, "{}", line.join(","))
+        writeln!(self.file, "{}", csv_line(row))
             .and_then(|_| self.file.flush())
             .map_err(|e| SweepError::io(&self.path, e))
     }
+}
+
+/// One row as a line of `sweep.csv` (without the newline).
+fn csv_line(row: &Row) -> String {
+    let line: Vec<String> = row.fields().iter().map(|f| quote(f)).collect();
+    line.join(",")
+}
+
+/// A whole `sweep.csv`: the header and `rows`.
+pub fn csv_text(rows: &[Row]) -> String {
+    let mut text = COLUMNS.join(",");
+    text.push('\n');
+    for row in rows {
+        text.push_str(&csv_line(row));
+        text.push('\n');
+    }
+    text
 }
 
 /// Reads the rows of a `sweep.csv` (e.g. of an interrupted sweep, to regenerate its report).
