@@ -2,7 +2,9 @@
 """Side-by-side figures for docs/results.md from the PNGs a sweep keeps in DIR/renders/.
 
 Standard library only (no Pillow on the build machine): reads 8-bit RGB/RGBA PNGs, places
-images side by side (scaled up by pixel repetition, 2 px white gaps) and writes a PNG.
+images side by side (scaled up by pixel repetition, or down by a box filter when SCALE is 1/N,
+2 px white gaps) and writes a PNG. Downscaling averages the 8-bit values: it is for an overview
+of a 1024-wide render, and hides the noise a crop at SCALE 1 shows.
 
 usage: figures.py OUT.png SCALE [--crop X0,Y0,X1,Y1] IN.png...
 """
@@ -63,8 +65,15 @@ def write_png(path, rows):
     open(path, "wb").write(png)
 
 
+def shrink(im, n):
+    h, w = len(im) // n, len(im[0]) // n
+    return [[tuple(sum(im[y * n + j][x * n + i][c] for j in range(n) for i in range(n)) // (n * n)
+                   for c in range(3)) for x in range(w)] for y in range(h)]
+
+
 def main(argv):
-    out, scale, rest = argv[0], int(argv[1]), argv[2:]
+    out, rest = argv[0], argv[2:]
+    scale, down = (1, int(argv[1][2:])) if argv[1].startswith("1/") else (int(argv[1]), 1)
     crop = None
     if rest and rest[0] == "--crop":
         crop = [int(v) for v in rest[1].split(",")]
@@ -76,6 +85,8 @@ def main(argv):
             x0, y0, x1, y1 = crop
             im = [row[x0:x1] for row in im[y0:y1]]
         im = [[px for px in row for _ in range(scale)] for row in im for _ in range(scale)]
+        if down > 1:
+            im = shrink(im, down)
         images.append(im)
     h = max(len(im) for im in images)
     gap = [(255, 255, 255)] * 2
