@@ -171,8 +171,8 @@ enum Command {
         reference_only: bool,
         /// Render nothing but what the reference lacks: measure the renders the sweep kept in
         /// the output folder (renders/*.exr) again, against the reference of --reference-spp
-        /// samples (or --reference), and rewrite sweep.csv, sweep.md and sweep.png. The times
-        /// stay those measured; the errors are new.
+        /// samples (or --reference), and rewrite sweep.csv, sweep.md, sweep.png and
+        /// renders/reference.png. The times stay those measured; the errors are new.
         #[arg(long, conflicts_with_all = ["report_only", "reference_only"])]
         rescore: bool,
         /// Print nothing but errors.

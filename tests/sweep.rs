@@ -197,6 +197,13 @@ fn rescoring_measures_the_kept_renders_against_a_larger_reference() {
         sweep::reference::describe_cached(&dir).unwrap(),
         larger.describe()
     );
+    // The kept reference image is the new reference's, as the same writer makes it.
+    let png = dir.join("larger.png");
+    larger.image.write(&png).unwrap();
+    let kept = std::fs::read(dir.join("renders").join("reference.png")).unwrap();
+    assert_eq!(kept, std::fs::read(&png).unwrap());
+    before.reference.image.write(&png).unwrap();
+    assert_ne!(kept, std::fs::read(&png).unwrap());
     std::fs::remove_dir_all(&dir).unwrap();
 }
 

@@ -377,7 +377,8 @@ fn split_error(row: &mut Row, rows: &[Row], images: &[Image], reference: &Refere
 /// and rewrites `sweep.csv`, `sweep.md` and `sweep.png`: the errors, their split and the
 /// reference's noise are new, the times those measured. This is how a sweep's rows gain a
 /// reference built after them (a longer one, over several runs): the renders are not made
-/// again. A row that had failed stays as it was.
+/// again. A row that had failed stays as it was. `renders/reference.png`, when the sweep kept
+/// its renders, becomes the new reference's, so figures made from that folder show it.
 pub fn rescore(
     dir: &Path,
     reference: &Reference,
@@ -418,6 +419,10 @@ pub fn rescore(
     }
     report::write_atomically(&csv, report::csv_text(&rows).as_bytes())?;
     reference::record(dir, reference)?;
+    let renders = dir.join("renders");
+    if renders.is_dir() {
+        reference.image.write(&renders.join("reference.png"))?;
+    }
     write_reports(dir, cx, &rows)?;
     Ok(rows)
 }
