@@ -784,13 +784,13 @@ fn cmd_sweep(
     };
     let (width, height) = preset.size(&scene);
     let reference_spp = reference_spp.unwrap_or_else(|| preset.reference_spp(&scene));
+    let options = RenderOptions {
+        threads,
+        ..Default::default()
+    };
     if mode == SweepMode::ReferenceOnly {
         std::fs::create_dir_all(&out)
             .map_err(|e| usage(format!("--out {}: cannot create it: {e}", out.display())))?;
-        let options = RenderOptions {
-            threads,
-            ..Default::default()
-        };
         let r = sweep::reference::cached_reference(
             &source,
             &out,
@@ -821,26 +821,18 @@ fn cmd_sweep(
             )));
         }
         let r = match &reference {
-            Some(path) => sweep::Reference {
-                image: Image::read(path).map_err(|e| usage(e.to_string()))?,
-                estimator: None,
-                noise: None,
-                path: path.clone(),
-            },
+            Some(path) => sweep::Reference::given(path),
             None => sweep::reference::cached_reference(
                 &source,
                 &out,
                 width,
                 height,
                 reference_spp,
-                &RenderOptions {
-                    threads,
-                    ..Default::default()
-                },
+                &options,
                 &log,
-            )
-            .map_err(to_failure)?,
-        };
+            ),
+        }
+        .map_err(to_failure)?;
         let cx = sweep::ReportContext {
             scene: scene_path.display().to_string(),
             preset: preset.name().to_string(),

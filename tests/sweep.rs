@@ -52,23 +52,32 @@ fn tiny_configs() -> Vec<Config> {
     ]
 }
 
+/// A sweep of 12x8 pixels on 2 threads into `dir`, with a rendered reference.
+fn tiny_options(
+    dir: &std::path::Path,
+    reference_spp: u32,
+    keep_renders: bool,
+) -> SweepOptions<'static> {
+    SweepOptions {
+        out_dir: dir.to_path_buf(),
+        width: 12,
+        height: 8,
+        reference_spp,
+        reference: None,
+        threads: Some(2),
+        preset: "custom".into(),
+        keep_renders,
+        on_row: None,
+        log: None,
+    }
+}
+
 #[test]
 fn tiny_sweep_reports_every_configuration_and_the_failed_one() {
     let source = SceneSource::load(&scene_path("single-scatter.toml")).unwrap();
     let dir = out_dir("sweep");
     let configs = tiny_configs();
-    let options = SweepOptions {
-        out_dir: dir.clone(),
-        width: 12,
-        height: 8,
-        reference_spp: 16,
-        reference: None,
-        threads: Some(2),
-        preset: "custom".into(),
-        keep_renders: false,
-        on_row: None,
-        log: None,
-    };
+    let options = tiny_options(&dir, 16, false);
     let outcome = sweep::run(&source, &configs, &options).unwrap();
 
     let rows = report::read_csv(&outcome.csv).unwrap();
@@ -132,18 +141,7 @@ fn rescoring_measures_the_kept_renders_against_a_larger_reference() {
     let source = SceneSource::load(&scene_path("single-scatter.toml")).unwrap();
     let dir = out_dir("rescore");
     let configs = tiny_configs();
-    let options = SweepOptions {
-        out_dir: dir.clone(),
-        width: 12,
-        height: 8,
-        reference_spp: 8,
-        reference: None,
-        threads: Some(2),
-        preset: "custom".into(),
-        keep_renders: true,
-        on_row: None,
-        log: None,
-    };
+    let options = tiny_options(&dir, 8, true);
     let before = sweep::run(&source, &configs, &options).unwrap();
     let larger =
         sweep::reference::cached_reference(&source, &dir, 12, 8, 40, &Default::default(), &|_| {})
@@ -215,16 +213,11 @@ fn a_given_reference_sets_the_size_and_has_unknown_noise() {
     let reference = dir.join("ref.exr");
     beamrad::image::Image::new(6, 4).write(&reference).unwrap();
     let options = SweepOptions {
-        out_dir: dir.clone(),
         width: 100,
         height: 100,
-        reference_spp: 1,
         reference: Some(reference),
         threads: Some(1),
-        preset: "custom".into(),
-        keep_renders: true,
-        on_row: None,
-        log: None,
+        ..tiny_options(&dir, 1, true)
     };
     let outcome = sweep::run(&source, &tiny_configs()[..1], &options).unwrap();
     assert!(outcome.reference.noise.is_none());

@@ -470,20 +470,9 @@ pub fn run(
     };
     let mut source = source.clone();
     let reference = match &opts.reference {
-        Some(path) => {
-            let image = Image::read(path)?;
-            Reference {
-                image,
-                estimator: None,
-                noise: None,
-                path: path.clone(),
-            }
-        }
+        Some(path) => Reference::given(path)?,
         None => reference::cached_reference(
-            &SceneSource {
-                base: source.base.clone(),
-                ..source.clone()
-            },
+            &source,
             dir,
             opts.width,
             opts.height,

@@ -47,6 +47,17 @@ pub struct Reference {
 }
 
 impl Reference {
+    /// A reference image the user gave (`--reference`): its noise, and so what its rows
+    /// resolve, is unknown.
+    pub fn given(path: &Path) -> Result<Reference, SweepError> {
+        Ok(Reference {
+            image: Image::read(path)?,
+            estimator: None,
+            noise: None,
+            path: path.to_path_buf(),
+        })
+    }
+
     /// What the report says the reference is: "`path`, 4096 samples per pixel in two halves,
     /// `<file>`", or "given, `<file>`".
     pub fn describe(&self) -> String {
@@ -195,10 +206,9 @@ pub fn piece_spp(width: u32, height: u32) -> u32 {
     1 << (63 - most.leading_zeros()).min(20)
 }
 
-/// One stored piece of a reference half: samples `from .. from + spp` of `half`.
+/// One stored piece of a reference half: its samples `from .. from + spp`.
 #[derive(Clone, Debug, PartialEq, Eq)]
 struct Piece {
-    half: u32,
     from: u32,
     spp: u32,
     path: PathBuf,
@@ -260,12 +270,7 @@ fn stored_pieces(
             .file_name()
             .is_some_and(|n| n.to_string_lossy() == name)
         {
-            pieces.push(Piece {
-                half,
-                from,
-                spp,
-                path,
-            });
+            pieces.push(Piece { from, spp, path });
         }
     }
     pieces.sort_by_key(|p| (p.from, std::cmp::Reverse(p.spp)));
@@ -446,7 +451,6 @@ mod tests {
 
     fn piece(from: u32, spp: u32) -> Piece {
         Piece {
-            half: 0,
             from,
             spp,
             path: PathBuf::new(),
