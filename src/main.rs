@@ -845,7 +845,7 @@ fn cmd_sweep(
         let rows = sweep::rescore(&out, &r, &cx).map_err(to_failure)?;
         if !quiet {
             eprintln!(
-                "sweep: measured {} renders against {}; rewrote {}/sweep.csv, sweep.md and sweep.png",
+                "sweep: measured {} renders against {}; rewrote {}/sweep.csv, sweep.md, sweep.png and renders/reference.png",
                 rows.iter().filter(|r| r.ok()).count(),
                 r.describe(),
                 out.display()
