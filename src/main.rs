@@ -760,16 +760,14 @@ fn cmd_sweep(
                 out.display()
             )));
         }
-        let cx = sweep::ReportContext {
-            scene: scene_path.display().to_string(),
-            preset: preset.name().to_string(),
-            reference: sweep::reference::describe_cached(&out)
+        let cx = sweep::ReportContext::new(
+            scene_path,
+            &scene,
+            preset.name(),
+            sweep::reference::describe_cached(&out)
                 .unwrap_or_else(|| format!("that of the sweep in `{}`", out.display())),
-            threads: beamrad::render::thread_count(threads),
-            volume_photons: scene.integrator.volume_photons,
-            k: scene.integrator.k,
-            step: scene.integrator.step,
-        };
+            threads,
+        );
         sweep::regenerate(&out, &cx).map_err(to_failure)?;
         if !quiet {
             eprintln!("sweep: rewrote {}/sweep.md and sweep.png", out.display());
@@ -833,15 +831,8 @@ fn cmd_sweep(
             ),
         }
         .map_err(to_failure)?;
-        let cx = sweep::ReportContext {
-            scene: scene_path.display().to_string(),
-            preset: preset.name().to_string(),
-            reference: r.describe(),
-            threads: beamrad::render::thread_count(threads),
-            volume_photons: scene.integrator.volume_photons,
-            k: scene.integrator.k,
-            step: scene.integrator.step,
-        };
+        let cx =
+            sweep::ReportContext::new(scene_path, &scene, preset.name(), r.describe(), threads);
         let rows = sweep::rescore(&out, &r, &cx).map_err(to_failure)?;
         if !quiet {
             eprintln!(

@@ -492,16 +492,13 @@ pub fn run(
         value: height.to_string(),
     });
     let defaults = source.scene(&[])?;
-    let threads = crate::render::thread_count(opts.threads);
-    let cx = ReportContext {
-        scene: source.path.display().to_string(),
-        preset: opts.preset.clone(),
-        reference: reference.describe(),
-        threads,
-        volume_photons: defaults.integrator.volume_photons,
-        k: defaults.integrator.k,
-        step: defaults.integrator.step,
-    };
+    let cx = ReportContext::new(
+        &source.path,
+        &defaults,
+        &opts.preset,
+        reference.describe(),
+        opts.threads,
+    );
     reference::record(dir, &reference)?;
     let noise = reference.noise.map_or(f64::NAN, |n| n.relmse);
     let renders = dir.join("renders");

@@ -437,6 +437,29 @@ pub struct ReportContext {
     pub step: f32,
 }
 
+impl ReportContext {
+    /// The context of a sweep of `scene` (its path `scene_path`) with `preset`, measured
+    /// against `reference` (its description) on `threads` (`None`: all cores).
+    pub fn new(
+        scene_path: &Path,
+        scene: &crate::scene::Scene,
+        preset: &str,
+        reference: String,
+        threads: Option<usize>,
+    ) -> ReportContext {
+        let i = &scene.integrator;
+        ReportContext {
+            scene: scene_path.display().to_string(),
+            preset: preset.to_string(),
+            reference,
+            threads: crate::render::thread_count(threads),
+            volume_photons: i.volume_photons,
+            k: i.k,
+            step: i.step,
+        }
+    }
+}
+
 fn sci(x: f64) -> String {
     if x.is_finite() {
         format!("{x:.3e}")
