@@ -4,7 +4,7 @@
 //!
 //! `cargo run --release --example make_plume [OUT.vdb]`
 
-use beamrad::math::Vec3;
+use beamrad::math::{powf, sin, Vec3};
 use beamrad::medium::grid::box_transform;
 use beamrad::medium::vdb::{write_dense, WriteType};
 
@@ -43,16 +43,16 @@ fn density(p: Vec3) -> f32 {
     let h = p.y / 2.0;
     // The column leans and wiggles as it rises, and widens from 0.05 to 0.4.
     let centre = Vec3::new(
-        0.12 * h + 0.05 * (7.0 * h).sin(),
+        0.12 * h + 0.05 * sin(7.0 * h),
         p.y,
-        0.04 * (5.0 * h + 1.0).sin(),
+        0.04 * sin(5.0 * h + 1.0),
     );
     let radius = 0.05 + 0.35 * h;
     let d = Vec3::new(p.x - centre.x, 0.0, p.z - centre.z).length() / radius;
     let noise = turbulence(p * 9.0 + Vec3::new(0.0, -3.0 * h, 0.0));
     // Dense at the source, thinning as it spreads; the noise erodes the edge into wisps.
     let profile = (1.0 - d * d * (0.6 + 0.8 * noise)).max(0.0);
-    let fade = (1.0 - h).max(0.0).powf(0.7) * (h * 20.0).min(1.0);
+    let fade = powf((1.0 - h).max(0.0), 0.7) * (h * 20.0).min(1.0);
     (profile * fade * (0.4 + 1.2 * noise) * 1.5).max(0.0)
 }
 

@@ -15,7 +15,7 @@
 
 use beamrad::estimate::analytic::single_scatter_radiance;
 use beamrad::estimate::Counters;
-use beamrad::math::{Ray, Vec3};
+use beamrad::math::{cos, sin, Ray, Vec3};
 use beamrad::render::{Prepared, RenderOptions};
 use beamrad::scene::{parse_str, Scene};
 
@@ -63,7 +63,7 @@ fn rays(h: f32) -> Vec<Ray> {
     (0..8)
         .map(|i| {
             let a = i as f32 * std::f32::consts::TAU / 8.0;
-            let target = LIGHT + (side * a.cos() + up * a.sin()) * h;
+            let target = LIGHT + (side * cos(a) + up * sin(a)) * h;
             // The closest point of the ray to the light is `target` when the ray is
             // perpendicular there: aim at the point of the circle, then correct the miss.
             let dir = (target - CAMERA).normalize();

@@ -1,6 +1,6 @@
 //! The perspective camera exactly as `../shared/scene-format.md` defines it.
 
-use crate::math::{Ray, Vec3};
+use crate::math::{tan, Ray, Vec3};
 use crate::scene::CameraDesc;
 
 /// Pinhole camera: `f = normalize(to - from)`, `r = normalize(f x up)`, `u = r x f`; the ray
@@ -30,7 +30,7 @@ impl Camera {
             up,
             width: width as f32,
             height: height as f32,
-            tan_half_fov: (desc.fov_deg.to_radians() * 0.5).tan(),
+            tan_half_fov: tan(desc.fov_deg.to_radians() * 0.5),
         }
     }
 
@@ -66,6 +66,7 @@ impl Camera {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::math::acos;
 
     fn desc() -> CameraDesc {
         CameraDesc {
@@ -103,7 +104,7 @@ mod tests {
         // Right-handed: f = +z, up = +y => r = f x up = -x. Top-left pixel corner (0,0) has
         // sx = -tan(fov/2) W/H (towards -r = +x) and sy = +tan(fov/2) (up).
         let cam = Camera::new(&desc(), 200, 100);
-        let t = (20.0f32).to_radians().tan();
+        let t = tan((20.0f32).to_radians());
         let r = cam.ray(0.0, 0.0);
         let expect = (Vec3::Z + (-t * 2.0) * Vec3::NEG_X + t * Vec3::Y).normalize();
         assert!(
@@ -114,6 +115,6 @@ mod tests {
         );
         // Vertical field of view: the top edge centre ray makes fov/2 with the axis.
         let top = cam.ray(100.0, 0.0);
-        assert!((top.dir.dot(Vec3::Z).acos().to_degrees() - 20.0).abs() < 1e-3);
+        assert!((acos(top.dir.dot(Vec3::Z)).to_degrees() - 20.0).abs() < 1e-3);
     }
 }

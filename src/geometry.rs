@@ -3,7 +3,7 @@
 //! Quads and boxes are exact; spheres are tessellated finely enough for rendering but keep
 //! their analytic centre so shading normals are the true sphere normals.
 
-use crate::math::{Aabb, Vec3};
+use crate::math::{cos, sin, Aabb, Vec3};
 use crate::scene::Geometry;
 
 /// Triangles of one shape, with outward (or `edge_u x edge_v`) winding.
@@ -119,11 +119,7 @@ fn sphere_mesh(center: Vec3, radius: f32) -> TriMesh {
         let theta = std::f32::consts::PI * j as f32 / nv as f32;
         for i in 0..=nu {
             let phi = 2.0 * std::f32::consts::PI * i as f32 / nu as f32;
-            let d = Vec3::new(
-                theta.sin() * phi.cos(),
-                theta.cos(),
-                theta.sin() * phi.sin(),
-            );
+            let d = Vec3::new(sin(theta) * cos(phi), cos(theta), sin(theta) * sin(phi));
             positions.push(center + radius * d);
         }
     }

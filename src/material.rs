@@ -7,7 +7,7 @@
 
 use std::f32::consts::{FRAC_1_PI, PI};
 
-use crate::math::{Frame, Rgb, Vec3};
+use crate::math::{cos, sin, Frame, Rgb, Vec3};
 use crate::scene::MaterialKind;
 
 /// The scattering function of a surface.
@@ -115,7 +115,7 @@ impl Bsdf {
                 let r = u.0.sqrt();
                 let phi = 2.0 * PI * u.1;
                 let z = (1.0 - u.0).max(0.0).sqrt();
-                let local = Vec3::new(r * phi.cos(), r * phi.sin(), z);
+                let local = Vec3::new(r * cos(phi), r * sin(phi), z);
                 let wi = Frame::from_normal(n).to_world(local).normalize();
                 let pdf = z * FRAC_1_PI;
                 if !(pdf > 0.0) {
@@ -229,7 +229,7 @@ mod tests {
         // Grazing: 1.
         assert!((fresnel_dielectric(0.0, 1.5) - 1.0).abs() < 1e-6);
         // Total internal reflection from inside glass beyond the critical angle (41.8 deg).
-        let cos = 45f32.to_radians().cos();
+        let cos = cos(45f32.to_radians());
         assert_eq!(fresnel_dielectric(cos, 1.0 / 1.5), 1.0);
     }
 
@@ -237,10 +237,10 @@ mod tests {
     fn refraction_obeys_snell() {
         let n = Vec3::Y;
         let theta_o = 30f32.to_radians();
-        let wo = Vec3::new(theta_o.sin(), theta_o.cos(), 0.0);
+        let wo = Vec3::new(sin(theta_o), cos(theta_o), 0.0);
         let wi = refract(wo, n, 1.5).unwrap();
         let sin_t = wi.x.abs();
-        assert!((sin_t - theta_o.sin() / 1.5).abs() < 1e-6);
+        assert!((sin_t - sin(theta_o) / 1.5).abs() < 1e-6);
         assert!(wi.y < 0.0);
     }
 

@@ -1,8 +1,70 @@
-//! Geometric primitives shared by every stage: rays, boxes, orthonormal frames.
+//! Geometric primitives shared by every stage: rays, boxes, orthonormal frames, the
+//! ray-triangle hit.
 //!
 //! Geometry is f32 (Embree's precision); sums over many contributions are f64 at their use site.
 
+mod elementary;
+
+pub use elementary::{
+    acos, asin, atan, atan2, cbrt, cos, exp, exp2, hypot, ln, log10, log2, powf, sin, sin_cos, tan,
+    Real,
+};
+use glam::{DMat4, DVec4, Quat};
 pub use glam::{DVec3, Vec3};
+
+/// `sin` and `cos` of `degrees`, exact at multiples of 90.
+fn sin_cos_deg(degrees: f64) -> (f64, f64) {
+    let quarter = degrees / 90.0;
+    if quarter == quarter.round() && quarter.abs() < 1e15 {
+        return match (quarter as i64).rem_euclid(4) {
+            0 => (0.0, 1.0),
+            1 => (1.0, 0.0),
+            2 => (0.0, -1.0),
+            _ => (-1.0, 0.0),
+        };
+    }
+    sin_cos(degrees.to_radians())
+}
+
+/// Right-handed rotation by `degrees` about `axis` (normalised here): Rodrigues' formula
+/// `R = c I + s [a]x + (1 - c) a a^T`, in f64, exact at whole multiples of 90 degrees (so a
+/// quarter turn maps axes onto axes without a 6e-17 residue) and computed with
+/// [`sin_cos`], so the same on every CPU.
+pub fn rotation_degrees(axis: DVec3, degrees: f64) -> DMat4 {
+    let a = axis.normalize();
+    let (s, c) = sin_cos_deg(degrees);
+    let t = 1.0 - c;
+    DMat4::from_cols(
+        DVec4::new(
+            t * a.x * a.x + c,
+            t * a.x * a.y + s * a.z,
+            t * a.x * a.z - s * a.y,
+            0.0,
+        ),
+        DVec4::new(
+            t * a.x * a.y - s * a.z,
+            t * a.y * a.y + c,
+            t * a.y * a.z + s * a.x,
+            0.0,
+        ),
+        DVec4::new(
+            t * a.x * a.z + s * a.y,
+            t * a.y * a.z - s * a.x,
+            t * a.z * a.z + c,
+            0.0,
+        ),
+        DVec4::W,
+    )
+}
+
+/// The unit quaternion of a right-handed rotation by `radians` about the unit `axis`:
+/// `(axis sin(a/2), cos(a/2))`, glam's `Quat::from_axis_angle` with [`sin_cos`] (glam's
+/// own calls the system libm).
+pub fn quat_from_axis_angle(axis: Vec3, radians: f32) -> Quat {
+    let (s, c) = sin_cos(0.5 * radians);
+    let v = axis * s;
+    Quat::from_xyzw(v.x, v.y, v.z, c)
+}
 
 /// Linear RGB radiance, power or coefficient triple.
 pub type Rgb = Vec3;
@@ -91,6 +153,52 @@ impl Aabb {
     }
 }
 
+/// Where a ray meets the plane of a triangle: the ray parameter, the barycentrics and the
+/// unnormalised geometric normal.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct TriangleHit {
+    /// The hit point is `ray.origin + t * ray.dir`.
+    pub t: f64,
+    /// Barycentric coordinate of vertex 1: the point is `(1 - u - v) p0 + u p1 + v p2`.
+    pub u: f64,
+    /// Barycentric coordinate of vertex 2.
+    pub v: f64,
+    /// `(p1 - p0) x (p2 - p0)`: faces the side from which the vertices run counter-clockwise.
+    pub ng: DVec3,
+}
+
+/// The ray-triangle hit of Moller & Trumbore (1997), eq. 5, in f64 from the f32 inputs:
+/// with `e1 = p1 - p0`, `e2 = p2 - p0`, `s = o - p0` and `det = e1 . (d x e2)`,
+/// `t = e2 . (s x e1) / det`, `u = s . (d x e2) / det`, `v = d . (s x e1) / det`
+/// (multiplied by one reciprocal of `det`).
+///
+/// It does not decide whether the ray passes inside the triangle (the caller knows that, e.g.
+/// from Embree): it only computes where. Every step is one correctly rounded IEEE-754
+/// operation (f32 differences are exact in f64, no fused multiply-add, no approximate
+/// reciprocal), so the result has the same bits on every CPU; Embree's own `t`, which its
+/// SSE, AVX2 and AVX-512 kernels round differently, never reaches the renderer (README,
+/// Determinism). `None` when the ray is parallel to the plane or the triangle is degenerate.
+pub fn ray_triangle(ray: &Ray, p: [Vec3; 3]) -> Option<TriangleHit> {
+    let [p0, p1, p2] = p.map(|v| v.as_dvec3());
+    let (o, d) = (ray.origin.as_dvec3(), ray.dir.as_dvec3());
+    let (e1, e2) = (p1 - p0, p2 - p0);
+    let pv = d.cross(e2);
+    let det = e1.dot(pv);
+    if det == 0.0 || !det.is_finite() {
+        return None;
+    }
+    let s = o - p0;
+    let qv = s.cross(e1);
+    let inv_det = 1.0 / det;
+    let hit = TriangleHit {
+        t: e2.dot(qv) * inv_det,
+        u: s.dot(pv) * inv_det,
+        v: d.dot(qv) * inv_det,
+        ng: e1.cross(e2),
+    };
+    (hit.t.is_finite() && hit.u.is_finite() && hit.v.is_finite()).then_some(hit)
+}
+
 /// An orthonormal basis with `n` as its third axis (Duff et al. 2017, "Building an
 /// Orthonormal Basis, Revisited"): branch-free and exact for every unit `n`.
 #[derive(Clone, Copy, Debug)]
@@ -152,6 +260,55 @@ mod tests {
             let v = Vec3::new(0.2, -0.7, 0.5);
             assert!((f.to_local(f.to_world(v)) - v).length() < 1e-5);
         }
+    }
+
+    #[test]
+    fn ray_triangle_gives_t_barycentrics_and_normal() {
+        let tri = [
+            Vec3::new(0.0, 0.0, 1.0),
+            Vec3::new(2.0, 0.0, 1.0),
+            Vec3::new(0.0, 4.0, 1.0),
+        ];
+        // Through (0.5, 1, 1) = p0 + 0.25 e1 + 0.25 e2, from z = 3 with a non-unit direction.
+        let ray = Ray::new(Vec3::new(0.5, 1.0, 3.0), Vec3::new(0.0, 0.0, -0.5));
+        let hit = ray_triangle(&ray, tri).unwrap();
+        assert_eq!((hit.t, hit.u, hit.v), (4.0, 0.25, 0.25));
+        assert_eq!(hit.ng, DVec3::new(0.0, 0.0, 8.0));
+        // From below, the same point; the normal does not depend on the ray.
+        let up = Ray::new(Vec3::new(0.5, 1.0, -1.0), Vec3::Z);
+        let hit = ray_triangle(&up, tri).unwrap();
+        assert_eq!((hit.t, hit.u, hit.v, hit.ng.z), (2.0, 0.25, 0.25, 8.0));
+        // Outside the triangle it still reports where the plane is met (the caller decides).
+        let beside = Ray::new(Vec3::new(3.0, 3.0, 2.0), -Vec3::Z);
+        let hit = ray_triangle(&beside, tri).unwrap();
+        assert_eq!((hit.t, hit.u, hit.v), (1.0, 1.5, 0.75));
+        // Parallel to the plane, or a degenerate triangle: no answer.
+        let along = Ray::new(Vec3::new(0.5, 1.0, 3.0), Vec3::X);
+        assert_eq!(ray_triangle(&along, tri), None);
+        assert_eq!(
+            ray_triangle(&ray, [Vec3::ZERO, Vec3::X, Vec3::X * 2.0]),
+            None
+        );
+    }
+
+    #[test]
+    fn ray_triangle_is_accurate_far_from_the_origin() {
+        // A ray from 1e6 away at a grazing slope of 1e-3, where f32 Moller-Trumbore keeps few
+        // digits of t.
+        let tri = [
+            Vec3::new(-1.0, -1.0, 0.0),
+            Vec3::new(1.0, -1.0, 0.0),
+            Vec3::new(0.0, 1.0, 0.0),
+        ];
+        let ray = Ray::new(Vec3::new(-1.0e6, 0.0, 1.0e3), Vec3::new(1.0, 0.0, -1.0e-3));
+        let hit = ray_triangle(&ray, tri).unwrap();
+        // Exactly: z = 1e3 - t 1e-3 (in f32 inputs) = 0 at t = 1e3 / f32(1e-3).
+        let exact = 1.0e3 / f64::from(1.0e-3f32);
+        assert!(
+            (hit.t - exact).abs() <= 1e-9 * exact,
+            "{} vs {exact}",
+            hit.t
+        );
     }
 
     #[test]

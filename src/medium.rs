@@ -21,7 +21,7 @@ use std::sync::Arc;
 
 use smallvec::SmallVec;
 
-use crate::math::{Aabb, DVec3, Ray, Rgb, Vec3};
+use crate::math::{exp, ln, Aabb, DVec3, Ray, Rgb, Vec3};
 use crate::phase::{HenyeyGreenstein, PhaseToward};
 use crate::sampler::Sampler;
 use crate::scene::Scene;
@@ -366,7 +366,7 @@ fn optical_depth(sigma_t: Rgb, len: f32) -> Rgb {
 /// `exp(-tau)` per channel, in [0, 1] for every non-negative `tau` (including inf).
 #[inline]
 pub fn exp_neg(tau: Rgb) -> Rgb {
-    Rgb::new((-tau.x).exp(), (-tau.y).exp(), (-tau.z).exp())
+    Rgb::new(exp(-tau.x), exp(-tau.y), exp(-tau.z))
 }
 
 impl Media {
@@ -680,7 +680,7 @@ impl Media {
             (c, (u * 3.0 - c as f32).clamp(0.0, ONE_MINUS_EPSILON))
         };
         // Target optical depth in the chosen channel; 1 - u in (0, 1] keeps ln finite.
-        let mut remaining = -(1.0 - u).ln();
+        let mut remaining = -ln(1.0 - u);
         let mut tau = Rgb::ZERO;
         for iv in &intervals {
             let m = &self.media[iv.medium as usize];
@@ -755,7 +755,7 @@ impl Media {
                 let mut t = a;
                 loop {
                     // 1 - u in (0, 1]: the step is finite.
-                    t -= (1.0 - sampler.next_1d()).ln() / mu;
+                    t -= ln(1.0 - sampler.next_1d()) / mu;
                     if !(t < b) {
                         return true;
                     }
@@ -803,7 +803,7 @@ impl Media {
             self.majorants(ray, &iv, |a, b, mu| {
                 let mut t = a;
                 loop {
-                    t -= (1.0 - sampler.next_1d()).ln() / mu;
+                    t -= ln(1.0 - sampler.next_1d()) / mu;
                     if !(t < b) {
                         return true;
                     }
@@ -857,7 +857,7 @@ mod tests {
         assert_eq!(iv.len(), 3);
         assert_eq!((iv[1].t0, iv[1].t1, iv[1].medium), (2.0, 4.0, 0));
         let tr = m.transmittance(&ray, 0.0, 10.0);
-        let expect = (-(0.1f32 * 8.0 + 1.0 * 2.0)).exp();
+        let expect = exp(-(0.1f32 * 8.0 + 1.0 * 2.0));
         assert!((tr.x - expect).abs() < 1e-6);
     }
 
@@ -980,7 +980,7 @@ mod tests {
                 sum += weight.x as f64;
             }
         }
-        let exact = 0.7 * (1.0 - (-2.0f64).exp());
+        let exact = 0.7 * (1.0 - exp(-2.0f64));
         assert!(
             (sum / n as f64 - exact).abs() < 5e-3,
             "{} vs {exact}",
@@ -1108,13 +1108,13 @@ mod tests {
                 k as f32 * 4.0 / bins as f32,
                 (k + 1) as f32 * 4.0 / bins as f32,
             );
-            let p = (-tau(x0)).exp() - (-tau(x1)).exp();
+            let p = exp(-tau(x0)) - exp(-tau(x1));
             let e = p * samples as f64;
             chi2 += (count as f64 - e).powi(2) / e;
         }
         // 19 degrees of freedom: P(chi2 > 43.8) = 0.001.
         assert!(chi2 < 43.8, "chi2 = {chi2}, histogram {hist:?}");
-        let expected = 0.6 * (1.0 - (-tau(4.0)).exp());
+        let expected = 0.6 * (1.0 - exp(-tau(4.0)));
         assert!((weights / samples as f64 - expected).abs() < 5e-3);
     }
 

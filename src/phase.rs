@@ -9,7 +9,7 @@
 
 use std::f64::consts::PI;
 
-use crate::math::{Frame, Vec3};
+use crate::math::{sin_cos, Frame, Vec3};
 
 /// Henyey-Greenstein with asymmetry `g` in (-1, 1):
 /// `p(cos) = (1 - g^2) / (4 pi (1 + g^2 - 2 g cos)^(3/2))`, normalised over the sphere (1/sr).
@@ -92,8 +92,8 @@ impl HenyeyGreenstein {
         };
         let cos = if self.g >= 0.0 { 1.0 - x } else { x - 1.0 };
         let sin = (x * (2.0 - x)).max(0.0).sqrt();
-        let phi = 2.0 * PI * u.1 as f64;
-        let local = glam::DVec3::new(sin * phi.cos(), sin * phi.sin(), cos);
+        let (sin_phi, cos_phi) = sin_cos(2.0 * PI * u.1 as f64);
+        let local = glam::DVec3::new(sin * cos_phi, sin * sin_phi, cos);
         let frame = Frame::from_normal(w_in);
         let dir = frame.to_world(local.as_vec3()).normalize();
         PhaseSample {

@@ -21,7 +21,7 @@
 use std::f64::consts::TAU;
 
 use crate::camera::Camera;
-use crate::math::Vec3;
+use crate::math::{atan2, cos, hypot, sin, Vec3};
 use crate::medium::Media;
 use crate::scene::{LightDesc, Scene};
 
@@ -119,7 +119,7 @@ impl Wedge {
     fn new(q: (f64, f64), rho0: f64, spp: u32) -> Wedge {
         let corners =
             [(0.0, 0.0), (1.0, 0.0), (0.0, 1.0), (1.0, 1.0)].map(|c| (c.0 - q.0, c.1 - q.1));
-        let rho1 = corners.iter().map(|v| v.0.hypot(v.1)).fold(0.0, f64::max);
+        let rho1 = corners.iter().map(|v| hypot(v.0, v.1)).fold(0.0, f64::max);
         let interior = q.0 > 0.0 && q.0 < 1.0 && q.1 > 0.0 && q.1 < 1.0;
         let (phi0, dphi) = if interior {
             (0.0, TAU)
@@ -130,9 +130,9 @@ impl Wedge {
             // that direction bound the wedge: a half disc on an edge, a quadrant at a corner,
             // where a whole disc would put 1/2 or 3/4 of the radial samples outside.
             let m = (0.5 - q.0, 0.5 - q.1);
-            let phi_m = m.1.atan2(m.0);
+            let phi_m = atan2(m.1, m.0);
             let (lo, hi) = corners.iter().fold((0.0f64, 0.0f64), |(lo, hi), v| {
-                let a = (m.0 * v.1 - m.1 * v.0).atan2(m.0 * v.0 + m.1 * v.1);
+                let a = atan2(m.0 * v.1 - m.1 * v.0, m.0 * v.0 + m.1 * v.1);
                 (lo.min(a), hi.max(a))
             });
             (phi_m + lo, hi - lo)
@@ -155,12 +155,12 @@ impl Wedge {
         } else {
             let rho = self.rho0 + u.0 as f64 * self.drho;
             let phi = self.phi0 + u.1 as f64 * self.dphi;
-            (self.q.0 + rho * phi.cos(), self.q.1 + rho * phi.sin())
+            (self.q.0 + rho * cos(phi), self.q.1 + rho * sin(phi))
         };
         if !((0.0..1.0).contains(&x) && (0.0..1.0).contains(&y)) {
             return None;
         }
-        let rho = (x - self.q.0).hypot(y - self.q.1);
+        let rho = hypot(x - self.q.0, y - self.q.1);
         // At rho = 0 the radial pdf is infinite and the weight 0 (a point of measure zero).
         let pdf_radial = 1.0 / (self.dphi * self.drho * rho);
         let spp = (self.uniform + self.radial) as f64;
@@ -177,7 +177,7 @@ impl Wedge {
 fn distance_to_unit_square(q: (f64, f64)) -> f64 {
     let dx = (-q.0).max(q.0 - 1.0).max(0.0);
     let dy = (-q.1).max(q.1 - 1.0).max(0.0);
-    dx.hypot(dy)
+    hypot(dx, dy)
 }
 
 #[cfg(test)]
@@ -235,7 +235,7 @@ mod tests {
             let spp = 8;
             let p = lights.placement(0, 0, spp);
             assert!(matches!(p, Placement::TowardLight(_)), "{q:?}");
-            let halo = |x: f64, y: f64| 1.0 / (x - q.0).hypot(y - q.1).max(1e-9) + 0.5;
+            let halo = |x: f64, y: f64| 1.0 / hypot(x - q.0, y - q.1).max(1e-9) + 0.5;
             let smooth = |x: f64, _: f64| 1.0 + x;
             for (name, f) in [
                 ("halo", &halo as &dyn Fn(f64, f64) -> f64),
@@ -262,7 +262,7 @@ mod tests {
     fn the_light_pixel_loses_its_heavy_tail() {
         let q = (0.37, 0.52);
         let p = LightsInView { points: vec![q] }.placement(0, 0, 4);
-        let halo = |x: f64, y: f64| 1.0 / (x - q.0).hypot(y - q.1).max(1e-12);
+        let halo = |x: f64, y: f64| 1.0 / hypot(x - q.0, y - q.1).max(1e-12);
         let (_, var_mixed) = estimate(&p, 4, halo);
         let (_, var_uniform) = estimate(&Placement::Uniform, 4, halo);
         assert!(
@@ -294,7 +294,7 @@ mod tests {
         assert_eq!(lights.placement(11, 10, 4), Placement::Uniform);
         for (off, ratio) in [((1.1, 0.2), 2.0), ((1.4, 0.2), 10.0)] {
             let p = Wedge::new(off, distance_to_unit_square(off), 8);
-            let halo = |x: f64, y: f64| 1.0 / (x - off.0).hypot(y - off.1);
+            let halo = |x: f64, y: f64| 1.0 / hypot(x - off.0, y - off.1);
             let (_, var_mixed) = estimate(&Placement::TowardLight(p), 8, halo);
             let (_, var_uniform) = estimate(&Placement::Uniform, 8, halo);
             assert!(

@@ -27,6 +27,7 @@
 //! Every sample is a function of `(seed, pixel, sample)` or `(seed, path)` alone, so images
 //! and photon maps do not depend on the thread count. Values are in `[0, 1)`.
 
+use crate::math::{exp2, log2};
 use crate::rng::{Domain, Rng};
 
 /// Calls of a pixel sample answered by the scrambled Sobol sequence; later calls use PCG.
@@ -217,7 +218,7 @@ impl HaltonTable {
         let mut tails = Vec::with_capacity(HALTON_DIMS);
         for (d, &b) in PRIMES.iter().enumerate() {
             // b^n > 2^48: every digit of any index, and far below f32 spacing of the result.
-            let n = (48.0 / (b as f64).log2()).ceil() as usize;
+            let n = (48.0 / log2(b as f64)).ceil() as usize;
             let mut rng = Rng::new(seed, domain, 0x4841_4c54_0000_0000 | d as u64);
             let mut table = Vec::with_capacity(n * b as usize);
             for _ in 0..n {
@@ -257,7 +258,7 @@ impl HaltonTable {
         if d == 0 {
             // Every one of the 48 digit positions, as the general loop and its tail give.
             let bits = (index.reverse_bits() ^ self.base2_flips) >> 16;
-            return ((bits as f64 * (-48f64).exp2()) as f32).min(ONE_MINUS_EPSILON);
+            return ((bits as f64 * exp2(-48f64)) as f32).min(ONE_MINUS_EPSILON);
         }
         let (p, t) = (&self.digit_values[d], &self.tails[d]);
         // A constant base per arm, so the divisions become multiplications.

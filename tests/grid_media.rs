@@ -8,7 +8,7 @@
 use std::path::{Path, PathBuf};
 
 use beamrad::image::Image;
-use beamrad::math::Vec3;
+use beamrad::math::{exp, Vec3};
 use beamrad::medium::grid::box_transform;
 use beamrad::medium::vdb::{write_dense, WriteType};
 use beamrad::medium::vol::vol_bytes;
@@ -218,7 +218,7 @@ emission = [2, 2, 2]
     let rho = |z: f64| 1.0 + 4.0 * z;
     let integral =
         rho(c0) * (c0 - z0) + (c1 - c0) * (rho(c0) + rho(c1)) / 2.0 + rho(c1) * (z1 - c1);
-    let expect = 2.0 * (-sigma_a * integral).exp();
+    let expect = 2.0 * exp(-sigma_a * integral);
     for (estimator, backend) in ESTIMATORS {
         let o = [
             ("integrator.estimator", estimator),

@@ -4,6 +4,7 @@
 
 use std::path::{Path, PathBuf};
 
+use beamrad::math::{atan, tan};
 use beamrad::render::{render, RenderOptions};
 use beamrad::scene::{self, Geometry, LightDesc, Loaded, Override, Scene, SceneError};
 
@@ -394,8 +395,8 @@ fn vertical_fov(fov: &str, axis: Option<&str>, w: u32, h: u32) -> f32 {
 #[test]
 fn fields_of_view_convert_to_vertical() {
     let fov = r#"<float name="fov" value="60"/>"#;
-    let t = (30f64).to_radians().tan();
-    let deg = |tan_half: f64| (2.0 * tan_half.atan()).to_degrees() as f32;
+    let t = tan((30f64).to_radians());
+    let deg = |tan_half: f64| (2.0 * atan(tan_half)).to_degrees() as f32;
     assert_eq!(vertical_fov(fov, Some("y"), 40, 20), 60.0);
     assert_eq!(vertical_fov(fov, None, 40, 20), deg(t / 2.0));
     assert_eq!(vertical_fov(fov, Some("x"), 40, 20), deg(t / 2.0));

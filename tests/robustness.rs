@@ -18,7 +18,7 @@ use beamrad::embree::Device;
 use beamrad::estimate::maps::PhotonDiscs;
 use beamrad::estimate::Counters;
 use beamrad::image::Image;
-use beamrad::math::{Ray, Vec3};
+use beamrad::math::{exp, powf, Ray, Vec3};
 use beamrad::photon::disc::disc_hit;
 use beamrad::photon::map::{Photon, PhotonMap};
 use beamrad::render::{render, render_pixels, Prepared, RenderOptions};
@@ -147,7 +147,7 @@ fn slab_absorption_exact(scene: &Scene, tau: f64, spp: u32) -> Vec<f64> {
                         Sampler::pixel(scene.render.seed, Domain::Camera, pixel, s, spp);
                     let (dx, dy) = sampler.next_2d();
                     let ray = camera.ray(i as f32 + dx, j as f32 + dy);
-                    2.0 * (-tau / ray.dir.z as f64).exp()
+                    2.0 * exp(-tau / ray.dir.z as f64)
                 })
                 .sum::<f64>()
                 / spp as f64
@@ -669,7 +669,7 @@ fn accumulation_of_1e8_contributions_stays_within_1e_minus_6() {
     // (`beamrad::pixel`): the sum checked here is that of plain uniform samples.
     scene.lights.clear();
     let n: u32 = 100_000_000;
-    let value = |sampler: &mut Sampler| -> f32 { 10f32.powf(24.0 * sampler.next_1d() - 12.0) };
+    let value = |sampler: &mut Sampler| -> f32 { powf(10f32, 24.0 * sampler.next_1d() - 12.0) };
     let opts = RenderOptions {
         threads: Some(1),
         ..Default::default()

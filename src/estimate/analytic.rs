@@ -20,7 +20,7 @@ use std::f64::consts::FRAC_PI_2;
 use glam::DVec3;
 
 use crate::light::{spot_falloff, Light};
-use crate::math::{Ray, Rgb};
+use crate::math::{atan, exp, sin_cos, Ray, Rgb};
 use crate::scene::Scene;
 use crate::world::World;
 
@@ -91,11 +91,11 @@ pub fn single_scatter_radiance(world: &World, ray: &Ray) -> Rgb {
                 if t.is_infinite() {
                     FRAC_PI_2
                 } else {
-                    ((t - t0) / h).atan()
+                    atan((t - t0) / h)
                 }
             };
             let integrand = |phi: f64| -> DVec3 {
-                let (s, c) = phi.sin_cos();
+                let (s, c) = sin_cos(phi);
                 if !(c > 0.0) {
                     return DVec3::ZERO;
                 }
@@ -132,7 +132,7 @@ pub fn single_scatter_radiance(world: &World, ray: &Ray) -> Rgb {
 }
 
 fn exp_neg(tau: DVec3) -> DVec3 {
-    DVec3::new((-tau.x).exp(), (-tau.y).exp(), (-tau.z).exp())
+    DVec3::new(exp(-tau.x), exp(-tau.y), exp(-tau.z))
 }
 
 /// Adaptive Simpson quadrature of `f` over `[a, b]` to [`TOLERANCE`] of the integral's
@@ -238,7 +238,7 @@ mod tests {
             let d = ray.dir.as_dvec3();
             let t0 = v.dot(d);
             let h = (v - d * t0).length();
-            let exact = 1e-12 * 4.0 / (4.0 * PI * h) * (FRAC_PI_2 + (t0 / h).atan());
+            let exact = 1e-12 * 4.0 / (4.0 * PI * h) * (FRAC_PI_2 + atan(t0 / h));
             assert!((got / exact - 1.0).abs() < 1e-6, "{got} vs {exact}");
         }
     }

@@ -367,6 +367,7 @@ impl Beam {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::math::exp;
 
     #[test]
     fn kernels_integrate_to_one_over_the_disc() {
@@ -390,7 +391,7 @@ mod tests {
         let mut worst = 0.0f64;
         for i in 0..=2_000_000 {
             let tau = i as f32 * (87.0 / 2_000_000.0);
-            let exact = (-(tau as f64)).exp();
+            let exact = exp(-(tau as f64));
             let rel = (transmittance_f32(tau) as f64 - exact).abs() / exact;
             worst = worst.max(rel);
         }

@@ -43,7 +43,7 @@ use rayon::prelude::*;
 
 use crate::camera::Camera;
 use crate::material::{Bsdf, Transport};
-use crate::math::{Ray, Rgb, Vec3};
+use crate::math::{cbrt, Ray, Rgb, Vec3};
 use crate::rng::{Domain, Rng};
 use crate::sampler::Sampler;
 use crate::scene::Scene;
@@ -415,7 +415,7 @@ impl Grid {
         let n = count(cell);
         let cells = n.x as f64 * n.y as f64 * n.z as f64;
         if cells > MAX_CELLS as f64 {
-            cell *= (cells / MAX_CELLS as f64).cbrt() as f32 * 1.01;
+            cell *= cbrt(cells / MAX_CELLS as f64) as f32 * 1.01;
         }
         let n = count(cell);
         let dims = [n.x as usize, n.y as usize, n.z as usize];
@@ -487,6 +487,7 @@ impl Grid {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::math::powf;
     use crate::rng::Rng;
 
     fn record(p: Vec3, n: Vec3, r: f32, e: f32) -> Record {
@@ -510,7 +511,7 @@ mod tests {
         let records: Vec<Record> = (0..500)
             .map(|k| {
                 let p = Vec3::new(u(), u(), u()) * 2.0 - 1.0;
-                let r = 0.01 * 100f32.powf(u());
+                let r = 0.01 * powf(100f32, u());
                 record(p, Vec3::Y, r, k as f32)
             })
             .collect();

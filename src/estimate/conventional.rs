@@ -21,7 +21,7 @@
 
 use std::f64::consts::PI;
 
-use crate::math::{Ray, Rgb};
+use crate::math::{powf, Ray, Rgb};
 use crate::medium::exp_neg;
 use crate::sampler::Sampler;
 use crate::scene::IntegratorSettings;
@@ -128,7 +128,7 @@ impl VolumeEstimate for Conventional {
                         }
                         nb.first().map_or(0.0, |n| n.dist2)
                     });
-                    4.0 / 3.0 * PI * (r2 as f64).powf(1.5)
+                    4.0 / 3.0 * PI * powf(r2 as f64, 1.5)
                 };
                 c.nodes_visited += 1;
                 if volume > 0.0 {

@@ -9,7 +9,7 @@
 //! the singular factor of single scattering near a light. In f64: `h` may be tiny next to `t`.
 
 use crate::light::Light;
-use crate::math::{Ray, Vec3};
+use crate::math::{atan, tan, Ray, Vec3};
 
 /// A ray segment `[ta, tb]` (unit direction; `tb` may be infinite) to sample distances on.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -70,7 +70,7 @@ impl EquiangularSegment {
             if t.is_infinite() {
                 std::f64::consts::FRAC_PI_2.copysign(t as f64)
             } else {
-                ((t as f64 - t0) / h).atan()
+                atan((t as f64 - t0) / h)
             }
         };
         let (theta_a, theta_b) = (angle(self.ta), angle(self.tb));
@@ -87,7 +87,7 @@ impl EquiangularSegment {
     pub fn sample(&self, point: Vec3, u: f32) -> Option<(f32, f32)> {
         let f = self.frame(point)?;
         let theta = f.theta_a + u as f64 * (f.theta_b - f.theta_a);
-        let t = (f.t0 + f.h * theta.tan()).clamp(self.ta as f64, self.tb as f64);
+        let t = (f.t0 + f.h * tan(theta)).clamp(self.ta as f64, self.tb as f64);
         let pdf = f.h / ((f.theta_b - f.theta_a) * (f.h * f.h + (t - f.t0) * (t - f.t0)));
         (t.is_finite() && pdf.is_finite() && pdf > 0.0).then_some((t as f32, pdf as f32))
     }

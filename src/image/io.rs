@@ -290,6 +290,7 @@ impl Image {
 mod tests {
     use super::*;
     use crate::image::srgb_encode;
+    use crate::math::sin;
 
     /// A fresh directory under the system temp dir, removed with its contents on drop.
     struct TestDir(PathBuf);
@@ -333,7 +334,7 @@ mod tests {
                 let f = i as f32;
                 Rgb::new(
                     0.013 + f * 0.0271,
-                    (f * 0.377).sin().abs() * 0.9 + 0.01,
+                    sin(f * 0.377).abs() * 0.9 + 0.01,
                     1.0 / (1.0 + f),
                 ) * scale
             })

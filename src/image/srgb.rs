@@ -1,5 +1,7 @@
 //! The sRGB transfer function (IEC 61966-2-1), for 8-bit display images.
 
+use crate::math::powf;
+
 /// Encodes a linear value with the exact sRGB curve:
 /// `12.92 x` for `x <= 0.0031308`, else `1.055 x^(1/2.4) - 0.055`.
 /// Not clamped: 1 maps to 1, larger values exceed 1; the 8-bit writer clamps.
@@ -8,7 +10,7 @@ pub fn srgb_encode(linear: f32) -> f32 {
     let encoded = if x <= 0.003_130_8 {
         12.92 * x
     } else {
-        1.055 * x.powf(1.0 / 2.4) - 0.055
+        1.055 * powf(x, 1.0 / 2.4) - 0.055
     };
     encoded as f32
 }
@@ -19,7 +21,7 @@ pub fn srgb_decode(encoded: f32) -> f32 {
     let linear = if c <= 0.040_45 {
         c / 12.92
     } else {
-        ((c + 0.055) / 1.055).powf(2.4)
+        powf((c + 0.055) / 1.055, 2.4)
     };
     linear as f32
 }

@@ -802,6 +802,7 @@ pub fn box_transform(dims: [u32; 3], lo: Vec3, hi: Vec3) -> DMat4 {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::math::exp;
 
     fn linear_grid(n: u32, interpolation: Interpolation) -> GridMedium {
         // rho = x (index) + 1 along x: linear, so the trilinear interpolant is exact.
@@ -904,9 +905,9 @@ mod tests {
         let table = g.depth_table(&ray, 0.0, 100.0);
         for x in [0.0f64, 0.37, 2.5, 9.99, 14.2] {
             let t = (x + 2.0) as f32;
-            let closed = (-(sigma * (x + x * x / 2.0 + 0.5))).exp();
-            let tr_integral = (-(sigma * g.density_integral(&ray, 0.0, t) as f64)).exp();
-            let tr_table = (-(sigma * table.at(t) as f64)).exp();
+            let closed = exp(-(sigma * (x + x * x / 2.0 + 0.5)));
+            let tr_integral = exp(-(sigma * g.density_integral(&ray, 0.0, t) as f64));
+            let tr_table = exp(-(sigma * table.at(t) as f64));
             assert!(
                 (tr_integral - closed).abs() < 1e-5,
                 "{x}: {tr_integral} vs {closed}"

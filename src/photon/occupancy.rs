@@ -14,7 +14,7 @@
 
 use smallvec::SmallVec;
 
-use crate::math::{Aabb, Ray, Vec3};
+use crate::math::{cbrt, Aabb, Ray, Vec3};
 
 use super::kdtree::KdTree;
 
@@ -75,8 +75,7 @@ impl Occupancy {
                 let floor = d.max_element().max(f32::MIN_POSITIVE) * 1e-3;
                 let volume = d.max(Vec3::splat(floor));
                 let volume = volume.x as f64 * volume.y as f64 * volume.z as f64;
-                let r =
-                    (3.0 * k as f64 * volume / (4.0 * std::f64::consts::PI * len as f64)).cbrt();
+                let r = cbrt(3.0 * k as f64 * volume / (4.0 * std::f64::consts::PI * len as f64));
                 2.0 * r as f32
             }
         };
@@ -209,7 +208,7 @@ mod tests {
         let tree = KdTree::build(&random_points(20_000, 3));
         let occupancy = Occupancy::build(&tree, Reach::Nearest(32));
         // Points in [0,4]x[0,2]x[0,1]: n / V = 2500, r_32 = (3 * 32 / (4 pi 2500))^(1/3).
-        let r = (3.0 * 32.0 / (4.0 * std::f32::consts::PI * 2500.0)).cbrt();
+        let r = cbrt(3.0 * 32.0 / (4.0 * std::f32::consts::PI * 2500.0));
         let root = &occupancy.nodes[0].bounds;
         let grown = -root.min.x;
         assert!(

@@ -6,7 +6,7 @@ use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use rayon::prelude::*;
 
 use super::kdtree::{KdTree, KthScratch};
-use crate::math::Vec3;
+use crate::math::{cbrt, Vec3};
 use crate::memory::{try_filled, AllocError};
 use crate::scene::RadiusRule;
 
@@ -69,7 +69,7 @@ pub fn rule_search(rule: RadiusRule, k: usize) -> (usize, f32) {
     let m = ((k as f64).sqrt().floor() as usize).clamp(1, k.max(1));
     match rule {
         RadiusRule::Knn => (k, 1.0),
-        RadiusRule::KnnExtrapolated => (m, (k as f32 / m as f32).cbrt()),
+        RadiusRule::KnnExtrapolated => (m, cbrt(k as f32 / m as f32)),
         RadiusRule::AreaRatio => (m, (k as f32 / m as f32).sqrt()),
     }
 }
@@ -206,7 +206,7 @@ fn adaptive_radius(
     let r = if m >= k {
         d_far
     } else {
-        d_far * (k as f32 / m as f32).cbrt()
+        d_far * cbrt(k as f32 / m as f32)
     };
     r.max(min_radius)
 }
@@ -219,6 +219,7 @@ pub fn fixed_radii(n: usize, r: f32) -> Vec<f32> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::math::powf;
     use crate::math::Vec3;
     use crate::photon::kdtree::dist2;
     use crate::photon::kdtree::tests::random_points;
@@ -238,7 +239,7 @@ mod tests {
         } else if m >= k {
             d[k - 1].sqrt()
         } else {
-            d[m - 1].sqrt() * (k as f32 / m as f32).cbrt()
+            d[m - 1].sqrt() * cbrt(k as f32 / m as f32)
         };
         r.max(min_r)
     }
@@ -348,7 +349,7 @@ mod tests {
         );
         // The area ratio's discs are (k/m)^(1/6) = 8^(1/6) = 1.41 times wider.
         assert!(
-            (area / knn / 8f32.powf(1.0 / 6.0) - 1.0).abs() < 0.05,
+            (area / knn / powf(8f32, 1.0 / 6.0) - 1.0).abs() < 0.05,
             "area {area}"
         );
     }

@@ -12,7 +12,7 @@
 
 use std::path::Path;
 
-use glam::{DMat4, Mat3, Quat};
+use glam::{DMat4, Mat3};
 
 use crate::math::Vec3;
 
@@ -55,9 +55,7 @@ impl MeshTransform {
             return m;
         }
         let rotation = match self.rotate {
-            Some((axis, deg)) => {
-                DMat4::from_axis_angle(axis.as_dvec3().normalize(), (deg as f64).to_radians())
-            }
+            Some((axis, deg)) => crate::math::rotation_degrees(axis.as_dvec3(), deg as f64),
             None => DMat4::IDENTITY,
         };
         DMat4::from_translation(self.translate.as_dvec3())
@@ -71,7 +69,9 @@ impl MeshTransform {
             return m.transform_point3(p.as_dvec3()).as_vec3();
         }
         let rotation = match self.rotate {
-            Some((axis, deg)) => Mat3::from_quat(Quat::from_axis_angle(axis, deg.to_radians())),
+            Some((axis, deg)) => {
+                Mat3::from_quat(crate::math::quat_from_axis_angle(axis, deg.to_radians()))
+            }
             None => Mat3::IDENTITY,
         };
         rotation * (self.scale * p) + self.translate

@@ -17,7 +17,7 @@ use plotters::coord::combinators::IntoLogRange;
 use plotters::prelude::*;
 
 use crate::image::{srgb_decode, Image};
-use crate::math::Rgb;
+use crate::math::{log10, Rgb};
 
 use super::report::{groups, headline, pareto_front, Group, Row};
 use super::SweepError;
@@ -81,7 +81,7 @@ fn log_range(values: impl Iterator<Item = f64>) -> (f64, f64) {
 fn round_ticks(lo: f64, hi: f64) -> Vec<f64> {
     let pick = |mantissas: &[f64]| -> Vec<f64> {
         let mut v = Vec::new();
-        let (d0, d1) = (lo.log10().floor() as i32, hi.log10().ceil() as i32);
+        let (d0, d1) = (log10(lo).floor() as i32, log10(hi).ceil() as i32);
         for d in d0..=d1 {
             for m in mantissas {
                 let x = m * 10f64.powi(d);
@@ -102,7 +102,7 @@ fn round_ticks(lo: f64, hi: f64) -> Vec<f64> {
 
 /// A seconds label: as few digits as the value needs (0.2, 3, 50, 1000).
 fn seconds_label(x: f64) -> String {
-    let digits = (-x.log10().floor()).max(0.0) as usize;
+    let digits = (-log10(x).floor()).max(0.0) as usize;
     format!("{x:.digits$}")
 }
 

@@ -7,6 +7,7 @@ use std::io::Write as _;
 use std::path::{Path, PathBuf};
 
 use super::SweepError;
+use crate::math::{exp, ln};
 
 /// The CSV columns, in order.
 pub const COLUMNS: &[&str] = &[
@@ -754,8 +755,8 @@ pub fn time_to_error(front: &[(f64, f64)], error: f64) -> Reach {
     for w in front.windows(2) {
         let ((t1, e1), (t2, e2)) = (w[0], w[1]);
         if e2 <= error {
-            let f = (error.ln() - e1.ln()) / (e2.ln() - e1.ln());
-            return Reach::Interpolated((t1.ln() + f * (t2.ln() - t1.ln())).exp());
+            let f = (ln(error) - ln(e1)) / (ln(e2) - ln(e1));
+            return Reach::Interpolated(exp(ln(t1) + f * (ln(t2) - ln(t1))));
         }
     }
     Reach::NotReached
@@ -772,8 +773,8 @@ pub fn error_at_time(front: &[(f64, f64)], seconds: f64) -> Reach {
     for w in front.windows(2) {
         let ((t1, e1), (t2, e2)) = (w[0], w[1]);
         if seconds <= t2 {
-            let f = (seconds.ln() - t1.ln()) / (t2.ln() - t1.ln());
-            return Reach::Interpolated((e1.ln() + f * (e2.ln() - e1.ln())).exp());
+            let f = (ln(seconds) - ln(t1)) / (ln(t2) - ln(t1));
+            return Reach::Interpolated(exp(ln(e1) + f * (ln(e2) - ln(e1))));
         }
     }
     Reach::AtMost(front.last().expect("not empty").1)

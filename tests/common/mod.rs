@@ -3,7 +3,7 @@
 
 use std::path::{Path, PathBuf};
 
-use beamrad::math::{Ray, Vec3};
+use beamrad::math::{atan2, exp, powf, sin_cos, Ray, Vec3};
 use beamrad::scene::{self, Override, Scene};
 
 pub fn scene_path(name: &str) -> PathBuf {
@@ -36,7 +36,7 @@ pub fn parse(text: &str, name: &str, overrides: &[(&str, &str)]) -> Scene {
 
 /// Henyey-Greenstein at `cos` (independent of the library's implementation).
 pub fn hg(g: f64, cos: f64) -> f64 {
-    (1.0 - g * g) / (4.0 * std::f64::consts::PI * (1.0 + g * g - 2.0 * g * cos).powf(1.5))
+    (1.0 - g * g) / (4.0 * std::f64::consts::PI * powf(1.0 + g * g - 2.0 * g * cos, 1.5))
 }
 
 /// Single-scattered radiance along the whole ray `o + t w`, t >= 0, from a point light of
@@ -57,14 +57,14 @@ pub fn single_scatter_quadrature(
     let v = light.as_dvec3() - o;
     let t0 = v.dot(w);
     let h = (v - w * t0).length();
-    let phi_a = (-t0).atan2(h);
+    let phi_a = atan2(-t0, h);
     let phi_b = std::f64::consts::FRAC_PI_2;
     let f = |phi: f64| {
-        let (s, c) = phi.sin_cos();
+        let (s, c) = sin_cos(phi);
         if c <= 0.0 {
             return 0.0;
         }
-        (-sigma_t * (t0 + h * s / c + h / c)).exp() * hg(g, -s)
+        exp(-sigma_t * (t0 + h * s / c + h / c)) * hg(g, -s)
     };
     // Composite Simpson; the integrand is smooth and bounded on [phi_a, pi/2].
     let n = 20_000;

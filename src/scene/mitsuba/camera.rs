@@ -18,6 +18,7 @@ use glam::DVec3;
 
 use super::document::Element;
 use super::plugin::{Child, Plugin, Reader, Result};
+use crate::math::{atan, tan};
 
 /// What the sensor gives.
 pub(super) struct Camera<'d> {
@@ -213,7 +214,7 @@ fn field_of_view<'d>(p: &Plugin<'_, 'd>, aspect: f64) -> Result<(f64, &'d Elemen
         if axis == "y" {
             return Ok((fov, el));
         }
-        ((fov / 2.0).to_radians().tan(), axis, el)
+        (tan((fov / 2.0).to_radians()), axis, el)
     } else {
         p.ignore(&["fov_axis"], "it applies only with `fov`");
         let (text, el) = match p.string("focal_length")? {
@@ -245,7 +246,7 @@ fn field_of_view<'d>(p: &Plugin<'_, 'd>, aspect: f64) -> Result<(f64, &'d Elemen
         "x" => tan_half / aspect,
         _ => tan_half / (aspect * (1.0 + 1.0 / (aspect * aspect)).sqrt()),
     };
-    Ok((2.0 * tan_half_y.atan().to_degrees(), el))
+    Ok((2.0 * atan(tan_half_y).to_degrees(), el))
 }
 
 /// `<film type="hdrfilm">`: width, height, file format.

@@ -13,6 +13,7 @@ use glam::DVec3;
 
 use super::document::{Dialect, Document, Element};
 use super::transform::{parse_transform, Transform};
+use crate::math::powf;
 use crate::scene::{Note, SceneError};
 
 pub(super) type Result<T> = std::result::Result<T, SceneError>;
@@ -658,7 +659,7 @@ fn srgb_to_linear(c: f64) -> f64 {
     if c <= 0.04045 {
         c / 12.92
     } else {
-        ((c + 0.055) / 1.055).powf(2.4)
+        powf((c + 0.055) / 1.055, 2.4)
     }
 }
 

@@ -19,6 +19,7 @@ use glam::{DMat4, DVec3};
 
 use super::document::Element;
 use super::plugin::{Child, Plugin, Reader, Result};
+use crate::math::{sin, sin_cos};
 
 /// Sides of the polygon a disk becomes.
 const DISK_SIDES: usize = 64;
@@ -292,10 +293,10 @@ fn cube(p: &Plugin<'_, '_>, m: &DMat4) -> Geometry {
 fn disk(m: &DMat4) -> Geometry {
     let n = DISK_SIDES;
     let step = std::f64::consts::TAU / n as f64;
-    let rho = (std::f64::consts::TAU / (n as f64 * step.sin())).sqrt();
+    let rho = (std::f64::consts::TAU / (n as f64 * sin(step))).sqrt();
     let mut positions = vec![m.transform_point3(DVec3::ZERO)];
     for i in 0..n {
-        let (s, c) = (step * i as f64).sin_cos();
+        let (s, c) = sin_cos(step * i as f64);
         positions.push(m.transform_point3(DVec3::new(rho * c, rho * s, 0.0)));
     }
     let triangles = (0..n as u32)

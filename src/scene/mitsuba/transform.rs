@@ -5,10 +5,11 @@
 //! by whole multiples of 90 degrees use exact sines and cosines, so `<rotate y="1"
 //! angle="90"/>` maps axes onto axes without a 6e-17 residue.
 
-use glam::{DMat4, DVec3, DVec4};
+use glam::{DMat4, DVec3};
 
 use super::document::Element;
 use super::plugin::{numbers, Reader, Result};
+use crate::math::rotation_degrees as rotation;
 
 /// A parsed `<transform>`.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -18,48 +19,6 @@ pub(super) struct Transform {
     /// The whole transform is one `<lookat>`: its `origin`, `target` and `up` as written
     /// (`up` is `None` when the lookat omits it and Mitsuba picks an arbitrary one).
     pub lookat: Option<(DVec3, DVec3, Option<DVec3>)>,
-}
-
-/// `sin` and `cos` of `degrees`, exact at multiples of 90.
-fn sin_cos_deg(degrees: f64) -> (f64, f64) {
-    let quarter = degrees / 90.0;
-    if quarter == quarter.round() && quarter.abs() < 1e15 {
-        return match (quarter as i64).rem_euclid(4) {
-            0 => (0.0, 1.0),
-            1 => (1.0, 0.0),
-            2 => (0.0, -1.0),
-            _ => (-1.0, 0.0),
-        };
-    }
-    degrees.to_radians().sin_cos()
-}
-
-/// Right-handed rotation by `degrees` about `axis` (normalised): Rodrigues' formula.
-fn rotation(axis: DVec3, degrees: f64) -> DMat4 {
-    let a = axis.normalize();
-    let (s, c) = sin_cos_deg(degrees);
-    let t = 1.0 - c;
-    DMat4::from_cols(
-        DVec4::new(
-            t * a.x * a.x + c,
-            t * a.x * a.y + s * a.z,
-            t * a.x * a.z - s * a.y,
-            0.0,
-        ),
-        DVec4::new(
-            t * a.x * a.y - s * a.z,
-            t * a.y * a.y + c,
-            t * a.y * a.z + s * a.x,
-            0.0,
-        ),
-        DVec4::new(
-            t * a.x * a.z + s * a.y,
-            t * a.y * a.z - s * a.x,
-            t * a.z * a.z + c,
-            0.0,
-        ),
-        DVec4::W,
-    )
 }
 
 /// Mitsuba's `lookAt`: columns `left = normalize(up x dir)`, `up' = dir x left`, `dir`,
@@ -245,6 +204,8 @@ mod tests {
     use super::*;
 
     #[test]
+    // glam's quaternion (through the system libm) is the independent check of the formula.
+    #[allow(clippy::disallowed_methods)]
     fn quarter_turns_are_exact() {
         let r = rotation(DVec3::Y, 90.0);
         assert_eq!(r.transform_vector3(DVec3::X), DVec3::new(0.0, 0.0, -1.0));
