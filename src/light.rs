@@ -6,7 +6,7 @@
 use std::f32::consts::PI;
 
 use crate::geometry::TriMesh;
-use crate::math::{Frame, Ray, Rgb, Vec3};
+use crate::math::{cos, sin, sin_cos, Frame, Ray, Rgb, Vec3};
 use crate::sampler::Sampler;
 use crate::scene::LightDesc;
 
@@ -45,6 +45,10 @@ pub struct LightSample {
     pub dist: f32,
     /// The sampled light point (for shadow rays).
     pub point: Vec3,
+    /// The surface normal at `point` for lights with a surface (area lights), so a shadow
+    /// ray can stop just off it ([`crate::world::World::unoccluded`]); `None` for point and
+    /// spot lights.
+    pub normal: Option<Vec3>,
     /// Incident radiance divided by the solid-angle pdf (for delta lights: `I / d^2`).
     pub weight: Rgb,
     /// Solid-angle pdf of the sample (0 for delta lights: no MIS).
@@ -83,6 +87,7 @@ fn delta_light_sample(p: Vec3, position: Vec3, intensity: Rgb) -> Option<LightSa
         wi: d / dist,
         dist,
         point: position,
+        normal: None,
         weight: intensity / dist2,
         pdf: 0.0,
     })
@@ -92,7 +97,7 @@ fn uniform_sphere(u: (f32, f32)) -> Vec3 {
     let z = 1.0 - 2.0 * u.0;
     let r = (1.0 - z * z).max(0.0).sqrt();
     let phi = 2.0 * PI * u.1;
-    Vec3::new(r * phi.cos(), r * phi.sin(), z)
+    Vec3::new(r * cos(phi), r * sin(phi), z)
 }
 
 impl AreaLight {
@@ -219,8 +224,8 @@ impl Light {
                 position,
                 axis: (to - position).normalize(),
                 intensity,
-                cos_cone: cone_deg.to_radians().cos(),
-                cos_start: falloff_start_deg.min(cone_deg).to_radians().cos(),
+                cos_cone: cos(cone_deg.to_radians()),
+                cos_start: cos(falloff_start_deg.min(cone_deg).to_radians()),
             },
         }
     }
@@ -287,6 +292,7 @@ impl Light {
                     wi,
                     dist,
                     point: q,
+                    normal: Some(n),
                     weight: a.emission / pdf,
                     pdf,
                 })
@@ -336,8 +342,8 @@ impl Light {
                 let (u1, u2) = sampler.next_2d();
                 let cos = 1.0 - u1 * (1.0 - cos_cone);
                 let sin = (1.0 - cos * cos).max(0.0).sqrt();
-                let phi = 2.0 * PI * u2;
-                let local = Vec3::new(sin * phi.cos(), sin * phi.sin(), cos);
+                let (sin_phi, cos_phi) = sin_cos(2.0 * PI * u2);
+                let local = Vec3::new(sin * cos_phi, sin * sin_phi, cos);
                 let dir = Frame::from_normal(*axis).to_world(local).normalize();
                 let solid_angle = 2.0 * PI * (1.0 - cos_cone);
                 let f = spot_falloff(cos, *cos_cone, *cos_start);
@@ -352,7 +358,7 @@ impl Light {
                 let (u1, u2) = sampler.next_2d();
                 let r = u1.sqrt();
                 let phi = 2.0 * PI * u2;
-                let local = Vec3::new(r * phi.cos(), r * phi.sin(), (1.0 - u1).max(0.0).sqrt());
+                let local = Vec3::new(r * cos(phi), r * sin(phi), (1.0 - u1).max(0.0).sqrt());
                 let dir = Frame::from_normal(n).to_world(local).normalize();
                 Some(Emission {
                     ray: Ray::new(p, dir),
@@ -410,7 +416,7 @@ mod tests {
             falloff_start_deg: 20.0,
         });
         // Integrate I(theta) over the sphere numerically.
-        let (cos_cone, cos_start) = (30f32.to_radians().cos(), 20f32.to_radians().cos());
+        let (cos_cone, cos_start) = (cos(30f32.to_radians()), cos(20f32.to_radians()));
         let n = 100_000;
         let mut sum = 0.0f64;
         for i in 0..n {

@@ -152,9 +152,18 @@ impl World {
         }
     }
 
-    /// True when nothing blocks the straight segment from `from` to `to` (both already off
-    /// any surface they lie on; the far end is shortened by the surface offset).
-    pub fn unoccluded(&self, from: Vec3, to: Vec3) -> bool {
+    /// True when nothing blocks the straight segment from `from` (already off any surface it
+    /// lies on) to `to`. When `to` lies on a surface of normal `to_normal` (a point sampled
+    /// on an area light), the segment stops just off that surface on `from`'s side, as a
+    /// ray leaving it would start: shortening the segment along its own direction instead
+    /// leaves its end a distance of `epsilon` times the sine of the grazing angle from the
+    /// surface, within rounding of it at grazing angles, where whether the surface blocks
+    /// its own sample would be decided by Embree's rounding.
+    pub fn unoccluded(&self, from: Vec3, to: Vec3, to_normal: Option<Vec3>) -> bool {
+        let to = match to_normal {
+            Some(n) => self.offset(to, n, from - to),
+            None => to,
+        };
         let d = to - from;
         let dist = d.length();
         if !(dist > 0.0) {

@@ -5,7 +5,7 @@ mod common;
 use beamrad::embree::Device;
 use beamrad::estimate::path::path_radiance;
 use beamrad::estimate::Counters;
-use beamrad::math::{Ray, Vec3};
+use beamrad::math::{exp, Ray, Vec3};
 use beamrad::rng::{Domain, Rng};
 use beamrad::sampler::Sampler;
 use beamrad::world::World;
@@ -66,7 +66,7 @@ fn absorbing_medium_in_front_of_an_emitter() {
         let mut sampler = Sampler::independent(Rng::new(0, Domain::Test, 0));
         let l = path_radiance(&world, ray, 4, &mut sampler, &mut c);
         for ch in 0..3 {
-            let expect = 2.0 * (-(sa[ch] as f64) * 2.0).exp();
+            let expect = 2.0 * exp(-(sa[ch] as f64) * 2.0);
             let got = l[ch] as f64;
             assert!(got.is_finite() && got >= 0.0, "{label}: {got}");
             assert!(
@@ -187,4 +187,58 @@ falloff_start = 2
         worst_rel_se < 0.01,
         "relative standard error {worst_rel_se}"
     );
+}
+
+/// A shadow ray towards a point sampled on an area light stops just off the light's surface
+/// (`World::unoccluded` with the sample's normal), not short of it along the ray: at grazing
+/// angles the latter left its end within rounding of the light's own plane, so whether the
+/// light shadowed its own sample was decided by Embree's rounding. With nothing else in the
+/// scene, no sample may be shadowed, however grazing.
+#[test]
+fn area_light_samples_are_never_shadowed_by_the_light_itself() {
+    let scene = parse(
+        r#"
+        [render]
+        width = 4
+        height = 4
+        [camera]
+        from = [0, 0, -5]
+        to = [0, 0, 0]
+        fov = 40
+        [[shape]]
+        type = "quad"
+        origin = [-0.25, 1.98, -0.25]
+        edge_u = [0.5, 0, 0]
+        edge_v = [0, 0, 0.5]
+        emission = [1, 1, 1]
+        "#,
+        "grazing.toml",
+        &[],
+    );
+    let device = Device::new().unwrap();
+    let world = World::new(&scene, &device).unwrap();
+    let light = &world.lights[0];
+    let mut sampler = Sampler::independent(Rng::new(5, Domain::Test, 0));
+    let mut tested = 0;
+    for i in 0..20_000 {
+        // Beside the light and 1e-2 .. 1e-5 below its plane: the light faces down (edge_u x
+        // edge_v points to -y), so these points see its front at grazing angles. (The smoky
+        // box's light, where the old shortening shadowed 5% of such samples.)
+        let height = 10f32.powi(-2 - (i % 4));
+        let p = Vec3::new(
+            0.3 + 0.6 * sampler.next_1d(),
+            1.98 - height,
+            1.6 * sampler.next_1d() - 0.8,
+        );
+        let Some(ls) = light.sample_li(p, sampler.next_2d()) else {
+            continue;
+        };
+        tested += 1;
+        assert!(
+            world.unoccluded(p, ls.point, ls.normal),
+            "sample {i}: {p} to {} shadowed by the light itself",
+            ls.point
+        );
+    }
+    assert!(tested > 10_000, "{tested} samples faced the light");
 }

@@ -176,7 +176,7 @@ fn equiangular_direct(
             continue;
         }
         c.rays += 1;
-        if !world.unoccluded(x, point) {
+        if !world.unoccluded(x, point, normal) {
             continue;
         }
         let pdf_d = along.free_flight_pdf(t);

@@ -59,7 +59,7 @@ pub fn next_event(
             continue;
         };
         c.rays += 1;
-        if !world.unoccluded(s.from, ls.point) {
+        if !world.unoccluded(s.from, ls.point, ls.normal) {
             continue;
         }
         sum += s.f * ls.weight * world.transmittance(s.from, ls.point) * s.weight;
