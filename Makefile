@@ -26,8 +26,15 @@ demo-smoke: build
 	./target/release/beamrad render scenes/plume.toml -o $(OUT)/plume.exr -o $(OUT)/plume.png --stats $(OUT)/plume.json
 	@echo "demo-smoke: $(OUT)/plume.exr, $(OUT)/plume.png and $(OUT)/plume.json"
 
+# Then the tests whose values pass through Embree's hits again, under the SSE4.2 kernels and
+# (where the CPU has them) AVX2 instead of the default AVX: the suite holds on any CPU, and the
+# bit-identity across kernels is checked where it is promised (README, Determinism).
+ISA_TESTS := --test cli --test photon_maps -- bench_json kernel thread_count bbh_and_embree
 test: deps
 	$(CARGO) test --locked
+	BEAMRAD_EMBREE_CONFIG=isa=sse4.2 $(CARGO) test --locked $(ISA_TESTS)
+	if grep -qw avx2 /proc/cpuinfo; then \
+	  BEAMRAD_EMBREE_CONFIG=isa=avx2 $(CARGO) test --locked $(ISA_TESTS); fi
 
 lint: deps
 	$(CARGO) fmt --check

@@ -35,6 +35,12 @@ pub fn describe(scene: &Scene, plan: &Plan) -> String {
     );
     let _ = writeln!(
         s,
+        "embree     {}, {} kernels (README, Determinism)",
+        crate::embree::embree_version(),
+        crate::embree::environment_kernels()
+    );
+    let _ = writeln!(
+        s,
         "lights     {}",
         scene.lights.len()
             + scene

@@ -203,6 +203,7 @@ impl Prepared {
         let (pool, threads) = thread_pool(options.threads)?;
         let mut stats = Stats::new(&scene, &plan, threads);
         let device = Device::new()?;
+        stats.embree_kernels = device.kernels().to_string();
         let world = World::new(&scene, &device)?;
         // Again, now that the device, the worker threads and the surfaces map their share of
         // the address space: under `ulimit -v` that share decides what is left for photons.

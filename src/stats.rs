@@ -29,6 +29,11 @@ pub struct Stats {
     /// The disc-gathering backend (beam estimator only).
     pub backend: Option<String>,
     pub threads: usize,
+    /// The instruction set of the Embree kernels that intersected the surfaces ("avx" unless
+    /// `BEAMRAD_EMBREE_CONFIG` chose others): the SSE2, SSE4.2 and AVX kernels give the same
+    /// image; AVX2's and AVX-512's differ where a ray passes within rounding of a silhouette
+    /// (README, Determinism).
+    pub embree_kernels: String,
     pub width: u32,
     pub height: u32,
     /// Samples per pixel actually used (`path_spp` for the path estimator).
@@ -95,6 +100,7 @@ impl Stats {
             backend: (scene.integrator.estimator == EstimatorKind::Beam)
                 .then(|| scene.integrator.backend.name().to_string()),
             threads,
+            embree_kernels: crate::embree::environment_kernels().to_string(),
             width: scene.render.width,
             height: scene.render.height,
             spp: scene.render.spp,

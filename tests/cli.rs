@@ -370,8 +370,8 @@ fn info_shows_volume_stages_left_out_without_media() {
 
 /// The bench acceptance command's shape (`beamrad bench --photons N --backend bbh --backend
 /// embree --json`), at a size that runs in a second: one row per backend, the same radiance
-/// from both (no timing is asserted: speed lives in the benchmark itself); and `--photons 0`
-/// refused with exit 2.
+/// and photon count from both, the Embree kernels named (no timing is asserted: speed lives
+/// in the benchmark itself); and `--photons 0` refused with exit 2.
 #[test]
 fn bench_json_prints_one_row_per_backend_and_refuses_zero_photons() {
     let dir = std::env::temp_dir();
@@ -403,8 +403,16 @@ fn bench_json_prints_one_row_per_backend_and_refuses_zero_photons() {
     assert_eq!(backends, ["bbh", "embree"]);
     let sum = |i: usize| rows[i]["radiance_sum"].as_f64().unwrap();
     assert!(sum(0) > 0.0 && ((sum(0) - sum(1)) / sum(0)).abs() < 1e-9);
+    // Tracing stops at the first path that brings the map to 3000 photons and keeps all of
+    // its photons: 3000 up to 3000 + max_depth - 1 (8 in the smoky box), the same for both.
+    assert_eq!(rows[0]["photons"], rows[1]["photons"]);
+    assert_eq!(
+        report["embree_kernels"].as_str(),
+        Some(beamrad::embree::environment_kernels().name())
+    );
     for r in rows {
-        assert_eq!(r["photons"].as_u64(), Some(3000));
+        let photons = r["photons"].as_u64().unwrap();
+        assert!((3000..3008).contains(&photons), "{photons}");
         assert_eq!(r["threads"].as_u64(), Some(2));
         assert!(r["discs_per_ray"].as_f64().unwrap() > 0.0);
         let (gather, floor) = (
@@ -957,4 +965,72 @@ fn output_into_a_closed_pipe_ends_quietly() {
     let o = child.wait_with_output().unwrap();
     assert!(o.status.success(), "{:?}: {}", o.status, stderr(&o));
     assert!(o.stderr.is_empty(), "{}", stderr(&o));
+}
+
+/// The reproducibility guarantee of README's Determinism: the same scene, seed and settings
+/// give the same image, bit for bit, whichever of Embree's kernels without fused multiply-adds
+/// run (SSE2 on CPUs without SSE4.2, SSE4.2, the pinned AVX), here through
+/// `BEAMRAD_EMBREE_CONFIG` as a user would, on the smoky box with everything that reaches
+/// Embree (photon tracing through the glass sphere, the irradiance cache's pre-pass from pixel
+/// centres, which meets the box's corners exactly, final gathering, next-event estimation,
+/// the `path` estimator). `--stats` names the kernels. Kernels the CPU lacks are skipped.
+#[test]
+fn images_are_bit_identical_under_every_kernel_without_fused_multiply_adds() {
+    use beamrad::embree::{Kernels, CONFIG_VAR};
+    let dir = tempfile::tempdir().unwrap();
+    let scene = scenes().join("smoky-box.toml");
+    let render = |estimator: &str, kernels: Option<Kernels>| {
+        let name = format!("{estimator}-{}", kernels.map_or("default", Kernels::name));
+        let (image, stats) = (format!("{name}.pfm"), format!("{name}.json"));
+        let mut c = Command::new(env!("CARGO_BIN_EXE_beamrad"));
+        c.args(["render", scene.to_str().unwrap(), "--estimator", estimator]);
+        for set in [
+            "render.width=40",
+            "render.height=40",
+            "integrator.volume_photons=6000",
+            "integrator.surface_photons=3000",
+            "integrator.final_gather=16",
+            "integrator.path_spp=4",
+        ] {
+            c.args(["--set", set]);
+        }
+        c.args(["--quiet", "-o", &image, "--stats", &stats]);
+        match kernels {
+            Some(k) => c.env(CONFIG_VAR, format!("isa={k}")),
+            None => c.env_remove(CONFIG_VAR),
+        };
+        let o = c.current_dir(dir.path()).output().unwrap();
+        assert!(o.status.success(), "{name}: {}", stderr(&o));
+        let stats: serde_json::Value =
+            serde_json::from_slice(&std::fs::read(dir.path().join(&stats)).unwrap()).unwrap();
+        let ran = stats["embree_kernels"].as_str().unwrap().to_string();
+        let image = beamrad::image::Image::read(&dir.path().join(&image)).unwrap();
+        let bits: Vec<[u32; 3]> = image
+            .pixels
+            .iter()
+            .map(|p| p.to_array().map(f32::to_bits))
+            .collect();
+        (bits, ran)
+    };
+    for estimator in ["beam", "path"] {
+        let (pinned, ran) = render(estimator, None);
+        assert_eq!(
+            ran,
+            beamrad::embree::PINNED_KERNELS
+                .min(Kernels::for_config(None))
+                .name()
+        );
+        for k in Kernels::available() {
+            if k.fuses_multiply_add() {
+                continue;
+            }
+            let (image, ran) = render(estimator, Some(k));
+            assert_eq!(ran, k.name());
+            let differ = pinned.iter().zip(&image).filter(|(a, b)| a != b).count();
+            assert_eq!(
+                differ, 0,
+                "{estimator}: {differ} of 1600 pixels differ under {k}"
+            );
+        }
+    }
 }

@@ -72,15 +72,15 @@
  *   sample draws its random numbers from (seed, pixel index in the full image, sample), so a
  *   pixel's value does not depend on which other pixels are rendered, or where. Hence the same
  *   scene gives bit-identical photon maps, beam radiance and pixels in every process of the
- *   same build of beamrad (with the same Embree and system libraries) on machines where
- *   Embree runs the same code path: Embree picks its kernels for the CPU (SSE4.2, AVX2,
- *   AVX-512), and different kernels round intersections differently, which changes the photon
- *   maps (measured on a small render: SSE4.2 against AVX2 kernels change 95% of the pixel
- *   values, by up to 30%: another photon map, another noise pattern). On a cluster
- *   of mixed CPUs, pin the kernels with the environment variable BEAMRAD_EMBREE_CONFIG (e.g.
- *   "isa=sse4.2", the best all machines have). This is what lets a pipeline or a job array
- *   render tiles of one scene in separate processes (beamrad_prepared_render_region) and
- *   assemble them into exactly the full image.
+ *   same build of beamrad (with the same Embree and system libraries) on every x86-64 CPU:
+ *   Embree's kernels are pinned to AVX ("max_isa=avx" is added to the device's
+ *   configuration unless the environment variable BEAMRAD_EMBREE_CONFIG names "isa" or
+ *   "max_isa"; CPUs without AVX run the SSE kernels, which give the same hits), hit points, normals and elementary functions are computed by beamrad itself,
+ *   and hits at edges are settled by beamrad's own rule (README, Determinism). With wider
+ *   kernels (BEAMRAD_EMBREE_CONFIG="isa=avx2") images may differ where a ray grazes a
+ *   silhouette within rounding: keep the default on a cluster of mixed CPUs. This is what
+ *   lets a pipeline or a job array render tiles of one scene in separate processes
+ *   (beamrad_prepared_render_region) and assemble them into exactly the full image.
  *
  * THREAD SAFETY (the only place it is stated)
  *   - Every function may be called from any thread.

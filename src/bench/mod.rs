@@ -138,6 +138,9 @@ pub struct BenchRow {
 pub struct BenchReport {
     pub rows: Vec<BenchRow>,
     pub notes: Vec<String>,
+    /// The instruction set of Embree's kernels (the `embree` backend's traversal and the
+    /// photon tracing's surfaces): "avx" (the pin), "avx2", ...
+    pub embree_kernels: String,
 }
 
 #[derive(Debug, thiserror::Error)]
@@ -525,7 +528,10 @@ fn run_in_pool(
 ) -> Result<BenchReport, BenchError> {
     let device = Device::new()?;
     let w = Workload::new(&device, settings.resolution)?;
-    let mut report = BenchReport::default();
+    let mut report = BenchReport {
+        embree_kernels: device.kernels().to_string(),
+        ..BenchReport::default()
+    };
     for &n in &settings.photons {
         let t = Instant::now();
         let map = w.trace(n)?;
@@ -692,6 +698,7 @@ pub fn format_table(report: &BenchReport) -> String {
     for n in &report.notes {
         s += &format!("note: {n}\n");
     }
+    s += &format!("embree kernels: {}\n", report.embree_kernels);
     s
 }
 

@@ -5,6 +5,7 @@ use std::ptr;
 use std::sync::{Arc, Mutex};
 
 use super::error::{EmbreeError, ErrorCode};
+use super::kernels::Kernels;
 use super::sys;
 
 /// The last message Embree gave the device's error callback. Shared (Arc) by all clones of one
@@ -45,14 +46,48 @@ unsafe extern "C" fn record_error(user: *mut c_void, code: sys::RTCError, messag
 }
 
 /// The environment variable whose value, when set, is passed to `rtcNewDevice` as the Embree
-/// configuration string by [`Device::new`].
+/// configuration string by [`Device::new`] (with [`PINNED_KERNELS`] added unless it names
+/// the kernels itself).
 pub const CONFIG_VAR: &str = "BEAMRAD_EMBREE_CONFIG";
+
+/// The widest kernels every device runs unless its configuration names others (`isa=` or
+/// `max_isa=`): AVX, the widest without fused multiply-adds, so that an image has the same
+/// bits on every machine (README, Determinism). A CPU without AVX runs the SSE4.2 or SSE2
+/// kernels, which gave the same hits as AVX on every ray measured (rays aimed at edges and
+/// vertices included); AVX2's and AVX-512's fused multiply-adds decide rays that pass
+/// within rounding of a silhouette or a vertex differently, and were not faster here (README,
+/// Determinism, has the measurements).
+pub const PINNED_KERNELS: Kernels = Kernels::Avx;
+
+/// `config` as the device is created with: `max_isa=avx` ([`PINNED_KERNELS`]) added unless
+/// an `isa=` or `max_isa=` entry already chooses the kernels. (`max_isa`, not `isa`: Embree
+/// refuses an `isa` the CPU lacks, and caps at a `max_isa`, so a CPU without AVX runs the
+/// SSE4.2 or SSE2 kernels, which give the same hits.)
+pub fn effective_config(config: &str) -> String {
+    if Kernels::is_chosen_by(config) {
+        return config.to_string();
+    }
+    let pin = format!("max_isa={}", PINNED_KERNELS.name());
+    if config.trim().is_empty() {
+        pin
+    } else {
+        format!("{config},{pin}")
+    }
+}
+
+/// The kernels [`Device::new`] runs on this machine: [`Kernels::for_config`] of the
+/// [`effective_config`] of [`CONFIG_VAR`], without creating a device.
+pub fn environment_kernels() -> Kernels {
+    let config = std::env::var(CONFIG_VAR).unwrap_or_default();
+    Kernels::for_config(Some(&effective_config(&config)))
+}
 
 /// An Embree device (`RTCDevice`). Cloning retains the same device (`rtcRetainDevice`);
 /// dropping the last clone releases it. Scenes hold a clone, so a device outlives its scenes.
 pub struct Device {
     raw: sys::RTCDevice,
     log: Arc<ErrorLog>,
+    kernels: Kernels,
 }
 
 // SAFETY: Embree's device API is thread-safe (`rtcNewScene`, `rtcNewGeometry`, retain/release
@@ -62,43 +97,39 @@ unsafe impl Send for Device {}
 unsafe impl Sync for Device {}
 
 impl Device {
-    /// Creates a device with Embree's default configuration, or the configuration string in
-    /// the environment variable [`CONFIG_VAR`] when it is set (e.g. `threads=4`), and installs
-    /// the error callback (once, here).
+    /// Creates a device with the configuration string in the environment variable
+    /// [`CONFIG_VAR`] when it is set (e.g. `threads=4`), see [`Device::with_config`].
     pub fn new() -> Result<Device, EmbreeError> {
-        match std::env::var(CONFIG_VAR) {
-            Ok(config) => Device::with_config(&config),
-            Err(_) => Device::create(None),
-        }
+        Device::with_config(&std::env::var(CONFIG_VAR).unwrap_or_default())
     }
 
-    /// Creates a device with an Embree configuration string (`"threads=4,verbose=1"`); a
-    /// string Embree refuses (`"threads=abc"`) is a [`EmbreeError::DeviceCreation`].
+    /// Creates a device with an Embree configuration string (`"threads=4,verbose=1"`, or `""`)
+    /// and [`PINNED_KERNELS`] unless it names the kernels ([`effective_config`]), and
+    /// installs the error callback (once, here). A string Embree refuses (`"threads=abc"`) is
+    /// a [`EmbreeError::DeviceCreation`].
     pub fn with_config(config: &str) -> Result<Device, EmbreeError> {
-        let c = std::ffi::CString::new(config).map_err(|_| EmbreeError::DeviceCreation {
-            code: ErrorCode::InvalidArgument,
-            message: format!("the configuration {config:?} contains a NUL byte"),
-        })?;
-        Device::create(Some(&c))
+        let config = effective_config(config);
+        let c =
+            std::ffi::CString::new(config.as_str()).map_err(|_| EmbreeError::DeviceCreation {
+                code: ErrorCode::InvalidArgument,
+                message: format!("the configuration {config:?} contains a NUL byte"),
+            })?;
+        Device::create(&c)
     }
 
-    fn create(config: Option<&std::ffi::CStr>) -> Result<Device, EmbreeError> {
-        // SAFETY: a null config string asks for the default configuration; otherwise a
-        // NUL-terminated string that outlives the call.
-        let raw = unsafe { sys::rtcNewDevice(config.map_or(ptr::null(), |c| c.as_ptr())) };
+    fn create(config: &std::ffi::CStr) -> Result<Device, EmbreeError> {
+        // SAFETY: a NUL-terminated string that outlives the call.
+        let raw = unsafe { sys::rtcNewDevice(config.as_ptr()) };
         if raw.is_null() {
             // SAFETY: with a null device Embree reports the thread-local creation error.
             let code = unsafe { sys::rtcGetDeviceError(ptr::null_mut()) };
             return Err(EmbreeError::DeviceCreation {
                 code: ErrorCode::from_raw(code).unwrap_or(ErrorCode::Unknown),
-                message: match config {
-                    Some(c) => format!(
-                        "rtcNewDevice refused the configuration {:?} (from {CONFIG_VAR} or \
-                         the caller)",
-                        c.to_string_lossy()
-                    ),
-                    None => String::from("rtcNewDevice returned null"),
-                },
+                message: format!(
+                    "rtcNewDevice refused the configuration {:?} (from {CONFIG_VAR} or the \
+                     caller)",
+                    config.to_string_lossy()
+                ),
             });
         }
         let log = Arc::new(ErrorLog::default());
@@ -111,7 +142,13 @@ impl Device {
                 Arc::as_ptr(&log) as *mut c_void,
             )
         };
-        Ok(Device { raw, log })
+        let kernels = Kernels::for_config(config.to_str().ok());
+        Ok(Device { raw, log, kernels })
+    }
+
+    /// The instruction set of the kernels Embree runs for this device (see [`Kernels`]).
+    pub fn kernels(&self) -> Kernels {
+        self.kernels
     }
 
     /// The raw handle, for the other files of this module.
@@ -158,6 +195,7 @@ impl Clone for Device {
         Device {
             raw: self.raw,
             log: Arc::clone(&self.log),
+            kernels: self.kernels,
         }
     }
 }
@@ -177,7 +215,9 @@ impl Drop for Device {
 
 impl std::fmt::Debug for Device {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("Device").finish_non_exhaustive()
+        f.debug_struct("Device")
+            .field("kernels", &self.kernels)
+            .finish_non_exhaustive()
     }
 }
 
@@ -194,6 +234,29 @@ mod tests {
         let c = b.clone();
         drop(b);
         drop(c);
+    }
+
+    #[test]
+    fn devices_pin_avx_unless_the_configuration_chooses() {
+        assert_eq!(effective_config(""), "max_isa=avx");
+        assert_eq!(effective_config("threads=2"), "threads=2,max_isa=avx");
+        assert_eq!(
+            effective_config("threads=2, isa = avx2"),
+            "threads=2, isa = avx2"
+        );
+        assert_eq!(effective_config("max_isa=avx"), "max_isa=avx");
+        let best = Kernels::for_config(None);
+        let pinned = PINNED_KERNELS.min(best);
+        assert_eq!(Device::with_config("").unwrap().kernels(), pinned);
+        assert_eq!(Device::with_config("threads=1").unwrap().kernels(), pinned);
+        assert_eq!(
+            Device::with_config("isa=sse2").unwrap().kernels(),
+            Kernels::Sse2
+        );
+        assert_eq!(
+            Device::with_config("max_isa=avx512").unwrap().kernels(),
+            best
+        );
     }
 
     #[test]

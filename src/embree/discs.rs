@@ -137,7 +137,9 @@ impl DiscScene {
         })?;
         check_bounds(bounds)?;
         let bounds: Box<[Aabb]> = bounds.into();
-        let scene = OwnedScene::new(device)?;
+        // Not robust: the visitor does the exact disc test, so traversal only has to reach
+        // the boxes, and robust traversal would slow the gather it is benchmarked against.
+        let scene = OwnedScene::new(device, false)?;
         if count > 0 {
             // SAFETY: live device; USER is a valid geometry type.
             let geometry =

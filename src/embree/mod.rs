@@ -9,14 +9,16 @@ mod device;
 mod discs;
 mod error;
 mod fpu;
+mod kernels;
 mod ray;
 mod scene;
 mod sys;
 
-pub use device::{Device, CONFIG_VAR};
+pub use device::{effective_config, environment_kernels, Device, CONFIG_VAR, PINNED_KERNELS};
 pub use discs::{DiscScene, VisitStats};
 pub use error::{EmbreeError, ErrorCode, RayError};
 pub use fpu::set_flush_denormals;
+pub use kernels::Kernels;
 pub use ray::{validate as validate_ray, MAX_COORDINATE};
 pub use scene::{Hit, SurfaceScene, TriangleMesh};
 

@@ -19,6 +19,15 @@ pub(super) fn coordinate_in_range(value: f32) -> bool {
 /// finite origin and direction with components of magnitude at most [`MAX_COORDINATE`], a
 /// non-zero direction, and `0 <= tmin <= tmax` with `tmin` finite (`tmax = +inf` is fine).
 pub fn validate(ray: &Ray, tmin: f32, tmax: f32) -> Result<(), RayError> {
+    // Every ray passes here before Embree sees it: the common case is one branch. (NaN fails
+    // every comparison, so `magnitude <= MAX_COORDINATE` alone would not catch it: `max`
+    // drops NaN operands.)
+    let finite = ray.origin.is_finite() && ray.dir.is_finite();
+    let magnitude = ray.origin.abs().max(ray.dir.abs()).max_element();
+    let interval_ok = tmin.is_finite() && tmin >= 0.0 && !tmax.is_nan() && tmin <= tmax;
+    if finite && magnitude <= MAX_COORDINATE && ray.dir != crate::math::Vec3::ZERO && interval_ok {
+        return Ok(());
+    }
     let components = ray.origin.to_array().into_iter().chain(ray.dir.to_array());
     for value in components.clone() {
         if !value.is_finite() {
@@ -33,12 +42,7 @@ pub fn validate(ray: &Ray, tmin: f32, tmax: f32) -> Result<(), RayError> {
     if ray.dir == crate::math::Vec3::ZERO {
         return Err(RayError::ZeroDirection);
     }
-    // Written so that NaN fails every comparison and lands in the error branch.
-    let interval_ok = tmin.is_finite() && tmin >= 0.0 && !tmax.is_nan() && tmin <= tmax;
-    if !interval_ok {
-        return Err(RayError::BadInterval { tmin, tmax });
-    }
-    Ok(())
+    Err(RayError::BadInterval { tmin, tmax })
 }
 
 /// A validated ray in Embree's layout: every id invalid, full mask, time 0.

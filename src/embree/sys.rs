@@ -33,3 +33,16 @@ pub fn rtcInitIntersectContext() -> RTCIntersectContext {
     }
     context
 }
+
+/// Rust twin of the header's `RTC_FORCEINLINE void rtcInitPointQueryContext(...)`: no instance
+/// on the stack.
+pub fn rtcInitPointQueryContext() -> RTCPointQueryContext {
+    let mut context = RTCPointQueryContext {
+        world2inst: Default::default(),
+        inst2world: Default::default(),
+        instID: Default::default(),
+        instStackSize: 0,
+    };
+    context.instID[0] = RTC_INVALID_GEOMETRY_ID;
+    context
+}
