@@ -111,6 +111,9 @@ pub fn describe(scene: &Scene, plan: &Plan) -> String {
                 MaterialKind::Diffuse { .. } => format!("{} (diffuse)", m.name),
                 MaterialKind::Mirror { .. } => format!("{} (mirror)", m.name),
                 MaterialKind::Dielectric { ior } => format!("{} (dielectric, ior {ior})", m.name),
+                MaterialKind::ThinDielectric { ior } => {
+                    format!("{} (thin dielectric, ior {ior})", m.name)
+                }
             },
         };
         let _ = writeln!(s, "  {k:<3} {kind}, material {mat}");

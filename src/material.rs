@@ -1,4 +1,4 @@
-//! Surface scattering: diffuse (Lambert), mirror and smooth dielectric.
+//! Surface scattering: diffuse (Lambert), mirror, smooth dielectric and thin dielectric.
 //!
 //! Directions point away from the surface: `wo` towards where the light goes (the camera side
 //! for a camera path), `wi` towards where it comes from. `n` is the unit shading normal; for
@@ -21,6 +21,10 @@ pub enum Bsdf {
     Mirror { reflectance: Rgb },
     /// Smooth glass of index `ior` (outside: 1), Fresnel-weighted reflection and refraction.
     Dielectric { ior: f32 },
+    /// A thin slab of glass of index `ior` (a window pane, a bottle's wall): light reflects
+    /// with the slab's total reflectance [`thin_slab_reflectance`] and passes straight through
+    /// with the rest, leaving into the medium it came from (no refraction, no `1/eta^2`).
+    ThinDielectric { ior: f32 },
 }
 
 /// A sampled incident direction; `weight = f cos / pdf` (for specular lobes the delta
@@ -56,6 +60,15 @@ pub fn fresnel_dielectric(cos_i: f32, eta: f32) -> f32 {
     (0.5 * (rs * rs + rp * rp)).clamp(0.0, 1.0)
 }
 
+/// Reflectance of a thin, non-absorbing slab with interface reflectance `r` (the Fresnel
+/// reflectance at the incidence angle): the sum over its internal bounces,
+/// `R' = r + (1 - r)^2 r (1 + r^2 + r^4 + ...) = r + (1 - r)^2 r / (1 - r^2) = 2r / (1 + r)`
+/// (Stokes' relations; Mitsuba's `thindielectric`). In [0, 1] for `r` in [0, 1].
+pub fn thin_slab_reflectance(r: f32) -> f32 {
+    let r = r.clamp(0.0, 1.0);
+    (2.0 * r / (1.0 + r)).min(1.0)
+}
+
 impl Bsdf {
     pub fn from_kind(kind: Option<&MaterialKind>) -> Bsdf {
         match kind {
@@ -67,12 +80,16 @@ impl Bsdf {
                 reflectance: *reflectance,
             },
             Some(MaterialKind::Dielectric { ior }) => Bsdf::Dielectric { ior: *ior },
+            Some(MaterialKind::ThinDielectric { ior }) => Bsdf::ThinDielectric { ior: *ior },
         }
     }
 
     /// True for purely specular surfaces (followed, never shaded by density estimation).
     pub fn is_specular(&self) -> bool {
-        matches!(self, Bsdf::Mirror { .. } | Bsdf::Dielectric { .. })
+        matches!(
+            self,
+            Bsdf::Mirror { .. } | Bsdf::Dielectric { .. } | Bsdf::ThinDielectric { .. }
+        )
     }
 
     /// True for surfaces that store photons and take next-event estimation.
@@ -168,6 +185,22 @@ impl Bsdf {
                     })
                 }
             }
+            Bsdf::ThinDielectric { ior } => {
+                // Either side: the slab is symmetric, and light meets its first face from air.
+                let f = thin_slab_reflectance(fresnel_dielectric(wo.dot(n).abs(), ior));
+                let wi = if u.2 < f {
+                    let nn = if wo.dot(n) >= 0.0 { n } else { -n };
+                    reflect(wo, nn)
+                } else {
+                    -wo
+                };
+                Some(BsdfSample {
+                    wi,
+                    weight: Rgb::ONE,
+                    pdf: 0.0,
+                    specular: true,
+                })
+            }
         }
     }
 }
@@ -242,6 +275,40 @@ mod tests {
         let sin_t = wi.x.abs();
         assert!((sin_t - sin(theta_o) / 1.5).abs() < 1e-6);
         assert!(wi.y < 0.0);
+    }
+
+    #[test]
+    fn a_thin_slab_reflects_twice_r_over_one_plus_r_and_passes_the_rest_straight_through() {
+        // Normal incidence on ior 1.5: r = 0.04, R' = 0.08 / 1.04 (Stokes: the slab's
+        // internal bounces summed), from either side.
+        assert!((thin_slab_reflectance(0.04) - 0.08 / 1.04).abs() < 1e-7);
+        assert_eq!(thin_slab_reflectance(0.0), 0.0);
+        assert_eq!(thin_slab_reflectance(1.0), 1.0);
+        let b = Bsdf::ThinDielectric { ior: 1.5 };
+        let n = Vec3::Y;
+        for wo in [
+            Vec3::new(0.6, 0.8, 0.0),
+            Vec3::new(0.3, -0.9, 0.2).normalize(),
+        ] {
+            let expect = thin_slab_reflectance(fresnel_dielectric(wo.dot(n).abs(), 1.5));
+            let mut reflected = 0u32;
+            let samples = 20_000u32;
+            for i in 0..samples {
+                let u = (0.5, 0.5, (i as f32 + 0.5) / samples as f32);
+                let s = b.sample(wo, n, u, Transport::Radiance).unwrap();
+                assert!(s.specular && s.weight == Rgb::ONE);
+                if s.wi.dot(n) * wo.dot(n) > 0.0 {
+                    reflected += 1;
+                    let mirrored = Vec3::new(-wo.x, wo.y, -wo.z);
+                    assert!((s.wi - mirrored).length() < 1e-6, "{:?}", s.wi);
+                } else {
+                    // Straight through, no refraction.
+                    assert_eq!(s.wi, -wo);
+                }
+            }
+            let measured = reflected as f32 / samples as f32;
+            assert!((measured - expect).abs() < 1e-4, "{measured} vs {expect}");
+        }
     }
 
     #[test]

@@ -975,6 +975,11 @@ fn zero_and_wrong_sizes_nan_rays_and_bad_enums_are_errors() {
             "beamrad_material_type",
         );
         expect_error(
+            scene::beamrad_scene_add_material(s, name.as_ptr(), 4, null(), 1.5),
+            Arg,
+            "beamrad_material_type",
+        );
+        expect_error(
             scene::beamrad_scene_add_material(s, name.as_ptr(), 0, null(), 0.0),
             Arg,
             "reflectance",
@@ -1219,6 +1224,12 @@ fn each_call_is_checked_at_once_and_a_refused_item_is_not_added() {
             scene::beamrad_scene_add_material(s, c"glass".as_ptr(), 2, null(), -1.0),
             Scene,
             "`material.1.ior`: must be > 0, found -1 (argument `ior`)",
+        );
+        // BEAMRAD_MATERIAL_THIN_DIELECTRIC takes an ior, checked the same way.
+        expect_error(
+            scene::beamrad_scene_add_material(s, c"pane".as_ptr(), 3, null(), 0.0),
+            Scene,
+            "`material.1.ior`: must be > 0, found 0 (argument `ior`)",
         );
         let v = [-3.0f32, 0.0, -3.0, -3.0, 0.0, 3.0, 3.0, 0.0, 3.0];
         let tri = [0u32, 1, 2];

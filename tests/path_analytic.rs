@@ -242,3 +242,64 @@ fn area_light_samples_are_never_shadowed_by_the_light_itself() {
     }
     assert!(tested > 10_000, "{tested} samples faced the light");
 }
+
+/// An emitting quad (radiance 2) behind a thin glass pane of index 1.5, seen through it at
+/// normal incidence and at 60 degrees: the pane passes `1 - 2R/(1+R)` of the radiance (`R`
+/// the Fresnel reflectance at that angle; the slab's internal bounces summed) straight on,
+/// and what it reflects finds nothing behind the camera. In `path` per sample (each sample
+/// transmits or reflects) and in a whole render by the beam estimate and `path`.
+#[test]
+fn a_thin_pane_passes_one_minus_its_slab_reflectance_straight_through() {
+    use beamrad::material::fresnel_dielectric;
+    use beamrad::render::{render, RenderOptions};
+    let text = |estimator: &str, angle: f32| {
+        let (s, c) = beamrad::math::sin_cos(angle.to_radians());
+        format!(
+            "[render]\nwidth = 8\nheight = 8\nspp = 64\nmax_depth = 4\n\
+             [camera]\nfrom = [0, 0, -1]\nto = [0, 0, 0]\nfov = 1\n\
+             [integrator]\nestimator = \"{estimator}\"\npath_spp = 64\n\
+             [[material]]\nname = \"pane\"\ntype = \"thindielectric\"\nior = 1.5\n\
+             [[shape]]\ntype = \"quad\"\norigin = [{ox}, -1, {oz}]\nedge_u = [0, 2, 0]\n\
+             edge_v = [{ux}, 0, {uz}]\nmaterial = \"pane\"\n\
+             [[shape]]\ntype = \"quad\"\norigin = [-1, -1, 1]\nedge_u = [0, 2, 0]\n\
+             edge_v = [2, 0, 0]\nemission = [2, 2, 2]\n",
+            ox = -0.4 * c,
+            oz = 0.4 * s,
+            ux = 0.8 * c,
+            uz = -0.8 * s,
+        )
+    };
+    let device = Device::new().unwrap();
+    for angle in [0.0f32, 60.0] {
+        // The slab's reflectance summed over its internal bounces, written out here.
+        let r = fresnel_dielectric(beamrad::math::cos(angle.to_radians()), 1.5) as f64;
+        let expect = 2.0 * (1.0 - 2.0 * r / (1.0 + r));
+        let scene = parse(&text("path", angle), "pane.toml", &[]);
+        let world = World::new(&scene, &device).unwrap();
+        let ray = Ray::new(Vec3::new(0.0, 0.0, -1.0), Vec3::Z);
+        let samples = estimate(&world, ray, 4, 40_000, 7);
+        for &v in &samples {
+            assert!(
+                v == 0.0 || (v - 2.0).abs() < 1e-6,
+                "{angle} deg: a sample of {v}"
+            );
+        }
+        let (mean, err) = mean_and_stderr(&samples);
+        assert!(
+            (mean - expect).abs() < 4.0 * err,
+            "{angle} deg: {mean} +- {err} vs {expect}"
+        );
+        for estimator in ["beam", "path"] {
+            let scene = parse(&text(estimator, angle), "pane.toml", &[]);
+            let image = render(&scene, &RenderOptions::default()).unwrap().image;
+            let values: Vec<f64> = image.pixels.iter().map(|p| p.x as f64).collect();
+            let mean = values.iter().sum::<f64>() / values.len() as f64;
+            // 64 pixels x 64 samples of a two-valued variable.
+            let err = 2.0 * (expect / 2.0 * (1.0 - expect / 2.0) / 4096.0).sqrt();
+            assert!(
+                (mean - expect).abs() < 4.0 * err,
+                "{estimator}, {angle} deg: {mean} vs {expect} (+- {err})"
+            );
+        }
+    }
+}

@@ -185,7 +185,8 @@ typedef enum beamrad_kernel {
 typedef enum beamrad_material_type {
   BEAMRAD_MATERIAL_DIFFUSE = 0,   /* reflectance in [0, 1] */
   BEAMRAD_MATERIAL_MIRROR = 1,    /* reflectance in [0, 1] */
-  BEAMRAD_MATERIAL_DIELECTRIC = 2 /* smooth glass, ior > 0 */
+  BEAMRAD_MATERIAL_DIELECTRIC = 2,     /* smooth glass, ior > 0 */
+  BEAMRAD_MATERIAL_THIN_DIELECTRIC = 3 /* a thin glass slab: reflects, passes straight on */
 } beamrad_material_type;
 
 /* The scene file's [render] table. Start from beamrad_render_settings_default(). */
@@ -296,7 +297,8 @@ beamrad_error beamrad_scene_set_final_gather(beamrad_scene* scene, uint32_t fina
 beamrad_error beamrad_scene_set_irradiance_cache(beamrad_scene* scene, float error);
 
 /* A named material. `reflectance` (float[3], in [0, 1]) for DIFFUSE and MIRROR, may be NULL
- * for DIELECTRIC; `ior` (> 0) for DIELECTRIC, ignored otherwise. Names are unique. */
+ * for DIELECTRIC and THIN_DIELECTRIC; `ior` (> 0) for those two, ignored otherwise. Names are
+ * unique. */
 beamrad_error beamrad_scene_add_material(beamrad_scene* scene, const char* name,
                                          beamrad_material_type type, const float reflectance[3],
                                          float ior);

@@ -484,6 +484,10 @@ impl SceneBuilder {
                     t["type"] = value("dielectric");
                     t["ior"] = value(f64::from(ior));
                 }
+                MaterialKind::ThinDielectric { ior } => {
+                    t["type"] = value("thindielectric");
+                    t["ior"] = value(f64::from(ior));
+                }
             }
             materials.push(t);
         }

@@ -442,7 +442,7 @@ pub unsafe extern "C" fn beamrad_scene_add_material(
         let ty = enum_value(
             material_type,
             "beamrad_material_type",
-            &[(0, 0), (1, 1), (2, 2)],
+            &[(0, 0), (1, 1), (2, 2), (3, 3)],
         )?;
         // SAFETY: the header's contract for `reflectance` (NULL is refused by `vec3`).
         let reflectance = || unsafe { vec3(reflectance, "reflectance") };
@@ -453,7 +453,8 @@ pub unsafe extern "C" fn beamrad_scene_add_material(
             1 => MaterialKind::Mirror {
                 reflectance: reflectance()?,
             },
-            _ => MaterialKind::Dielectric { ior },
+            2 => MaterialKind::Dielectric { ior },
+            _ => MaterialKind::ThinDielectric { ior },
         };
         scene.edit(|b| Ok(b.add_material(MaterialDesc { name, kind })?))
     })

@@ -227,9 +227,19 @@ pub struct MediumDesc {
 
 #[derive(Clone, Debug, PartialEq)]
 pub enum MaterialKind {
-    Diffuse { reflectance: Rgb },
-    Mirror { reflectance: Rgb },
-    Dielectric { ior: f32 },
+    Diffuse {
+        reflectance: Rgb,
+    },
+    Mirror {
+        reflectance: Rgb,
+    },
+    Dielectric {
+        ior: f32,
+    },
+    /// A thin glass slab (`type = "thindielectric"`): reflection and straight transmission.
+    ThinDielectric {
+        ior: f32,
+    },
 }
 
 /// `[[material]]`.

@@ -594,7 +594,12 @@ fn parse_material(t: &Tbl<'_>) -> Result<MaterialDesc> {
     };
     let kind = match ty.choice(
         "material type",
-        &[("diffuse", 0), ("mirror", 1), ("dielectric", 2)],
+        &[
+            ("diffuse", 0),
+            ("mirror", 1),
+            ("dielectric", 2),
+            ("thindielectric", 3),
+        ],
     )? {
         0 => {
             t.check_keys(&["name", "type", "reflectance"])?;
@@ -608,9 +613,15 @@ fn parse_material(t: &Tbl<'_>) -> Result<MaterialDesc> {
                 reflectance: reflectance(t)?,
             }
         }
-        _ => {
+        2 => {
             t.check_keys(&["name", "type", "ior"])?;
             MaterialKind::Dielectric {
+                ior: t.req("ior")?.f32_where(|x| x > 0.0, "must be > 0")?,
+            }
+        }
+        _ => {
+            t.check_keys(&["name", "type", "ior"])?;
+            MaterialKind::ThinDielectric {
                 ior: t.req("ior")?.f32_where(|x| x > 0.0, "must be > 0")?,
             }
         }
