@@ -170,8 +170,8 @@ fn every_unsupported_element_is_refused_with_its_line() {
             "BSDF type \"roughplastic\" is not supported",
         ),
         (
-            r#"<shape type="sphere"><bsdf type="thindielectric"/></shape>"#,
-            "\"thindielectric\" is not supported",
+            r#"<shape type="sphere"><bsdf type="roughdielectric"/></shape>"#,
+            "\"roughdielectric\" is not supported",
         ),
         (r#"<emitter type="envmap"/>"#, "no environment light"),
         (r#"<emitter type="directional"/>"#, "no light at infinity"),
@@ -702,5 +702,139 @@ fn heterogeneous_gridvolume_media_become_grid_media() {
     assert!(
         e.contains("give a constant albedo") && e.contains("bad.xml"),
         "{e}"
+    );
+}
+
+/// Mitsuba 3 scenes as its users write them: `<path>` folders searched (latest first, before
+/// the scene's own) for includes and meshes, a `moment` around the real integrator, and a
+/// `thindielectric` shell; then rendered by `path` and the beam estimate.
+#[test]
+fn paths_moments_and_thin_dielectrics_read_and_render() {
+    let dir = tempfile::tempdir().unwrap();
+    for sub in ["meshes", "lib", "lib/more"] {
+        std::fs::create_dir_all(dir.path().join(sub)).unwrap();
+    }
+    // Two files named panel.obj: the later <path> wins.
+    let panel = |x: f32| format!("v {x} -1 0\nv {x} 1 0\nv 1 1 0\nv 1 -1 0\nf 1 2 3\nf 1 3 4\n");
+    std::fs::write(dir.path().join("meshes/panel.obj"), panel(-1.0)).unwrap();
+    std::fs::write(dir.path().join("lib/more/panel.obj"), panel(0.0)).unwrap();
+    std::fs::write(
+        dir.path().join("lib/glass.xml"),
+        "<scene version=\"3.0.0\">\n<bsdf type=\"thindielectric\" id=\"shell\"><float \
+         name=\"int_ior\" value=\"1.5\"/><float name=\"ext_ior\" value=\"1\"/></bsdf>\n</scene>",
+    )
+    .unwrap();
+    let main = dir.path().join("main.xml");
+    let scene = |integrator: &str| {
+        format!(
+            "<scene version=\"3.0.0\">\n<path value=\"meshes\"/>\n<path value=\"lib\"/>\n\
+             <path value=\"more\"/>\n<include filename=\"glass.xml\"/>\n{integrator}\n\
+             <sensor type=\"perspective\"><float name=\"fov\" value=\"30\"/><transform \
+             name=\"to_world\"><lookat origin=\"0, 0, -3\" target=\"0, 0, 0\" up=\"0, 1, \
+             0\"/></transform><film type=\"hdrfilm\"><integer name=\"width\" value=\"8\"/>\
+             <integer name=\"height\" value=\"8\"/><rfilter type=\"box\"/></film><sampler \
+             type=\"independent\"><integer name=\"sample_count\" value=\"4\"/></sampler>\
+             </sensor>\n<shape type=\"obj\"><string name=\"filename\" value=\"panel.obj\"/>\
+             <boolean name=\"face_normals\" value=\"true\"/><ref id=\"shell\"/></shape>\n\
+             <shape type=\"rectangle\"><transform name=\"to_world\"><rotate y=\"1\" \
+             angle=\"180\"/><translate z=\"1\"/></transform><emitter type=\"area\"><rgb name=\"radiance\" value=\"2\"/></emitter>\
+             </shape>\n</scene>"
+        )
+    };
+    let moment = "<integrator type=\"moment\"><integrator type=\"volpath\"><integer \
+                  name=\"max_depth\" value=\"4\"/></integrator></integrator>";
+    std::fs::write(&main, scene(moment)).unwrap();
+    let loaded = read(&main, &[]);
+    let s = &loaded.scene;
+    // `more` resolved inside `lib` (a <path> resolves like a file), searched first.
+    match &s.shapes[0].geometry {
+        Geometry::Mesh {
+            positions, file, ..
+        } => {
+            assert_eq!(positions[0], beamrad::math::Vec3::new(0.0, -1.0, 0.0));
+            assert!(file.ends_with("lib/more/panel.obj"), "{}", file.display());
+        }
+        other => panic!("{other:?}"),
+    }
+    assert_eq!(
+        s.materials[0].kind,
+        scene::MaterialKind::ThinDielectric { ior: 1.5 }
+    );
+    assert_eq!(s.integrator.estimator, beamrad::scene::EstimatorKind::Path);
+    assert_eq!(s.render.max_depth, 3);
+    assert!(loaded
+        .notes
+        .iter()
+        .any(|n| n.warning && n.text.contains("second moment")));
+    for estimator in ["path", "beam"] {
+        let loaded = read(&main, &[("integrator.estimator", estimator)]);
+        let image = render(&loaded.scene, &RenderOptions::default())
+            .unwrap()
+            .image;
+        assert!(image
+            .pixels
+            .iter()
+            .all(|p| p.is_finite() && p.min_element() >= 0.0));
+        // The emitter is seen through the shell (left half: uncovered by the panel).
+        assert!(image.pixels.iter().any(|p| p.x > 1.0), "{estimator}");
+    }
+
+    // A folder that does not exist, and a moment around nothing.
+    std::fs::write(
+        &main,
+        scene(moment).replace("value=\"meshes\"", "value=\"nowhere\""),
+    )
+    .unwrap();
+    let e = scene::read_file(&main, None, &[]).unwrap_err();
+    assert!(e.reason.contains("is not a folder"), "{e}");
+    assert_eq!(e.location, Some((2, 1)));
+    std::fs::write(&main, scene("<integrator type=\"moment\"/>")).unwrap();
+    let e = scene::read_file(&main, None, &[]).unwrap_err();
+    assert!(e.reason.contains("needs the integrator it wraps"), "{e}");
+}
+
+/// Mitsuba 3's homogeneous coefficients as `constvolume`s are the same medium as spectra; a
+/// grid there, or a coefficient given both ways, is refused at its line.
+#[test]
+fn constant_volumes_are_coefficients() {
+    let medium = |body: &str| {
+        format!(
+            "<scene version=\"3.0.0\">\n<sensor type=\"perspective\"><ref id=\"m\"/><film \
+             type=\"hdrfilm\"><integer name=\"width\" value=\"8\"/><integer name=\"height\" \
+             value=\"6\"/></film></sensor>\n<emitter type=\"point\"><point name=\"position\" \
+             x=\"0\" y=\"0\" z=\"2\"/></emitter>\n<medium type=\"homogeneous\" id=\"m\">\n{body}\n\
+             </medium>\n</scene>\n"
+        )
+    };
+    let as_volumes = ok(&medium(
+        "<volume type=\"constvolume\" name=\"sigma_t\"><rgb name=\"value\" value=\"2, 1, 0.5\"/>\
+         </volume><volume type=\"constvolume\" name=\"albedo\"><float name=\"value\" \
+         value=\"0.5\"/></volume>",
+    ));
+    let as_spectra = ok(&medium(
+        "<rgb name=\"sigma_t\" value=\"2, 1, 0.5\"/><float name=\"albedo\" value=\"0.5\"/>",
+    ));
+    assert_eq!(as_volumes.scene.media, as_spectra.scene.media);
+    assert_eq!(
+        as_volumes.scene.media[0].sigma_s,
+        beamrad::math::Vec3::new(1.0, 0.5, 0.25)
+    );
+    refused(
+        &medium(
+            "<volume type=\"gridvolume\" name=\"sigma_t\"><string name=\"filename\" \
+             value=\"x.vol\"/></volume>",
+        ),
+        &[],
+        5,
+        "makes the medium heterogeneous",
+    );
+    refused(
+        &medium(
+            "<float name=\"albedo\" value=\"0.5\"/><volume type=\"constvolume\" \
+             name=\"albedo\"><float name=\"value\" value=\"0.5\"/></volume>",
+        ),
+        &[],
+        5,
+        "given twice",
     );
 }

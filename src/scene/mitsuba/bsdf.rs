@@ -6,6 +6,8 @@
 //!   both sides, so a bare `diffuse` gets a warning.
 //! - `dielectric`: `ior = intIOR / extIOR` (Mitsuba's relative index; named indices such as
 //!   `"bk7"` from Mitsuba's table, default bk7 inside and air outside).
+//! - `thindielectric`: the same indices, as beamrad's thin dielectric (a slab's reflectance
+//!   `2R / (1 + R)`, straight transmission): Mitsuba's model exactly.
 //! - `conductor`: a mirror of reflectance `specularReflectance` times the normal-incidence
 //!   Fresnel reflectance `((n-1)^2 + k^2) / ((n+1)^2 + k^2)` of `eta`/`k` when given (the
 //!   angular falloff is dropped, a warning); a named metal (`material`, 0.6's default `Cu`) is
@@ -23,6 +25,7 @@ pub(super) enum Kind {
     Diffuse(DVec3),
     Mirror(DVec3),
     Dielectric(f64),
+    ThinDielectric(f64),
     /// `null`: no surface at all.
     Null,
 }
@@ -61,7 +64,8 @@ const IOR: &[(&str, f64)] = &[
     ("diamond", 2.419),
 ];
 
-const SUPPORTED: &str = "diffuse, dielectric, conductor, roughconductor, twosided, null";
+const SUPPORTED: &str =
+    "diffuse, dielectric, thindielectric, conductor, roughconductor, twosided, null";
 
 /// Reads the `<bsdf>` `el`.
 pub(super) fn bsdf<'d>(r: &Reader<'d>, el: &'d Element) -> Result<Material<'d>> {
@@ -87,7 +91,7 @@ fn read<'d>(r: &Reader<'d>, el: &'d Element, two_sided: bool) -> Result<Material
                 value_el: c_el,
             }
         }
-        "dielectric" => {
+        "dielectric" | "thindielectric" => {
             let (int, int_el) = ior(&p, "int_ior", "bk7")?;
             let (ext, _) = ior(&p, "ext_ior", "air")?;
             for key in ["specular_reflectance", "specular_transmittance"] {
@@ -101,9 +105,14 @@ fn read<'d>(r: &Reader<'d>, el: &'d Element, two_sided: bool) -> Result<Material
                 }
             }
             let eta = int / ext;
-            p.note(format!("-> dielectric, ior {int} / {ext} = {eta}"));
+            let (kind, name) = if p.ty == "thindielectric" {
+                (Kind::ThinDielectric(eta), "thin dielectric")
+            } else {
+                (Kind::Dielectric(eta), "dielectric")
+            };
+            p.note(format!("-> {name}, ior {int} / {ext} = {eta}"));
             Material {
-                kind: Kind::Dielectric(eta),
+                kind,
                 value_el: int_el.unwrap_or(el),
             }
         }

@@ -12,7 +12,9 @@
 //!   (a `<default>` applies to what follows it). A `$` left over is an error, and so (as in
 //!   Mitsuba 3) is a `-D` the scene never uses: a misspelt name must not go unnoticed.
 //! - `<include filename="..."/>` inserts the children of another file's `<scene>`; relative
-//!   names resolve against the main scene's folder (Mitsuba's file resolver). Includes nest
+//!   names resolve against the main scene's folder (Mitsuba's file resolver).
+//! - `<path value="..."/>` adds a folder to that resolver, searched (latest first) before the
+//!   scene's folder for every file named after it: includes, meshes, grids. Includes nest
 //!   at most 15 deep (Mitsuba 3's limit) and a file may not include itself.
 //!
 //! Beyond Mitsuba: text inside elements is an error (0.6 warns), and a scene is at most one
@@ -78,9 +80,23 @@ impl Element {
 pub(super) struct Document {
     pub root: Element,
     pub files: Vec<PathBuf>,
+    /// The folders of `<path value="..."/>`, the latest first, each relative to the main
+    /// scene's folder (or absolute): Mitsuba's file resolver, which looks in them before the
+    /// scene's folder.
+    pub search: Vec<PathBuf>,
+    /// The main scene's folder.
+    pub base_dir: PathBuf,
 }
 
 impl Document {
+    /// The file `name` (as a scene writes it) names, as Mitsuba's file resolver finds it: an
+    /// absolute name as it is, else the first of the `<path>` folders (latest first) that
+    /// holds it, else the scene's folder. Relative to the scene's folder, like every file
+    /// name of the translated scene.
+    pub fn resolve(&self, name: &str) -> String {
+        resolve_in(&self.search, &self.base_dir, name)
+    }
+
     /// An error at `el`.
     pub fn error(&self, el: &Element, reason: impl Into<String>) -> SceneError {
         SceneError {
@@ -110,6 +126,8 @@ struct Loader {
     elements: usize,
     /// The files being read, outermost first (for include cycles).
     including: Vec<PathBuf>,
+    /// `<path>` folders so far, the latest first ([`Document::search`]).
+    search: Vec<PathBuf>,
 }
 
 /// Parses the scene `text` of `path` with the `-D` parameters `defines` (name, value).
@@ -124,6 +142,7 @@ pub(super) fn load(
         params: Vec::new(),
         elements: 0,
         including: vec![canonical(path)],
+        search: Vec::new(),
     };
     for (name, value) in defines {
         if name.is_empty() || name.contains(|c: char| c == '$' || c.is_whitespace()) {
@@ -154,7 +173,20 @@ pub(super) fn load(
     Ok(Document {
         root,
         files: loader.files,
+        search: loader.search,
+        base_dir: loader.base_dir,
     })
+}
+
+fn resolve_in(search: &[PathBuf], base_dir: &Path, name: &str) -> String {
+    if Path::new(name).is_absolute() {
+        return name.to_string();
+    }
+    search
+        .iter()
+        .map(|dir| dir.join(name))
+        .find(|p| base_dir.join(p).exists())
+        .map_or_else(|| name.to_string(), |p| p.to_string_lossy().into_owned())
 }
 
 fn file_error(file: &Path, location: Option<(usize, usize)>, reason: String) -> SceneError {
@@ -334,6 +366,7 @@ impl Loader {
             }
             match child.tag_name().name() {
                 "default" => self.default(child, &path, at)?,
+                "path" => self.search_path(child, &path, at)?,
                 "include" => {
                     let inc = self.element(child, file, dialect, at)?;
                     let spliced = self.include(&inc)?;
@@ -385,6 +418,45 @@ impl Loader {
         Ok(())
     }
 
+    /// `<path value="..."/>`: a folder searched for the files named after it (and, as in
+    /// Mitsuba, before the scene's own folder). A relative folder resolves like a file; one
+    /// that does not exist is an error (Mitsuba's too).
+    fn search_path(
+        &mut self,
+        node: roxmltree::Node<'_, '_>,
+        path: &Path,
+        at: &dyn Fn(roxmltree::Node<'_, '_>) -> (usize, usize),
+    ) -> Result<(), SceneError> {
+        self.elements += 1;
+        let (line, col) = at(node);
+        let here = |reason: String| file_error(path, Some((line, col)), reason);
+        if let Some(a) = node.attributes().find(|a| a.name() != "value") {
+            return Err(here(format!(
+                "<path>: unknown attribute `{}` (a path has `value`)",
+                a.name()
+            )));
+        }
+        if node.children().any(|c| c.is_element()) {
+            return Err(here("a <path> has no children".into()));
+        }
+        let value = node
+            .attribute("value")
+            .ok_or_else(|| here("<path> has no `value`".into()))?;
+        let value = self
+            .substitute(value)
+            .map_err(|r| here(format!("<path>: {r}")))?;
+        let dir = PathBuf::from(resolve_in(&self.search, &self.base_dir, &value));
+        let full = self.base_dir.join(&dir);
+        if !full.is_dir() {
+            return Err(here(format!(
+                "<path value=\"{value}\">: `{}` is not a folder",
+                full.display()
+            )));
+        }
+        self.search.insert(0, dir);
+        Ok(())
+    }
+
     /// The children of the `<scene>` of the file `<include>` names.
     fn include(&mut self, inc: &Element) -> Result<Vec<Element>, SceneError> {
         let at = |reason: String| SceneError {
@@ -404,7 +476,9 @@ impl Loader {
         let name = inc
             .attr("filename")
             .ok_or_else(|| at("<include> has no `filename`".into()))?;
-        let path = self.base_dir.join(name);
+        let path = self
+            .base_dir
+            .join(resolve_in(&self.search, &self.base_dir, name));
         let key = canonical(&path);
         if self.including.contains(&key) {
             return Err(at(format!(

@@ -8,6 +8,9 @@
 //!   an area ratio) -> `radius_rule = "area-ratio"`.
 //! - `volpath`, `volpath_simple`, `path` (and 3's `volpathmis`) -> `estimator = "path"`,
 //!   whose samples per pixel (`path_spp`) are the sampler's.
+//! - `moment` (Mitsuba 3's wrapper that adds the second moment of each inner integrator as
+//!   extra channels) -> its first inner integrator, with a warning: the image is that
+//!   integrator's, the moments are not produced.
 //!
 //! Depth: Mitsuba's `maxDepth` counts path vertices after the camera (1: only emitters seen
 //! directly, 2: direct light), beamrad's `max_depth` scattering events (1: direct light), so
@@ -40,13 +43,34 @@ pub(super) fn integrator<'d>(
     has_media: bool,
 ) -> Result<Integrator<'d>> {
     let p = Plugin::new(r, el)?;
+    if p.ty == "moment" {
+        let inner = p.take("integrator")?;
+        let Some(first) = inner.first() else {
+            return Err(p.error("a moment integrator needs the integrator it wraps"));
+        };
+        p.finish()?;
+        p.warn(format!(
+            "moment: beamrad renders the image of the integrator it wraps{}; the second \
+             moment (Mitsuba's extra channels) is not produced",
+            if inner.len() > 1 {
+                format!(
+                    " (the first of {}; the others are not rendered)",
+                    inner.len()
+                )
+            } else {
+                String::new()
+            }
+        ));
+        return integrator(r, first.el, has_media);
+    }
     let photon_mapper = match p.ty.as_str() {
         "photonmapper" => true,
         "volpath" | "volpath_simple" | "path" | "volpathmis" => false,
         other => {
             return Err(p.error(format!(
                 "integrator \"{other}\" is not supported (beamrad maps photonmapper to its beam \
-                 estimate and volpath, volpath_simple and path to its path tracer){}",
+                 estimate, volpath, volpath_simple and path to its path tracer, and renders the \
+                 integrator inside a moment){}",
                 if matches!(other, "irrcache" | "adaptive" | "multichannel") {
                     "; put the inner integrator at the top level"
                 } else {

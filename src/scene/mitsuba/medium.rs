@@ -6,7 +6,8 @@
 //! beamrad does not tabulate, so a pair must be complete (as must a 0.6 medium: no preset).
 //! A `g` on a 0.6 medium (not its phase function) makes Mitsuba scale `sigmaS` by `1 - g`
 //! (the reduced coefficient): done here too. Mitsuba 3 takes `sigma_t` (default 1) and
-//! `albedo` (default 0.75) times `scale`. Phase functions: `isotropic` (the default) and
+//! `albedo` (default 0.75) times `scale`, each a spectrum or a `constvolume` (Mitsuba 3's
+//! volumes: `<volume type="constvolume" name="sigma_t">`). Phase functions: `isotropic` (the default) and
 //! `hg` (`g`, default 0.8 in both versions).
 //!
 //! `<medium type="heterogeneous">` with a `gridvolume` density from a `.vol` file becomes a
@@ -32,7 +33,8 @@ pub(super) struct Medium<'d> {
     pub sigma_a_el: &'d Element,
     pub sigma_s_el: &'d Element,
     pub g_el: &'d Element,
-    /// A heterogeneous medium's `.vol` file and its `<string name="filename">`.
+    /// A heterogeneous medium's `.vol` file (as written: the translation resolves it) and
+    /// its `<string name="filename">`.
     pub density: Option<(&'d str, &'d Element)>,
 }
 
@@ -63,10 +65,33 @@ pub(super) fn medium<'d>(r: &Reader<'d>, el: &'d Element) -> Result<Medium<'d>> 
             );
         }
     }
-    let a = p.spectrum("sigma_a")?;
-    let s = p.spectrum("sigma_s")?;
-    let t = p.spectrum("sigma_t")?;
-    let albedo = p.spectrum("albedo")?;
+    // Mitsuba 3's coefficients are volumes: a spectrum property, or a `constvolume` child.
+    let mut constant = constant_volumes(r, &p)?;
+    let mut coefficient = |name: &str| -> Result<Option<(DVec3, &'d Element)>> {
+        match constant.iter().position(|(n, ..)| n == name) {
+            Some(i) => {
+                if let Some(g_el) = p.prop(name) {
+                    return Err(r.error(
+                        g_el,
+                        format!("`{name}` is given twice (a property and a volume)"),
+                    ));
+                }
+                let (_, v, v_el) = constant.swap_remove(i);
+                Ok(Some((v, v_el)))
+            }
+            None => p.spectrum(name),
+        }
+    };
+    let a = coefficient("sigma_a")?;
+    let s = coefficient("sigma_s")?;
+    let t = coefficient("sigma_t")?;
+    let albedo = coefficient("albedo")?;
+    if let Some((name, _, v_el)) = constant.first() {
+        return Err(r.error(
+            v_el,
+            format!("a volume named `{name}` is not read (sigma_a, sigma_s, sigma_t or albedo)"),
+        ));
+    }
     let scale = p.float_or("scale", 1.0)?;
     if (a.is_some() || s.is_some()) && (t.is_some() || albedo.is_some()) {
         return Err(p.error(
@@ -183,6 +208,34 @@ fn grid_volume<'d>(r: &Reader<'d>, el: &'d Element) -> Result<(&'d str, &'d Elem
     );
     p.finish()?;
     Ok(file)
+}
+
+/// The `<volume>` children of a homogeneous medium, each a `constvolume`: (snake_case name,
+/// value, element). A grid there is refused with the fix.
+fn constant_volumes<'d>(
+    r: &Reader<'d>,
+    p: &Plugin<'_, 'd>,
+) -> Result<Vec<(String, DVec3, &'d Element)>> {
+    let mut out = Vec::new();
+    for c in p.take("volume")? {
+        let name = c
+            .name
+            .map(super::plugin::snake_case)
+            .ok_or_else(|| r.error(c.written, "a medium's <volume> needs a `name`"))?;
+        let v = Plugin::new(r, c.el)?;
+        if v.ty != "constvolume" {
+            return Err(v.error(format!(
+                "a \"{}\" volume in a homogeneous medium: a grid makes the medium heterogeneous (type=\"heterogeneous\")",
+                v.ty
+            )));
+        }
+        let (value, _) = v
+            .spectrum("value")?
+            .ok_or_else(|| v.error("a constvolume needs a `value`"))?;
+        v.finish()?;
+        out.push((name, value, c.el));
+    }
+    Ok(out)
 }
 
 /// A constant albedo: a `constvolume` child's `value`, or a spectrum property.

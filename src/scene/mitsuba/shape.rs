@@ -179,7 +179,7 @@ pub(super) fn shape<'d>(r: &Reader<'d>, el: &'d Element) -> Result<Shape<'d>> {
                 }
             ));
             Geometry::MeshFile {
-                file: file.to_string(),
+                file: r.doc.resolve(file),
                 matrix: (m != DMat4::IDENTITY).then_some(m),
             }
         }

@@ -543,7 +543,7 @@ pub(super) fn translate(doc: &Document) -> Result<Translation> {
             if let Some((file, file_el)) = m.m.density {
                 // The grid's own box is the medium; the shape that held it only marked it.
                 let mut d = InlineTable::new();
-                d.insert("file", file.into());
+                d.insert("file", doc.resolve(file).into());
                 t["density"] = value(d);
                 o.set(&format!("medium.{i}.density"), m.m.el);
                 o.set(&format!("medium.{i}.density.file"), file_el);
@@ -574,6 +574,10 @@ pub(super) fn translate(doc: &Document) -> Result<Translation> {
                 }
                 Kind::Dielectric(ior) => {
                     t["type"] = value("dielectric");
+                    t["ior"] = value(ior);
+                }
+                Kind::ThinDielectric(ior) => {
+                    t["type"] = value("thindielectric");
                     t["ior"] = value(ior);
                 }
                 Kind::Null => {}
