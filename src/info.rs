@@ -69,6 +69,15 @@ pub fn describe(scene: &Scene, plan: &Plan) -> String {
     let _ = writeln!(s, "media      {}", scene.media.len());
     for (k, m) in scene.media.iter().enumerate() {
         let place = match (m.bounds, scene.global_medium == Some(k)) {
+            (Some(_), _) if m.interior_of.is_some() => {
+                let s = m.interior_of.unwrap_or_default();
+                let what = match scene.shapes[s].geometry {
+                    crate::scene::Geometry::Box { .. } => "box",
+                    crate::scene::Geometry::Sphere { .. } => "sphere",
+                    _ => "closed mesh",
+                };
+                format!("inside shape {s} ({what})")
+            }
             (Some(b), _) => format!("in box {} .. {}", b.min, b.max),
             (None, true) => "fills all space".to_string(),
             (None, false) => "unused (unbounded and not named by [scene] medium)".to_string(),

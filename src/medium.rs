@@ -1,7 +1,10 @@
 //! Media, where they are, and transmittance along rays.
 //!
 //! A medium is a function of position only (the contract's "invisible boundaries"): inside a
-//! bounded medium's box that medium, elsewhere the unbounded `[scene] medium` if any. Along a
+//! bounded medium's box, or inside the shape it is the `interior` of ([`region`]), that
+//! medium; elsewhere the unbounded `[scene] medium` if any. Regions may nest (a medium inside
+//! a medium): a point is in the innermost region that holds it (the one whose box lies inside
+//! the others'; the scene reader refuses regions whose boxes overlap without nesting). Along a
 //! ray the medium is therefore piecewise: each piece is one medium, homogeneous (constant
 //! coefficients) or a density grid ([`grid`]: `sigma(p) = sigma rho(p)`), and every integral
 //! below is a sum over those pieces. Free flights through grids are sampled by (spectral) delta
@@ -14,6 +17,7 @@
 //! `0 * inf = NaN`), so transmittance is always in [0, 1].
 
 pub mod grid;
+pub mod region;
 pub mod vdb;
 pub mod vol;
 
@@ -27,6 +31,7 @@ use crate::sampler::Sampler;
 use crate::scene::Scene;
 
 use grid::{DepthTable, GridMedium};
+use region::Region;
 
 /// The largest f32 below 1.
 const ONE_MINUS_EPSILON: f32 = 1.0 - f32::EPSILON / 2.0;
@@ -41,10 +46,14 @@ pub struct Medium {
     /// `sigma_a + sigma_s`.
     pub sigma_t: Rgb,
     pub phase: HenyeyGreenstein,
-    /// The box; for a grid, the world box of its voxels.
+    /// The box; for a grid, the world box of its voxels; for a shape's interior, the
+    /// shape's box.
     pub bounds: Option<Aabb>,
     /// The density grid of a heterogeneous medium.
     pub grid: Option<Arc<GridMedium>>,
+    /// The inside of the sphere or closed mesh whose `interior` this medium is (`bounds` is
+    /// then its box); `None`: the medium fills `bounds`.
+    pub region: Option<Arc<Region>>,
 }
 
 impl Medium {
@@ -272,9 +281,11 @@ impl PhasesToward {
 #[derive(Clone, Debug, Default)]
 pub struct Media {
     pub media: Vec<Medium>,
-    /// Indices of media with bounds.
+    /// Indices of media with bounds, innermost first when regions nest.
     bounded: Vec<u32>,
     global: Option<u32>,
+    /// Some bounded medium's box lies inside another's: pieces are resolved innermost first.
+    nested: bool,
 }
 
 /// The medium pieces of one ray from `t = 0` on ([`Media::along`]): a path segment asks
@@ -363,6 +374,56 @@ fn optical_depth(sigma_t: Rgb, len: f32) -> Rgb {
     )
 }
 
+/// The region of a shape's interior medium (the reader accepts boxes, spheres and closed
+/// meshes). A box is its `bounds`, so it gets no region of its own, and so does a closed mesh
+/// that is exactly an axis-aligned box (every vertex at a corner of its bounds and the whole
+/// box's volume enclosed: a cube exported as 12 triangles): the same region, at a box's
+/// cost.
+fn region_of(g: &crate::scene::Geometry) -> Option<Region> {
+    use crate::scene::Geometry;
+    match g {
+        Geometry::Box { .. } | Geometry::Quad { .. } => None,
+        Geometry::Sphere { center, radius } => Some(Region::Sphere {
+            center: center.as_dvec3(),
+            radius: f64::from(*radius),
+        }),
+        Geometry::Mesh {
+            positions, indices, ..
+        } => {
+            let mesh = region::ClosedMesh::new(positions, indices);
+            (!mesh.is_its_box()).then_some(Region::Mesh(mesh))
+        }
+    }
+}
+
+/// Overlapping pieces of nested media, `pieces` in innermost-first priority order (as
+/// `Media::bounded`): each stretch of the ray goes to the first piece that covers it.
+fn innermost(pieces: SmallVec<[Interval; 4]>) -> SmallVec<[Interval; 4]> {
+    if pieces.len() < 2 {
+        return pieces;
+    }
+    let mut cuts: SmallVec<[f32; 8]> = pieces.iter().flat_map(|p| [p.t0, p.t1]).collect();
+    cuts.sort_by(f32::total_cmp);
+    cuts.dedup();
+    let mut out: SmallVec<[Interval; 4]> = SmallVec::new();
+    for w in cuts.windows(2) {
+        let (a, b) = (w[0], w[1]);
+        let mid = 0.5 * (a + b);
+        let Some(p) = pieces.iter().find(|p| p.t0 <= mid && mid <= p.t1) else {
+            continue;
+        };
+        match out.last_mut() {
+            Some(last) if last.medium == p.medium && last.t1 == a => last.t1 = b,
+            _ => out.push(Interval {
+                t0: a,
+                t1: b,
+                medium: p.medium,
+            }),
+        }
+    }
+    out
+}
+
 /// `exp(-tau)` per channel, in [0, 1] for every non-negative `tau` (including inf).
 #[inline]
 pub fn exp_neg(tau: Rgb) -> Rgb {
@@ -383,6 +444,10 @@ impl Media {
                 phase: HenyeyGreenstein::new(m.g as f64),
                 bounds: m.bounds,
                 grid: m.density.clone(),
+                region: m
+                    .interior_of
+                    .and_then(|s| region_of(&scene.shapes[s].geometry))
+                    .map(Arc::new),
             })
             .collect();
         let bounded = (0..media.len() as u32)
@@ -392,10 +457,32 @@ impl Media {
             .global_medium
             .filter(|&i| scene.media[i].bounds.is_none())
             .map(|i| i as u32);
+        Media::new(media, bounded, global)
+    }
+
+    /// `bounded` ordered innermost first: by how many other boxes hold each one's box, then
+    /// by index.
+    fn new(media: Vec<Medium>, mut bounded: Vec<u32>, global: Option<u32>) -> Media {
+        let boxes: Vec<Aabb> = bounded
+            .iter()
+            .map(|&i| media[i as usize].bounds.expect("bounded medium has bounds"))
+            .collect();
+        let holders = |b: &Aabb| {
+            boxes
+                .iter()
+                .filter(|o| *o != b && o.min.cmple(b.min).all() && o.max.cmpge(b.max).all())
+                .count()
+        };
+        let depth: Vec<usize> = boxes.iter().map(holders).collect();
+        let nested = depth.iter().any(|&d| d > 0);
+        let mut order: Vec<usize> = (0..bounded.len()).collect();
+        order.sort_by_key(|&k| (std::cmp::Reverse(depth[k]), bounded[k]));
+        bounded = order.into_iter().map(|k| bounded[k]).collect();
         Media {
             media,
             bounded,
             global,
+            nested,
         }
     }
 
@@ -416,7 +503,10 @@ impl Media {
     /// The medium at `p`, if any.
     pub fn at(&self, p: Vec3) -> Option<u32> {
         for &i in &self.bounded {
-            if self.media[i as usize].bounds.is_some_and(|b| b.contains(p)) {
+            let m = &self.media[i as usize];
+            if m.bounds.is_some_and(|b| b.contains(p))
+                && m.region.as_ref().map_or(true, |r| r.contains(p))
+            {
                 return Some(i);
             }
         }
@@ -451,16 +541,28 @@ impl Media {
         let inv = ray.dir.recip();
         let mut boxes: SmallVec<[Interval; 4]> = SmallVec::new();
         for &i in &self.bounded {
-            let b = self.media[i as usize]
-                .bounds
-                .expect("bounded medium has bounds");
+            let m = &self.media[i as usize];
+            let b = m.bounds.expect("bounded medium has bounds");
             if let Some((t0, t1)) = b.clip(ray, inv, tmin, tmax) {
-                if t0 < t1 {
-                    boxes.push(Interval { t0, t1, medium: i });
+                match &m.region {
+                    None if t0 < t1 => boxes.push(Interval { t0, t1, medium: i }),
+                    None => {}
+                    // Only rays that meet the shape's box pay for its crossings.
+                    Some(r) => {
+                        boxes.extend(r.spans(ray, t0, t1).into_iter().map(|(t0, t1)| Interval {
+                            t0,
+                            t1,
+                            medium: i,
+                        }))
+                    }
                 }
             }
         }
-        // Boxes do not overlap (validated), so sorting by entry orders them completely.
+        if self.nested {
+            boxes = innermost(boxes);
+        }
+        // Pieces do not overlap (validated, or resolved above), so sorting by entry orders
+        // them completely.
         boxes.sort_by(|a, b| a.t0.total_cmp(&b.t0));
         let Some(global) = self.global else {
             return boxes;
@@ -548,6 +650,16 @@ impl Media {
         let len = d.length();
         if !(len > 0.0) {
             return DVec3::ZERO;
+        }
+        if self.nested
+            || self
+                .bounded
+                .iter()
+                .any(|&i| self.media[i as usize].region.is_some())
+        {
+            // Shapes' interiors: their pieces (f32 ends) and the sum of piece depths.
+            let ray = Ray::new(from.as_vec3(), (d / len).as_vec3());
+            return self.optical_depth(&ray, 0.0, len as f32).as_dvec3();
         }
         let (mut tau, mut inside) = (DVec3::ZERO, 0.0);
         for &i in &self.bounded {
@@ -831,6 +943,7 @@ mod tests {
             phase: HenyeyGreenstein::new(0.0),
             bounds,
             grid: None,
+            region: None,
         }
     }
 
@@ -838,11 +951,7 @@ mod tests {
         let bounded = (0..list.len() as u32)
             .filter(|&i| list[i as usize].bounds.is_some())
             .collect();
-        Media {
-            media: list,
-            bounded,
-            global,
-        }
+        Media::new(list, bounded, global)
     }
 
     #[test]
@@ -1020,6 +1129,7 @@ mod tests {
             phase: HenyeyGreenstein::new(0.0),
             bounds: Some(g.world_bounds),
             grid: Some(Arc::new(g)),
+            region: None,
         }
     }
 

@@ -88,11 +88,17 @@ impl World {
         bounds.grow_point(scene.camera.from);
         let extent = bounds.diagonal().max_element().max(f32::MIN_POSITIVE);
 
+        // A shape that only bounds a medium is no surface: its id is never hit.
         let tri: Vec<TriangleMesh> = meshes
             .iter()
-            .map(|m| TriangleMesh {
+            .zip(&scene.shapes)
+            .map(|(m, s)| TriangleMesh {
                 positions: &m.positions,
-                indices: &m.indices,
+                indices: if s.is_boundary_only() {
+                    &[]
+                } else {
+                    &m.indices
+                },
             })
             .collect();
         let surfaces = SurfaceScene::new(device, &tri)?;

@@ -269,6 +269,7 @@ fn pipeline_scene() -> Scene {
             g: 0.3,
             bounds: Some(Aabb::new(v(-1.0, 0.0, -1.0), v(1.0, 2.0, 1.0))),
             density: None,
+            interior_of: None,
         }],
         global_medium: None,
         materials: vec![MaterialDesc {
@@ -290,6 +291,8 @@ fn pipeline_scene() -> Scene {
             },
             material: Some(0),
             emission: Vec3::ZERO,
+            interior: None,
+            exterior: None,
         }],
         lights: vec![LightDesc::Spot {
             position: v(0.0, 2.5, 0.0),

@@ -235,8 +235,8 @@ fn every_unsupported_element_is_refused_with_its_line() {
             "maxDepth 1",
         ),
         (
-            r#"<medium type="homogeneous" id="m"><rgb name="sigmaA" value="1"/><rgb name="sigmaS" value="1"/></medium><shape type="sphere"><ref name="interior" id="m"/></shape>"#,
-            "beamrad's media fill axis-aligned boxes",
+            r#"<medium type="homogeneous" id="m"><rgb name="sigmaA" value="1"/><rgb name="sigmaS" value="1"/></medium><shape type="rectangle"><ref name="interior" id="m"/></shape>"#,
+            "a rectangle or disk encloses nothing",
         ),
         (
             r#"<shape type="sphere"><bsdf type="null"/><emitter type="area"/></shape>"#,
@@ -837,4 +837,97 @@ fn constant_volumes_are_coefficients() {
         5,
         "given twice",
     );
+}
+
+/// Media where Mitsuba scenes put them: smoke inside a null sphere, haze inside an OBJ cube
+/// behind a thin glass shell, both filling their shapes (`interior`), rendered by `path`
+/// and the beam estimate; a medium inside a rectangle is refused with the reason.
+#[test]
+fn media_inside_spheres_and_meshes_read_and_render() {
+    let dir = tempfile::tempdir().unwrap();
+    let cube = beamrad::geometry::TriMesh::from_geometry(&Geometry::Box {
+        min: beamrad::math::Vec3::new(0.4, -0.5, -0.5),
+        max: beamrad::math::Vec3::new(1.4, 0.5, 0.5),
+    });
+    let mut obj = String::new();
+    for p in &cube.positions {
+        obj += &format!("v {} {} {}\n", p.x, p.y, p.z);
+    }
+    for t in &cube.indices {
+        obj += &format!("f {} {} {}\n", t[0] + 1, t[1] + 1, t[2] + 1);
+    }
+    std::fs::write(dir.path().join("cube.obj"), obj).unwrap();
+    let main = dir.path().join("media.xml");
+    let scene = |rectangle: &str| {
+        format!(
+            "<scene version=\"3.0.0\">\n<integrator type=\"volpath\"><integer name=\"max_depth\" \
+             value=\"3\"/></integrator>\n<sensor type=\"perspective\"><float name=\"fov\" \
+             value=\"40\"/><transform name=\"to_world\"><lookat origin=\"0, 0, -4\" target=\"0, \
+             0, 0\" up=\"0, 1, 0\"/></transform><film type=\"hdrfilm\"><integer name=\"width\" \
+             value=\"8\"/><integer name=\"height\" value=\"8\"/><rfilter type=\"box\"/></film>\
+             <sampler type=\"independent\"><integer name=\"sample_count\" value=\"16\"/>\
+             </sampler></sensor>\n\
+             <medium type=\"homogeneous\" id=\"smoke\"><float name=\"sigma_t\" value=\"2\"/>\
+             <float name=\"albedo\" value=\"0.8\"/></medium>\n\
+             <medium type=\"homogeneous\" id=\"haze\"><float name=\"sigma_t\" value=\"1\"/>\
+             <float name=\"albedo\" value=\"0.9\"/></medium>\n\
+             <shape type=\"sphere\"><point name=\"center\" x=\"-0.7\" y=\"0\" z=\"0\"/><float \
+             name=\"radius\" value=\"0.5\"/><bsdf type=\"null\"/><ref name=\"interior\" \
+             id=\"smoke\"/></shape>\n\
+             <shape type=\"obj\"><string name=\"filename\" value=\"cube.obj\"/><boolean \
+             name=\"face_normals\" value=\"true\"/><bsdf type=\"thindielectric\"/><ref \
+             name=\"interior\" id=\"haze\"/></shape>\n{rectangle}\
+             <emitter type=\"point\"><point name=\"position\" x=\"0\" y=\"1.5\" z=\"-1\"/><rgb \
+             name=\"intensity\" value=\"20\"/></emitter>\n</scene>"
+        )
+    };
+    std::fs::write(&main, scene("")).unwrap();
+    let loaded = read(&main, &[]);
+    let s = &loaded.scene;
+    assert_eq!(s.global_medium, None);
+    assert_eq!(s.media.len(), 2);
+    let sphere = s
+        .shapes
+        .iter()
+        .position(|sh| matches!(sh.geometry, Geometry::Sphere { .. }))
+        .unwrap();
+    assert!(s.shapes[sphere].is_boundary_only());
+    let smoke = s.shapes[sphere].interior.unwrap();
+    assert_eq!(s.media[smoke].interior_of, Some(sphere));
+    assert_eq!(s.media[smoke].sigma_s, beamrad::math::Vec3::splat(1.6));
+    let mesh = s
+        .shapes
+        .iter()
+        .position(|sh| matches!(sh.geometry, Geometry::Mesh { .. }))
+        .unwrap();
+    assert!(s.shapes[mesh].interior.is_some() && s.shapes[mesh].material.is_some());
+    for estimator in ["path", "beam"] {
+        let loaded = read(
+            &main,
+            &[
+                ("integrator.estimator", estimator),
+                ("integrator.volume_photons", "20000"),
+            ],
+        );
+        let image = render(&loaded.scene, &RenderOptions::default())
+            .unwrap()
+            .image;
+        assert!(image
+            .pixels
+            .iter()
+            .all(|p| p.is_finite() && p.min_element() >= 0.0));
+        let lit = image.pixels.iter().filter(|p| p.x > 0.0).count();
+        // The sphere and the cube cover about 6 and 8 of the 64 pixels.
+        assert!(lit >= 10, "{estimator}: {lit} lit pixels");
+    }
+    std::fs::write(
+        &main,
+        scene(
+            "<shape type=\"rectangle\"><bsdf type=\"null\"/><ref name=\"interior\" \
+             id=\"smoke\"/></shape>\n",
+        ),
+    )
+    .unwrap();
+    let e = scene::read_file(&main, None, &[]).unwrap_err();
+    assert!(e.to_string().contains("encloses nothing"), "{e}");
 }

@@ -303,3 +303,188 @@ fn a_thin_pane_passes_one_minus_its_slab_reflectance_straight_through() {
         }
     }
 }
+
+/// A sphere of smoke (no surface: `interior` on a shape without material) lit by a point
+/// light at its centre, seen from outside: single scattering has the 1D integral
+/// `L = int sigma_s p(cos) I exp(-sigma_t (t - t_in)) exp(-sigma_t d) / d^2 dt` over the chord,
+/// `d` the distance to the centre; integrated in the angle subtended at the light. The same
+/// with the sphere given as a closed triangle mesh (its tessellation, 5e-4 of the radius off).
+#[test]
+fn a_medium_inside_a_sphere_matches_quadrature() {
+    let (sigma_s, sigma_a, g, intensity) = (0.8f64, 0.2f64, 0.3f64, 4.0f64);
+    let sphere = beamrad::geometry::TriMesh::from_geometry(&beamrad::scene::Geometry::Sphere {
+        center: Vec3::ZERO,
+        radius: 1.0,
+    });
+    let inline = format!(
+        "type = \"mesh\"\npositions = [{}]\ntriangles = [{}]\n",
+        sphere
+            .positions
+            .iter()
+            .map(|p| format!("[{}, {}, {}]", p.x, p.y, p.z))
+            .collect::<Vec<_>>()
+            .join(", "),
+        sphere
+            .indices
+            .iter()
+            .map(|t| format!("[{}, {}, {}]", t[0], t[1], t[2]))
+            .collect::<Vec<_>>()
+            .join(", ")
+    );
+    let device = Device::new().unwrap();
+    for shape in [
+        "type = \"sphere\"\ncenter = [0, 0, 0]\nradius = 1\n".to_string(),
+        inline,
+    ] {
+        let text = format!(
+            "[render]\nwidth = 8\nheight = 8\nmax_depth = 1\n\
+             [camera]\nfrom = [0, 0, -3]\nto = [0, 0, 0]\nfov = 45\n\
+             [integrator]\nestimator = \"path\"\n\
+             [[medium]]\nname = \"smoke\"\nsigma_a = [{sigma_a}, {sigma_a}, {sigma_a}]\n\
+             sigma_s = [{sigma_s}, {sigma_s}, {sigma_s}]\ng = {g}\n\
+             [[shape]]\n{shape}interior = \"smoke\"\n\
+             [[light]]\ntype = \"point\"\nposition = [0, 0, 0]\n\
+             intensity = [{intensity}, {intensity}, {intensity}]\n"
+        );
+        let scene = parse(&text, "sphere.toml", &[]);
+        let world = World::new(&scene, &device).unwrap();
+        // The camera is outside any medium; inside the sphere is the smoke.
+        assert_eq!(world.media.at(Vec3::new(0.0, 0.0, -3.0)), None);
+        assert_eq!(world.media.at(Vec3::new(0.2, 0.3, 0.1)), Some(0));
+        let camera = Vec3::new(0.0, 0.0, -3.0);
+        for (k, target) in [
+            Vec3::new(0.25, 0.0, 0.0),
+            Vec3::new(0.0, 0.6, 0.0),
+            Vec3::new(-0.5, -0.5, 0.0),
+        ]
+        .into_iter()
+        .enumerate()
+        {
+            let ray = Ray::new(camera, (target - camera).normalize());
+            let (o, w) = (ray.origin.as_dvec3(), ray.dir.as_dvec3());
+            let t0 = -o.dot(w);
+            let h = (o + w * t0).length();
+            let half = (1.0 - h * h).sqrt();
+            let (t_in, t_out) = (t0 - half, t0 + half);
+            let (phi_in, phi_out) = (
+                beamrad::math::atan2(-half, h),
+                beamrad::math::atan2(half, h),
+            );
+            let f = |phi: f64| {
+                let (s, c) = beamrad::math::sin_cos(phi);
+                let t = t0 + h * s / c;
+                let d = h / c;
+                exp(-(sigma_s + sigma_a) * ((t - t_in) + d)) * hg(g, -s)
+            };
+            let n = 4000;
+            let dx = (phi_out - phi_in) / n as f64;
+            let mut sum = f(phi_in) + f(phi_out);
+            for i in 1..n {
+                sum += f(phi_in + i as f64 * dx) * if i % 2 == 1 { 4.0 } else { 2.0 };
+            }
+            let exact = sigma_s * intensity / h * sum * dx / 3.0;
+            assert!(t_out > t_in);
+            let samples = estimate(&world, ray, 1, 40_000, 300 + k as u64);
+            let (mean, se) = mean_and_stderr(&samples);
+            let z = (mean - exact) / se;
+            assert!(
+                z.abs() < 3.5,
+                "ray {k}: path {mean} +- {se} vs quadrature {exact} ({z:.2} sigma)"
+            );
+        }
+    }
+}
+
+/// Every estimator walks a shape's interior: the sphere of smoke above rendered by the beam
+/// estimate and the conventional march agrees with `path` (image means within 5%: measured
+/// -2.3% and +0.4%, the estimators' bias at 1e5 photons); smoke in a box gives the same
+/// image as inside a 12-triangle cube mesh (recognised as its box), and smoke in a sphere
+/// nearly the same as inside its tessellation (the mesh path).
+#[test]
+fn every_estimator_renders_media_inside_shapes() {
+    use beamrad::render::{render, RenderOptions};
+    let text = |estimator: &str, shape: &str, bounds: &str| {
+        format!(
+            "[render]\nwidth = 16\nheight = 16\nspp = 4\nmax_depth = 2\n\
+             [camera]\nfrom = [0, 0, -3]\nto = [0, 0, 0]\nfov = 45\n\
+             [integrator]\nestimator = \"{estimator}\"\nvolume_photons = 100000\n\
+             path_spp = 256\nk = 32\nstep = 0.01\n\
+             [[medium]]\nname = \"smoke\"\nsigma_a = [0.2, 0.2, 0.2]\n\
+             sigma_s = [0.8, 0.8, 0.8]\ng = 0.3\n{bounds}\
+             {shape}\
+             [[light]]\ntype = \"point\"\nposition = [0, 0.1, 0]\nintensity = [4, 4, 4]\n"
+        )
+    };
+    let mean = |scene: &beamrad::scene::Scene| {
+        let image = render(scene, &RenderOptions::default()).unwrap().image;
+        assert!(image
+            .pixels
+            .iter()
+            .all(|p| p.is_finite() && p.min_element() >= 0.0));
+        image.pixels.iter().map(|p| p.x as f64).sum::<f64>() / image.pixels.len() as f64
+    };
+    let sphere =
+        "[[shape]]\ntype = \"sphere\"\ncenter = [0, 0, 0]\nradius = 1\ninterior = \"smoke\"\n";
+    let reference = mean(&parse(&text("path", sphere, ""), "s.toml", &[]));
+    assert!(reference > 0.0);
+    for estimator in ["beam", "conventional"] {
+        let m = mean(&parse(&text(estimator, sphere, ""), "s.toml", &[]));
+        assert!(
+            (m / reference - 1.0).abs() < 0.05,
+            "{estimator}: image mean {m} vs path {reference}"
+        );
+    }
+    let cube = beamrad::geometry::TriMesh::from_geometry(&beamrad::scene::Geometry::Box {
+        min: Vec3::splat(-0.8),
+        max: Vec3::splat(0.8),
+    });
+    let mesh = format!(
+        "[[shape]]\ntype = \"mesh\"\npositions = [{}]\ntriangles = [{}]\ninterior = \"smoke\"\n",
+        cube.positions
+            .iter()
+            .map(|p| format!("[{}, {}, {}]", p.x, p.y, p.z))
+            .collect::<Vec<_>>()
+            .join(", "),
+        cube.indices
+            .iter()
+            .map(|t| format!("[{}, {}, {}]", t[0], t[1], t[2]))
+            .collect::<Vec<_>>()
+            .join(", ")
+    );
+    assert_eq!(cube.indices.len(), 12);
+    let boxed = "bounds = { min = [-0.8, -0.8, -0.8], max = [0.8, 0.8, 0.8] }\n";
+    for estimator in ["beam", "path"] {
+        let a = mean(&parse(&text(estimator, "", boxed), "b.toml", &[]));
+        let b = mean(&parse(&text(estimator, &mesh, ""), "m.toml", &[]));
+        // The cube mesh is recognised as its box: the same region, the same image.
+        assert_eq!(a, b, "{estimator}: box {a} vs cube mesh {b}");
+    }
+    // The general mesh path: the sphere's tessellation (9216 triangles through the
+    // hierarchy) against the exact sphere, in the beam estimate.
+    let sphere_mesh =
+        beamrad::geometry::TriMesh::from_geometry(&beamrad::scene::Geometry::Sphere {
+            center: Vec3::ZERO,
+            radius: 1.0,
+        });
+    let inline = format!(
+        "[[shape]]\ntype = \"mesh\"\npositions = [{}]\ntriangles = [{}]\ninterior = \"smoke\"\n",
+        sphere_mesh
+            .positions
+            .iter()
+            .map(|p| format!("[{}, {}, {}]", p.x, p.y, p.z))
+            .collect::<Vec<_>>()
+            .join(", "),
+        sphere_mesh
+            .indices
+            .iter()
+            .map(|t| format!("[{}, {}, {}]", t[0], t[1], t[2]))
+            .collect::<Vec<_>>()
+            .join(", ")
+    );
+    let exact = mean(&parse(&text("beam", sphere, ""), "s.toml", &[]));
+    let tessellated = mean(&parse(&text("beam", &inline, ""), "t.toml", &[]));
+    assert!(
+        (tessellated / exact - 1.0).abs() < 5e-3,
+        "beam: sphere {exact} vs its mesh {tessellated}"
+    );
+}

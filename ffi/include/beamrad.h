@@ -327,7 +327,9 @@ beamrad_error beamrad_scene_add_spot_light(beamrad_scene* scene, const float pos
 /* A homogeneous medium: absorption and scattering coefficients (float[3], >= 0) and the
  * Henyey-Greenstein g in (-1, 1). With bounds (both float[3], min < max) it fills its box;
  * with both NULL it is present only when named by beamrad_scene_set_global_medium(). Boxes
- * of bounded media must not overlap. */
+ * of bounded media must not overlap unless one lies inside the other (the inner one holds
+ * its points). Media inside spheres and closed meshes (a shape's `interior`) come from scene
+ * files (beamrad_scene_load); this builder places media in boxes or all space. */
 beamrad_error beamrad_scene_add_medium(beamrad_scene* scene, const char* name,
                                        const float sigma_a[3], const float sigma_s[3], float g,
                                        const float bounds_min[3], const float bounds_max[3]);

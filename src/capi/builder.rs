@@ -27,7 +27,7 @@ use std::path::PathBuf;
 use toml_edit::{value, Array, ArrayOfTables, DocumentMut, InlineTable, Item, Table};
 
 use crate::embree::MAX_COORDINATE;
-use crate::math::{Rgb, Vec3};
+use crate::math::{Aabb, Rgb, Vec3};
 use crate::scene::mesh::{check_mesh, TriMesh};
 use crate::scene::{
     parse_str, CameraDesc, Geometry, IntegratorSettings, LightDesc, MaterialDesc, MaterialKind,
@@ -344,13 +344,22 @@ impl SceneBuilder {
                 .media
                 .iter()
                 .enumerate()
-                .find(|(_, m)| m.bounds.is_some_and(|a| a.overlaps(&b)));
+                .find(|(_, m)| {
+                    m.bounds.is_some_and(|a| {
+                        let holds = |x: &Aabb, y: &Aabb| {
+                            x.min.cmple(y.min).all() && x.max.cmpge(y.max).all()
+                        };
+                        // One box strictly inside the other nests (the inner medium wins).
+                        a.overlaps(&b) && (a == b || !(holds(&a, &b) || holds(&b, &a)))
+                    })
+                });
             if let Some((i, other)) = overlapping {
                 return Err(scene_error(
                     format!("{key}.bounds"),
                     format!(
                         "the bounds of medium \"{}\" overlap those of medium \"{}\" \
-                         (`medium.{i}`): boxes of bounded media must not overlap (arguments \
+                         (`medium.{i}`): boxes of bounded media must not overlap unless one lies inside \
+                         the other (arguments \
                          `bounds_min`, `bounds_max`)",
                         medium.name, other.name
                     ),
@@ -388,6 +397,7 @@ impl SceneBuilder {
                         g: 0.0,
                         bounds: None,
                         density: None,
+                        interior_of: None,
                     }),
             );
             probe(p, "scene.medium", "scene.medium", &[("", "name")])?;
@@ -621,6 +631,7 @@ mod tests {
             g: 1.5,
             bounds: None,
             density: None,
+            interior_of: None,
         });
         let e = b.build().unwrap_err();
         assert_eq!(e.key, "medium.0.g");

@@ -623,6 +623,7 @@ pub unsafe extern "C" fn beamrad_scene_add_medium(
                 g,
                 bounds,
                 density: None,
+                interior_of: None,
             }
         };
         scene.edit(|b| Ok(b.add_medium(medium)?))
@@ -660,6 +661,7 @@ unsafe fn grid_medium(
             g,
             bounds: Some(grid.world_bounds),
             density: Some(Arc::new(grid)),
+            interior_of: None,
         })
     }
 }

@@ -223,6 +223,9 @@ pub struct MediumDesc {
     pub bounds: Option<Aabb>,
     /// The density grid (read and validated), placed in the scene.
     pub density: Option<std::sync::Arc<crate::medium::grid::GridMedium>>,
+    /// The shape whose `interior` this medium is (`bounds` is then the shape's box): the
+    /// medium fills the inside of that box, sphere or closed mesh.
+    pub interior_of: Option<usize>,
 }
 
 #[derive(Clone, Debug, PartialEq)]
@@ -278,6 +281,21 @@ pub struct ShapeDesc {
     pub material: Option<usize>,
     /// One-sided emitted radiance along the normal; non-zero makes the shape an area light.
     pub emission: Rgb,
+    /// The medium inside the shape (a box, sphere or closed mesh), if any.
+    pub interior: Option<usize>,
+    /// The medium declared outside it: checked to be the one around it (media are where
+    /// they are, not where rays have been).
+    pub exterior: Option<usize>,
+}
+
+impl ShapeDesc {
+    /// A shape without material that bounds a medium: no surface at all (Mitsuba's `null`
+    /// BSDF), crossed by every ray without an event.
+    pub fn is_boundary_only(&self) -> bool {
+        self.material.is_none()
+            && (self.interior.is_some() || self.exterior.is_some())
+            && self.emission == Rgb::ZERO
+    }
 }
 
 /// `[[light]]`.

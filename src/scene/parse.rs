@@ -207,14 +207,19 @@ fn build_scene(cx: &Context<'_>, root: &Item) -> Result<Scene> {
             ),
         ));
     }
-    check_media(cx, &media, &root)?;
+    check_unique_names(&root, "medium", media.iter().map(|m| m.name.as_str()))?;
     let global_medium = match root.get("scene") {
         Some(f) => parse_scene_table(&f.table()?, &media)?,
         None => None,
     };
     let materials = each_table(&root, "material", parse_material)?;
     check_unique_names(&root, "material", materials.iter().map(|m| m.name.as_str()))?;
-    let shapes = each_table(&root, "shape", |t| parse_shape(t, &materials, &base_dir))?;
+    let shapes = each_table(&root, "shape", |t| {
+        parse_shape(t, &materials, &media, &base_dir)
+    })?;
+    let mut media = media;
+    place_interiors(&root, &mut media, &shapes, global_medium)?;
+    check_media(cx, &media, &root)?;
     let lights = each_table(&root, "light", parse_light)?;
 
     let emits = lights.iter().any(|l| match l {
@@ -457,6 +462,7 @@ fn parse_medium(t: &Tbl<'_>, base_dir: &Path) -> Result<MediumDesc> {
             })?,
             bounds: Some(density.world_bounds),
             density: Some(density),
+            interior_of: None,
         });
     }
     Ok(MediumDesc {
@@ -475,6 +481,7 @@ fn parse_medium(t: &Tbl<'_>, base_dir: &Path) -> Result<MediumDesc> {
             None => None,
         },
         density: None,
+        interior_of: None,
     })
 }
 
@@ -509,21 +516,35 @@ fn parse_density(t: &Tbl<'_>, base_dir: &Path) -> Result<GridMedium> {
 
 /// Unique names, and bounded media whose boxes do not overlap.
 fn check_media(cx: &Context<'_>, media: &[MediumDesc], root: &Tbl<'_>) -> Result<()> {
-    check_unique_names(root, "medium", media.iter().map(|m| m.name.as_str()))?;
+    // One box strictly inside the other: a medium inside a medium (the inner one wins).
+    let nests = |a: &Aabb, b: &Aabb| {
+        a != b
+            && ((a.min.cmple(b.min).all() && a.max.cmpge(b.max).all())
+                || (b.min.cmple(a.min).all() && b.max.cmpge(a.max).all()))
+    };
     for (j, b) in media.iter().enumerate() {
         for (i, a) in media[..j].iter().enumerate() {
             if let (Some(ba), Some(bb)) = (a.bounds, b.bounds) {
-                if ba.overlaps(&bb) {
-                    let key = format!("medium.{j}.bounds");
-                    let span = root
-                        .get("medium")
-                        .and_then(|f| f.item.get(j)?.get("bounds")?.span());
+                if ba.overlaps(&bb) && !nests(&ba, &bb) {
+                    let (key, span) = match b.interior_of {
+                        Some(s) => (
+                            format!("shape.{s}.interior"),
+                            root.get("shape")
+                                .and_then(|f| f.item.get(s)?.get("interior")?.span()),
+                        ),
+                        None => (
+                            format!("medium.{j}.bounds"),
+                            root.get("medium")
+                                .and_then(|f| f.item.get(j)?.get("bounds")?.span()),
+                        ),
+                    };
                     return Err(cx.error(
                         &key,
                         span,
                         format!(
                             "the bounds of medium \"{}\" overlap those of medium \"{}\" \
-                             (`medium.{i}`): boxes of bounded media must not overlap",
+                             (`medium.{i}`): the boxes of bounded media (a shape's interior: \
+                             its box) must not overlap unless one lies inside the other",
                             b.name, a.name
                         ),
                     ));
@@ -637,7 +658,12 @@ enum ShapeType {
     Mesh,
 }
 
-fn parse_shape(t: &Tbl<'_>, materials: &[MaterialDesc], base_dir: &Path) -> Result<ShapeDesc> {
+fn parse_shape(
+    t: &Tbl<'_>,
+    materials: &[MaterialDesc],
+    media: &[MediumDesc],
+    base_dir: &Path,
+) -> Result<ShapeDesc> {
     let ty = t.req("type")?.choice(
         "shape type",
         &[
@@ -653,11 +679,31 @@ fn parse_shape(t: &Tbl<'_>, materials: &[MaterialDesc], base_dir: &Path) -> Resu
         ShapeType::Sphere => &["center", "radius"],
         ShapeType::Mesh => &["file", "transform", "positions", "triangles"],
     };
-    let known: Vec<&str> = ["type", "material", "emission"]
+    let known: Vec<&str> = ["type", "material", "emission", "interior", "exterior"]
         .into_iter()
         .chain(specific.iter().copied())
         .collect();
     t.check_keys(&known)?;
+    let medium_key = |key: &str| -> Result<Option<usize>> {
+        let Some(field) = t.get(key) else {
+            return Ok(None);
+        };
+        if matches!(ty, ShapeType::Quad) {
+            return Err(field.error(format!(
+                "a quad encloses no volume: `{key}` goes on a box, a sphere or a closed mesh"
+            )));
+        }
+        let name = field.name()?;
+        let index = resolve_name(
+            &field,
+            name,
+            "medium",
+            media.iter().map(|m| m.name.as_str()),
+        )?;
+        Ok(Some(index))
+    };
+    let interior = medium_key("interior")?;
+    let exterior = medium_key("exterior")?;
 
     let geometry = match ty {
         ShapeType::Quad => {
@@ -707,11 +753,177 @@ fn parse_shape(t: &Tbl<'_>, materials: &[MaterialDesc], base_dir: &Path) -> Resu
         }
         None => None,
     };
+    let emission = t.opt("emission", Vec3::ZERO, Field::colour)?;
+    if (interior.is_some() || exterior.is_some())
+        && material.is_none()
+        && emission.max_element() > 0.0
+    {
+        return Err(t.error(
+            "emission",
+            "a shape without material that bounds a medium is no surface (it is crossed \
+             unseen): it cannot emit; give it a material",
+        ));
+    }
+    if interior.is_some() {
+        if let Geometry::Mesh {
+            positions, indices, ..
+        } = &geometry
+        {
+            if let Some(reason) = open_mesh(positions, indices) {
+                return Err(t.error(
+                    "interior",
+                    format!("a medium's boundary must be a closed mesh: {reason}"),
+                ));
+            }
+        }
+    }
     Ok(ShapeDesc {
         geometry,
         material,
-        emission: t.opt("emission", Vec3::ZERO, Field::colour)?,
+        emission,
+        interior,
+        exterior,
     })
+}
+
+/// Why the triangles `indices` do not bound a volume, if they do not: every edge must be
+/// shared by exactly two triangles that run along it in opposite directions (a closed,
+/// consistently wound surface). Vertices within 1e-6 of the mesh's size of each other are
+/// one vertex (files split them at texture seams, and print them rounded), and triangles
+/// with two corners there (a sphere's poles) have no edges.
+fn open_mesh(positions: &[Vec3], indices: &[[u32; 3]]) -> Option<String> {
+    use std::collections::HashMap;
+    let mut b = Aabb::EMPTY;
+    for &p in positions {
+        b.grow_point(p);
+    }
+    let cell = (f64::from(b.diagonal().max_element()) * 1e-6).max(f64::MIN_POSITIVE);
+    let key = |p: Vec3| (p.as_dvec3() / cell).round().to_array().map(|x| x as i64);
+    let mut first_at: HashMap<[i64; 3], u32> = HashMap::with_capacity(positions.len());
+    let welded: Vec<u32> = positions
+        .iter()
+        .enumerate()
+        .map(|(i, &p)| *first_at.entry(key(p)).or_insert(i as u32))
+        .collect();
+    // Directed edge -> how often it is used.
+    let mut edges: HashMap<(u32, u32), u32> = HashMap::with_capacity(3 * indices.len());
+    for t in indices {
+        let t = t.map(|i| welded[i as usize]);
+        if t[0] == t[1] || t[1] == t[2] || t[2] == t[0] {
+            continue;
+        }
+        for k in 0..3 {
+            *edges.entry((t[k], t[(k + 1) % 3])).or_default() += 1;
+        }
+    }
+    let mut keys: Vec<&(u32, u32)> = edges.keys().collect();
+    keys.sort_unstable();
+    for &&(a, b) in &keys {
+        let forward = edges[&(a, b)];
+        let backward = edges.get(&(b, a)).copied().unwrap_or(0);
+        if forward > 1 {
+            return Some(format!(
+                "the edge between vertices {a} and {b} is run in the same direction by {forward} \
+                 triangles (inconsistent winding or more than two triangles at an edge)"
+            ));
+        }
+        if backward == 0 {
+            return Some(format!(
+                "the edge between vertices {a} and {b} belongs to one triangle only (a hole)"
+            ));
+        }
+    }
+    None
+}
+
+/// Makes each shape's `interior` medium fill the shape (`interior_of`, `bounds` = its box)
+/// and checks the declarations: a medium is the interior of one shape at most, has no
+/// `bounds` or `density` of its own and does not fill all space, and a shape's `exterior` is
+/// the medium around it (the innermost other medium whose box holds the shape's box, else
+/// `[scene] medium`, else none).
+fn place_interiors(
+    root: &Tbl<'_>,
+    media: &mut [MediumDesc],
+    shapes: &[ShapeDesc],
+    global_medium: Option<usize>,
+) -> Result<()> {
+    let at = |i: usize, key: &str, reason: String| {
+        let span = root
+            .get("shape")
+            .and_then(|f| f.item.get(i)?.get(key)?.span());
+        root.cx.error(&format!("shape.{i}.{key}"), span, reason)
+    };
+    for (i, s) in shapes.iter().enumerate() {
+        let Some(m) = s.interior else { continue };
+        let name = media[m].name.clone();
+        if let Some(j) = media[m].interior_of {
+            return Err(at(
+                i,
+                "interior",
+                format!("medium \"{name}\" is already the interior of `shape.{j}`: one shape per medium (give each its own [[medium]])"),
+            ));
+        }
+        if media[m].density.is_some() {
+            return Err(at(
+                i,
+                "interior",
+                format!("medium \"{name}\" is a density grid, which fills its grid's box: it cannot be a shape's interior"),
+            ));
+        }
+        if media[m].bounds.is_some() {
+            return Err(at(
+                i,
+                "interior",
+                format!("medium \"{name}\" has `bounds`: a shape's interior medium takes the shape's place (remove `bounds`)"),
+            ));
+        }
+        if global_medium == Some(m) {
+            return Err(at(
+                i,
+                "interior",
+                format!("medium \"{name}\" is `[scene] medium`, which fills all space: a shape's interior needs a medium of its own"),
+            ));
+        }
+        let b = crate::geometry::TriMesh::from_geometry(&s.geometry).bounds();
+        media[m].bounds = Some(b);
+        media[m].interior_of = Some(i);
+    }
+    for (i, s) in shapes.iter().enumerate() {
+        let Some(e) = s.exterior else { continue };
+        let b = crate::geometry::TriMesh::from_geometry(&s.geometry).bounds();
+        let holds = |o: &Aabb| o.min.cmple(b.min).all() && o.max.cmpge(b.max).all() && *o != b;
+        // The innermost holder: the smallest box that holds this one.
+        let around = media
+            .iter()
+            .enumerate()
+            .filter(|(k, m)| Some(*k) != s.interior && m.bounds.as_ref().is_some_and(holds))
+            .min_by(|(_, a), (_, c)| {
+                let v = |m: &MediumDesc| {
+                    let d = m.bounds.map_or(Vec3::ZERO, |b| b.diagonal()).as_dvec3();
+                    d.x * d.y * d.z
+                };
+                v(a).total_cmp(&v(c))
+            })
+            .map(|(k, _)| k)
+            .or(global_medium);
+        if around != Some(e) {
+            let there = match around {
+                Some(k) => format!("medium \"{}\"", media[k].name),
+                None => "no medium".to_string(),
+            };
+            return Err(at(
+                i,
+                "exterior",
+                format!(
+                    "the exterior is medium \"{}\", but around the shape is {there}: beamrad's \
+                     media are where they are (a medium fills its shape or box, `[scene] medium` \
+                     the rest), so `exterior` may only name that one",
+                    media[e].name
+                ),
+            ));
+        }
+    }
+    Ok(())
 }
 
 /// Why `geometry` reaches beyond the coordinates the ray tracer takes, if it does: every

@@ -72,7 +72,10 @@ struct MediumOut<'d> {
 /// A shape entry.
 struct ShapeOut<'d> {
     geometry: Geometry,
+    /// `None` on a null shape that bounds a medium (no surface).
     material: Option<usize>,
+    /// The medium inside (a sphere's or mesh's `interior`), by its output name.
+    interior: Option<String>,
     emission: Option<(DVec3, &'d Element)>,
     el: &'d Element,
     geometry_el: &'d Element,
@@ -172,6 +175,11 @@ impl<'r, 'd> Walk<'r, 'd> {
     }
 }
 
+/// The density grid of an interior medium, if it has one.
+fn m_density<'d>(m: &Option<Medium<'d>>) -> Option<&'d str> {
+    m.and_then(|m| m.density.map(|(f, _)| f))
+}
+
 fn inside(p: DVec3, (min, max): (DVec3, DVec3)) -> bool {
     p.cmpge(min).all() && p.cmple(max).all()
 }
@@ -252,6 +260,8 @@ pub(super) fn translate(doc: &Document) -> Result<Translation> {
     // Shapes: geometry, material, emission, and the media they declare.
     let mut shapes: Vec<ShapeOut<'_>> = Vec::new();
     let mut boxes: Vec<MediumOut<'_>> = Vec::new();
+    // Media inside spheres and meshes, and the shape each fills.
+    let mut shape_media: Vec<(MediumOut<'_>, Geometry)> = Vec::new();
     let mut declared_media: Vec<(&Element, Option<Medium<'_>>, Option<Medium<'_>>, bool)> =
         Vec::new();
     for el in &shape_els {
@@ -299,6 +309,14 @@ pub(super) fn translate(doc: &Document) -> Result<Translation> {
             Geometry::Box { min, max } => Some((*min, *max)),
             _ => None,
         };
+        // The camera's medium fills all space: a shape declaring it inside is no boundary.
+        let is_cameras = |m: &Medium<'_>| cam.medium.is_some_and(|c| std::ptr::eq(c.el, m.el));
+        let exterior_differs = match (interior, exterior) {
+            (Some(i), Some(e)) => !std::ptr::eq(i.el, e.el),
+            (Some(i), None) => !is_cameras(&i),
+            _ => false,
+        };
+        let mut shape_interior = None;
         if let (Some(m), Some(bounds)) = (interior, is_box) {
             let base = m.el.attr("id").map_or_else(
                 || format!("medium-{}", w.media_read.len() - 1),
@@ -312,6 +330,40 @@ pub(super) fn translate(doc: &Document) -> Result<Translation> {
                 bounds: Some(bounds),
                 placed_by: el,
             });
+        } else if let (Some(m), true, None, false) = (
+            interior,
+            exterior_differs,
+            m_density(&interior),
+            matches!(s.geometry, Geometry::Quad { .. }),
+        ) {
+            // A sphere or a mesh holding a medium other than the one around it.
+            let base = m.el.attr("id").map_or_else(
+                || format!("medium-{}", w.media_read.len() - 1),
+                str::to_string,
+            );
+            if shape_media.iter().any(|(s, _)| std::ptr::eq(s.m.el, m.el)) {
+                return Err(r.error(
+                    el,
+                    "this medium is already the interior of another shape: beamrad fills one \
+                     shape per medium (give each shape its own <medium>)",
+                ));
+            }
+            let name = w.medium_name(&base);
+            r.note(
+                el,
+                format!("-> `interior = \"{name}\"`: the medium fills the shape"),
+            );
+            shape_media.push((
+                MediumOut {
+                    name: name.clone(),
+                    m,
+                    bounds: None,
+                    placed_by: el,
+                },
+                s.geometry.clone(),
+            ));
+            shape_interior = Some(name);
+            declared_media.push((el, None, exterior, false));
         } else {
             declared_media.push((el, interior, exterior, false));
         }
@@ -320,7 +372,7 @@ pub(super) fn translate(doc: &Document) -> Result<Translation> {
                 declared_media.push((el, None, Some(ext), true));
             }
         }
-        if kind == Kind::Null {
+        if kind == Kind::Null && shape_interior.is_none() {
             if interior.is_none() {
                 r.note(el, "a null BSDF and no interior medium: nothing to render");
             }
@@ -328,7 +380,8 @@ pub(super) fn translate(doc: &Document) -> Result<Translation> {
         }
         shapes.push(ShapeOut {
             geometry: s.geometry,
-            material,
+            material: if kind == Kind::Null { None } else { material },
+            interior: shape_interior,
             emission,
             el,
             geometry_el: s.geometry_el,
@@ -337,11 +390,29 @@ pub(super) fn translate(doc: &Document) -> Result<Translation> {
     }
 
     // The medium around the camera fills all space, unless the camera is in its box.
+    // Spheres and meshes first (they may lie inside a box); an inline mesh by its box, a
+    // mesh file not at all (this only decides warnings and the camera's medium).
     let by_position = |p: DVec3| -> Option<&MediumOut<'_>> {
-        boxes
+        shape_media
             .iter()
-            .find(|b| b.bounds.is_some_and(|bb| inside(p, bb)))
+            .find(|(_, g)| match g {
+                Geometry::Sphere { center, radius } => (p - *center).length() <= *radius,
+                Geometry::Inline { positions, .. } => {
+                    let lo = positions.iter().fold(DVec3::INFINITY, |a, &b| a.min(b));
+                    let hi = positions.iter().fold(DVec3::NEG_INFINITY, |a, &b| a.max(b));
+                    inside(p, (lo, hi))
+                }
+                // A mesh file is read after the translation: undecided here.
+                _ => false,
+            })
+            .map(|(m, _)| m)
+            .or_else(|| {
+                boxes
+                    .iter()
+                    .find(|b| b.bounds.is_some_and(|bb| inside(p, bb)))
+            })
     };
+    let in_shape = |m: &Medium<'_>| shape_media.iter().any(|(s, _)| std::ptr::eq(s.m.el, m.el));
     let sensor_medium = match cam.medium {
         Some(c) => Some((w.medium(c.el)?, c.written)),
         None => None,
@@ -353,6 +424,13 @@ pub(super) fn translate(doc: &Document) -> Result<Translation> {
             r.note(
                 written,
                 format!("the camera is inside the box of \"{}\"", b.name),
+            );
+        }
+        (Some((m, written)), _) if in_shape(&m) => {
+            r.warn(
+                written,
+                "the camera's medium fills a shape, and the camera is not inside it: beamrad \
+                 goes by position",
             );
         }
         (Some((m, written)), b) => {
@@ -395,9 +473,9 @@ pub(super) fn translate(doc: &Document) -> Result<Translation> {
     for (el, interior, exterior, is_box) in &declared_media {
         if let Some(ext) = exterior {
             let ok = if *is_box {
-                is_global(ext)
+                is_global(ext) || in_shape(ext)
             } else {
-                is_global(ext) || is_boxed(ext)
+                is_global(ext) || is_boxed(ext) || in_shape(ext)
             };
             if !ok {
                 return Err(r.error(
@@ -422,8 +500,9 @@ pub(super) fn translate(doc: &Document) -> Result<Translation> {
             if !same_as_outside {
                 return Err(r.error(
                     el,
-                    "an interior medium other than the one around the shape: beamrad's media \
-                     fill axis-aligned boxes (a cube) or all space",
+                    "an interior medium other than the one around the shape, on a shape that \
+                     cannot hold it (a rectangle or disk encloses nothing; a grid medium fills \
+                     its grid's box: put it in a cube)",
                 ));
             }
         }
@@ -459,7 +538,13 @@ pub(super) fn translate(doc: &Document) -> Result<Translation> {
         ));
     }
 
-    let media: Vec<MediumOut<'_>> = global.into_iter().chain(boxes).collect();
+    // The first medium fills all space when there is one such (boxes and shapes' media follow).
+    let has_global = global.is_some();
+    let media: Vec<MediumOut<'_>> = global
+        .into_iter()
+        .chain(boxes)
+        .chain(shape_media.into_iter().map(|(m, _)| m))
+        .collect();
     let integ = match integrator_el {
         Some(el) => Some(integrator::integrator(&r, el, !media.is_empty())?),
         None => {
@@ -522,7 +607,7 @@ pub(super) fn translate(doc: &Document) -> Result<Translation> {
         }
         d["integrator"] = Item::Table(t);
     }
-    if let Some(g) = media.first().filter(|m| m.bounds.is_none()) {
+    if let Some(g) = media.first().filter(|_| has_global) {
         let mut t = Table::new();
         t["medium"] = value(g.name.as_str());
         o.set("scene.medium", g.placed_by);
@@ -617,6 +702,10 @@ pub(super) fn translate(doc: &Document) -> Result<Translation> {
             if let Some((e, e_el)) = s.emission {
                 t["emission"] = item3(e);
                 o.set(&format!("{key}.emission"), e_el);
+            }
+            if let Some(name) = &s.interior {
+                t["interior"] = value(name.as_str());
+                o.set(&format!("{key}.interior"), s.el);
             }
             a.push(t);
         }

@@ -1181,3 +1181,99 @@ fn inline_meshes_and_matrix_transforms() {
     let both = mesh.replace("positions", "file = \"quad.obj\"\npositions");
     assert!(parse(&format!("{MINIMAL}{both}")).is_err());
 }
+
+// ---- media on shapes ----
+
+#[test]
+fn interiors_fill_their_shapes_and_bad_declarations_are_refused() {
+    let medium = |name: &str| {
+        format!("[[medium]]\nname = \"{name}\"\nsigma_a = [0, 0, 0]\nsigma_s = [1, 1, 1]\n")
+    };
+    let sphere = "[[shape]]\ntype = \"sphere\"\ncenter = [0, 1, 0]\nradius = 0.5\n";
+    let text = format!("{MINIMAL}{}{sphere}interior = \"smoke\"\n", medium("smoke"));
+    let s = parse(&text).unwrap();
+    assert_eq!(s.shapes[0].interior, Some(0));
+    assert_eq!(s.media[0].interior_of, Some(0));
+    assert_eq!(
+        s.media[0].bounds,
+        Some(crate::geometry::TriMesh::from_geometry(&s.shapes[0].geometry).bounds())
+    );
+    assert!(s.shapes[0].is_boundary_only());
+    // Nested: a sphere of smoke inside a box of fog, its exterior the fog.
+    let fog = "bounds = { min = [-2, -1, -2], max = [2, 3, 2] }\n";
+    let nested = format!(
+        "{MINIMAL}{}{}{fog}{sphere}interior = \"smoke\"\nexterior = \"fog\"\n",
+        medium("smoke"),
+        medium("fog")
+    );
+    parse(&nested).unwrap();
+    // The exterior must be what is around the shape.
+    expect_err(
+        &format!(
+            "{MINIMAL}{}{}{sphere}interior = \"smoke\"\nexterior = \"fog\"\n",
+            medium("smoke"),
+            medium("fog")
+        ),
+        "shape.0.exterior",
+        "around the shape is no medium",
+    );
+    expect_err(
+        &format!("{MINIMAL}{}[[shape]]\ntype = \"quad\"\norigin = [0, 0, 0]\nedge_u = [1, 0, 0]\nedge_v = [0, 0, 1]\ninterior = \"smoke\"\n", medium("smoke")),
+        "shape.0.interior",
+        "a quad encloses no volume",
+    );
+    expect_err(
+        &format!(
+            "{MINIMAL}{}{sphere}interior = \"smoke\"\n{sphere}interior = \"smoke\"\n",
+            medium("smoke")
+        ),
+        "shape.1.interior",
+        "already the interior of `shape.0`",
+    );
+    expect_err(
+        &format!(
+            "{MINIMAL}{}{fog}{sphere}interior = \"smoke\"\n",
+            medium("smoke")
+        ),
+        "shape.0.interior",
+        "has `bounds`",
+    );
+    expect_err(
+        &format!(
+            "{MINIMAL}{}{sphere}interior = \"smoke\"\nemission = [1, 1, 1]\n",
+            medium("smoke")
+        ),
+        "shape.0.emission",
+        "cannot emit",
+    );
+    expect_err(
+        &format!(
+            "{MINIMAL}{}{sphere}interior = \"nothing\"\n",
+            medium("smoke")
+        ),
+        "shape.0.interior",
+        "nothing",
+    );
+    // A mesh with a hole (one triangle of a tetrahedron missing).
+    let open =
+        "[[shape]]\ntype = \"mesh\"\npositions = [[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1]]\n\
+                triangles = [[0, 2, 1], [0, 1, 3], [0, 3, 2]]\ninterior = \"smoke\"\n";
+    expect_err(
+        &format!("{MINIMAL}{}{open}", medium("smoke")),
+        "shape.0.interior",
+        "belongs to one triangle only",
+    );
+    let closed = open.replace("[0, 3, 2]]", "[0, 3, 2], [1, 2, 3]]");
+    parse(&format!("{MINIMAL}{}{closed}", medium("smoke"))).unwrap();
+    // Partly overlapping regions.
+    let beside = "bounds = { min = [0.2, 0.5, -1], max = [2, 2, 1] }\n";
+    expect_err(
+        &format!(
+            "{MINIMAL}{}{}{beside}{sphere}interior = \"smoke\"\n",
+            medium("smoke"),
+            medium("fog")
+        ),
+        "medium.1.bounds",
+        "overlap",
+    );
+}
