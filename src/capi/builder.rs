@@ -340,19 +340,14 @@ impl SceneBuilder {
             &key,
         )?;
         if let Some(b) = medium.bounds {
-            let overlapping = self
-                .media
-                .iter()
-                .enumerate()
-                .find(|(_, m)| {
-                    m.bounds.is_some_and(|a| {
-                        let holds = |x: &Aabb, y: &Aabb| {
-                            x.min.cmple(y.min).all() && x.max.cmpge(y.max).all()
-                        };
-                        // One box strictly inside the other nests (the inner medium wins).
-                        a.overlaps(&b) && (a == b || !(holds(&a, &b) || holds(&b, &a)))
-                    })
-                });
+            let overlapping = self.media.iter().enumerate().find(|(_, m)| {
+                m.bounds.is_some_and(|a| {
+                    let holds =
+                        |x: &Aabb, y: &Aabb| x.min.cmple(y.min).all() && x.max.cmpge(y.max).all();
+                    // One box strictly inside the other nests (the inner medium wins).
+                    a.overlaps(&b) && (a == b || !(holds(&a, &b) || holds(&b, &a)))
+                })
+            });
             if let Some((i, other)) = overlapping {
                 return Err(scene_error(
                     format!("{key}.bounds"),
