@@ -123,6 +123,16 @@ fn a_mitsuba_3_scene_reads_and_renders_as_its_toml_twin() {
         .any(|n| n.warning && n.element.contains("conductor")));
 }
 
+/// Renders `scene` and checks every pixel is finite and non-negative.
+fn render_checked(scene: &Scene) -> beamrad::image::Image {
+    let image = render(scene, &RenderOptions::default()).unwrap().image;
+    assert!(image
+        .pixels
+        .iter()
+        .all(|p| p.is_finite() && p.min_element() >= 0.0));
+    image
+}
+
 /// A 0.6 scene around `body` (a camera looking along +z from the origin, 8x6 pixels, a
 /// point light), with `body` starting on line 4.
 fn scene06(body: &str) -> String {
@@ -768,13 +778,7 @@ fn paths_moments_and_thin_dielectrics_read_and_render() {
         .any(|n| n.warning && n.text.contains("second moment")));
     for estimator in ["path", "beam"] {
         let loaded = read(&main, &[("integrator.estimator", estimator)]);
-        let image = render(&loaded.scene, &RenderOptions::default())
-            .unwrap()
-            .image;
-        assert!(image
-            .pixels
-            .iter()
-            .all(|p| p.is_finite() && p.min_element() >= 0.0));
+        let image = render_checked(&loaded.scene);
         // The emitter is seen through the shell (left half: uncovered by the panel).
         assert!(image.pixels.iter().any(|p| p.x > 1.0), "{estimator}");
     }
@@ -909,13 +913,7 @@ fn media_inside_spheres_and_meshes_read_and_render() {
                 ("integrator.volume_photons", "20000"),
             ],
         );
-        let image = render(&loaded.scene, &RenderOptions::default())
-            .unwrap()
-            .image;
-        assert!(image
-            .pixels
-            .iter()
-            .all(|p| p.is_finite() && p.min_element() >= 0.0));
+        let image = render_checked(&loaded.scene);
         let lit = image.pixels.iter().filter(|p| p.x > 0.0).count();
         // The sphere and the cube cover about 6 and 8 of the 64 pixels.
         assert!(lit >= 10, "{estimator}: {lit} lit pixels");

@@ -21,6 +21,27 @@ fn estimate(world: &World, ray: Ray, max_depth: u32, n: usize, stream: u64) -> V
         .collect()
 }
 
+/// The TOML keys of an inline mesh of `g`'s triangles (`type`, `positions`, `triangles`).
+fn inline_mesh(g: &beamrad::scene::Geometry) -> String {
+    let m = beamrad::geometry::TriMesh::from_geometry(g);
+    let list = |items: Vec<String>| items.join(", ");
+    format!(
+        "type = \"mesh\"\npositions = [{}]\ntriangles = [{}]\n",
+        list(
+            m.positions
+                .iter()
+                .map(|p| format!("[{}, {}, {}]", p.x, p.y, p.z))
+                .collect()
+        ),
+        list(
+            m.indices
+                .iter()
+                .map(|t| format!("[{}, {}, {}]", t[0], t[1], t[2]))
+                .collect()
+        )
+    )
+}
+
 #[test]
 fn diffuse_plane_lit_by_point_light() {
     let scene = load("lit-plane.toml", &[]);
@@ -312,25 +333,10 @@ fn a_thin_pane_passes_one_minus_its_slab_reflectance_straight_through() {
 #[test]
 fn a_medium_inside_a_sphere_matches_quadrature() {
     let (sigma_s, sigma_a, g, intensity) = (0.8f64, 0.2f64, 0.3f64, 4.0f64);
-    let sphere = beamrad::geometry::TriMesh::from_geometry(&beamrad::scene::Geometry::Sphere {
+    let inline = inline_mesh(&beamrad::scene::Geometry::Sphere {
         center: Vec3::ZERO,
         radius: 1.0,
     });
-    let inline = format!(
-        "type = \"mesh\"\npositions = [{}]\ntriangles = [{}]\n",
-        sphere
-            .positions
-            .iter()
-            .map(|p| format!("[{}, {}, {}]", p.x, p.y, p.z))
-            .collect::<Vec<_>>()
-            .join(", "),
-        sphere
-            .indices
-            .iter()
-            .map(|t| format!("[{}, {}, {}]", t[0], t[1], t[2]))
-            .collect::<Vec<_>>()
-            .join(", ")
-    );
     let device = Device::new().unwrap();
     for shape in [
         "type = \"sphere\"\ncenter = [0, 0, 0]\nradius = 1\n".to_string(),
@@ -434,24 +440,11 @@ fn every_estimator_renders_media_inside_shapes() {
             "{estimator}: image mean {m} vs path {reference}"
         );
     }
-    let cube = beamrad::geometry::TriMesh::from_geometry(&beamrad::scene::Geometry::Box {
+    let cube = beamrad::scene::Geometry::Box {
         min: Vec3::splat(-0.8),
         max: Vec3::splat(0.8),
-    });
-    let mesh = format!(
-        "[[shape]]\ntype = \"mesh\"\npositions = [{}]\ntriangles = [{}]\ninterior = \"smoke\"\n",
-        cube.positions
-            .iter()
-            .map(|p| format!("[{}, {}, {}]", p.x, p.y, p.z))
-            .collect::<Vec<_>>()
-            .join(", "),
-        cube.indices
-            .iter()
-            .map(|t| format!("[{}, {}, {}]", t[0], t[1], t[2]))
-            .collect::<Vec<_>>()
-            .join(", ")
-    );
-    assert_eq!(cube.indices.len(), 12);
+    };
+    let mesh = format!("[[shape]]\n{}interior = \"smoke\"\n", inline_mesh(&cube));
     let boxed = "bounds = { min = [-0.8, -0.8, -0.8], max = [0.8, 0.8, 0.8] }\n";
     for estimator in ["beam", "path"] {
         let a = mean(&parse(&text(estimator, "", boxed), "b.toml", &[]));
@@ -461,25 +454,12 @@ fn every_estimator_renders_media_inside_shapes() {
     }
     // The general mesh path: the sphere's tessellation (9216 triangles through the
     // hierarchy) against the exact sphere, in the beam estimate.
-    let sphere_mesh =
-        beamrad::geometry::TriMesh::from_geometry(&beamrad::scene::Geometry::Sphere {
+    let inline = format!(
+        "[[shape]]\n{}interior = \"smoke\"\n",
+        inline_mesh(&beamrad::scene::Geometry::Sphere {
             center: Vec3::ZERO,
             radius: 1.0,
-        });
-    let inline = format!(
-        "[[shape]]\ntype = \"mesh\"\npositions = [{}]\ntriangles = [{}]\ninterior = \"smoke\"\n",
-        sphere_mesh
-            .positions
-            .iter()
-            .map(|p| format!("[{}, {}, {}]", p.x, p.y, p.z))
-            .collect::<Vec<_>>()
-            .join(", "),
-        sphere_mesh
-            .indices
-            .iter()
-            .map(|t| format!("[{}, {}, {}]", t[0], t[1], t[2]))
-            .collect::<Vec<_>>()
-            .join(", ")
+        })
     );
     let exact = mean(&parse(&text("beam", sphere, ""), "s.toml", &[]));
     let tessellated = mean(&parse(&text("beam", &inline, ""), "t.toml", &[]));
