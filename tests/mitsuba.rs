@@ -676,7 +676,12 @@ fn heterogeneous_gridvolume_media_become_grid_media() {
             r#"<volume name="density" type="gridvolume"><string name="filename" value="smoke.vol"/></volume><volume name="albedo" type="constvolume"><spectrum name="value" value="0.8"/></volume>"#,
             r#"<volume name="sigma_t" type="gridvolume"><string name="filename" value="smoke.vol"/></volume><float name="albedo" value="0.8"/>"#,
         )
-        .replace(r#"<string name="method" value="woodcock"/>"#, "");
+        .replace(r#"<string name="method" value="woodcock"/>"#, "")
+        // Mitsuba 3 fills the unit cube unless told to use the file's box.
+        .replace(
+            r#"<string name="filename" value="smoke.vol"/></volume>"#,
+            r#"<string name="filename" value="smoke.vol"/><boolean name="use_grid_bbox" value="true"/></volume>"#,
+        );
     for text in [&v06, &v3] {
         let path = dir.path().join("t.xml");
         std::fs::write(&path, text).unwrap();
@@ -713,6 +718,86 @@ fn heterogeneous_gridvolume_media_become_grid_media() {
         e.contains("give a constant albedo") && e.contains("bad.xml"),
         "{e}"
     );
+}
+
+/// A Mitsuba 3 grid lands where Mitsuba 3 puts it: without `use_grid_bbox` voxel `ijk` of an
+/// `n`-voxel grid sits at `to_world ((ijk + 1/2) / n)` whatever box the file gives; with it,
+/// at `to_world` of the file's own voxel centre. Checked against points computed by hand for
+/// a rotated, scaled and moved grid; Mitsuba 0.6's `toWorld` maps the file's box.
+#[test]
+fn grid_volumes_are_placed_by_to_world_as_in_mitsuba() {
+    use beamrad::math::DVec3;
+    let dir = tempfile::tempdir().unwrap();
+    let values: Vec<f32> = (0..2 * 3 * 4).map(|i| i as f32 / 24.0).collect();
+    std::fs::write(
+        dir.path().join("g.vol"),
+        beamrad::medium::vol::vol_bytes(
+            [2, 3, 4],
+            &values,
+            beamrad::math::Vec3::new(-0.5, -0.5, 1.0),
+            beamrad::math::Vec3::new(0.5, 0.5, 3.0),
+        ),
+    )
+    .unwrap();
+    // to_world: scale 2, then a quarter turn about z (x -> y, y -> -x), then move by (1, 2, 3).
+    let scene = |version: &str, extra: &str| {
+        let (sigma, world) = if version == "3.0.0" {
+            ("sigma_t", "to_world")
+        } else {
+            ("density", "toWorld")
+        };
+        format!(
+            "<scene version=\"{version}\">\n<sensor type=\"perspective\"><film type=\"hdrfilm\">\
+             <integer name=\"width\" value=\"8\"/><integer name=\"height\" value=\"6\"/></film>\
+             </sensor>\n<emitter type=\"point\"><point name=\"position\" x=\"0\" y=\"0\" \
+             z=\"2\"/></emitter>\n<medium type=\"heterogeneous\" id=\"m\"><volume \
+             name=\"{sigma}\" type=\"gridvolume\"><string name=\"filename\" value=\"g.vol\"/>\
+             {extra}<transform name=\"{world}\"><scale value=\"2\"/><rotate z=\"1\" \
+             angle=\"90\"/><translate x=\"1\" y=\"2\" z=\"3\"/></transform></volume><float \
+             name=\"albedo\" value=\"0.5\"/></medium><shape type=\"cube\"><ref \
+             name=\"interior\" id=\"m\"/></shape>\n</scene>"
+        )
+    };
+    let to_world = |p: DVec3| DVec3::new(-2.0 * p.y + 1.0, 2.0 * p.x + 2.0, 2.0 * p.z + 3.0);
+    let path = dir.path().join("g.xml");
+    let cases = [
+        // Mitsuba 3: the unit cube, voxel centres at (ijk + 1/2) / n.
+        (scene("3.0.0", ""), true),
+        // With use_grid_bbox, or in 0.6: the file's box, centres at min + (ijk + 1/2) size / n.
+        (
+            scene("3.0.0", "<boolean name=\"use_grid_bbox\" value=\"true\"/>"),
+            false,
+        ),
+        (
+            scene("0.6.0", "").replace("<float name=\"albedo\" value=\"0.5\"/>", ""),
+            false,
+        ),
+    ];
+    for (text, unit) in cases {
+        std::fs::write(&path, &text).unwrap();
+        let s = read(&path, &[]).scene;
+        let g = s.media[0].density.as_ref().expect("a grid medium");
+        let n = DVec3::new(2.0, 3.0, 4.0);
+        let (lo, size) = if unit {
+            (DVec3::ZERO, DVec3::ONE)
+        } else {
+            (DVec3::new(-0.5, -0.5, 1.0), DVec3::new(1.0, 1.0, 2.0))
+        };
+        for ijk in [
+            DVec3::ZERO,
+            DVec3::new(1.0, 2.0, 3.0),
+            DVec3::new(1.0, 0.0, 2.0),
+        ] {
+            let expect = to_world(lo + (ijk + 0.5) * size / n);
+            // A .vol grid is dense: voxel ijk is index point ijk.
+            let index = ijk;
+            let got = g.to_world.transform_point3(index);
+            assert!(
+                (got - expect).length() < 1e-9,
+                "{unit}: voxel {ijk}: {got} vs {expect}"
+            );
+        }
+    }
 }
 
 /// Mitsuba 3 scenes as its users write them: `<path>` folders searched (latest first, before

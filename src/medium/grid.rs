@@ -500,6 +500,19 @@ impl GridMedium {
         interpolation: Interpolation,
         transform: DMat4,
     ) -> Result<GridMedium, GridLoadError> {
+        Self::load_fitted(path, grid_name, interpolation, None, transform)
+    }
+
+    /// [`GridMedium::load`], with the file's own box (its voxels' box under the file's
+    /// transform) first scaled and moved onto `fit` when given: Mitsuba 3's `gridvolume`,
+    /// which fills the unit cube `[0, 1]^3` (then its `to_world`) unless `use_grid_bbox`.
+    pub fn load_fitted(
+        path: &std::path::Path,
+        grid_name: &str,
+        interpolation: Interpolation,
+        fit: Option<Aabb>,
+        transform: DMat4,
+    ) -> Result<GridMedium, GridLoadError> {
         let ext = path
             .extension()
             .and_then(|e| e.to_str())
@@ -536,6 +549,28 @@ impl GridMedium {
                     "`{}`: unknown grid format (expected a `.vdb` or `.vol` file)",
                     path.display()
                 )))
+            }
+        };
+        let index_to_world = match fit {
+            None => index_to_world,
+            Some(to) => {
+                let (lo, hi) = Self::extent(&grid);
+                let (lo, hi) = (lo + grid.origin.as_dvec3(), hi + grid.origin.as_dvec3());
+                let mut from = (DVec3::INFINITY, DVec3::NEG_INFINITY);
+                for c in 0..8 {
+                    let corner = DVec3::new(
+                        if c & 1 == 0 { lo.x } else { hi.x },
+                        if c & 2 == 0 { lo.y } else { hi.y },
+                        if c & 4 == 0 { lo.z } else { hi.z },
+                    );
+                    let p = index_to_world.transform_point3(corner);
+                    from = (from.0.min(p), from.1.max(p));
+                }
+                let (a, b) = (to.min.as_dvec3(), to.max.as_dvec3());
+                let onto = DMat4::from_translation(a)
+                    * DMat4::from_scale((b - a) / (from.1 - from.0))
+                    * DMat4::from_translation(-from.0);
+                onto * index_to_world
             }
         };
         GridMedium::new(grid, interpolation, transform * index_to_world, source)

@@ -488,7 +488,7 @@ fn parse_medium(t: &Tbl<'_>, base_dir: &Path) -> Result<MediumDesc> {
 /// `density = { file, grid, interpolation, transform }` of a heterogeneous medium: the grid
 /// read, validated and placed (the file's own index-to-world transform, then `transform`).
 fn parse_density(t: &Tbl<'_>, base_dir: &Path) -> Result<GridMedium> {
-    t.check_keys(&["file", "grid", "interpolation", "transform"])?;
+    t.check_keys(&["file", "grid", "interpolation", "transform", "box"])?;
     let file_field = t.req("file")?;
     let file = base_dir.join(file_field.name()?);
     let grid_name = t.opt("grid", "density", |f| f.name())?;
@@ -505,7 +505,15 @@ fn parse_density(t: &Tbl<'_>, base_dir: &Path) -> Result<GridMedium> {
         Some(f) => parse_transform(&f.table()?)?.to_dmat4(),
         None => glam::DMat4::IDENTITY,
     };
-    GridMedium::load(&file, grid_name, interpolation, transform).map_err(|e| match e {
+    let fit = match t.get("box") {
+        Some(f) => {
+            let b = f.table()?;
+            b.check_keys(&["min", "max"])?;
+            Some(parse_box(&b)?)
+        }
+        None => None,
+    };
+    GridMedium::load_fitted(&file, grid_name, interpolation, fit, transform).map_err(|e| match e {
         GridLoadError::File(reason) => file_field.error(reason),
         GridLoadError::Grid(reason) => match t.get("grid") {
             Some(g) => g.error(reason),

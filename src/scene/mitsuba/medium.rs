@@ -14,13 +14,23 @@
 //! grid medium (`density = { file }`, the grid's own box): Mitsuba 0.6's `density` volume
 //! (times `scale`) with a constant `albedo` (a `constvolume`, a spectrum, default 1), Mitsuba
 //! 3's `sigma_t` volume (times `scale`) with a constant `albedo` (default 0.75). Per unit
-//! density `sigma_s = albedo scale` and `sigma_a = (1 - albedo) scale`. Grid albedos and
-//! `toWorld` on the grid are refused.
+//! density `sigma_s = albedo scale` and `sigma_a = (1 - albedo) scale`. The grid's
+//! `to_world` places it as Mitsuba does: in Mitsuba 3 the grid fills the unit cube mapped by
+//! `to_world` (`density.box = [0, 1]^3` and `density.transform`), or with `use_grid_bbox` the
+//! file's box mapped by it; in 0.6 the file's box mapped by `toWorld`. Grid albedos are
+//! refused.
 
 use glam::DVec3;
 
 use super::document::{Dialect, Element};
 use super::plugin::{Plugin, Reader, Result};
+
+/// A `gridvolume`'s placement ([`Medium::placement`]).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub(super) struct GridPlacement {
+    pub to_world: Option<glam::DMat4>,
+    pub unit_cube: bool,
+}
 
 /// A homogeneous medium's coefficients.
 #[derive(Clone, Copy, Debug)]
@@ -36,6 +46,9 @@ pub(super) struct Medium<'d> {
     /// A heterogeneous medium's `.vol` file (as written: the translation resolves it) and
     /// its `<string name="filename">`.
     pub density: Option<(&'d str, &'d Element)>,
+    /// Where the grid goes: its `to_world`, and whether it first fills the unit cube
+    /// (Mitsuba 3 without `use_grid_bbox`) instead of the file's box.
+    pub placement: GridPlacement,
 }
 
 pub(super) fn medium<'d>(r: &Reader<'d>, el: &'d Element) -> Result<Medium<'d>> {
@@ -176,11 +189,17 @@ pub(super) fn medium<'d>(r: &Reader<'d>, el: &'d Element) -> Result<Medium<'d>> 
         sigma_s_el,
         g_el,
         density: None,
+        placement: GridPlacement::default(),
     })
 }
 
-/// A `gridvolume` child: its `filename`.
-fn grid_volume<'d>(r: &Reader<'d>, el: &'d Element) -> Result<(&'d str, &'d Element)> {
+/// A `gridvolume` child: its `filename` and placement. Mitsuba 3's grid fills the unit cube
+/// `[0, 1]^3` mapped by `to_world`, or with `use_grid_bbox` the file's box mapped by it;
+/// Mitsuba 0.6's always the file's box, mapped by `toWorld`.
+fn grid_volume<'d>(
+    r: &Reader<'d>,
+    el: &'d Element,
+) -> Result<((&'d str, &'d Element), GridPlacement)> {
     let p = Plugin::new(r, el)?;
     if p.ty != "gridvolume" {
         return Err(p.error(format!(
@@ -188,26 +207,27 @@ fn grid_volume<'d>(r: &Reader<'d>, el: &'d Element) -> Result<(&'d str, &'d Elem
             p.ty
         )));
     }
-    if p.has("to_world") {
-        return Err(
-            p.error("`toWorld` on a grid volume is not supported: the .vol file's box places it")
-        );
+    let to_world = match p.transform("to_world")? {
+        Some((t, _)) if t.matrix != glam::DMat4::IDENTITY => Some(t.matrix),
+        _ => None,
+    };
+    let use_grid_bbox = p.boolean("use_grid_bbox")?.is_some_and(|(b, _)| b);
+    let placement = GridPlacement {
+        to_world,
+        unit_cube: el.dialect == Dialect::V3 && !use_grid_bbox,
+    };
+    if el.dialect == Dialect::V06 && use_grid_bbox {
+        p.note("useGridBBox: Mitsuba 0.6 always uses the file's box");
     }
     let file = p
         .string("filename")?
         .ok_or_else(|| p.error("a gridvolume needs a `filename`"))?;
     p.ignore(
-        &[
-            "send_data",
-            "use_grid_bbox",
-            "filter_type",
-            "raw",
-            "wrap_mode",
-        ],
+        &["send_data", "filter_type", "raw", "wrap_mode"],
         "trilinear lookup",
     );
     p.finish()?;
-    Ok(file)
+    Ok((file, placement))
 }
 
 /// The `<volume>` children of a homogeneous medium, each a `constvolume`: (snake_case name,
@@ -260,10 +280,15 @@ fn heterogeneous<'d>(r: &Reader<'d>, el: &'d Element, p: &Plugin<'_, 'd>) -> Res
         Dialect::V3 => "sigma_t",
     };
     let mut density = None;
+    let mut placement = GridPlacement::default();
     let mut albedo = None;
     for c in p.take("volume")? {
         match c.name.map(super::plugin::snake_case).as_deref() {
-            Some(n) if n == density_name => density = Some(grid_volume(r, c.el)?),
+            Some(n) if n == density_name => {
+                let (d, place) = grid_volume(r, c.el)?;
+                density = Some(d);
+                placement = place;
+            }
             Some("albedo") => albedo = Some((constant_albedo(r, c.el)?, c.el)),
             other => {
                 return Err(r.error(
@@ -323,6 +348,7 @@ fn heterogeneous<'d>(r: &Reader<'d>, el: &'d Element, p: &Plugin<'_, 'd>) -> Res
         sigma_s_el: albedo_el,
         g_el,
         density: Some(density),
+        placement,
     })
 }
 

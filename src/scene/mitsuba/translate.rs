@@ -629,6 +629,17 @@ pub(super) fn translate(doc: &Document) -> Result<Translation> {
                 // The grid's own box is the medium; the shape that held it only marked it.
                 let mut d = InlineTable::new();
                 d.insert("file", doc.resolve(file).into());
+                if m.m.placement.unit_cube {
+                    let mut b = InlineTable::new();
+                    b.insert("min", vec3(DVec3::ZERO));
+                    b.insert("max", vec3(DVec3::ONE));
+                    d.insert("box", b.into());
+                }
+                if let Some(to_world) = m.m.placement.to_world {
+                    let mut tr = InlineTable::new();
+                    tr.insert("matrix", matrix_rows(&to_world));
+                    d.insert("transform", tr.into());
+                }
                 t["density"] = value(d);
                 o.set(&format!("medium.{i}.density"), m.m.el);
                 o.set(&format!("medium.{i}.density.file"), file_el);
