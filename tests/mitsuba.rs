@@ -1014,3 +1014,57 @@ fn media_inside_spheres_and_meshes_read_and_render() {
     let e = scene::read_file(&main, None, &[]).unwrap_err();
     assert!(e.to_string().contains("encloses nothing"), "{e}");
 }
+
+/// tests/mitsuba/media-v3.xml, a Mitsuba 3 file using `<path>`, `moment`, smoke in an OBJ
+/// sphere with a null BSDF inside a `thindielectric` shell, and a grid placed by `to_world`:
+/// it reads as documented and renders with `path` and the beam estimate.
+#[test]
+fn a_mitsuba_3_scene_of_media_on_shapes_renders_in_both_estimators() {
+    let path = manifest().join("tests/mitsuba/media-v3.xml");
+    let loaded = read(&path, &[]);
+    let s = &loaded.scene;
+    assert_eq!(s.global_medium, None);
+    let smoke = s.media.iter().position(|m| m.name == "smoke").unwrap();
+    let puff = s.media.iter().position(|m| m.name == "puff").unwrap();
+    let holder = s.media[smoke].interior_of.expect("smoke fills a shape");
+    assert!(s.shapes[holder].is_boundary_only());
+    assert!(matches!(s.shapes[holder].geometry, Geometry::Mesh { .. }));
+    // The grid fills the unit cube moved by (0.4, 0, -0.5).
+    let b = s.media[puff].bounds.unwrap();
+    assert!(
+        (b.min - beamrad::math::Vec3::new(0.4, 0.0, -0.5))
+            .abs()
+            .max_element()
+            < 1e-5
+    );
+    assert!(
+        (b.max - beamrad::math::Vec3::new(1.4, 1.0, 0.5))
+            .abs()
+            .max_element()
+            < 1e-5
+    );
+    assert!(s
+        .materials
+        .iter()
+        .any(|m| matches!(m.kind, scene::MaterialKind::ThinDielectric { .. })));
+    assert!(loaded
+        .notes
+        .iter()
+        .any(|n| n.warning && n.text.contains("second moment")));
+    for estimator in ["path", "beam"] {
+        let loaded = read(
+            &path,
+            &[
+                ("integrator.estimator", estimator),
+                ("integrator.volume_photons", "20000"),
+                ("integrator.surface_photons", "20000"),
+            ],
+        );
+        let image = render_checked(&loaded.scene);
+        let lit = image.pixels.iter().filter(|p| p.x > 0.0).count();
+        assert!(
+            lit > image.pixels.len() / 2,
+            "{estimator}: {lit} lit pixels"
+        );
+    }
+}
