@@ -414,13 +414,8 @@ fn parse_scene_table(t: &Tbl<'_>, media: &[MediumDesc]) -> Result<Option<usize>>
     let Some(field) = t.get("medium") else {
         return Ok(None);
     };
-    let name = field.name()?;
-    let index = resolve_name(
-        &field,
-        name,
-        "medium",
-        media.iter().map(|m| m.name.as_str()),
-    )?;
+    let index = medium_index(&field, media)?;
+    let name = &media[index].name;
     if media[index].bounds.is_some() {
         return Err(field.error(format!(
             "medium \"{name}\" has `bounds`: the medium that fills all space must have none \
@@ -428,6 +423,12 @@ fn parse_scene_table(t: &Tbl<'_>, media: &[MediumDesc]) -> Result<Option<usize>>
         )));
     }
     Ok(Some(index))
+}
+
+/// The index of the medium `field` names.
+fn medium_index(field: &Field<'_>, media: &[MediumDesc]) -> Result<usize> {
+    let name = field.name()?;
+    resolve_name(field, name, "medium", media.iter().map(|m| m.name.as_str()))
 }
 
 /// `{ min = [..], max = [..] }` with `min < max` on every axis.
@@ -701,14 +702,7 @@ fn parse_shape(
                 "a quad encloses no volume: `{key}` goes on a box, a sphere or a closed mesh"
             )));
         }
-        let name = field.name()?;
-        let index = resolve_name(
-            &field,
-            name,
-            "medium",
-            media.iter().map(|m| m.name.as_str()),
-        )?;
-        Ok(Some(index))
+        Ok(Some(medium_index(&field, media)?))
     };
     let interior = medium_key("interior")?;
     let exterior = medium_key("exterior")?;

@@ -423,7 +423,7 @@ pub(super) fn translate(doc: &Document) -> Result<Translation> {
         (Some((m, written)), Some(b)) if std::ptr::eq(m.el, b.m.el) => {
             r.note(
                 written,
-                format!("the camera is inside the box of \"{}\"", b.name),
+                format!("the camera is inside medium \"{}\" (its box or shape)", b.name),
             );
         }
         (Some((m, written)), _) if in_shape(&m) => {
@@ -438,7 +438,7 @@ pub(super) fn translate(doc: &Document) -> Result<Translation> {
                 r.warn(
                     written,
                     format!(
-                        "the camera is inside the box of medium \"{}\" but declared in another \
+                        "the camera is inside medium \"{}\" (its box or shape) but declared in another \
                          medium: beamrad goes by position",
                         b.name
                     ),
@@ -460,7 +460,7 @@ pub(super) fn translate(doc: &Document) -> Result<Translation> {
         (None, Some(b)) => r.warn(
             cam.el,
             format!(
-                "the camera is inside the box of medium \"{}\" but declares no medium: beamrad \
+                "the camera is inside medium \"{}\" (its box or shape) but declares no medium: beamrad \
                  goes by position",
                 b.name
             ),
