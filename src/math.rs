@@ -121,6 +121,11 @@ impl Aabb {
         p.cmpge(self.min).all() && p.cmple(self.max).all()
     }
 
+    /// Whether `o` lies inside this box (faces may touch).
+    pub fn holds(&self, o: &Aabb) -> bool {
+        self.min.cmple(o.min).all() && self.max.cmpge(o.max).all()
+    }
+
     pub fn overlaps(&self, o: &Aabb) -> bool {
         self.min.cmplt(o.max).all() && o.min.cmplt(self.max).all()
     }

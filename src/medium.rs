@@ -286,6 +286,8 @@ pub struct Media {
     global: Option<u32>,
     /// Some bounded medium's box lies inside another's: pieces are resolved innermost first.
     nested: bool,
+    /// No nesting and no shape's interior: every bounded medium is exactly its box.
+    boxes_only: bool,
 }
 
 /// The medium pieces of one ray from `t = 0` on ([`Media::along`]): a path segment asks
@@ -450,39 +452,33 @@ impl Media {
                     .map(Arc::new),
             })
             .collect();
-        let bounded = (0..media.len() as u32)
-            .filter(|&i| media[i as usize].bounds.is_some())
-            .collect();
         let global = scene
             .global_medium
             .filter(|&i| scene.media[i].bounds.is_none())
             .map(|i| i as u32);
-        Media::new(media, bounded, global)
+        Media::new(media, global)
     }
 
-    /// `bounded` ordered innermost first: by how many other boxes hold each one's box, then
-    /// by index.
-    fn new(media: Vec<Medium>, mut bounded: Vec<u32>, global: Option<u32>) -> Media {
-        let boxes: Vec<Aabb> = bounded
-            .iter()
-            .map(|&i| media[i as usize].bounds.expect("bounded medium has bounds"))
+    /// The media with bounds ordered innermost first: by how many other boxes hold each
+    /// one's box, then by index.
+    fn new(media: Vec<Medium>, global: Option<u32>) -> Media {
+        let boxes: Vec<(u32, Aabb)> = (0..media.len() as u32)
+            .filter_map(|i| Some((i, media[i as usize].bounds?)))
             .collect();
-        let holders = |b: &Aabb| {
-            boxes
-                .iter()
-                .filter(|o| *o != b && o.min.cmple(b.min).all() && o.max.cmpge(b.max).all())
-                .count()
-        };
-        let depth: Vec<usize> = boxes.iter().map(holders).collect();
-        let nested = depth.iter().any(|&d| d > 0);
-        let mut order: Vec<usize> = (0..bounded.len()).collect();
-        order.sort_by_key(|&k| (std::cmp::Reverse(depth[k]), bounded[k]));
-        bounded = order.into_iter().map(|k| bounded[k]).collect();
+        let depth = |b: &Aabb| boxes.iter().filter(|(_, o)| o != b && o.holds(b)).count();
+        let nested = boxes.iter().any(|(_, b)| depth(b) > 0);
+        let mut bounded: Vec<u32> = boxes.iter().map(|&(i, _)| i).collect();
+        bounded.sort_by_key(|&i| {
+            let b = media[i as usize].bounds.expect("bounded medium has bounds");
+            (std::cmp::Reverse(depth(&b)), i)
+        });
+        let boxes_only = !nested && bounded.iter().all(|&i| media[i as usize].region.is_none());
         Media {
             media,
             bounded,
             global,
             nested,
+            boxes_only,
         }
     }
 
@@ -651,12 +647,7 @@ impl Media {
         if !(len > 0.0) {
             return DVec3::ZERO;
         }
-        if self.nested
-            || self
-                .bounded
-                .iter()
-                .any(|&i| self.media[i as usize].region.is_some())
-        {
+        if !self.boxes_only {
             // Shapes' interiors: their pieces (f32 ends) and the sum of piece depths.
             let ray = Ray::new(from.as_vec3(), (d / len).as_vec3());
             return self.optical_depth(&ray, 0.0, len as f32).as_dvec3();
@@ -948,10 +939,7 @@ mod tests {
     }
 
     fn media(list: Vec<Medium>, global: Option<u32>) -> Media {
-        let bounded = (0..list.len() as u32)
-            .filter(|&i| list[i as usize].bounds.is_some())
-            .collect();
-        Media::new(list, bounded, global)
+        Media::new(list, global)
     }
 
     #[test]

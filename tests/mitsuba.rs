@@ -650,23 +650,24 @@ fn the_c_api_loads_a_mitsuba_scene() {
     assert_eq!((w, h), (24, 24));
 }
 
+/// Writes a 2x3x4 `.vol` grid of `values` over the box (-0.5, -0.5, 1) to (0.5, 0.5, 3).
+fn write_test_vol(path: &Path, values: &[f32]) {
+    let bytes = beamrad::medium::vol::vol_bytes(
+        [2, 3, 4],
+        values,
+        beamrad::math::Vec3::new(-0.5, -0.5, 1.0),
+        beamrad::math::Vec3::new(0.5, 0.5, 3.0),
+    );
+    std::fs::write(path, bytes).unwrap();
+}
+
 /// A heterogeneous medium with a `gridvolume` of a `.vol` file becomes a grid medium: the
 /// grid's box, `sigma_s = albedo scale` and `sigma_a = (1 - albedo) scale` per unit density, in
 /// both dialects; a grid albedo is refused.
 #[test]
 fn heterogeneous_gridvolume_media_become_grid_media() {
     let dir = tempfile::tempdir().unwrap();
-    let values = vec![0.5f32; 2 * 3 * 4];
-    std::fs::write(
-        dir.path().join("smoke.vol"),
-        beamrad::medium::vol::vol_bytes(
-            [2, 3, 4],
-            &values,
-            beamrad::math::Vec3::new(-0.5, -0.5, 1.0),
-            beamrad::math::Vec3::new(0.5, 0.5, 3.0),
-        ),
-    )
-    .unwrap();
+    write_test_vol(&dir.path().join("smoke.vol"), &[0.5f32; 2 * 3 * 4]);
     let v06 = scene06(
         r#"<medium type="heterogeneous" id="m"><volume name="density" type="gridvolume"><string name="filename" value="smoke.vol"/></volume><volume name="albedo" type="constvolume"><spectrum name="value" value="0.8"/></volume><float name="scale" value="10"/><string name="method" value="woodcock"/></medium><shape type="cube"><ref name="interior" id="m"/></shape>"#,
     );
@@ -729,16 +730,7 @@ fn grid_volumes_are_placed_by_to_world_as_in_mitsuba() {
     use beamrad::math::DVec3;
     let dir = tempfile::tempdir().unwrap();
     let values: Vec<f32> = (0..2 * 3 * 4).map(|i| i as f32 / 24.0).collect();
-    std::fs::write(
-        dir.path().join("g.vol"),
-        beamrad::medium::vol::vol_bytes(
-            [2, 3, 4],
-            &values,
-            beamrad::math::Vec3::new(-0.5, -0.5, 1.0),
-            beamrad::math::Vec3::new(0.5, 0.5, 3.0),
-        ),
-    )
-    .unwrap();
+    write_test_vol(&dir.path().join("g.vol"), &values);
     // to_world: scale 2, then a quarter turn about z (x -> y, y -> -x), then move by (1, 2, 3).
     let scene = |version: &str, extra: &str| {
         let (sigma, world) = if version == "3.0.0" {

@@ -27,7 +27,7 @@ use std::path::PathBuf;
 use toml_edit::{value, Array, ArrayOfTables, DocumentMut, InlineTable, Item, Table};
 
 use crate::embree::MAX_COORDINATE;
-use crate::math::{Aabb, Rgb, Vec3};
+use crate::math::{Rgb, Vec3};
 use crate::scene::mesh::{check_mesh, TriMesh};
 use crate::scene::{
     parse_str, CameraDesc, Geometry, IntegratorSettings, LightDesc, MaterialDesc, MaterialKind,
@@ -341,12 +341,9 @@ impl SceneBuilder {
         )?;
         if let Some(b) = medium.bounds {
             let overlapping = self.media.iter().enumerate().find(|(_, m)| {
-                m.bounds.is_some_and(|a| {
-                    let holds =
-                        |x: &Aabb, y: &Aabb| x.min.cmple(y.min).all() && x.max.cmpge(y.max).all();
-                    // One box strictly inside the other nests (the inner medium wins).
-                    a.overlaps(&b) && (a == b || !(holds(&a, &b) || holds(&b, &a)))
-                })
+                // One box strictly inside the other nests (the inner medium wins).
+                m.bounds
+                    .is_some_and(|a| a.overlaps(&b) && (a == b || !(a.holds(&b) || b.holds(&a))))
             });
             if let Some((i, other)) = overlapping {
                 return Err(scene_error(

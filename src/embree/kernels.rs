@@ -39,10 +39,8 @@ impl Kernels {
     pub fn for_config(config: Option<&str>) -> Kernels {
         let cap = config
             .into_iter()
-            .flat_map(|c| c.split(','))
-            .filter_map(|entry| entry.split_once('='))
-            .filter(|(key, _)| matches!(key.trim(), "isa" | "max_isa"))
-            .filter_map(|(_, value)| Kernels::from_embree_name(value.trim()))
+            .flat_map(Kernels::entries)
+            .filter_map(Kernels::from_embree_name)
             .min();
         let best = Kernels::best_on_this_cpu();
         cap.map_or(best, |c| c.min(best))
@@ -58,10 +56,16 @@ impl Kernels {
 
     /// Whether `config` chooses the kernels itself (an `isa=` or `max_isa=` entry).
     pub fn is_chosen_by(config: &str) -> bool {
+        Kernels::entries(config).next().is_some()
+    }
+
+    /// The values of the `isa=` and `max_isa=` entries of an Embree configuration string.
+    fn entries(config: &str) -> impl Iterator<Item = &str> {
         config
             .split(',')
             .filter_map(|entry| entry.split_once('='))
-            .any(|(key, _)| matches!(key.trim(), "isa" | "max_isa"))
+            .filter(|(key, _)| matches!(key.trim(), "isa" | "max_isa"))
+            .map(|(_, value)| value.trim())
     }
 
     /// The target an Embree ISA name selects at most ("sse4.1" runs the SSE2 kernels:

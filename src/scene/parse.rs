@@ -526,11 +526,7 @@ fn parse_density(t: &Tbl<'_>, base_dir: &Path) -> Result<GridMedium> {
 /// Unique names, and bounded media whose boxes do not overlap.
 fn check_media(cx: &Context<'_>, media: &[MediumDesc], root: &Tbl<'_>) -> Result<()> {
     // One box strictly inside the other: a medium inside a medium (the inner one wins).
-    let nests = |a: &Aabb, b: &Aabb| {
-        a != b
-            && ((a.min.cmple(b.min).all() && a.max.cmpge(b.max).all())
-                || (b.min.cmple(a.min).all() && b.max.cmpge(a.max).all()))
-    };
+    let nests = |a: &Aabb, b: &Aabb| a != b && (a.holds(b) || b.holds(a));
     for (j, b) in media.iter().enumerate() {
         for (i, a) in media[..j].iter().enumerate() {
             if let (Some(ba), Some(bb)) = (a.bounds, b.bounds) {
@@ -855,6 +851,14 @@ fn place_interiors(
             .and_then(|f| f.item.get(i)?.get(key)?.span());
         root.cx.error(&format!("shape.{i}.{key}"), span, reason)
     };
+    // The box of each shape that declares a medium (a sphere's from its tessellation).
+    let bounds: Vec<Option<Aabb>> = shapes
+        .iter()
+        .map(|s| {
+            (s.interior.is_some() || s.exterior.is_some())
+                .then(|| crate::geometry::TriMesh::from_geometry(&s.geometry).bounds())
+        })
+        .collect();
     for (i, s) in shapes.iter().enumerate() {
         let Some(m) = s.interior else { continue };
         let name = media[m].name.clone();
@@ -886,14 +890,14 @@ fn place_interiors(
                 format!("medium \"{name}\" is `[scene] medium`, which fills all space: a shape's interior needs a medium of its own"),
             ));
         }
-        let b = crate::geometry::TriMesh::from_geometry(&s.geometry).bounds();
-        media[m].bounds = Some(b);
+        media[m].bounds = bounds[i];
         media[m].interior_of = Some(i);
     }
     for (i, s) in shapes.iter().enumerate() {
-        let Some(e) = s.exterior else { continue };
-        let b = crate::geometry::TriMesh::from_geometry(&s.geometry).bounds();
-        let holds = |o: &Aabb| o.min.cmple(b.min).all() && o.max.cmpge(b.max).all() && *o != b;
+        let (Some(e), Some(b)) = (s.exterior, bounds[i]) else {
+            continue;
+        };
+        let holds = |o: &Aabb| *o != b && o.holds(&b);
         // The innermost holder: the smallest box that holds this one.
         let around = media
             .iter()

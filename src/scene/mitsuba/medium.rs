@@ -242,30 +242,33 @@ fn constant_volumes<'d>(
             .name
             .map(super::plugin::snake_case)
             .ok_or_else(|| r.error(c.written, "a medium's <volume> needs a `name`"))?;
-        let v = Plugin::new(r, c.el)?;
-        if v.ty != "constvolume" {
-            return Err(v.error(format!(
-                "a \"{}\" volume in a homogeneous medium: a grid makes the medium heterogeneous (type=\"heterogeneous\")",
-                v.ty
-            )));
-        }
-        let (value, _) = v
-            .spectrum("value")?
-            .ok_or_else(|| v.error("a constvolume needs a `value`"))?;
-        v.finish()?;
+        let value = constant_volume(r, c.el, |ty| {
+            format!(
+                "a \"{ty}\" volume in a homogeneous medium: a grid makes the medium \
+                 heterogeneous (type=\"heterogeneous\")"
+            )
+        })?;
         out.push((name, value, c.el));
     }
     Ok(out)
 }
 
-/// A constant albedo: a `constvolume` child's `value`, or a spectrum property.
+/// A constant albedo: a `constvolume` child's `value`.
 fn constant_albedo<'d>(r: &Reader<'d>, el: &'d Element) -> Result<DVec3> {
+    constant_volume(r, el, |ty| {
+        format!("an albedo from a \"{ty}\" volume is not supported: give a constant albedo")
+    })
+}
+
+/// The `value` of the `constvolume` `el`; another volume type is refused with `refusal(type)`.
+fn constant_volume<'d>(
+    r: &Reader<'d>,
+    el: &'d Element,
+    refusal: impl FnOnce(&str) -> String,
+) -> Result<DVec3> {
     let p = Plugin::new(r, el)?;
     if p.ty != "constvolume" {
-        return Err(p.error(format!(
-            "an albedo from a \"{}\" volume is not supported: give a constant albedo",
-            p.ty
-        )));
+        return Err(p.error(refusal(&p.ty)));
     }
     let (v, _) = p
         .spectrum("value")?

@@ -112,6 +112,16 @@ impl<'r, 'd> Walk<'r, 'd> {
         unique(&mut self.medium_names, base)
     }
 
+    /// The output name of the medium a shape holds, the last one read: its `id`, else
+    /// `medium-<n>`, made unique.
+    fn held_medium_name(&mut self, m: &Medium<'d>) -> String {
+        let base = m.el.attr("id").map_or_else(
+            || format!("medium-{}", self.media_read.len() - 1),
+            str::to_string,
+        );
+        self.medium_name(&base)
+    }
+
     /// The material of the `<bsdf>` `c` (read once per element).
     fn material(&mut self, c: Child<'d>) -> Result<(Kind, Option<usize>)> {
         let key: *const Element = c.el;
@@ -173,11 +183,6 @@ impl<'r, 'd> Walk<'r, 'd> {
         self.media_read.push(m);
         Ok(m)
     }
-}
-
-/// The density grid of an interior medium, if it has one.
-fn m_density<'d>(m: &Option<Medium<'d>>) -> Option<&'d str> {
-    m.and_then(|m| m.density.map(|(f, _)| f))
 }
 
 fn inside(p: DVec3, (min, max): (DVec3, DVec3)) -> bool {
@@ -317,55 +322,45 @@ pub(super) fn translate(doc: &Document) -> Result<Translation> {
             _ => false,
         };
         let mut shape_interior = None;
-        if let (Some(m), Some(bounds)) = (interior, is_box) {
-            let base = m.el.attr("id").map_or_else(
-                || format!("medium-{}", w.media_read.len() - 1),
-                str::to_string,
-            );
-            let name = w.medium_name(&base);
-            r.note(el, format!("-> the box of medium \"{name}\""));
-            boxes.push(MediumOut {
-                name,
-                m,
-                bounds: Some(bounds),
-                placed_by: el,
-            });
-        } else if let (Some(m), true, None, false) = (
-            interior,
-            exterior_differs,
-            m_density(&interior),
-            matches!(s.geometry, Geometry::Quad { .. }),
-        ) {
-            // A sphere or a mesh holding a medium other than the one around it.
-            let base = m.el.attr("id").map_or_else(
-                || format!("medium-{}", w.media_read.len() - 1),
-                str::to_string,
-            );
-            if shape_media.iter().any(|(s, _)| std::ptr::eq(s.m.el, m.el)) {
-                return Err(r.error(
-                    el,
-                    "this medium is already the interior of another shape: beamrad fills one \
-                     shape per medium (give each shape its own <medium>)",
-                ));
-            }
-            let name = w.medium_name(&base);
-            r.note(
-                el,
-                format!("-> `interior = \"{name}\"`: the medium fills the shape"),
-            );
-            shape_media.push((
-                MediumOut {
-                    name: name.clone(),
+        let encloses = !matches!(s.geometry, Geometry::Quad { .. });
+        match (interior, is_box) {
+            (Some(m), Some(bounds)) => {
+                let name = w.held_medium_name(&m);
+                r.note(el, format!("-> the box of medium \"{name}\""));
+                boxes.push(MediumOut {
+                    name,
                     m,
-                    bounds: None,
+                    bounds: Some(bounds),
                     placed_by: el,
-                },
-                s.geometry.clone(),
-            ));
-            shape_interior = Some(name);
-            declared_media.push((el, None, exterior, false));
-        } else {
-            declared_media.push((el, interior, exterior, false));
+                });
+            }
+            // A sphere or a mesh holding a medium other than the one around it.
+            (Some(m), None) if exterior_differs && m.density.is_none() && encloses => {
+                if shape_media.iter().any(|(s, _)| std::ptr::eq(s.m.el, m.el)) {
+                    return Err(r.error(
+                        el,
+                        "this medium is already the interior of another shape: beamrad fills \
+                         one shape per medium (give each shape its own <medium>)",
+                    ));
+                }
+                let name = w.held_medium_name(&m);
+                r.note(
+                    el,
+                    format!("-> `interior = \"{name}\"`: the medium fills the shape"),
+                );
+                shape_media.push((
+                    MediumOut {
+                        name: name.clone(),
+                        m,
+                        bounds: None,
+                        placed_by: el,
+                    },
+                    s.geometry.clone(),
+                ));
+                shape_interior = Some(name);
+                declared_media.push((el, None, exterior, false));
+            }
+            _ => declared_media.push((el, interior, exterior, false)),
         }
         if is_box.is_some() {
             if let (Some(ext), Some(_)) = (exterior, interior) {
