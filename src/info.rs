@@ -82,11 +82,11 @@ pub fn describe(scene: &Scene, plan: &Plan) -> String {
             (None, true) => "fills all space".to_string(),
             (None, false) => "unused (unbounded and not named by [scene] medium)".to_string(),
         };
-        let _ = writeln!(
-            s,
-            "  {:<8} sigma_a {} sigma_s {} g {} {place}",
-            m.name, m.sigma_a, m.sigma_s, m.g
-        );
+        let coefficients = match &m.albedo {
+            Some(_) => format!("sigma_t {} albedo grid", m.sigma_s),
+            None => format!("sigma_a {} sigma_s {}", m.sigma_a, m.sigma_s),
+        };
+        let _ = writeln!(s, "  {:<8} {coefficients} g {} {place}", m.name, m.g);
         if let Some(g) = &m.density {
             let [nx, ny, nz] = g.grid.dims();
             let _ = writeln!(
@@ -98,6 +98,17 @@ pub fn describe(scene: &Scene, plan: &Plan) -> String {
                 g.grid.stored_bricks(),
                 g.memory_bytes() as f64 / (1u64 << 20) as f64,
                 g.interpolation.name()
+            );
+        }
+        if let Some(a) = &m.albedo {
+            let [nx, ny, nz] = a.dims();
+            let _ = writeln!(
+                s,
+                "           albedo {}: {nx} x {ny} x {nz} voxels, {}, max {}, {:.1} MiB",
+                a.source,
+                if a.is_grey() { "grey" } else { "RGB" },
+                a.max,
+                a.memory_bytes() as f64 / (1u64 << 20) as f64
             );
         }
     }

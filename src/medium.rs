@@ -16,6 +16,7 @@
 //! precision. A zero coefficient over an infinite length counts as zero optical depth (not
 //! `0 * inf = NaN`), so transmittance is always in [0, 1].
 
+pub mod albedo;
 pub mod grid;
 pub mod region;
 pub mod vdb;
@@ -30,6 +31,7 @@ use crate::phase::{HenyeyGreenstein, PhaseToward};
 use crate::sampler::Sampler;
 use crate::scene::Scene;
 
+use albedo::AlbedoGrid;
 use grid::{DepthTable, GridMedium};
 use region::Region;
 
@@ -51,6 +53,9 @@ pub struct Medium {
     pub bounds: Option<Aabb>,
     /// The density grid of a heterogeneous medium.
     pub grid: Option<Arc<GridMedium>>,
+    /// A spatially varying albedo `a(p)`: `sigma_s` is then the extinction (per unit density)
+    /// and `sigma_a` 0, and the coefficients at `p` are `a(p) sigma_s` and `(1 - a(p)) sigma_s`.
+    pub albedo: Option<Arc<AlbedoGrid>>,
     /// The inside of the sphere or closed mesh whose `interior` this medium is (`bounds` is
     /// then its box); `None`: the medium fills `bounds`.
     pub region: Option<Arc<Region>>,
@@ -66,12 +71,17 @@ impl Medium {
         }
     }
 
-    /// `sigma_s` at `p` (a point inside the medium).
+    /// `sigma_s` at `p` (a point inside the medium): `sigma_s rho(p)`, times the albedo
+    /// `a(p)` of an albedo grid.
     #[inline]
     pub fn sigma_s_at(&self, p: Vec3) -> Rgb {
-        match &self.grid {
-            Some(g) => self.sigma_s * g.density(p),
+        let s = match &self.albedo {
+            Some(a) => self.sigma_s * a.at(p),
             None => self.sigma_s,
+        };
+        match &self.grid {
+            Some(g) => s * g.density(p),
+            None => s,
         }
     }
 }
@@ -446,6 +456,7 @@ impl Media {
                 phase: HenyeyGreenstein::new(m.g as f64),
                 bounds: m.bounds,
                 grid: m.density.clone(),
+                albedo: m.albedo.clone(),
                 region: m
                     .interior_of
                     .and_then(|s| region_of(&scene.shapes[s].geometry))
@@ -801,7 +812,7 @@ impl Media {
                 return FreeFlight::Scatter {
                     t,
                     medium: iv.medium,
-                    weight: m.sigma_s * tr / pdf,
+                    weight: m.sigma_s_at(ray.at(t)) * tr / pdf,
                 };
             }
             remaining -= piece;
@@ -934,6 +945,7 @@ mod tests {
             phase: HenyeyGreenstein::new(0.0),
             bounds,
             grid: None,
+            albedo: None,
             region: None,
         }
     }
@@ -1117,6 +1129,7 @@ mod tests {
             phase: HenyeyGreenstein::new(0.0),
             bounds: Some(g.world_bounds),
             grid: Some(Arc::new(g)),
+            albedo: None,
             region: None,
         }
     }

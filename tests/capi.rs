@@ -269,6 +269,7 @@ fn pipeline_scene() -> Scene {
             g: 0.3,
             bounds: Some(Aabb::new(v(-1.0, 0.0, -1.0), v(1.0, 2.0, 1.0))),
             density: None,
+            albedo: None,
             interior_of: None,
         }],
         global_medium: None,
@@ -1762,6 +1763,99 @@ fn grid_media_from_a_file_and_from_a_dense_array() {
             0,
         );
         expect_error(code, ErrorCode::Scene, "negative");
+        ok(scene::beamrad_scene_release(s));
+    }
+}
+
+/// An RGB albedo grid on a grid medium through the C API: a constant albedo of 1/2 with
+/// `sigma_a + sigma_s = 1` renders bit for bit like `sigma_a = sigma_s = 1/2` (equal image
+/// means: the sums of identical images), a varying one changes the image; bad calls are
+/// refused with the key.
+#[test]
+fn albedo_grids_through_the_c_api() {
+    let smoke = CString::new("smoke").unwrap();
+    let (lo, hi) = ([-1.0f32, 0.0, -1.0], [1.0f32, 2.0, 1.0]);
+    let ones = vec![1.0f32; 216];
+    let halves = vec![0.5f32; 3 * 8];
+    let ramp: Vec<f32> = (0..8)
+        .flat_map(|i| [i as f32 / 7.0, 0.5, 1.0 - i as f32 / 7.0])
+        .collect();
+    // SAFETY (all closures): live handles, constant arrays of the documented sizes.
+    let grid = |s, sa: [f32; 3], ss: [f32; 3]| unsafe {
+        scene::beamrad_scene_add_grid_medium(
+            s,
+            smoke.as_ptr(),
+            sa.as_ptr(),
+            ss.as_ptr(),
+            0.3,
+            6,
+            6,
+            6,
+            ones.as_ptr(),
+            lo.as_ptr(),
+            hi.as_ptr(),
+            0,
+        )
+    };
+    let albedo = |s, rgb: &[f32]| unsafe {
+        scene::beamrad_scene_set_medium_albedo_grid(
+            s,
+            smoke.as_ptr(),
+            2,
+            2,
+            2,
+            rgb.as_ptr(),
+            lo.as_ptr(),
+            hi.as_ptr(),
+            0,
+        )
+    };
+    let constant = grid_scene_mean(|s| grid(s, [0.5; 3], [0.5; 3]));
+    let split = grid_scene_mean(|s| match grid(s, [0.25; 3], [0.75; 3]) {
+        ErrorCode::Ok => albedo(s, &halves),
+        e => e,
+    });
+    let varying = grid_scene_mean(|s| match grid(s, [0.25; 3], [0.75; 3]) {
+        ErrorCode::Ok => albedo(s, &ramp),
+        e => e,
+    });
+    assert!(constant > 1e-4);
+    assert_eq!(constant, split);
+    assert!(
+        (varying / constant - 1.0).abs() > 1e-3,
+        "{varying} {constant}"
+    );
+    let mut s = null_mut();
+    let mut bright = halves.clone();
+    bright[4] = 1.5;
+    // SAFETY: as above.
+    unsafe {
+        ok(scene::beamrad_scene_new(&mut s));
+        expect_error(
+            albedo(s, &halves),
+            ErrorCode::InvalidArgument,
+            "no medium named",
+        );
+        ok(scene::beamrad_scene_add_medium(
+            s,
+            smoke.as_ptr(),
+            [0.5f32; 3].as_ptr(),
+            [0.5f32; 3].as_ptr(),
+            0.0,
+            lo.as_ptr(),
+            hi.as_ptr(),
+        ));
+        expect_error(albedo(s, &halves), ErrorCode::Scene, "no density grid");
+        ok(scene::beamrad_scene_release(s));
+        ok(scene::beamrad_scene_new(&mut s));
+        ok(grid(s, [0.5; 3], [0.5; 3]));
+        expect_error(
+            albedo(s, &bright),
+            ErrorCode::Scene,
+            "channel 1: the largest albedo is 1.5",
+        );
+        ok(albedo(s, &halves));
+        expect_error(albedo(s, &halves), ErrorCode::Scene, "already");
         ok(scene::beamrad_scene_release(s));
     }
 }

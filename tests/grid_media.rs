@@ -469,3 +469,266 @@ fn grid_renders_do_not_depend_on_the_thread_count() {
         );
     }
 }
+
+/// A scene of the smoke cube's camera and spot light with the medium table `medium` (which
+/// gives its own coefficients).
+fn albedo_scene(dir: &Path, name: &str, medium: &str, photons: u32) -> PathBuf {
+    let text = format!(
+        r#"
+[render]
+width = 24
+height = 24
+spp = 2
+seed = 5
+[camera]
+from = [0, 0, -2.5]
+to = [0, 0, 0]
+fov = 40
+[integrator]
+volume_photons = {photons}
+surface_photons = 0
+path_spp = 64
+step = 0.02
+[[medium]]
+name = "smoke"
+g = 0.2
+{medium}
+[[light]]
+type = "spot"
+position = [0, 0.9, -0.3]
+to = [0, 0, 0]
+intensity = [2, 2, 2]
+cone = 50
+falloff_start = 40
+"#
+    );
+    let path = dir.join(name);
+    std::fs::write(&path, text).unwrap();
+    path
+}
+
+fn channel_means(image: &Image) -> [f64; 3] {
+    let n = image.pixels.len() as f64;
+    let mut m = [0.0; 3];
+    for p in &image.pixels {
+        for c in 0..3 {
+            m[c] += p[c] as f64 / n;
+        }
+    }
+    m
+}
+
+/// An RGB `.vol` of `albedo(x, y, z)` filling `lo..hi`.
+fn albedo_vol(dims: [u32; 3], albedo: impl Fn(u32, u32, u32) -> [f32; 3]) -> Vec<u8> {
+    let mut v = Vec::new();
+    for z in 0..dims[2] {
+        for y in 0..dims[1] {
+            for x in 0..dims[0] {
+                v.extend(albedo(x, y, z));
+            }
+        }
+    }
+    beamrad::medium::vol::vol_bytes_channels(dims, 3, &v, Vec3::ZERO, Vec3::ONE)
+}
+
+/// An albedo grid of one constant colour is the constant albedo `sigma_s = albedo sigma_t`:
+/// with coefficients exact in binary the images are bit-identical in every estimator (the
+/// grid changes what a collision weighs, not which samples are drawn).
+#[test]
+fn constant_albedo_grid_is_the_constant_albedo_bit_for_bit() {
+    let dir = tempfile::tempdir().unwrap();
+    let density = values([6, 6, 6], |x, y, z| 0.5 + ((x + 2 * y + 3 * z) % 4) as f32);
+    std::fs::write(
+        dir.path().join("rho.vol"),
+        vol_bytes([6, 6, 6], &density, Vec3::splat(-0.5), Vec3::splat(0.5)),
+    )
+    .unwrap();
+    std::fs::write(
+        dir.path().join("albedo.vol"),
+        albedo_vol([3, 2, 2], |_, _, _| [0.75, 0.5, 0.25]),
+    )
+    .unwrap();
+    let density = r#"density = { file = "rho.vol" }"#;
+    let constant = albedo_scene(
+        dir.path(),
+        "constant.toml",
+        &format!("sigma_t = [1, 2, 4]\nalbedo = [0.75, 0.5, 0.25]\n{density}"),
+        4000,
+    );
+    let grid = albedo_scene(
+        dir.path(),
+        "grid.toml",
+        &format!(
+            "sigma_t = [1, 2, 4]\nalbedo = {{ file = \"albedo.vol\", box = {{ min = [-0.5, -0.5, -0.5], max = [0.5, 0.5, 0.5] }} }}\n{density}"
+        ),
+        4000,
+    );
+    for (estimator, backend) in ESTIMATORS {
+        let o = [
+            ("integrator.estimator", estimator),
+            ("integrator.backend", backend),
+            ("integrator.path_spp", "2"),
+        ];
+        let bits = |p: &Path| -> Vec<u32> {
+            image(&load(p, &o).unwrap())
+                .pixels
+                .iter()
+                .flat_map(|p| p.to_array().map(f32::to_bits))
+                .collect()
+        };
+        let a = bits(&constant);
+        assert!(a.iter().any(|&b| f32::from_bits(b) > 0.0));
+        assert!(
+            a == bits(&grid),
+            "{estimator}/{backend}: the constant albedo grid differs"
+        );
+    }
+}
+
+/// A grid medium rotated and scaled by `transform`, with an RGB albedo grid that runs from
+/// red to blue across it (and a density that rises along another axis): the beam estimate's
+/// per-channel image mean within 2% of the `path` reference's (measured +1.6%, +1.2%, +0.6%;
+/// `path` at 64 spp is within 0.1% of 1024 spp), the conventional estimate's within 5%
+/// (+4.5%: its k-NN bias at the box's faces, +3.2% with a constant albedo in the same
+/// scene, is issue 31's), and the colours land on the side of the image the albedo puts
+/// them.
+#[test]
+fn rgb_albedo_grid_matches_the_path_reference_in_every_estimator() {
+    let dir = tempfile::tempdir().unwrap();
+    let dims = [12, 12, 12];
+    let density = values(dims, |_, y, _| 0.5 + y as f32 / 4.0);
+    std::fs::write(
+        dir.path().join("rho.vol"),
+        vol_bytes(dims, &density, Vec3::ZERO, Vec3::ONE),
+    )
+    .unwrap();
+    std::fs::write(
+        dir.path().join("albedo.vol"),
+        albedo_vol([8, 4, 4], |x, _, _| {
+            let f = x as f32 / 7.0;
+            [0.95 - 0.85 * f, 0.4, 0.1 + 0.85 * f]
+        }),
+    )
+    .unwrap();
+    // The unit cube, centred, scaled to 1.2 x 1 x 0.8 and turned 25 degrees about y.
+    let place = r#"box = { min = [-0.5, -0.5, -0.5], max = [0.5, 0.5, 0.5] }, transform = { scale = [1.2, 1, 0.8], rotate = [0, 1, 0, 25] }"#;
+    let scene = albedo_scene(
+        dir.path(),
+        "rgb.toml",
+        &format!(
+            "sigma_t = [1.5, 1.5, 1.5]\ndensity = {{ file = \"rho.vol\", {place} }}\n\
+             albedo = {{ file = \"albedo.vol\", {place} }}"
+        ),
+        60_000,
+    );
+    let path = image(&load(&scene, &[("integrator.estimator", "path")]).unwrap());
+    let reference = channel_means(&path);
+    // The albedo's red end is at -x: the image's right (the camera looks along +z, y up).
+    let halves = |img: &Image| {
+        let (mut right, mut left) = ([0.0f64; 3], [0.0f64; 3]);
+        for (i, p) in img.pixels.iter().enumerate() {
+            let w = img.width as usize;
+            let side = if i % w < w / 2 { &mut left } else { &mut right };
+            for c in 0..3 {
+                side[c] += p[c] as f64;
+            }
+        }
+        (left, right)
+    };
+    let (left, right) = halves(&path);
+    assert!(
+        right[0] > 1.5 * right[2] && left[2] > 1.5 * left[0],
+        "{left:?} {right:?}"
+    );
+    for (estimator, backend) in &ESTIMATORS[..3] {
+        let o = [
+            ("integrator.estimator", *estimator),
+            ("integrator.backend", *backend),
+        ];
+        let m = channel_means(&image(&load(&scene, &o).unwrap()));
+        for c in 0..3 {
+            let rel = m[c] / reference[c] - 1.0;
+            eprintln!(
+                "{estimator}/{backend} channel {c}: {:.5} vs path {:.5} ({:+.2}%)",
+                m[c],
+                reference[c],
+                100.0 * rel
+            );
+            let bound = if *estimator == "beam" { 0.02 } else { 0.05 };
+            assert!(
+                rel.abs() < bound,
+                "{estimator}/{backend} channel {c}: {m:?} vs {reference:?}"
+            );
+        }
+    }
+}
+
+/// Albedo grids and the `sigma_t`/`albedo` form: each malformed medium refused with its key.
+#[test]
+fn bad_albedos_are_refused_with_file_key_and_reason() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    std::fs::write(
+        d.join("rho.vol"),
+        vol_bytes([2, 2, 2], &[1.0; 8], Vec3::ZERO, Vec3::ONE),
+    )
+    .unwrap();
+    std::fs::write(
+        d.join("bright.vol"),
+        albedo_vol([2, 2, 2], |x, _, _| [0.5, 0.5 + x as f32, 0.5]),
+    )
+    .unwrap();
+    let density = r#"density = { file = "rho.vol" }"#;
+    let cases = [
+        (
+            format!("sigma_t = [1, 1, 1]\nalbedo = {{ file = \"bright.vol\" }}\n{density}"),
+            "medium.0.albedo.file",
+            "channel 1: the largest albedo is 1.5",
+        ),
+        (
+            format!("sigma_t = [1, 1, 1]\nalbedo = {{ file = \"none.vol\" }}\n{density}"),
+            "medium.0.albedo.file",
+            "none.vol",
+        ),
+        (
+            format!("sigma_t = [1, 1, 1]\nalbedo = {{ file = \"rho.vol\", wrap = 1 }}\n{density}"),
+            "medium.0.albedo.wrap",
+            "unknown key",
+        ),
+        (
+            "sigma_t = [1, 1, 1]\nalbedo = { file = \"bright.vol\" }\nbounds = { min = [0, 0, 0], max = [1, 1, 1] }".to_string(),
+            "medium.0.albedo",
+            "give the medium a `density`",
+        ),
+        (
+            "sigma_t = [1, 1, 1]\nalbedo = [0.5, 1.2, 0.5]".to_string(),
+            "medium.0.albedo",
+            "[0, 1]",
+        ),
+        (
+            "sigma_t = [1, 1, 1]\nsigma_s = [1, 1, 1]\nalbedo = [0.5, 0.5, 0.5]".to_string(),
+            "medium.0.sigma_s",
+            "not both",
+        ),
+        (
+            "sigma_a = [1, 1, 1]\nsigma_s = [1, 1, 1]\nalbedo = [0.5, 0.5, 0.5]".to_string(),
+            "medium.0.albedo",
+            "goes with `sigma_t`",
+        ),
+        (
+            "sigma_t = [1, 1, 1]".to_string(),
+            "medium.0.albedo",
+            "missing required key",
+        ),
+    ];
+    for (i, (medium, key, reason)) in cases.iter().enumerate() {
+        let path = albedo_scene(d, &format!("bad{i}.toml"), medium, 1000);
+        let e = load(&path, &[]).unwrap_err();
+        let text = e.to_string();
+        assert_eq!(e.key, *key, "{text}");
+        assert!(
+            text.contains(reason) && text.contains(&format!("bad{i}.toml")),
+            "{text}"
+        );
+    }
+}

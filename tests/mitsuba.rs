@@ -663,7 +663,8 @@ fn write_test_vol(path: &Path, values: &[f32]) {
 
 /// A heterogeneous medium with a `gridvolume` of a `.vol` file becomes a grid medium: the
 /// grid's box, `sigma_s = albedo scale` and `sigma_a = (1 - albedo) scale` per unit density, in
-/// both dialects; a grid albedo is refused.
+/// both dialects; an `albedo` gridvolume becomes an albedo grid (`sigma_t = scale`), one of
+/// values above 1 is refused naming the XML file.
 #[test]
 fn heterogeneous_gridvolume_media_become_grid_media() {
     let dir = tempfile::tempdir().unwrap();
@@ -710,13 +711,23 @@ fn heterogeneous_gridvolume_media_become_grid_media() {
     }
     let grid_albedo = v06.replace(
         r#"<volume name="albedo" type="constvolume"><spectrum name="value" value="0.8"/></volume>"#,
-        r#"<volume name="albedo" type="gridvolume"><string name="filename" value="smoke.vol"/></volume>"#,
+        r#"<volume name="albedo" type="gridvolume"><string name="filename" value="albedo.vol"/></volume>"#,
     );
-    let path = dir.path().join("bad.xml");
-    std::fs::write(&path, grid_albedo).unwrap();
+    let path = dir.path().join("albedo.xml");
+    std::fs::write(&path, &grid_albedo).unwrap();
+    write_test_vol(&dir.path().join("albedo.vol"), &[0.25f32; 2 * 3 * 4]);
+    let scene = read(&path, &[]).scene;
+    let m = &scene.media[0];
+    let albedo = m.albedo.as_ref().expect("an albedo grid");
+    assert_eq!(albedo.max, beamrad::math::Vec3::splat(0.25));
+    assert_eq!(
+        (m.sigma_a, m.sigma_s),
+        (beamrad::math::Vec3::ZERO, beamrad::math::Vec3::splat(10.0))
+    );
+    write_test_vol(&dir.path().join("albedo.vol"), &[1.25f32; 2 * 3 * 4]);
     let e = scene::read_file(&path, None, &[]).unwrap_err().to_string();
     assert!(
-        e.contains("give a constant albedo") && e.contains("bad.xml"),
+        e.contains("the largest albedo is 1.25") && e.contains("albedo.xml:"),
         "{e}"
     );
 }
@@ -1034,6 +1045,21 @@ fn a_mitsuba_3_scene_of_media_on_shapes_renders_in_both_estimators() {
             .abs()
             .max_element()
             < 1e-5
+    );
+    // Its RGB albedo grid too: red at the grid's -x face, blue at its +x face.
+    let albedo = s.media[puff].albedo.as_ref().expect("an albedo grid");
+    let red = albedo.at(beamrad::math::Vec3::new(0.45, 0.5, 0.0));
+    let blue = albedo.at(beamrad::math::Vec3::new(1.35, 0.5, 0.0));
+    assert!(
+        (red - beamrad::math::Vec3::new(0.95, 0.5, 0.15))
+            .abs()
+            .max_element()
+            < 1e-5
+            && (blue - beamrad::math::Vec3::new(0.15, 0.5, 0.95))
+                .abs()
+                .max_element()
+                < 1e-5,
+        "{red} {blue}"
     );
     assert!(s
         .materials

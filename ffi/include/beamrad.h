@@ -364,6 +364,20 @@ beamrad_error beamrad_scene_add_grid_medium(beamrad_scene* scene, const char* na
                                             const float* density, const float box_min[3],
                                             const float box_max[3], int interpolation);
 
+/* Gives the grid medium `name` (added already by beamrad_scene_add_grid_medium or
+ * beamrad_scene_add_grid_medium_file) a spatially varying RGB albedo a(p): nx * ny * nz voxels,
+ * rgb[((z * ny + y) * nx + x) * 3 + c] in [0, 1] (copied), filling box_min..box_max as a
+ * density array does; outside that box the nearest face's values. The medium's extinction per
+ * unit density becomes sigma_t = sigma_a + sigma_s as added, split at each point:
+ * sigma_s(p) = a(p) sigma_t rho(p), sigma_a(p) = (1 - a(p)) sigma_t rho(p). Refused: no medium
+ * of that name (BEAMRAD_ERROR_INVALID_ARGUMENT); a medium without a grid, one with an albedo
+ * grid already, a degenerate box, values above 1, negative or not finite
+ * (BEAMRAD_ERROR_SCENE, key "medium.N.albedo"). */
+beamrad_error beamrad_scene_set_medium_albedo_grid(beamrad_scene* scene, const char* name,
+                                                   uint32_t nx, uint32_t ny, uint32_t nz,
+                                                   const float* rgb, const float box_min[3],
+                                                   const float box_max[3], int interpolation);
+
 /* The unbounded medium that fills all space (by name; NULL clears). A medium of that name
  * added already must have no bounds; one added later is checked by the commit. */
 beamrad_error beamrad_scene_set_global_medium(beamrad_scene* scene, const char* name);

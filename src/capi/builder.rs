@@ -389,6 +389,7 @@ impl SceneBuilder {
                         g: 0.0,
                         bounds: None,
                         density: None,
+                        albedo: None,
                         interior_of: None,
                     }),
             );
@@ -565,6 +566,7 @@ impl SceneBuilder {
         }
         for (medium, desc) in scene.media.iter_mut().zip(&self.media) {
             medium.density = desc.density.clone();
+            medium.albedo = desc.albedo.clone();
         }
         debug_assert_eq!(scene.shapes.len(), self.meshes.len());
         for (shape, mesh) in scene.shapes.iter_mut().zip(&mut self.meshes) {
@@ -623,6 +625,7 @@ mod tests {
             g: 1.5,
             bounds: None,
             density: None,
+            albedo: None,
             interior_of: None,
         });
         let e = b.build().unwrap_err();

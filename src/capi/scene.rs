@@ -19,6 +19,7 @@ use super::builder::{scene_error, MeshShape, SceneBuilder, IN_MEMORY};
 use super::error::{guard, ApiError, ApiResult, ErrorCode};
 use super::handle::{borrow, new_handle, ref_count, release, retain};
 use super::{c_str, opt_c_str, slice, vec3, vec3_or, write_out};
+use crate::medium::albedo::AlbedoGrid;
 use crate::medium::grid::{box_transform, DensityGrid, GridLoadError, GridMedium, Interpolation};
 use glam::DMat4;
 
@@ -623,6 +624,7 @@ pub unsafe extern "C" fn beamrad_scene_add_medium(
                 g,
                 bounds,
                 density: None,
+                albedo: None,
                 interior_of: None,
             }
         };
@@ -661,6 +663,7 @@ unsafe fn grid_medium(
             g,
             bounds: Some(grid.world_bounds),
             density: Some(Arc::new(grid)),
+            albedo: None,
             interior_of: None,
         })
     }
@@ -769,6 +772,87 @@ pub unsafe extern "C" fn beamrad_scene_add_grid_medium(
             // SAFETY: forwarded contract.
             let medium = unsafe { grid_medium(name, sigma_a, sigma_s, g, grid) }?;
             Ok(b.add_medium(medium)?)
+        })
+    })
+}
+
+/// `beamrad_scene_set_medium_albedo_grid`: gives the grid medium `name` a spatially varying
+/// RGB albedo `a(p)` from the caller's dense array (`rgb[((z * ny + y) * nx + x) * 3 + c]`,
+/// copied) filling `box_min`..`box_max` like a density array. Its extinction per unit density
+/// becomes `sigma_a + sigma_s` as added, split at each point: `sigma_s(p) = a(p) sigma_t
+/// rho(p)` (see [`crate::medium::albedo`]).
+///
+/// # Safety
+/// `scene` is NULL or live; `name` a C string; `box_min`, `box_max` `float[3]`; `rgb` NULL or
+/// `3 nx ny nz` floats.
+#[no_mangle]
+pub unsafe extern "C" fn beamrad_scene_set_medium_albedo_grid(
+    scene: *mut SceneHandle,
+    name: *const c_char,
+    nx: u32,
+    ny: u32,
+    nz: u32,
+    rgb: *const f32,
+    box_min: *const f32,
+    box_max: *const f32,
+    interpolation_mode: i32,
+) -> ErrorCode {
+    guard(|| {
+        let scene = get_handle(scene)?;
+        let count = (nx as u64) * (ny as u64) * (nz as u64) * 3;
+        let count = usize::try_from(count)
+            .map_err(|_| ApiError::invalid("`3 nx ny nz` does not fit in memory"))?;
+        // SAFETY: forwarded contract.
+        let (name, values, lo, hi) = unsafe {
+            (
+                c_str(name, "name")?,
+                slice(rgb, count, "rgb")?,
+                vec3(box_min, "box_min")?,
+                vec3(box_max, "box_max")?,
+            )
+        };
+        let interpolation = interpolation(interpolation_mode)?;
+        scene.edit(|b| {
+            let Some(index) = b.media.iter().position(|m| m.name == name) else {
+                return Err(ApiError::invalid(format!(
+                    "no medium named \"{name}\" (add it with beamrad_scene_add_grid_medium first)"
+                )));
+            };
+            let key = format!("medium.{index}.albedo");
+            let m = &mut b.media[index];
+            if m.density.is_none() {
+                return Err(scene_error(
+                    key,
+                    format!("medium \"{name}\" has no density grid: an albedo grid varies the albedo of a grid medium"),
+                )
+                .into());
+            }
+            if m.albedo.is_some() {
+                return Err(scene_error(key, format!("medium \"{name}\" has an albedo grid already")).into());
+            }
+            if !(lo.is_finite() && hi.is_finite() && lo.cmplt(hi).all()) {
+                return Err(scene_error(
+                    key,
+                    format!("the box {lo} to {hi} needs min < max on every axis (arguments `box_min`, `box_max`)"),
+                )
+                .into());
+            }
+            let dims = [nx, ny, nz];
+            let to_world = box_transform(dims, lo, hi);
+            let channels = (0..3)
+                .map(|c| {
+                    let plane: Vec<f32> = values.iter().skip(c).step_by(3).copied().collect();
+                    DensityGrid::from_dense(dims, &plane)
+                        .and_then(|g| GridMedium::new(g, interpolation, to_world, String::new()))
+                        .map_err(|e| format!("channel {c}: {e}"))
+                })
+                .collect::<Result<Vec<_>, _>>()
+                .and_then(|channels| AlbedoGrid::new(channels, "the caller's array".to_string()))
+                .map_err(|r| scene_error(key, format!("{r} (argument `rgb`)")))?;
+            m.sigma_s += m.sigma_a;
+            m.sigma_a = Vec3::ZERO;
+            m.albedo = Some(Arc::new(channels));
+            Ok(())
         })
     })
 }

@@ -423,6 +423,52 @@ fn for_each_cell(
     }
 }
 
+/// The grids of the file at `path` (by extension): an OpenVDB `.vdb` (the float grid
+/// `grid_name`: one channel) or a Mitsuba `.vol` (one channel, or three when `rgb`), with the
+/// file's index-to-world transform and a description of the source for `beamrad info`.
+pub(super) fn read_grids(
+    path: &std::path::Path,
+    grid_name: &str,
+    rgb: bool,
+) -> Result<(Vec<DensityGrid>, DMat4, String), GridLoadError> {
+    let ext = path
+        .extension()
+        .and_then(|e| e.to_str())
+        .map(str::to_ascii_lowercase)
+        .unwrap_or_default();
+    let file = |e: String| GridLoadError::File(e);
+    match ext.as_str() {
+        "vdb" => {
+            if !path.is_file() {
+                return Err(file(format!(
+                    "cannot read `{}`: no such file",
+                    path.display()
+                )));
+            }
+            let (grid, m) = super::vdb::read_float_grid(path, grid_name).map_err(|e| {
+                if e.starts_with("no grid named") || e.contains("not float") {
+                    GridLoadError::Grid(format!("`{}`: {e}", path.display()))
+                } else {
+                    file(format!("`{}`: {e}", path.display()))
+                }
+            })?;
+            Ok((
+                vec![grid],
+                m,
+                format!("{} (grid \"{grid_name}\")", path.display()),
+            ))
+        }
+        "vol" => {
+            let (grids, m) = super::vol::read_vol(path, rgb).map_err(file)?;
+            Ok((grids, m, path.display().to_string()))
+        }
+        _ => Err(file(format!(
+            "`{}`: unknown grid format (expected a `.vdb` or `.vol` file)",
+            path.display()
+        ))),
+    }
+}
+
 /// Why a grid file cannot be used: the file itself (missing, unreadable, bad voxels), or the
 /// grid asked for (absent, not float).
 #[derive(Clone, Debug, PartialEq, Eq)]
@@ -513,44 +559,30 @@ impl GridMedium {
         fit: Option<Aabb>,
         transform: DMat4,
     ) -> Result<GridMedium, GridLoadError> {
-        let ext = path
-            .extension()
-            .and_then(|e| e.to_str())
-            .map(str::to_ascii_lowercase)
-            .unwrap_or_default();
-        let file = |e: String| GridLoadError::File(e);
-        let (grid, index_to_world, source) = match ext.as_str() {
-            "vdb" => {
-                if !path.is_file() {
-                    return Err(file(format!(
-                        "cannot read `{}`: no such file",
-                        path.display()
-                    )));
-                }
-                let (grid, m) = super::vdb::read_float_grid(path, grid_name).map_err(|e| {
-                    if e.starts_with("no grid named") || e.contains("not float") {
-                        GridLoadError::Grid(format!("`{}`: {e}", path.display()))
-                    } else {
-                        file(format!("`{}`: {e}", path.display()))
-                    }
-                })?;
-                (
-                    grid,
-                    m,
-                    format!("{} (grid \"{grid_name}\")", path.display()),
-                )
-            }
-            "vol" => {
-                let (grid, m) = super::vol::read_vol(path).map_err(file)?;
-                (grid, m, path.display().to_string())
-            }
-            _ => {
-                return Err(file(format!(
-                    "`{}`: unknown grid format (expected a `.vdb` or `.vol` file)",
-                    path.display()
-                )))
-            }
-        };
+        let (mut grids, index_to_world, source) = read_grids(path, grid_name, false)?;
+        let grid = grids.pop().expect("one channel");
+        Self::placed(
+            grid,
+            interpolation,
+            fit,
+            transform,
+            index_to_world,
+            source,
+            path,
+        )
+    }
+
+    /// `grid` placed as [`GridMedium::load_fitted`] places a file's grid whose own
+    /// index-to-world transform is `index_to_world`.
+    pub(super) fn placed(
+        grid: DensityGrid,
+        interpolation: Interpolation,
+        fit: Option<Aabb>,
+        transform: DMat4,
+        index_to_world: DMat4,
+        source: String,
+        path: &std::path::Path,
+    ) -> Result<GridMedium, GridLoadError> {
         let index_to_world = match fit {
             None => index_to_world,
             Some(to) => {
@@ -574,7 +606,7 @@ impl GridMedium {
             }
         };
         GridMedium::new(grid, interpolation, transform * index_to_world, source)
-            .map_err(|e| file(format!("`{}`: {e}", path.display())))
+            .map_err(|e| GridLoadError::File(format!("`{}`: {e}", path.display())))
     }
 
     /// The voxels' box in index space relative to the grid's origin: `[lo - 1/2, hi + 1/2]`.
@@ -617,6 +649,14 @@ impl GridMedium {
         if q.cmplt(lo).any() || q.cmpgt(hi).any() {
             return 0.0;
         }
+        self.grid.lookup(q, self.interpolation)
+    }
+
+    /// The value at world point `p`, the lookup point clamped to the outermost voxel centres
+    /// (no test of the grid's extent: outside it, the nearest face's values).
+    #[inline]
+    pub fn clamped_value(&self, p: Vec3) -> f32 {
+        let q = self.to_index.transform_point3(p.as_dvec3()) - self.grid.origin.as_dvec3();
         self.grid.lookup(q, self.interpolation)
     }
 

@@ -210,7 +210,7 @@ impl Default for IntegratorSettings {
 }
 
 /// `[[medium]]`: a homogeneous medium, or (with `density`) a heterogeneous one whose
-/// coefficients are `sigma_a rho(p)`, `sigma_s rho(p)`.
+/// coefficients are `sigma_a rho(p)`, `sigma_s rho(p)` (with an `albedo` grid, see there).
 #[derive(Clone, Debug, PartialEq)]
 pub struct MediumDesc {
     pub name: String,
@@ -223,6 +223,10 @@ pub struct MediumDesc {
     pub bounds: Option<Aabb>,
     /// The density grid (read and validated), placed in the scene.
     pub density: Option<std::sync::Arc<crate::medium::grid::GridMedium>>,
+    /// A spatially varying albedo `a(p)` (with `density` only): then `sigma_s` holds the
+    /// extinction per unit density, `sigma_a` is 0, and the medium's coefficients are
+    /// `sigma_s(p) = a(p) sigma_s rho(p)`, `sigma_a(p) = (1 - a(p)) sigma_s rho(p)`.
+    pub albedo: Option<std::sync::Arc<crate::medium::albedo::AlbedoGrid>>,
     /// The shape whose `interior` this medium is (`bounds` is then the shape's box): the
     /// medium fills the inside of that box, sphere or closed mesh.
     pub interior_of: Option<usize>,

@@ -52,7 +52,8 @@ use super::{
     SceneError, ShapeDesc,
 };
 use crate::embree::MAX_COORDINATE;
-use crate::math::{Aabb, Vec3};
+use crate::math::{Aabb, Rgb, Vec3};
+use crate::medium::albedo::AlbedoGrid;
 use crate::medium::grid::{GridLoadError, GridMedium, Interpolation};
 use std::sync::Arc;
 
@@ -445,7 +446,22 @@ fn parse_box(t: &Tbl<'_>) -> Result<Aabb> {
 }
 
 fn parse_medium(t: &Tbl<'_>, base_dir: &Path) -> Result<MediumDesc> {
-    t.check_keys(&["name", "sigma_a", "sigma_s", "g", "bounds", "density"])?;
+    t.check_keys(&[
+        "name", "sigma_a", "sigma_s", "sigma_t", "albedo", "g", "bounds", "density",
+    ])?;
+    let name = t.req("name")?.name()?.to_string();
+    let g = t.opt("g", 0.0, |f| {
+        f.f32_where(|g| g > -1.0 && g < 1.0, "must be in (-1, 1)")
+    })?;
+    let albedo_grid = t.get("albedo").is_some_and(|f| f.item.is_table_like());
+    if albedo_grid && t.get("density").is_none() {
+        return Err(t.error(
+            "albedo",
+            "an albedo grid varies the albedo of a grid medium: give the medium a `density` \
+             (for a constant density, a grid of one voxel)",
+        ));
+    }
+    let (sigma_a, sigma_s, albedo) = parse_coefficients(t, base_dir)?;
     if let Some(f) = t.get("density") {
         if t.get("bounds").is_some() {
             return Err(t.error(
@@ -455,24 +471,21 @@ fn parse_medium(t: &Tbl<'_>, base_dir: &Path) -> Result<MediumDesc> {
         }
         let density = Arc::new(parse_density(&f.table()?, base_dir)?);
         return Ok(MediumDesc {
-            name: t.req("name")?.name()?.to_string(),
-            sigma_a: t.req("sigma_a")?.colour()?,
-            sigma_s: t.req("sigma_s")?.colour()?,
-            g: t.opt("g", 0.0, |f| {
-                f.f32_where(|g| g > -1.0 && g < 1.0, "must be in (-1, 1)")
-            })?,
+            name,
+            sigma_a,
+            sigma_s,
+            g,
             bounds: Some(density.world_bounds),
             density: Some(density),
+            albedo,
             interior_of: None,
         });
     }
     Ok(MediumDesc {
-        name: t.req("name")?.name()?.to_string(),
-        sigma_a: t.req("sigma_a")?.colour()?,
-        sigma_s: t.req("sigma_s")?.colour()?,
-        g: t.opt("g", 0.0, |f| {
-            f.f32_where(|g| g > -1.0 && g < 1.0, "must be in (-1, 1)")
-        })?,
+        name,
+        sigma_a,
+        sigma_s,
+        g,
         bounds: match t.get("bounds") {
             Some(f) => {
                 let b = f.table()?;
@@ -482,17 +495,73 @@ fn parse_medium(t: &Tbl<'_>, base_dir: &Path) -> Result<MediumDesc> {
             None => None,
         },
         density: None,
+        albedo: None,
         interior_of: None,
     })
 }
 
-/// `density = { file, grid, interpolation, transform }` of a heterogeneous medium: the grid
-/// read, validated and placed (the file's own index-to-world transform, then `transform`).
-fn parse_density(t: &Tbl<'_>, base_dir: &Path) -> Result<GridMedium> {
+/// A medium's coefficients: `sigma_a` and `sigma_s`, or `sigma_t` and `albedo` (a colour:
+/// `sigma_s = albedo sigma_t`, `sigma_a = sigma_t - sigma_s`; or a grid table, whose lookups
+/// split `sigma_t` at each point: `sigma_s` is then `sigma_t` and `sigma_a` 0, see
+/// [`MediumDesc::albedo`]).
+fn parse_coefficients(t: &Tbl<'_>, base_dir: &Path) -> Result<(Rgb, Rgb, Option<Arc<AlbedoGrid>>)> {
+    let Some(st) = t.get("sigma_t") else {
+        if t.get("albedo").is_some() {
+            return Err(t.error(
+                "albedo",
+                "`albedo` goes with `sigma_t` (give `sigma_t` and `albedo`, or `sigma_a` and `sigma_s`)",
+            ));
+        }
+        return Ok((
+            t.req("sigma_a")?.colour()?,
+            t.req("sigma_s")?.colour()?,
+            None,
+        ));
+    };
+    for key in ["sigma_a", "sigma_s"] {
+        if t.get(key).is_some() {
+            return Err(t.error(
+                key,
+                "give `sigma_a` and `sigma_s`, or `sigma_t` and `albedo`, not both",
+            ));
+        }
+    }
+    let sigma_t = st.colour()?;
+    let albedo = t.req("albedo")?;
+    if albedo.item.is_table_like() {
+        let grid = parse_albedo_grid(&albedo.table()?, base_dir)?;
+        return Ok((Rgb::ZERO, sigma_t, Some(Arc::new(grid))));
+    }
+    let a = albedo.colour()?;
+    if a.max_element() > 1.0 {
+        return Err(albedo.error(format!(
+            "an albedo must lie in [0, 1] per channel, found [{}, {}, {}]",
+            a.x, a.y, a.z
+        )));
+    }
+    let sigma_s = a * sigma_t;
+    Ok(((sigma_t - sigma_s).max(Rgb::ZERO), sigma_s, None))
+}
+
+/// A grid table's keys (`file`, `grid`, `interpolation`, `box`, `transform`), read.
+struct GridKeys<'a> {
+    file_field: Field<'a>,
+    file: std::path::PathBuf,
+    grid_name: &'a str,
+    interpolation: Interpolation,
+    fit: Option<Aabb>,
+    transform: glam::DMat4,
+}
+
+fn parse_grid_keys<'a>(
+    t: &Tbl<'a>,
+    base_dir: &Path,
+    default_grid: &'a str,
+) -> Result<GridKeys<'a>> {
     t.check_keys(&["file", "grid", "interpolation", "transform", "box"])?;
     let file_field = t.req("file")?;
     let file = base_dir.join(file_field.name()?);
-    let grid_name = t.opt("grid", "density", |f| f.name())?;
+    let grid_name = t.opt("grid", default_grid, |f| f.name())?;
     let interpolation = t.opt("interpolation", Interpolation::Trilinear, |f| {
         f.choice(
             "interpolation",
@@ -514,13 +583,49 @@ fn parse_density(t: &Tbl<'_>, base_dir: &Path) -> Result<GridMedium> {
         }
         None => None,
     };
-    GridMedium::load_fitted(&file, grid_name, interpolation, fit, transform).map_err(|e| match e {
-        GridLoadError::File(reason) => file_field.error(reason),
+    Ok(GridKeys {
+        file_field,
+        file,
+        grid_name,
+        interpolation,
+        fit,
+        transform,
+    })
+}
+
+/// A grid file's error placed at the key it is about.
+fn grid_error(
+    t: &Tbl<'_>,
+    keys: &GridKeys<'_>,
+    e: GridLoadError,
+    default_grid: &str,
+) -> SceneError {
+    match e {
+        GridLoadError::File(reason) => keys.file_field.error(reason),
         GridLoadError::Grid(reason) => match t.get("grid") {
             Some(g) => g.error(reason),
-            None => t.error("grid", format!("{reason} (`grid` defaults to \"density\")")),
+            None => t.error(
+                "grid",
+                format!("{reason} (`grid` defaults to \"{default_grid}\")"),
+            ),
         },
-    })
+    }
+}
+
+/// `density = { file, grid, interpolation, box, transform }` of a heterogeneous medium: the
+/// grid read, validated and placed (the file's own index-to-world transform, then `transform`).
+fn parse_density(t: &Tbl<'_>, base_dir: &Path) -> Result<GridMedium> {
+    let k = parse_grid_keys(t, base_dir, "density")?;
+    GridMedium::load_fitted(&k.file, k.grid_name, k.interpolation, k.fit, k.transform)
+        .map_err(|e| grid_error(t, &k, e, "density"))
+}
+
+/// `albedo = { file, grid, interpolation, box, transform }`: an albedo grid (a `.vol` of one
+/// or three channels, or a `.vdb` float grid, grey), placed as a density grid is.
+fn parse_albedo_grid(t: &Tbl<'_>, base_dir: &Path) -> Result<AlbedoGrid> {
+    let k = parse_grid_keys(t, base_dir, "albedo")?;
+    AlbedoGrid::load_fitted(&k.file, k.grid_name, k.interpolation, k.fit, k.transform)
+        .map_err(|e| grid_error(t, &k, e, "albedo"))
 }
 
 /// Unique names, and bounded media whose boxes do not overlap.

@@ -2,8 +2,8 @@
 <!-- A Mitsuba 3 scene of media where Mitsuba users put them: files found through <path>,
      a moment integrator around volpath, smoke inside an OBJ sphere with a null BSDF,
      a thin glass shell around it, and a grid placed by to_world (Mitsuba 3 fills the unit
-     cube, mapped by to_world) inside a cube. tests/mitsuba.rs renders it with path and the
-     beam estimate. -->
+     cube, mapped by to_world) inside a cube, with an RGB albedo grid placed the same way.
+     tests/mitsuba.rs renders it with path and the beam estimate. -->
 <scene version="3.0.0">
     <path value="assets"/>
     <integrator type="moment">
@@ -39,7 +39,12 @@
                 <translate x="0.4" y="0" z="-0.5"/>
             </transform>
         </volume>
-        <float name="albedo" value="0.9"/>
+        <volume name="albedo" type="gridvolume">
+            <string name="filename" value="puff-albedo.vol"/>
+            <transform name="to_world">
+                <translate x="0.4" y="0" z="-0.5"/>
+            </transform>
+        </volume>
         <float name="scale" value="3"/>
     </medium>
     <shape type="obj">

@@ -17,8 +17,9 @@
 //! density `sigma_s = albedo scale` and `sigma_a = (1 - albedo) scale`. The grid's
 //! `to_world` places it as Mitsuba does: in Mitsuba 3 the grid fills the unit cube mapped by
 //! `to_world` (`density.box = [0, 1]^3` and `density.transform`), or with `use_grid_bbox` the
-//! file's box mapped by it; in 0.6 the file's box mapped by `toWorld`. Grid albedos are
-//! refused.
+//! file's box mapped by it; in 0.6 the file's box mapped by `toWorld`. An `albedo`
+//! gridvolume (one or three channels) is placed the same way and becomes an albedo grid
+//! (`sigma_t = scale` per unit density, `albedo = { file, box, transform }`).
 
 use glam::DVec3;
 
@@ -49,6 +50,9 @@ pub(super) struct Medium<'d> {
     /// Where the grid goes: its `to_world`, and whether it first fills the unit cube
     /// (Mitsuba 3 without `use_grid_bbox`) instead of the file's box.
     pub placement: GridPlacement,
+    /// A heterogeneous medium's `albedo` gridvolume (file, element, placement): then
+    /// `sigma_s` holds the extinction per unit density (`scale`) and `sigma_a` is 0.
+    pub albedo_grid: Option<((&'d str, &'d Element), GridPlacement)>,
 }
 
 pub(super) fn medium<'d>(r: &Reader<'d>, el: &'d Element) -> Result<Medium<'d>> {
@@ -190,6 +194,7 @@ pub(super) fn medium<'d>(r: &Reader<'d>, el: &'d Element) -> Result<Medium<'d>> 
         g_el,
         density: None,
         placement: GridPlacement::default(),
+        albedo_grid: None,
     })
 }
 
@@ -253,10 +258,17 @@ fn constant_volumes<'d>(
     Ok(out)
 }
 
+/// The `type` of a `<volume>` element as written (`None` for a reference or none given).
+fn volume_type(el: &Element) -> Option<&str> {
+    el.attr("type")
+}
+
 /// A constant albedo: a `constvolume` child's `value`.
 fn constant_albedo<'d>(r: &Reader<'d>, el: &'d Element) -> Result<DVec3> {
     constant_volume(r, el, |ty| {
-        format!("an albedo from a \"{ty}\" volume is not supported: give a constant albedo")
+        format!(
+            "an albedo from a \"{ty}\" volume is not supported (a constvolume or a gridvolume is)"
+        )
     })
 }
 
@@ -285,12 +297,17 @@ fn heterogeneous<'d>(r: &Reader<'d>, el: &'d Element, p: &Plugin<'_, 'd>) -> Res
     let mut density = None;
     let mut placement = GridPlacement::default();
     let mut albedo = None;
+    let mut albedo_grid = None;
     for c in p.take("volume")? {
         match c.name.map(super::plugin::snake_case).as_deref() {
             Some(n) if n == density_name => {
                 let (d, place) = grid_volume(r, c.el)?;
                 density = Some(d);
                 placement = place;
+            }
+            Some("albedo") if volume_type(c.el) == Some("gridvolume") => {
+                albedo_grid = Some(grid_volume(r, c.el)?);
+                albedo = Some((DVec3::ONE, c.el));
             }
             Some("albedo") => albedo = Some((constant_albedo(r, c.el)?, c.el)),
             other => {
@@ -338,10 +355,16 @@ fn heterogeneous<'d>(r: &Reader<'d>, el: &'d Element, p: &Plugin<'_, 'd>) -> Res
     p.finish()?;
     let sigma_s = albedo * scale;
     let sigma_a = (DVec3::ONE - albedo) * scale;
-    p.note(format!(
-        "-> grid medium {}, sigma_a {sigma_a}, sigma_s {sigma_s} per unit density, g {g}",
-        density.0
-    ));
+    match albedo_grid {
+        Some(((file, _), _)) => p.note(format!(
+            "-> grid medium {}, sigma_t {sigma_s} per unit density, albedo grid {file}, g {g}",
+            density.0
+        )),
+        None => p.note(format!(
+            "-> grid medium {}, sigma_a {sigma_a}, sigma_s {sigma_s} per unit density, g {g}",
+            density.0
+        )),
+    }
     Ok(Medium {
         sigma_a,
         sigma_s,
@@ -352,6 +375,7 @@ fn heterogeneous<'d>(r: &Reader<'d>, el: &'d Element, p: &Plugin<'_, 'd>) -> Res
         g_el,
         density: Some(density),
         placement,
+        albedo_grid,
     })
 }
 

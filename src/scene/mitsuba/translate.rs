@@ -30,7 +30,7 @@ use super::camera::{self, Camera};
 use super::document::{Dialect, Document, Element};
 use super::emitter::{self, Light};
 use super::integrator;
-use super::medium::{self, Medium};
+use super::medium::{self, GridPlacement, Medium};
 use super::plugin::{Child, Reader, Result};
 use super::shape::{self, Geometry};
 use crate::scene::origins::{Origin, Origins};
@@ -613,29 +613,24 @@ pub(super) fn translate(doc: &Document) -> Result<Translation> {
         for (i, m) in media.iter().enumerate() {
             let mut t = Table::new();
             t["name"] = value(m.name.as_str());
-            t["sigma_a"] = item3(m.m.sigma_a);
-            t["sigma_s"] = item3(m.m.sigma_s);
-            t["g"] = value(m.m.g);
             o.set(&format!("medium.{i}"), m.m.el);
-            o.set(&format!("medium.{i}.sigma_a"), m.m.sigma_a_el);
-            o.set(&format!("medium.{i}.sigma_s"), m.m.sigma_s_el);
+            if let Some(((file, file_el), placement)) = m.m.albedo_grid {
+                t["sigma_t"] = item3(m.m.sigma_s);
+                t["albedo"] = value(grid_table(doc.resolve(file), placement));
+                o.set(&format!("medium.{i}.sigma_t"), m.m.el);
+                o.set(&format!("medium.{i}.albedo"), file_el);
+                o.set(&format!("medium.{i}.albedo.file"), file_el);
+            } else {
+                t["sigma_a"] = item3(m.m.sigma_a);
+                t["sigma_s"] = item3(m.m.sigma_s);
+                o.set(&format!("medium.{i}.sigma_a"), m.m.sigma_a_el);
+                o.set(&format!("medium.{i}.sigma_s"), m.m.sigma_s_el);
+            }
+            t["g"] = value(m.m.g);
             o.set(&format!("medium.{i}.g"), m.m.g_el);
             if let Some((file, file_el)) = m.m.density {
                 // The grid's own box is the medium; the shape that held it only marked it.
-                let mut d = InlineTable::new();
-                d.insert("file", doc.resolve(file).into());
-                if m.m.placement.unit_cube {
-                    let mut b = InlineTable::new();
-                    b.insert("min", vec3(DVec3::ZERO));
-                    b.insert("max", vec3(DVec3::ONE));
-                    d.insert("box", b.into());
-                }
-                if let Some(to_world) = m.m.placement.to_world {
-                    let mut tr = InlineTable::new();
-                    tr.insert("matrix", matrix_rows(&to_world));
-                    d.insert("transform", tr.into());
-                }
-                t["density"] = value(d);
+                t["density"] = value(grid_table(doc.resolve(file), m.m.placement));
                 o.set(&format!("medium.{i}.density"), m.m.el);
                 o.set(&format!("medium.{i}.density.file"), file_el);
             } else if let Some((min, max)) = m.bounds {
@@ -846,4 +841,23 @@ fn geometry_table(g: &Geometry) -> Table {
         }
     }
     t
+}
+
+/// A grid table (`density` or `albedo`): the file, and Mitsuba's placement of it (the unit
+/// cube, then `to_world`).
+fn grid_table(file: String, placement: GridPlacement) -> InlineTable {
+    let mut d = InlineTable::new();
+    d.insert("file", file.into());
+    if placement.unit_cube {
+        let mut b = InlineTable::new();
+        b.insert("min", vec3(DVec3::ZERO));
+        b.insert("max", vec3(DVec3::ONE));
+        d.insert("box", b.into());
+    }
+    if let Some(to_world) = placement.to_world {
+        let mut tr = InlineTable::new();
+        tr.insert("matrix", matrix_rows(&to_world));
+        d.insert("transform", tr.into());
+    }
+    d
 }
