@@ -732,3 +732,74 @@ fn bad_albedos_are_refused_with_file_key_and_reason() {
         );
     }
 }
+
+/// A grid medium as a shape's interior fills what the grid's box and the shape share: a slab
+/// of constant density poking out of a sphere on both sides is the slab cut by the sphere
+/// (points in the slab outside the sphere hold no medium), rendered alike by every estimator:
+/// image means of the beam estimate within 5% of `path` (measured -0.3%), the conventional
+/// march's within 10% (-6.5%: its k-NN bias here, -6.7% for the same slab as a plain grid
+/// box and -7.1% as a homogeneous box; the slab's parts outside the sphere would add 40%);
+/// a grid that misses its shape is refused.
+#[test]
+fn a_grid_inside_a_sphere_fills_what_both_hold() {
+    let dir = tempfile::tempdir().unwrap();
+    let (lo, hi) = (Vec3::new(-1.4, -0.5, -0.5), Vec3::new(1.4, 0.5, 0.5));
+    std::fs::write(
+        dir.path().join("slab.vol"),
+        vol_bytes([7, 3, 3], &[2.0; 63], lo, hi),
+    )
+    .unwrap();
+    let sphere = |center: &str| {
+        format!(
+            "density = {{ file = \"slab.vol\" }}\n\
+             [[shape]]\ntype = \"sphere\"\ncenter = {center}\nradius = 1\ninterior = \"smoke\"\n"
+        )
+    };
+    let scene = cube_scene(dir.path(), "slab.toml", &sphere("[0, 0, 0]"));
+    let s = load(&scene, &[]).unwrap();
+    let b = s.media[0].bounds.unwrap();
+    assert!(
+        (b.min - Vec3::new(-1.0, -0.5, -0.5)).abs().max_element() < 1e-2,
+        "{b:?}"
+    );
+    assert!(
+        (b.max - Vec3::new(1.0, 0.5, 0.5)).abs().max_element() < 1e-2,
+        "{b:?}"
+    );
+    let device = beamrad::embree::Device::new().unwrap();
+    let world = beamrad::world::World::new(&s, &device).unwrap();
+    assert_eq!(world.media.at(Vec3::new(0.9, 0.0, 0.0)), Some(0));
+    assert_eq!(world.media.at(Vec3::new(0.9, 0.45, 0.45)), None);
+    let reference = mean(&image(
+        &load(
+            &scene,
+            &[
+                ("integrator.estimator", "path"),
+                ("integrator.path_spp", "64"),
+            ],
+        )
+        .unwrap(),
+    ));
+    assert!(reference > 0.0);
+    for (estimator, backend) in &ESTIMATORS[..3] {
+        let o = [
+            ("integrator.estimator", *estimator),
+            ("integrator.backend", *backend),
+            ("integrator.volume_photons", "60000"),
+        ];
+        let m = mean(&image(&load(&scene, &o).unwrap()));
+        eprintln!(
+            "{estimator}/{backend}: {m:.5} vs path {reference:.5} ({:+.2}%)",
+            100.0 * (m / reference - 1.0)
+        );
+        let bound = if *estimator == "beam" { 0.05 } else { 0.1 };
+        assert!(
+            (m / reference - 1.0).abs() < bound,
+            "{estimator}/{backend}: {m} vs {reference}"
+        );
+    }
+    let away = cube_scene(dir.path(), "away.toml", &sphere("[0, 3, 0]"));
+    let e = load(&away, &[]).unwrap_err();
+    assert_eq!(e.key, "shape.0.interior");
+    assert!(e.to_string().contains("does not meet the shape"), "{e}");
+}

@@ -670,10 +670,11 @@ fn heterogeneous_gridvolume_media_become_grid_media() {
     let dir = tempfile::tempdir().unwrap();
     write_test_vol(&dir.path().join("smoke.vol"), &[0.5f32; 2 * 3 * 4]);
     let v06 = scene06(
-        r#"<medium type="heterogeneous" id="m"><volume name="density" type="gridvolume"><string name="filename" value="smoke.vol"/></volume><volume name="albedo" type="constvolume"><spectrum name="value" value="0.8"/></volume><float name="scale" value="10"/><string name="method" value="woodcock"/></medium><shape type="cube"><ref name="interior" id="m"/></shape>"#,
+        r#"<medium type="heterogeneous" id="m"><volume name="density" type="gridvolume"><string name="filename" value="smoke.vol"/></volume><volume name="albedo" type="constvolume"><spectrum name="value" value="0.8"/></volume><float name="scale" value="10"/><string name="method" value="woodcock"/></medium><shape type="cube"><transform name="toWorld"><scale value="10"/></transform><ref name="interior" id="m"/></shape>"#,
     );
     let v3 = v06
         .replace("version=\"0.6.0\"", "version=\"3.0.0\"")
+        .replace(r#""toWorld"><scale"#, r#""to_world"><scale"#)
         .replace(
             r#"<volume name="density" type="gridvolume"><string name="filename" value="smoke.vol"/></volume><volume name="albedo" type="constvolume"><spectrum name="value" value="0.8"/></volume>"#,
             r#"<volume name="sigma_t" type="gridvolume"><string name="filename" value="smoke.vol"/></volume><float name="albedo" value="0.8"/>"#,
@@ -757,8 +758,9 @@ fn grid_volumes_are_placed_by_to_world_as_in_mitsuba() {
              name=\"{sigma}\" type=\"gridvolume\"><string name=\"filename\" value=\"g.vol\"/>\
              {extra}<transform name=\"{world}\"><scale value=\"2\"/><rotate z=\"1\" \
              angle=\"90\"/><translate x=\"1\" y=\"2\" z=\"3\"/></transform></volume><float \
-             name=\"albedo\" value=\"0.5\"/></medium><shape type=\"cube\"><ref \
-             name=\"interior\" id=\"m\"/></shape>\n</scene>"
+             name=\"albedo\" value=\"0.5\"/></medium><shape type=\"cube\"><transform \
+             name=\"{world}\"><scale value=\"10\"/></transform><ref name=\"interior\" \
+             id=\"m\"/></shape>\n</scene>"
         )
     };
     let to_world = |p: DVec3| DVec3::new(-2.0 * p.y + 1.0, 2.0 * p.x + 2.0, 2.0 * p.z + 3.0);
@@ -1085,4 +1087,30 @@ fn a_mitsuba_3_scene_of_media_on_shapes_renders_in_both_estimators() {
             "{estimator}: {lit} lit pixels"
         );
     }
+}
+
+/// A heterogeneous medium inside a sphere (or any closed shape) is where the grid's box and
+/// the shape overlap, as Mitsuba samples it only inside its grid's box: the sphere becomes
+/// the medium's boundary, the grid's box is cut to the sphere's.
+#[test]
+fn a_grid_inside_a_sphere_is_cut_by_it() {
+    let dir = tempfile::tempdir().unwrap();
+    write_test_vol(&dir.path().join("smoke.vol"), &[0.5f32; 2 * 3 * 4]);
+    // The grid's box is (-0.5, -0.5, 1) to (0.5, 0.5, 3); the sphere of radius 1 about
+    // (0, 0, 1.5) reaches z = 2.5.
+    let text = scene06(
+        r#"<medium type="heterogeneous" id="m"><volume name="density" type="gridvolume"><string name="filename" value="smoke.vol"/></volume><float name="scale" value="4"/></medium><shape type="sphere"><point name="center" x="0" y="0" z="1.5"/><float name="radius" value="1"/><ref name="interior" id="m"/></shape>"#,
+    );
+    let path = dir.path().join("s.xml");
+    std::fs::write(&path, text).unwrap();
+    let s = read(&path, &[]).scene;
+    let m = &s.media[0];
+    let holder = m.interior_of.expect("the sphere holds the grid");
+    assert!(s.shapes[holder].is_boundary_only());
+    let b = m.bounds.unwrap();
+    assert!(
+        (b.min.z - 1.0).abs() < 1e-3 && (b.max.z - 2.5).abs() < 1e-2,
+        "{b:?}"
+    );
+    assert!((b.max.x - 0.5).abs() < 1e-3, "{b:?}");
 }

@@ -329,7 +329,9 @@ fn a_thin_pane_passes_one_minus_its_slab_reflectance_straight_through() {
 /// light at its centre, seen from outside: single scattering has the 1D integral
 /// `L = int sigma_s p(cos) I exp(-sigma_t (t - t_in)) exp(-sigma_t d) / d^2 dt` over the chord,
 /// `d` the distance to the centre; integrated in the angle subtended at the light. The same
-/// with the sphere given as a closed triangle mesh (its tessellation, 5e-4 of the radius off).
+/// with the sphere given as a closed triangle mesh (its tessellation, 5e-4 of the radius off),
+/// and with the smoke a grid of constant density 1 (from a `.vol` whose box holds the sphere)
+/// inside the sphere: a grid medium in a shape is where both are.
 #[test]
 fn a_medium_inside_a_sphere_matches_quadrature() {
     let (sigma_s, sigma_a, g, intensity) = (0.8f64, 0.2f64, 0.3f64, 4.0f64);
@@ -337,26 +339,40 @@ fn a_medium_inside_a_sphere_matches_quadrature() {
         center: Vec3::ZERO,
         radius: 1.0,
     });
+    let dir = tempfile::tempdir().unwrap();
+    let vol = dir.path().join("ones.vol");
+    std::fs::write(
+        &vol,
+        beamrad::medium::vol::vol_bytes([3, 3, 3], &[1.0; 27], Vec3::splat(-1.5), Vec3::splat(1.5)),
+    )
+    .unwrap();
+    let sphere = "type = \"sphere\"\ncenter = [0, 0, 0]\nradius = 1\n";
     let device = Device::new().unwrap();
-    for shape in [
-        "type = \"sphere\"\ncenter = [0, 0, 0]\nradius = 1\n".to_string(),
-        inline,
+    for (shape, grid) in [
+        (sphere.to_string(), String::new()),
+        (inline, String::new()),
+        (
+            sphere.to_string(),
+            format!("density = {{ file = {:?} }}\n", vol.to_str().unwrap()),
+        ),
     ] {
         let text = format!(
             "[render]\nwidth = 8\nheight = 8\nmax_depth = 1\n\
              [camera]\nfrom = [0, 0, -3]\nto = [0, 0, 0]\nfov = 45\n\
              [integrator]\nestimator = \"path\"\n\
              [[medium]]\nname = \"smoke\"\nsigma_a = [{sigma_a}, {sigma_a}, {sigma_a}]\n\
-             sigma_s = [{sigma_s}, {sigma_s}, {sigma_s}]\ng = {g}\n\
+             sigma_s = [{sigma_s}, {sigma_s}, {sigma_s}]\ng = {g}\n{grid}\
              [[shape]]\n{shape}interior = \"smoke\"\n\
              [[light]]\ntype = \"point\"\nposition = [0, 0, 0]\n\
              intensity = [{intensity}, {intensity}, {intensity}]\n"
         );
         let scene = parse(&text, "sphere.toml", &[]);
         let world = World::new(&scene, &device).unwrap();
-        // The camera is outside any medium; inside the sphere is the smoke.
+        // The camera is outside any medium; inside the sphere is the smoke (and only there:
+        // the grid's box holds the sphere's corners too).
         assert_eq!(world.media.at(Vec3::new(0.0, 0.0, -3.0)), None);
         assert_eq!(world.media.at(Vec3::new(0.2, 0.3, 0.1)), Some(0));
+        assert_eq!(world.media.at(Vec3::new(0.9, 0.9, 0.0)), None);
         let camera = Vec3::new(0.0, 0.0, -3.0);
         for (k, target) in [
             Vec3::new(0.25, 0.0, 0.0),

@@ -974,12 +974,27 @@ fn place_interiors(
                 format!("medium \"{name}\" is already the interior of `shape.{j}`: one shape per medium (give each its own [[medium]])"),
             ));
         }
-        if media[m].density.is_some() {
-            return Err(at(
-                i,
-                "interior",
-                format!("medium \"{name}\" is a density grid, which fills its grid's box: it cannot be a shape's interior"),
-            ));
+        if let Some(grid) = &media[m].density {
+            // A grid inside a shape: the medium is where both are (Mitsuba 3 too samples a
+            // heterogeneous medium only inside its grid's box).
+            let (g, s) = (
+                grid.world_bounds,
+                bounds[i].expect("a shape with an interior"),
+            );
+            let both = Aabb::new(g.min.max(s.min), g.max.min(s.max));
+            if !both.min.cmplt(both.max).all() {
+                return Err(at(
+                    i,
+                    "interior",
+                    format!(
+                        "the grid of medium \"{name}\" ({} to {}) does not meet the shape (box {} to {}): the medium would be empty",
+                        g.min, g.max, s.min, s.max
+                    ),
+                ));
+            }
+            media[m].bounds = Some(both);
+            media[m].interior_of = Some(i);
+            continue;
         }
         if media[m].bounds.is_some() {
             return Err(at(

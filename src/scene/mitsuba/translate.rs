@@ -324,7 +324,7 @@ pub(super) fn translate(doc: &Document) -> Result<Translation> {
         let mut shape_interior = None;
         let encloses = !matches!(s.geometry, Geometry::Quad { .. });
         match (interior, is_box) {
-            (Some(m), Some(bounds)) => {
+            (Some(m), Some(bounds)) if m.density.is_none() => {
                 let name = w.held_medium_name(&m);
                 r.note(el, format!("-> the box of medium \"{name}\""));
                 boxes.push(MediumOut {
@@ -334,8 +334,10 @@ pub(super) fn translate(doc: &Document) -> Result<Translation> {
                     placed_by: el,
                 });
             }
-            // A sphere or a mesh holding a medium other than the one around it.
-            (Some(m), None) if exterior_differs && m.density.is_none() && encloses => {
+            // A sphere or a mesh holding a medium other than the one around it, or any
+            // closed shape holding a grid (the medium is where the grid's box and the shape
+            // overlap, as Mitsuba samples a heterogeneous medium only in its grid's box).
+            (Some(m), _) if encloses && (m.density.is_some() || exterior_differs) => {
                 if shape_media.iter().any(|(s, _)| std::ptr::eq(s.m.el, m.el)) {
                     return Err(r.error(
                         el,
@@ -390,8 +392,9 @@ pub(super) fn translate(doc: &Document) -> Result<Translation> {
     let by_position = |p: DVec3| -> Option<&MediumOut<'_>> {
         shape_media
             .iter()
-            .find(|(_, g)| match g {
+            .find(|(m, g)| match g {
                 Geometry::Sphere { center, radius } => (p - *center).length() <= *radius,
+                Geometry::Box { min, max } => inside(p, (*min, *max)) && m.m.density.is_some(),
                 Geometry::Inline { positions, .. } => {
                     let lo = positions.iter().fold(DVec3::INFINITY, |a, &b| a.min(b));
                     let hi = positions.iter().fold(DVec3::NEG_INFINITY, |a, &b| a.max(b));
