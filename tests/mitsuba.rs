@@ -1114,3 +1114,24 @@ fn a_grid_inside_a_sphere_is_cut_by_it() {
     );
     assert!((b.max.x - 0.5).abs() < 1e-3, "{b:?}");
 }
+
+/// One `<medium>` inside two spheres fills both (a medium per shape, named apart).
+#[test]
+fn a_medium_inside_two_shapes_fills_both() {
+    let sphere = |x: f64| {
+        format!(
+            r#"<shape type="sphere"><point name="center" x="{x}" y="0" z="3"/><float name="radius" value="0.5"/><ref name="interior" id="smoke"/></shape>"#
+        )
+    };
+    let text = scene06(&format!(
+        r#"<medium type="homogeneous" id="smoke"><rgb name="sigmaA" value="0.1"/><rgb name="sigmaS" value="0.5"/></medium>{}{}"#,
+        sphere(-1.0),
+        sphere(1.0)
+    ));
+    let s = ok(&text).scene;
+    assert_eq!(s.media.len(), 2);
+    assert_ne!(s.media[0].name, s.media[1].name);
+    let holders: Vec<_> = s.media.iter().map(|m| m.interior_of).collect();
+    assert_eq!(holders, [Some(0), Some(1)]);
+    assert!(s.media.iter().all(|m| m.sigma_s == s.media[0].sigma_s));
+}

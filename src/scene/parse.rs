@@ -215,11 +215,21 @@ fn build_scene(cx: &Context<'_>, root: &Item) -> Result<Scene> {
     };
     let materials = each_table(&root, "material", parse_material)?;
     check_unique_names(&root, "material", materials.iter().map(|m| m.name.as_str()))?;
-    let shapes = each_table(&root, "shape", |t| {
+    let mut shapes = each_table(&root, "shape", |t| {
         parse_shape(t, &materials, &media, &base_dir)
     })?;
     let mut media = media;
-    place_interiors(&root, &mut media, &shapes, global_medium)?;
+    place_interiors(&root, &mut media, &mut shapes, global_medium)?;
+    if media.len() > MAX_MEDIA {
+        return Err(cx.error(
+            "shape",
+            None,
+            format!(
+                "{} media with the copies for shapes sharing an interior: at most {MAX_MEDIA}",
+                media.len()
+            ),
+        ));
+    }
     check_media(cx, &media, &root)?;
     let lights = each_table(&root, "light", parse_light)?;
 
@@ -939,15 +949,17 @@ fn open_mesh(positions: &[Vec3], indices: &[[u32; 3]]) -> Option<String> {
     None
 }
 
-/// Makes each shape's `interior` medium fill the shape (`interior_of`, `bounds` = its box)
-/// and checks the declarations: a medium is the interior of one shape at most, has no
-/// `bounds` or `density` of its own and does not fill all space, and a shape's `exterior` is
+/// Makes each shape's `interior` medium fill the shape (`interior_of`, `bounds` = its box,
+/// or for a grid the part of the grid's box inside it) and checks the declarations: the
+/// medium has no `bounds` of its own and does not fill all space, and a shape's `exterior` is
 /// the medium around it (the innermost other medium whose box holds the shape's box, else
-/// `[scene] medium`, else none).
+/// `[scene] medium`, else none). A medium named by several shapes' `interior` fills each: the
+/// second and later shapes get a copy of it (`NAME@shape.N`, a medium of its own: one region
+/// per medium keeps `Media::at` a walk over regions).
 fn place_interiors(
     root: &Tbl<'_>,
-    media: &mut [MediumDesc],
-    shapes: &[ShapeDesc],
+    media: &mut Vec<MediumDesc>,
+    shapes: &mut [ShapeDesc],
     global_medium: Option<usize>,
 ) -> Result<()> {
     let at = |i: usize, key: &str, reason: String| {
@@ -964,15 +976,19 @@ fn place_interiors(
                 .then(|| crate::geometry::TriMesh::from_geometry(&s.geometry).bounds())
         })
         .collect();
-    for (i, s) in shapes.iter().enumerate() {
-        let Some(m) = s.interior else { continue };
+    for i in 0..shapes.len() {
+        let Some(mut m) = shapes[i].interior else {
+            continue;
+        };
         let name = media[m].name.clone();
-        if let Some(j) = media[m].interior_of {
-            return Err(at(
-                i,
-                "interior",
-                format!("medium \"{name}\" is already the interior of `shape.{j}`: one shape per medium (give each its own [[medium]])"),
-            ));
+        if media[m].interior_of.is_some() {
+            let mut copy = media[m].clone();
+            copy.name = format!("{name}@shape.{i}");
+            copy.bounds = copy.density.as_ref().map(|g| g.world_bounds);
+            copy.interior_of = None;
+            media.push(copy);
+            m = media.len() - 1;
+            shapes[i].interior = Some(m);
         }
         if let Some(grid) = &media[m].density {
             // A grid inside a shape: the medium is where both are (Mitsuba 3 too samples a

@@ -338,18 +338,13 @@ pub(super) fn translate(doc: &Document) -> Result<Translation> {
             // closed shape holding a grid (the medium is where the grid's box and the shape
             // overlap, as Mitsuba samples a heterogeneous medium only in its grid's box).
             (Some(m), _) if encloses && (m.density.is_some() || exterior_differs) => {
-                if shape_media.iter().any(|(s, _)| std::ptr::eq(s.m.el, m.el)) {
-                    return Err(r.error(
-                        el,
-                        "this medium is already the interior of another shape: beamrad fills \
-                         one shape per medium (give each shape its own <medium>)",
-                    ));
-                }
                 let name = w.held_medium_name(&m);
                 r.note(
                     el,
                     format!("-> `interior = \"{name}\"`: the medium fills the shape"),
                 );
+                // A medium inside several shapes is written once per shape, each under a
+                // name of its own.
                 shape_media.push((
                     MediumOut {
                         name: name.clone(),

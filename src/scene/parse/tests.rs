@@ -1222,13 +1222,31 @@ fn interiors_fill_their_shapes_and_bad_declarations_are_refused() {
         "shape.0.interior",
         "a quad encloses no volume",
     );
+    // Two shapes sharing an interior: the second fills a copy of the medium; the same
+    // shape twice is two media in one place.
+    let apart =
+        "[[shape]]\ntype = \"sphere\"\ncenter = [5, 0, 0]\nradius = 1\ninterior = \"smoke\"\n";
+    let shared = parse(&format!(
+        "{MINIMAL}{}{sphere}interior = \"smoke\"\n{apart}",
+        medium("smoke")
+    ))
+    .unwrap();
+    assert_eq!(shared.media.len(), 2);
+    assert_eq!(shared.media[1].name, "smoke@shape.1");
+    assert_eq!(shared.media[1].sigma_s, shared.media[0].sigma_s);
+    assert_eq!(
+        (shared.shapes[0].interior, shared.shapes[1].interior),
+        (Some(0), Some(1))
+    );
+    assert_eq!(shared.media[1].interior_of, Some(1));
+    assert!(shared.media[1].bounds.unwrap().min.x > 3.9);
     expect_err(
         &format!(
             "{MINIMAL}{}{sphere}interior = \"smoke\"\n{sphere}interior = \"smoke\"\n",
             medium("smoke")
         ),
         "shape.1.interior",
-        "already the interior of `shape.0`",
+        "overlap",
     );
     expect_err(
         &format!(
