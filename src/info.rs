@@ -56,6 +56,14 @@ pub fn describe(scene: &Scene, plan: &Plan) -> String {
                 s,
                 "  spot     at {position} -> {to} intensity {intensity} cone {cone_deg} deg (falloff from {falloff_start_deg})"
             ),
+            LightDesc::Distant { direction, irradiance, angle_deg } if *angle_deg > 0.0 => writeln!(
+                s,
+                "  sun      along {direction} irradiance {irradiance} angular radius {angle_deg} deg"
+            ),
+            LightDesc::Distant { direction, irradiance, .. } => writeln!(
+                s,
+                "  directional along {direction} irradiance {irradiance}"
+            ),
         };
     }
     for (k, sh) in scene

@@ -1,12 +1,26 @@
-//! Lights: point, spot (smooth falloff) and emissive shapes (area lights).
+//! Lights: point, spot (smooth falloff), emissive shapes (area lights) and distant lights
+//! (directional and sun).
 //!
 //! Units: point and spot `intensity` in W/sr; area `emission` is radiance (W/m^2/sr), emitted
-//! one-sided along the triangle normal `(b - a) x (c - a)`.
+//! one-sided along the triangle normal `(b - a) x (c - a)`; a distant light's `irradiance` in
+//! W/m^2 on a surface facing it.
+//!
+//! A distant light reaches the scene through a disc (pbrt-v4's way): perpendicular to the
+//! light's axis, tangent (on the light's side) to the sphere about the world's bounds (the
+//! shapes, lights, media boxes and the camera), with a radius `R` that covers that sphere and,
+//! for a medium filling all space, the camera's view as far as it sees into it
+//! ([`DistantLight::fit`]). Light leaves the disc toward the scene, so every estimator sees
+//! the same light: photons are emitted from the disc with exactly its power `E pi R^2`, and
+//! next-event estimation at `p` follows the sampled direction back to the disc's plane (the
+//! transmittance counted from there) and finds light only if it meets the disc. A medium
+//! filling all space is thus lit from the disc's plane on, not from infinity (from where no
+//! light would arrive): what the camera sees of it on the light's side of the plane, or
+//! beyond the view depth, is unlit.
 
 use std::f32::consts::PI;
 
 use crate::geometry::TriMesh;
-use crate::math::{cos, sin, sin_cos, Frame, Ray, Rgb, Vec3};
+use crate::math::{cos, sin, sin_cos, Aabb, Frame, Ray, Rgb, Vec3};
 use crate::sampler::Sampler;
 use crate::scene::LightDesc;
 
@@ -34,6 +48,121 @@ pub enum Light {
         cos_start: f32,
     },
     Area(AreaLight),
+    Distant(DistantLight),
+}
+
+/// A light at infinity: directional (`one_minus_cos = 0`, a delta in direction) or a sun of
+/// uniform radiance over a cone of directions, entering the scene through a disc (module doc).
+#[derive(Clone, Copy, Debug)]
+pub struct DistantLight {
+    /// The unit direction light travels along (the cone's axis).
+    pub dir: Vec3,
+    /// Irradiance on a surface facing the light: `E = L pi sin^2 theta` for the cone.
+    pub irradiance: Rgb,
+    /// `1 - cos theta` of the cone's half-angle, from f64 (a sun's is ~1e-5).
+    one_minus_cos: f32,
+    /// The cone's radiance `L = E / (pi sin^2 theta)` (0 for a delta).
+    radiance: Rgb,
+    /// The disc's centre (on the light's side of the world's bounding sphere) and radius.
+    disc_centre: Vec3,
+    radius: f32,
+}
+
+impl DistantLight {
+    /// A distant light along the unit `dir` with half-angle `angle_deg`, through the unit
+    /// sphere until [`DistantLight::fit`] places it.
+    pub fn new(dir: Vec3, irradiance: Rgb, angle_deg: f32) -> DistantLight {
+        let theta = f64::from(angle_deg).to_radians();
+        let sin = crate::math::sin(theta);
+        let one_minus_cos = if angle_deg > 0.0 {
+            // 2 sin^2(theta / 2): no cancellation for small cones.
+            let h = crate::math::sin(theta / 2.0);
+            (2.0 * h * h) as f32
+        } else {
+            0.0
+        };
+        let radiance = if one_minus_cos > 0.0 {
+            irradiance / (PI * (sin * sin) as f32)
+        } else {
+            Rgb::ZERO
+        };
+        DistantLight {
+            dir,
+            irradiance,
+            one_minus_cos,
+            radiance,
+            disc_centre: -dir,
+            radius: 1.0,
+        }
+    }
+
+    /// Enters through the disc tangent to the sphere about `world` (the world's bounds: no
+    /// shape reaches the disc's plane) on the light's side, wide enough to cover that sphere
+    /// and every corner of `reach` (where the camera sees into a medium filling all space).
+    pub fn fit(&mut self, world: &Aabb, reach: &Aabb) {
+        let (lo, hi) = (world.min.as_dvec3(), world.max.as_dvec3());
+        let centre = 0.5 * (lo + hi);
+        // A hair beyond the box's half-diagonal.
+        let sphere = (0.5 * (hi - lo).length() * (1.0 + 1e-4)).max(1e-6);
+        let axis = self.dir.as_dvec3();
+        let mut radius = sphere;
+        if reach.min.cmple(reach.max).all() {
+            for c in 0..8 {
+                let corner = glam::DVec3::new(
+                    if c & 1 == 0 { reach.min.x } else { reach.max.x } as f64,
+                    if c & 2 == 0 { reach.min.y } else { reach.max.y } as f64,
+                    if c & 4 == 0 { reach.min.z } else { reach.max.z } as f64,
+                ) - centre;
+                radius = radius.max((corner - axis * corner.dot(axis)).length() * (1.0 + 1e-4));
+            }
+        }
+        self.disc_centre = (centre - axis * sphere).as_vec3();
+        self.radius = radius as f32;
+    }
+
+    fn disc_centre(&self) -> Vec3 {
+        self.disc_centre
+    }
+
+    /// A direction of travel drawn from the cone (uniform in solid angle) and its weight
+    /// `L / pdf` per unit projected area (for a delta: the irradiance).
+    fn sample_direction(&self, u: (f32, f32)) -> (Vec3, Rgb) {
+        if self.one_minus_cos == 0.0 {
+            return (self.dir, self.irradiance);
+        }
+        let omc = u.0 * self.one_minus_cos;
+        let cos = 1.0 - omc;
+        let sin = (omc * (2.0 - omc)).max(0.0).sqrt();
+        let (sin_phi, cos_phi) = sin_cos(2.0 * PI * u.1);
+        let w = Frame::from_normal(self.dir)
+            .to_world(Vec3::new(sin * cos_phi, sin * sin_phi, cos))
+            .normalize();
+        (w, self.radiance * (2.0 * PI * self.one_minus_cos))
+    }
+
+    /// Where the ray from `p` against the travel direction `w` meets the disc: the distance
+    /// and the point; `None` when it misses the disc (or `p` is behind it).
+    fn back_to_disc(&self, p: Vec3, w: Vec3) -> Option<(f32, Vec3)> {
+        let o = self.disc_centre();
+        let along = (p - o).dot(self.dir);
+        let cos = w.dot(self.dir);
+        if !(along > 0.0 && cos > 0.0) {
+            return None;
+        }
+        let t = along / cos;
+        let q = p - w * t;
+        ((q - o).length_squared() <= self.radius * self.radius).then_some((t, q))
+    }
+
+    /// Total power through the disc: `E pi R^2`.
+    pub fn power(&self) -> Rgb {
+        self.irradiance * (PI * self.radius * self.radius)
+    }
+
+    /// Whether the light is a single direction (no cone).
+    pub fn is_directional(&self) -> bool {
+        self.one_minus_cos == 0.0
+    }
 }
 
 /// A light sample seen from a reference point.
@@ -202,6 +331,7 @@ impl Light {
                 .iter()
                 .map(|&t| (p - closest_on_triangle(p, t)).length())
                 .fold(f32::INFINITY, f32::min),
+            Light::Distant(_) => f32::INFINITY,
         }
     }
 
@@ -227,9 +357,17 @@ impl Light {
                 cos_cone: cos(cone_deg.to_radians()),
                 cos_start: cos(falloff_start_deg.min(cone_deg).to_radians()),
             },
+            LightDesc::Distant {
+                direction,
+                irradiance,
+                angle_deg,
+            } => Light::Distant(DistantLight::new(direction, irradiance, angle_deg)),
         }
     }
 
+    /// Whether no BSDF or phase sample can hit the light (no MIS against light sampling):
+    /// point and spot lights, and distant lights, whose cone camera and scattered rays do not
+    /// see (their light arrives by next-event estimation and photons only).
     pub fn is_delta(&self) -> bool {
         !matches!(self, Light::Area(_))
     }
@@ -247,6 +385,7 @@ impl Light {
                 ..
             } => *intensity * (2.0 * PI * ((1.0 - cos_start) + 0.5 * (cos_start - cos_cone))),
             Light::Area(a) => a.emission * (PI * a.area()),
+            Light::Distant(d) => d.power(),
         }
     }
 
@@ -295,6 +434,18 @@ impl Light {
                     normal: Some(n),
                     weight: a.emission / pdf,
                     pdf,
+                })
+            }
+            Light::Distant(d) => {
+                let (w, weight) = d.sample_direction(u);
+                let (dist, point) = d.back_to_disc(p, w)?;
+                Some(LightSample {
+                    wi: -w,
+                    dist,
+                    point,
+                    normal: None,
+                    weight,
+                    pdf: 0.0,
                 })
             }
         }
@@ -363,6 +514,25 @@ impl Light {
                 Some(Emission {
                     ray: Ray::new(p, dir),
                     power: a.emission * (PI * a.area()),
+                })
+            }
+            Light::Distant(d) => {
+                // A uniform point of the disc, then a direction of the cone: power
+                // L cos / (pdf_area pdf_dir), whose mean is E pi R^2 (cos = 1 for a delta).
+                let (u1, u2) = sampler.next_2d();
+                let r = d.radius * u1.sqrt();
+                let (sin_phi, cos_phi) = sin_cos(2.0 * PI * u2);
+                let origin = d.disc_centre()
+                    + Frame::from_normal(d.dir).to_world(Vec3::new(r * cos_phi, r * sin_phi, 0.0));
+                let (w, weight) = if d.is_directional() {
+                    (d.dir, d.irradiance)
+                } else {
+                    let (w, weight) = d.sample_direction(sampler.next_2d());
+                    (w, weight * w.dot(d.dir))
+                };
+                Some(Emission {
+                    ray: Ray::new(origin, w),
+                    power: weight * (PI * d.radius * d.radius),
                 })
             }
         }
@@ -471,5 +641,48 @@ mod tests {
             }
         }
         assert!((est / exact - 1.0).abs() < 5e-3, "{est} vs {exact}");
+    }
+
+    /// A distant light's photons carry its power `E pi R^2` on average and leave its disc
+    /// within its cone; next-event estimation meets the disc where a photon along the same
+    /// direction would have left it, and only inside the disc.
+    #[test]
+    fn distant_light_emission_and_light_samples_agree() {
+        let world = Aabb::new(Vec3::new(-2.0, 0.0, -1.0), Vec3::new(2.0, 1.0, 3.0));
+        let reach = Aabb::new(Vec3::new(-6.0, -1.0, -1.0), Vec3::new(6.0, 1.0, 9.0));
+        let dir = Vec3::new(0.2, -1.0, 0.3).normalize();
+        for angle in [0.0f32, 3.0] {
+            let mut d = DistantLight::new(dir, Rgb::new(1.0, 2.0, 3.0), angle);
+            d.fit(&world, &reach);
+            let light = Light::Distant(d);
+            let cos_cone = cos(angle.to_radians()) - 1e-6;
+            let mut s = Sampler::independent(Rng::new(5, Domain::Test, angle as u64));
+            let n = 200_000;
+            let mut sum = glam::DVec3::ZERO;
+            for _ in 0..n {
+                let e = light.sample_emission(&mut s).unwrap();
+                sum += e.power.as_dvec3() / n as f64;
+                assert!(e.ray.dir.dot(dir) >= cos_cone);
+                // The photon starts on the disc: its light sample from a point further on
+                // leads back to the photon's origin.
+                let p = e.ray.at(5.0);
+                let back = d.back_to_disc(p, e.ray.dir).expect("on the disc");
+                assert!((back.1 - e.ray.origin).length() < 1e-4 * d.radius);
+                assert!((back.0 - 5.0).abs() < 1e-4 * d.radius);
+            }
+            let power = light.power().as_dvec3();
+            let tolerance = if angle == 0.0 { 1e-9 } else { 1e-5 };
+            assert!(
+                ((sum - power) / power).abs().max_element() < tolerance,
+                "{sum} vs {power}"
+            );
+            // Every point of the world's box is lit; a point beside the disc is not.
+            let ls = light
+                .sample_li(Vec3::new(1.9, 0.1, 2.9), (0.3, 0.7))
+                .unwrap();
+            assert!(ls.pdf == 0.0 && ls.wi.dot(-dir) >= cos_cone);
+            let far = d.disc_centre() + Frame::from_normal(dir).s * (1.01 * d.radius) + dir;
+            assert!(light.sample_li(far, (0.5, 0.5)).is_none());
+        }
     }
 }

@@ -520,6 +520,11 @@ impl Media {
         self.global
     }
 
+    /// The medium that fills all space outside every bounded one, if any.
+    pub fn global(&self) -> Option<u32> {
+        self.global
+    }
+
     pub fn get(&self, i: u32) -> &Medium {
         &self.media[i as usize]
     }

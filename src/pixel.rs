@@ -73,8 +73,12 @@ impl LightsInView {
         let points = scene
             .lights
             .iter()
-            .map(|l| match l {
-                LightDesc::Point { position, .. } | LightDesc::Spot { position, .. } => *position,
+            .filter_map(|l| match l {
+                LightDesc::Point { position, .. } | LightDesc::Spot { position, .. } => {
+                    Some(*position)
+                }
+                // No image in the frame.
+                LightDesc::Distant { .. } => None,
             })
             .filter(|&p| scatters_at(p))
             .filter_map(|p| camera.project(p))

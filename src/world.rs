@@ -77,7 +77,7 @@ impl World {
                 Light::Point { position, .. } | Light::Spot { position, .. } => {
                     bounds.grow_point(*position)
                 }
-                Light::Area(_) => {}
+                Light::Area(_) | Light::Distant(_) => {}
             }
         }
         for m in &media.media {
@@ -87,6 +87,12 @@ impl World {
         }
         bounds.grow_point(scene.camera.from);
         let extent = bounds.diagonal().max_element().max(f32::MIN_POSITIVE);
+        let reach = view_reach(&camera, &media, scene);
+        for l in &mut lights {
+            if let Light::Distant(d) = l {
+                d.fit(&bounds, &reach);
+            }
+        }
 
         // A shape that only bounds a medium is no surface: its id is never hit.
         let tri: Vec<TriangleMesh> = meshes
@@ -209,4 +215,37 @@ impl World {
     pub fn has_diffuse_surfaces(&self) -> bool {
         self.bsdfs.iter().any(Bsdf::is_diffuse)
     }
+}
+
+/// Optical depth along a camera ray beyond which fog filling all space is not worth lighting:
+/// `exp(-6.9) < 1e-3` of what lies behind, and at most that fraction of the fog's own
+/// in-scattered light along the ray.
+pub const VIEW_DEPTH: f32 = 6.9;
+
+/// What a distant light must reach besides the world's bounds: where the camera sees into a
+/// medium that fills all space, its view frustum out to the distance at which the medium's
+/// optical depth reaches [`VIEW_DEPTH`] in its least-extinguishing channel (empty without
+/// such a medium). Fog beyond that receives no distant light (documented loss: under 1e-3),
+/// nor fog on the light's side of the disc it enters through ([`crate::light`]).
+fn view_reach(camera: &Camera, media: &Media, scene: &Scene) -> Aabb {
+    let mut reach = Aabb::EMPTY;
+    let Some(global) = media.global() else {
+        return reach;
+    };
+    let sigma_t = media.get(global).sigma_t;
+    let least = [sigma_t.x, sigma_t.y, sigma_t.z]
+        .into_iter()
+        .filter(|&s| s > 0.0)
+        .fold(f32::INFINITY, f32::min);
+    if !least.is_finite() {
+        return reach;
+    }
+    let distance = VIEW_DEPTH / least;
+    let (w, h) = (scene.render.width as f32, scene.render.height as f32);
+    reach.grow_point(camera.position());
+    for (x, y) in [(0.0, 0.0), (w, 0.0), (0.0, h), (w, h)] {
+        let r = camera.ray(x, y);
+        reach.grow_point(r.origin + r.dir * distance);
+    }
+    reach
 }

@@ -1859,3 +1859,53 @@ fn albedo_grids_through_the_c_api() {
         ok(scene::beamrad_scene_release(s));
     }
 }
+
+/// A distant light through the C API lights the scene (the image brightens over the same
+/// scene without it); a zero direction and a negative angle are refused.
+#[test]
+fn distant_lights_through_the_c_api() {
+    let smoke = CString::new("smoke").unwrap();
+    let (lo, hi) = ([-1.0f32, 0.0, -1.0], [1.0f32, 2.0, 1.0]);
+    let (sa, ss) = ([0.05f32; 3], [0.6f32; 3]);
+    // SAFETY (all closures): live handles, constant arrays of the documented sizes.
+    let medium = |s| unsafe {
+        scene::beamrad_scene_add_medium(
+            s,
+            smoke.as_ptr(),
+            sa.as_ptr(),
+            ss.as_ptr(),
+            0.0,
+            lo.as_ptr(),
+            hi.as_ptr(),
+        )
+    };
+    let sun = |s, dir: [f32; 3], angle: f32| unsafe {
+        scene::beamrad_scene_add_distant_light(s, dir.as_ptr(), [2.0f32; 3].as_ptr(), angle)
+    };
+    let without = grid_scene_mean(medium);
+    for angle in [0.0, 1.0] {
+        let with = grid_scene_mean(|s| match medium(s) {
+            ErrorCode::Ok => sun(s, [0.3, -1.0, 0.2], angle),
+            e => e,
+        });
+        assert!(with > 1.2 * without, "angle {angle}: {with} vs {without}");
+    }
+    let mut s = null_mut();
+    // SAFETY: as above.
+    unsafe {
+        ok(scene::beamrad_scene_new(&mut s));
+        expect_error(sun(s, [0.0; 3], 0.0), ErrorCode::Scene, "light.0.direction");
+        expect_error(
+            sun(s, [0.0, -1.0, 0.0], -1.0),
+            ErrorCode::InvalidArgument,
+            "angle_deg",
+        );
+        expect_error(
+            sun(s, [0.0, -1.0, 0.0], f32::NAN),
+            ErrorCode::InvalidArgument,
+            "angle_deg",
+        );
+        ok(sun(s, [0.0, -1.0, 0.0], 0.0));
+        ok(scene::beamrad_scene_release(s));
+    }
+}

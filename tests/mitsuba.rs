@@ -184,7 +184,11 @@ fn every_unsupported_element_is_refused_with_its_line() {
             "\"roughdielectric\" is not supported",
         ),
         (r#"<emitter type="envmap"/>"#, "no environment light"),
-        (r#"<emitter type="directional"/>"#, "no light at infinity"),
+        (r#"<emitter type="sunsky"/>"#, "no sky model"),
+        (
+            r#"<emitter type="directional"><vector name="direction" x="0" y="0" z="0"/></emitter>"#,
+            "direction is zero",
+        ),
         (
             r#"<medium type="heterogeneous" id="m"/><shape type="cube"><ref name="interior" id="m"/></shape>"#,
             "needs a `density` gridvolume",
@@ -1134,4 +1138,37 @@ fn a_medium_inside_two_shapes_fills_both() {
     let holders: Vec<_> = s.media.iter().map(|m| m.interior_of).collect();
     assert_eq!(holders, [Some(0), Some(1)]);
     assert!(s.media.iter().all(|m| m.sigma_s == s.media[0].sigma_s));
+}
+
+/// A `directional` emitter is a directional light: its `direction` (or its `toWorld`'s +z)
+/// normalised, its `irradiance`.
+#[test]
+fn directional_emitters_become_directional_lights() {
+    for emitter in [
+        r#"<emitter type="directional"><vector name="direction" x="0" y="-2" z="0"/><rgb name="irradiance" value="3, 2, 1"/></emitter>"#,
+        r#"<emitter type="directional"><transform name="toWorld"><lookat origin="0, 0, 0" target="0, -1, 0" up="0, 0, 1"/></transform><rgb name="irradiance" value="3, 2, 1"/></emitter>"#,
+    ] {
+        let s = ok(&scene06(emitter).replace(
+            r#"<emitter type="point"><point name="position" x="0" y="0" z="2"/></emitter>"#,
+            "",
+        ))
+        .scene;
+        assert_eq!(s.lights.len(), 1);
+        let LightDesc::Distant {
+            direction,
+            irradiance,
+            angle_deg,
+        } = s.lights[0]
+        else {
+            panic!("{:?}", s.lights[0])
+        };
+        assert!(
+            (direction - beamrad::math::Vec3::new(0.0, -1.0, 0.0)).length() < 1e-6,
+            "{direction}"
+        );
+        assert_eq!(
+            (irradiance, angle_deg),
+            (beamrad::math::Vec3::new(3.0, 2.0, 1.0), 0.0)
+        );
+    }
 }

@@ -70,6 +70,66 @@ fn diffuse_plane_lit_by_point_light() {
     }
 }
 
+/// The plane above under a directional light and under a sun of 5 degrees: `L = (rho / pi)
+/// E cos(alpha)`, `alpha` the angle between the normal and the light's axis (for the sun's
+/// cone the cosine integrates to `pi sin^2(theta) cos(alpha)` over the cap, so the same
+/// value). The directional light's next-event estimate is deterministic (agreement to f32
+/// precision); the sun's is a mean within 3.5 standard errors.
+#[test]
+fn diffuse_plane_lit_by_distant_lights() {
+    let device = Device::new().unwrap();
+    let direction = Vec3::new(0.3, -1.0, 0.5).normalize();
+    let cos_alpha = -direction.y as f64;
+    let e = 3.0f64;
+    for light in [
+        format!(
+            "type = \"directional\"\ndirection = [0.3, -1, 0.5]\nirradiance = [{e}, {e}, {e}]\n"
+        ),
+        format!(
+            "type = \"sun\"\ndirection = [0.3, -1, 0.5]\nirradiance = [{e}, {e}, {e}]\nangle = 5\n"
+        ),
+    ] {
+        let text = std::fs::read_to_string(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/scenes/lit-plane.toml"
+        ))
+        .unwrap()
+        .replace(
+            "type = \"point\"\nposition = [0.5, 1.5, 0.3]\nintensity = [4, 4, 4]\n",
+            &light,
+        );
+        let scene = parse(&text, "distant.toml", &[]);
+        let world = World::new(&scene, &device).unwrap();
+        let cam = Vec3::new(0.0, 2.0, -2.0);
+        let expect = 0.5 / std::f64::consts::PI * e * cos_alpha;
+        for (k, target) in [
+            Vec3::ZERO,
+            Vec3::new(1.0, 0.0, 1.0),
+            Vec3::new(-4.0, 0.0, 4.5),
+        ]
+        .into_iter()
+        .enumerate()
+        {
+            let ray = Ray::new(cam, (target - cam).normalize());
+            let l = estimate(&world, ray, 1, 4000, 40 + k as u64);
+            if light.contains("directional") {
+                for v in &l {
+                    assert!(
+                        (v / expect - 1.0).abs() < 1e-4,
+                        "at {target}: {v} vs {expect}"
+                    );
+                }
+            } else {
+                let (mean, se) = mean_and_stderr(&l);
+                assert!(
+                    ((mean - expect) / se).abs() < 3.5 && (mean / expect - 1.0).abs() < 0.01,
+                    "sun at {target}: {mean} +- {se} vs {expect}"
+                );
+            }
+        }
+    }
+}
+
 #[test]
 fn absorbing_medium_in_front_of_an_emitter() {
     let device = Device::new().unwrap();

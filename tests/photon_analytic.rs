@@ -213,3 +213,96 @@ fn smoky_box_multiple_scattering_matches_path_reference() {
         );
     }
 }
+
+/// A sun over fog that fills all space, with a diffuse ground plane (the outdoor case): the
+/// beam estimate's image mean over two seeds within 3% of `path` (single scattering and
+/// direct light: max_depth = 1; measured +0.8%), and the photons emitted where the camera
+/// sees: the disc the sun enters through lights every point of the world's bounds and
+/// (measured) 99.9% of the view frustum out to the fog's view depth, and 1.5% of the stored
+/// photons land inside that frustum (most scatter in the fog between the disc and the view:
+/// the cost of a medium that fills all space).
+#[test]
+fn sun_over_fog_filling_all_space_matches_path() {
+    use beamrad::photon::trace::{trace_photons, MapKind, TraceSettings};
+    let text = "[render]\nwidth = 24\nheight = 16\nspp = 2\nmax_depth = 1\n\
+        [camera]\nfrom = [0, 1, -4]\nto = [0, 0.6, 0]\nfov = 50\n\
+        [integrator]\nvolume_photons = 300_000\nsurface_photons = 0\nk = 16\npath_spp = 256\n\
+        [scene]\nmedium = \"fog\"\n\
+        [[medium]]\nname = \"fog\"\nsigma_a = [0.05, 0.05, 0.05]\nsigma_s = [0.3, 0.3, 0.3]\ng = 0.5\n\
+        [[material]]\nname = \"ground\"\ntype = \"diffuse\"\nreflectance = [0.5, 0.5, 0.5]\n\
+        [[shape]]\ntype = \"quad\"\norigin = [-6, 0, -6]\nedge_u = [0, 0, 12]\nedge_v = [12, 0, 0]\nmaterial = \"ground\"\n\
+        [[light]]\ntype = \"sun\"\ndirection = [0.4, -1, 0.6]\nirradiance = [3, 3, 3]\n";
+    let mean = |overrides: &[(&str, &str)]| {
+        let scene = parse(text, "sun.toml", overrides);
+        let image = render(&scene, &RenderOptions::default()).unwrap().image;
+        image.pixels.iter().map(|p| p.x as f64).sum::<f64>() / image.pixels.len() as f64
+    };
+    let reference = mean(&[("integrator.estimator", "path")]);
+    let beam = (mean(&[("render.seed", "1")]) + mean(&[("render.seed", "2")])) / 2.0;
+    eprintln!(
+        "sun over fog: beam {beam:.5} vs path {reference:.5} ({:+.2}%)",
+        100.0 * (beam / reference - 1.0)
+    );
+    assert!(
+        (beam / reference - 1.0).abs() < 0.03,
+        "beam {beam} vs path {reference}"
+    );
+
+    // Every point the camera sees inside the world's bounds is lit through the disc; of the
+    // view frustum out to the fog's view depth, the part on the sun's side of the disc's
+    // plane is not (the stated loss, measured here).
+    let scene = parse(text, "sun.toml", &[]);
+    let device = beamrad::embree::Device::new().unwrap();
+    let world = beamrad::world::World::new(&scene, &device).unwrap();
+    let depth = beamrad::world::VIEW_DEPTH / 0.35;
+    let camera = beamrad::camera::Camera::new(&scene.camera, 24, 16);
+    let (mut lit, mut total) = (0, 0);
+    for i in 0..=8 {
+        for j in 0..=8 {
+            let r = camera.ray(3.0 * i as f32, 2.0 * j as f32);
+            for k in 1..=20 {
+                let p = r.at(depth * k as f32 / 20.0);
+                let is_lit = world.lights[0].sample_li(p, (0.5, 0.5)).is_some();
+                assert!(
+                    is_lit || !world.bounds.contains(p),
+                    "{p} in the world's bounds gets no sunlight"
+                );
+                lit += is_lit as u32;
+                total += 1;
+            }
+        }
+    }
+    eprintln!(
+        "sun over fog: {:.1}% of the view frustum (to depth {depth:.1}) lit",
+        100.0 * lit as f64 / total as f64
+    );
+    assert!(lit * 2 > total, "{lit} of {total}");
+    let traced = trace_photons(
+        &world,
+        &TraceSettings {
+            kind: MapKind::Volume,
+            target: 100_000,
+            max_depth: 1,
+            seed: 1,
+            max_paths: u64::MAX,
+            sequence: beamrad::scene::SampleSequence::QuasiRandom,
+        },
+        &|_, _| {},
+    );
+    let seen = traced
+        .photons
+        .iter()
+        .filter(|ph| {
+            (ph.position - camera.position()).length() <= depth
+                && camera
+                    .project(ph.position)
+                    .is_some_and(|(x, y)| (0.0..=24.0).contains(&x) && (0.0..=16.0).contains(&y))
+        })
+        .count() as f64
+        / traced.photons.len() as f64;
+    eprintln!(
+        "sun over fog: {:.1}% of the photons inside the view frustum",
+        100.0 * seen
+    );
+    assert!(seen > 0.01, "{seen}");
+}

@@ -317,6 +317,14 @@ beamrad_error beamrad_scene_add_mesh(beamrad_scene* scene, const float* vertices
 beamrad_error beamrad_scene_add_point_light(beamrad_scene* scene, const float position[3],
                                             const float intensity[3]);
 
+/* A light at infinity travelling along `direction` with `irradiance` (W/m^2 on a surface
+ * facing it): a directional light for angle_deg = 0, a sun of that angular radius (degrees,
+ * < 90; the real sun's is 0.2666) otherwise. It enters the scene through a disc about the
+ * scene's bounds (README, Distant lights). A zero direction is refused (BEAMRAD_ERROR_SCENE,
+ * "light.N.direction"), a negative or NaN angle (BEAMRAD_ERROR_INVALID_ARGUMENT). */
+beamrad_error beamrad_scene_add_distant_light(beamrad_scene* scene, const float direction[3],
+                                              const float irradiance[3], float angle_deg);
+
 /* A spot light at `position` aimed at `to`: full intensity (W/sr) inside falloff_start_deg,
  * smooth falloff to zero at cone_deg (half-angles, 0 <= falloff_start_deg <= cone_deg < 180).
  */

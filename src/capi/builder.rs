@@ -303,6 +303,9 @@ impl SceneBuilder {
             ("intensity", "intensity"),
             ("cone", "cone_deg"),
             ("falloff_start", "falloff_start_deg"),
+            ("direction", "direction"),
+            ("irradiance", "irradiance"),
+            ("angle", "angle_deg"),
         ];
         let mut p = skeleton();
         // After the skeleton's light: a light that emits nothing is no error of its own.
@@ -533,6 +536,20 @@ impl SceneBuilder {
                     t["intensity"] = vec3(*intensity);
                     t["cone"] = value(f64::from(*cone_deg));
                     t["falloff_start"] = value(f64::from(*falloff_start_deg));
+                }
+                LightDesc::Distant {
+                    direction,
+                    irradiance,
+                    angle_deg,
+                } => {
+                    t["direction"] = vec3(*direction);
+                    t["irradiance"] = vec3(*irradiance);
+                    if *angle_deg > 0.0 {
+                        t["type"] = value("sun");
+                        t["angle"] = value(f64::from(*angle_deg));
+                    } else {
+                        t["type"] = value("directional");
+                    }
                 }
             }
             lights.push(t);

@@ -582,6 +582,37 @@ pub unsafe extern "C" fn beamrad_scene_add_spot_light(
     })
 }
 
+/// `beamrad_scene_add_distant_light`: a directional light (`angle_deg = 0`) or a sun of that
+/// angular radius, irradiance in W/m^2 (see [`crate::light`] for how it enters the scene).
+///
+/// # Safety
+/// `scene` is NULL or live; `direction` and `irradiance` are `float[3]`.
+#[no_mangle]
+pub unsafe extern "C" fn beamrad_scene_add_distant_light(
+    scene: *mut SceneHandle,
+    direction: *const f32,
+    irradiance: *const f32,
+    angle_deg: f32,
+) -> ErrorCode {
+    guard(|| {
+        let scene = get_handle(scene)?;
+        if !(0.0..90.0).contains(&angle_deg) {
+            return Err(ApiError::invalid(format!(
+                "`angle_deg` = {angle_deg}: expected 0 (directional) or an angular radius in (0, 90) degrees"
+            )));
+        }
+        // SAFETY: forwarded contract.
+        let light = unsafe {
+            LightDesc::Distant {
+                direction: vec3(direction, "direction")?,
+                irradiance: vec3(irradiance, "irradiance")?,
+                angle_deg,
+            }
+        };
+        scene.edit(|b| Ok(b.add_light(light)?))
+    })
+}
+
 /// `beamrad_scene_add_medium`: homogeneous; `bounds_min`/`bounds_max` both NULL (unbounded:
 /// present only as the global medium) or both `float[3]`.
 ///

@@ -38,6 +38,16 @@ pub fn unsupported(scene: &Scene) -> Option<String> {
             m.name
         ));
     }
+    if scene
+        .lights
+        .iter()
+        .any(|l| matches!(l, crate::scene::LightDesc::Distant { .. }))
+    {
+        return Some(
+            "the scene has a distant light; the analytic estimator handles point or spot lights only (use `path` as the reference)"
+                .to_string(),
+        );
+    }
     if scene.render.max_depth != 1 {
         return Some(format!(
             "render.max_depth = {}: the analytic estimator computes single scattering only (max_depth = 1)",
@@ -75,7 +85,7 @@ pub fn single_scatter_radiance(world: &World, ray: &Ray) -> Rgb {
                     intensity,
                     ..
                 } => (*position, intensity.as_dvec3()),
-                Light::Area(_) => continue,
+                Light::Area(_) | Light::Distant(_) => continue,
             };
             let o = ray.origin.as_dvec3();
             let w = ray.dir.as_dvec3().normalize();

@@ -51,6 +51,7 @@ impl EquiangularSegment {
                     tb,
                 })
             }
+            Light::Distant(_) => None,
             _ => Some(*self),
         }
     }

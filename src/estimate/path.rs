@@ -62,14 +62,16 @@ enum Previous {
 }
 
 /// The position of a light sample for equiangular sampling: the light itself, or a point
-/// drawn uniformly on an area light (with its normal).
-fn light_point(light: &Light, sampler: &mut Sampler) -> (Vec3, Option<Vec3>) {
+/// drawn uniformly on an area light (with its normal); `None` for a distant light (no point
+/// to be equiangular about: distance sampling and its light samples find it).
+fn light_point(light: &Light, sampler: &mut Sampler) -> Option<(Vec3, Option<Vec3>)> {
     match light {
-        Light::Point { position, .. } | Light::Spot { position, .. } => (*position, None),
+        Light::Point { position, .. } | Light::Spot { position, .. } => Some((*position, None)),
         Light::Area(a) => {
             let (q, n) = a.sample_point(sampler.next_2d());
-            (q, Some(n))
+            Some((q, Some(n)))
         }
+        Light::Distant(_) => None,
     }
 }
 
@@ -140,7 +142,9 @@ fn equiangular_direct(
     let ray = &segment.ray;
     let mut sum = Rgb::ZERO;
     for light in &world.lights {
-        let (point, normal) = light_point(light, sampler);
+        let Some((point, normal)) = light_point(light, sampler) else {
+            continue;
+        };
         let u = sampler.next_1d();
         let Some((t, pdf_e)) = segment.toward(light).and_then(|s| s.sample(point, u)) else {
             continue;

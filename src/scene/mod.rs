@@ -316,6 +316,14 @@ pub enum LightDesc {
         cone_deg: f32,
         falloff_start_deg: f32,
     },
+    /// A light at infinity (`type = "directional"` or `"sun"`): light travelling along the
+    /// unit `direction` with `irradiance` (W/m^2) on a surface facing it, from a cone of
+    /// half-angle `angle_deg` around it (0: a single direction; the sun's disc: 0.2666).
+    Distant {
+        direction: Vec3,
+        irradiance: Rgb,
+        angle_deg: f32,
+    },
 }
 
 /// A scene that cannot be used, with where and why.

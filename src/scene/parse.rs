@@ -237,12 +237,13 @@ fn build_scene(cx: &Context<'_>, root: &Item) -> Result<Scene> {
         LightDesc::Point { intensity, .. } | LightDesc::Spot { intensity, .. } => {
             intensity.max_element() > 0.0
         }
+        LightDesc::Distant { irradiance, .. } => irradiance.max_element() > 0.0,
     }) || shapes.iter().any(|s| s.emission.max_element() > 0.0);
     if !emits {
         return Err(cx.error(
             "light",
             None,
-            "the scene has no light: add a `[[light]]` with a non-zero `intensity` or a \
+            "the scene has no light: add a `[[light]]` with a non-zero `intensity` (`irradiance`) or a \
              `[[shape]]` with a non-zero `emission`",
         ));
     }
@@ -1195,11 +1196,50 @@ fn parse_transform(t: &Tbl<'_>) -> Result<MeshTransform> {
     })
 }
 
+/// The angular radius of the sun's disc seen from the earth, in degrees (the `sun` light's
+/// default `angle`).
+pub const SUN_ANGLE_DEG: f32 = 0.2666;
+
 fn parse_light(t: &Tbl<'_>) -> Result<LightDesc> {
-    let spot = t
-        .req("type")?
-        .choice("light type", &[("point", false), ("spot", true)])?;
-    if !spot {
+    #[derive(Clone, Copy, PartialEq)]
+    enum Type {
+        Point,
+        Spot,
+        Directional,
+        Sun,
+    }
+    let ty = t.req("type")?.choice(
+        "light type",
+        &[
+            ("point", Type::Point),
+            ("spot", Type::Spot),
+            ("directional", Type::Directional),
+            ("sun", Type::Sun),
+        ],
+    )?;
+    if ty == Type::Directional || ty == Type::Sun {
+        if ty == Type::Sun {
+            t.check_keys(&["type", "direction", "irradiance", "angle"])?;
+        } else {
+            t.check_keys(&["type", "direction", "irradiance"])?;
+        }
+        let direction = t.req("direction")?.vec3()?.normalize_or_zero();
+        if direction == Vec3::ZERO || !direction.is_finite() {
+            return Err(t.error("direction", "`direction` must not be the zero vector"));
+        }
+        let angle_deg = match ty {
+            Type::Sun => t.opt("angle", SUN_ANGLE_DEG, |f| {
+                f.f32_where(|a| a > 0.0 && a < 90.0, "must be in (0, 90) degrees")
+            })?,
+            _ => 0.0,
+        };
+        return Ok(LightDesc::Distant {
+            direction,
+            irradiance: t.req("irradiance")?.colour()?,
+            angle_deg,
+        });
+    }
+    if ty == Type::Point {
         t.check_keys(&["type", "position", "intensity"])?;
         return Ok(LightDesc::Point {
             position: t.req("position")?.vec3()?,

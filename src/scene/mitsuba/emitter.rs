@@ -1,4 +1,4 @@
-//! `<emitter>` -> `[[light]]` (point, spot) or a shape's `emission` (area).
+//! `<emitter>` -> `[[light]]` (point, spot, directional) or a shape's `emission` (area).
 //!
 //! Units agree: a point or spot `intensity` is W/sr in both renderers (a spot's is its
 //! peak, on its axis), an area light's `radiance` is W/(m^2 sr), emitted on the side its
@@ -9,15 +9,22 @@
 //! `cutoffAngle` (default 20) is beamrad's `cone` and `beamWidth` (default 3/4 of it) its
 //! `falloff_start`. Between them Mitsuba ramps linearly in angle, beamrad by a smoothstep in
 //! the cosine: the same hard-edged spot when `beamWidth = cutoffAngle`, else a warning.
+//!
+//! A `directional` emitter (both versions) is beamrad's directional light: `irradiance`
+//! (default 1) in W/m^2 on a surface facing it, along `direction` or its `to_world`'s +z; it
+//! enters the scene through a disc about the scene's bounds (README, Distant lights).
 
 use glam::DVec3;
 
 use super::document::Element;
 use super::plugin::{Child, Plugin, Reader, Result};
 
-/// A point or spot light.
+/// A point, spot or directional light.
 pub(super) struct Light<'d> {
     pub spot: Option<Spot>,
+    /// A directional light's direction of travel (then `position` means nothing and
+    /// `intensity` is its irradiance).
+    pub direction: Option<DVec3>,
     pub position: DVec3,
     pub intensity: DVec3,
     /// The medium Mitsuba says the light sits in.
@@ -41,12 +48,13 @@ fn ignore_common(p: &Plugin<'_, '_>) {
     );
 }
 
-/// A top-level `<emitter>`: point or spot.
+/// A top-level `<emitter>`: point, spot or directional.
 pub(super) fn light<'d>(r: &Reader<'d>, el: &'d Element) -> Result<Light<'d>> {
     let p = Plugin::new(r, el)?;
     let spot = match p.ty.as_str() {
         "point" => false,
         "spot" => true,
+        "directional" => return directional(r, el, &p),
         "area" => {
             return Err(p.error(
                 "an area emitter belongs inside the <shape> that emits (Mitsuba requires it too)",
@@ -54,11 +62,15 @@ pub(super) fn light<'d>(r: &Reader<'d>, el: &'d Element) -> Result<Light<'d>> {
         }
         other => {
             return Err(p.error(format!(
-                "emitter type \"{other}\" is not supported (beamrad's lights are point, spot \
-                 and area emitters){}",
+                "emitter type \"{other}\" is not supported (beamrad's lights are point, spot, \
+                 directional and area emitters){}",
                 match other {
-                    "envmap" | "constant" | "sky" | "sun" | "sunsky" => ": no environment light",
-                    "directional" | "collimated" => ": no light at infinity",
+                    "envmap" | "constant" | "sky" => ": no environment light",
+                    "sun" | "sunsky" => {
+                        ": no sky model (a `directional` emitter, or beamrad's TOML `sun` light \
+                         of a given irradiance and angular radius, lights the scene from a direction)"
+                    }
+                    "collimated" => ": no collimated beam",
                     _ => "",
                 }
             )))
@@ -125,6 +137,7 @@ pub(super) fn light<'d>(r: &Reader<'d>, el: &'d Element) -> Result<Light<'d>> {
     });
     Ok(Light {
         spot,
+        direction: None,
         position,
         intensity,
         medium,
@@ -132,6 +145,40 @@ pub(super) fn light<'d>(r: &Reader<'d>, el: &'d Element) -> Result<Light<'d>> {
         intensity_el,
         position_el,
         cone_el,
+    })
+}
+
+/// `<emitter type="directional">`: `irradiance` along `direction` or `to_world`'s +z.
+fn directional<'d>(r: &Reader<'d>, el: &'d Element, p: &Plugin<'_, 'd>) -> Result<Light<'d>> {
+    let (irradiance, irradiance_el) = p.spectrum("irradiance")?.unwrap_or((DVec3::ONE, el));
+    let direction = p.point("direction")?;
+    let transform = p.transform("to_world")?;
+    let (direction, direction_el) = match (direction, transform) {
+        (Some(_), Some((_, t_el))) => {
+            return Err(r.error(t_el, "give `direction` or `toWorld`, not both"));
+        }
+        (Some((d, d_el)), None) => (d, d_el),
+        (None, Some((t, t_el))) => (t.matrix.transform_vector3(DVec3::Z), t_el),
+        (None, None) => (DVec3::Z, el),
+    };
+    let direction = direction
+        .try_normalize()
+        .ok_or_else(|| r.error(direction_el, "the directional light's direction is zero"))?;
+    ignore_common(p);
+    p.finish()?;
+    p.note(format!(
+        "-> directional light along {direction}, irradiance {irradiance} W/m^2"
+    ));
+    Ok(Light {
+        spot: None,
+        direction: Some(direction),
+        position: DVec3::ZERO,
+        intensity: irradiance,
+        medium: None,
+        el,
+        intensity_el: irradiance_el,
+        position_el: direction_el,
+        cone_el: el,
     })
 }
 

@@ -505,6 +505,10 @@ pub(super) fn translate(doc: &Document) -> Result<Translation> {
     let mut lights: Vec<Light<'_>> = Vec::new();
     for el in &emitter_els {
         let l = emitter::light(&r, el)?;
+        if l.direction.is_some() {
+            lights.push(l);
+            continue;
+        }
         let declared = match l.medium {
             Some(c) => Some(w.medium(c.el)?),
             None => None,
@@ -527,7 +531,7 @@ pub(super) fn translate(doc: &Document) -> Result<Translation> {
     if lights.is_empty() && shapes.iter().all(|s| s.emission.is_none()) {
         return Err(r.error(
             root,
-            "no emitter: beamrad needs a point, spot or area light",
+            "no emitter: beamrad needs a point, spot, directional or area light",
         ));
     }
 
@@ -714,6 +718,16 @@ pub(super) fn translate(doc: &Document) -> Result<Translation> {
         let mut a = ArrayOfTables::new();
         for (i, l) in lights.iter().enumerate() {
             let mut t = Table::new();
+            if let Some(direction) = l.direction {
+                t["type"] = value("directional");
+                t["direction"] = item3(direction);
+                t["irradiance"] = item3(l.intensity);
+                o.set(&format!("light.{i}"), l.el);
+                o.set(&format!("light.{i}.direction"), l.position_el);
+                o.set(&format!("light.{i}.irradiance"), l.intensity_el);
+                a.push(t);
+                continue;
+            }
             t["type"] = value(if l.spot.is_some() { "spot" } else { "point" });
             t["position"] = item3(l.position);
             if let Some(s) = &l.spot {
