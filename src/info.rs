@@ -64,6 +64,9 @@ pub fn describe(scene: &Scene, plan: &Plan) -> String {
                 s,
                 "  directional along {direction} irradiance {irradiance}"
             ),
+            LightDesc::Environment { radiance } => {
+                writeln!(s, "  constant environment radiance {radiance}")
+            }
         };
     }
     for (k, sh) in scene

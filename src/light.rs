@@ -49,6 +49,101 @@ pub enum Light {
     },
     Area(AreaLight),
     Distant(DistantLight),
+    Environment(EnvironmentLight),
+}
+
+/// Where the ray from `p` against the travel direction `w` meets the disc of centre `o`,
+/// normal `axis` (pointing the way light travels) and `radius`: the distance and the point;
+/// `None` when it misses the disc or `p` is not past its plane.
+fn back_to_disc(p: Vec3, w: Vec3, o: Vec3, axis: Vec3, radius: f32) -> Option<(f32, Vec3)> {
+    let along = (p - o).dot(axis);
+    let cos = w.dot(axis);
+    if !(along > 0.0 && cos > 0.0) {
+        return None;
+    }
+    let t = along / cos;
+    let q = p - w * t;
+    ((q - o).length_squared() <= radius * radius).then_some((t, q))
+}
+
+/// A uniform point of the disc of centre `o`, normal `axis` and `radius`, from `u`.
+fn disc_point(o: Vec3, axis: Vec3, radius: f32, u: (f32, f32)) -> Vec3 {
+    let r = radius * u.0.sqrt();
+    let (sin_phi, cos_phi) = sin_cos(2.0 * PI * u.1);
+    o + Frame::from_normal(axis).to_world(Vec3::new(r * cos_phi, r * sin_phi, 0.0))
+}
+
+/// A uniform environment (`type = "constant"`): radiance `radiance` from every direction,
+/// entering the scene through the disc perpendicular to each direction (module doc), tangent
+/// to the sphere about the world's bounds and as wide as the sphere about them that holds the
+/// camera's reach, so that a ray that escapes ends there, on the environment.
+#[derive(Clone, Copy, Debug)]
+pub struct EnvironmentLight {
+    pub radiance: Rgb,
+    centre: Vec3,
+    /// The distance of every direction's disc from `centre`.
+    plane: f32,
+    radius: f32,
+}
+
+impl EnvironmentLight {
+    pub fn new(radiance: Rgb) -> EnvironmentLight {
+        EnvironmentLight {
+            radiance,
+            centre: Vec3::ZERO,
+            plane: 1.0,
+            radius: 1.0,
+        }
+    }
+
+    /// Discs tangent to the sphere about `world`, wide enough for the sphere about it that
+    /// holds `reach` too.
+    pub fn fit(&mut self, world: &Aabb, reach: &Aabb) {
+        let (lo, hi) = (world.min.as_dvec3(), world.max.as_dvec3());
+        let centre = 0.5 * (lo + hi);
+        let plane = (0.5 * (hi - lo).length() * (1.0 + 1e-4)).max(1e-6);
+        let mut radius = plane;
+        if reach.min.cmple(reach.max).all() {
+            for c in 0..8 {
+                let corner = glam::DVec3::new(
+                    if c & 1 == 0 { reach.min.x } else { reach.max.x } as f64,
+                    if c & 2 == 0 { reach.min.y } else { reach.max.y } as f64,
+                    if c & 4 == 0 { reach.min.z } else { reach.max.z } as f64,
+                );
+                radius = radius.max((corner - centre).length() * (1.0 + 1e-4));
+            }
+        }
+        self.centre = centre.as_vec3();
+        self.plane = plane as f32;
+        self.radius = radius as f32;
+    }
+
+    /// The radiance arriving along `-w` (from direction `w`).
+    #[inline]
+    pub fn le(&self, _w: Vec3) -> Rgb {
+        self.radiance
+    }
+
+    /// Where a ray from `p` along `w` reaches the environment: the distance to the disc of
+    /// light arriving from `w`, `None` when it misses that disc.
+    pub fn escape(&self, p: Vec3, w: Vec3) -> Option<f32> {
+        back_to_disc(p, -w, self.centre + w * self.plane, -w, self.radius).map(|(t, _)| t)
+    }
+
+    /// The solid-angle pdf with which [`Light::sample_li`] draws `w` from `p` (uniform over
+    /// the sphere, where the disc is reached).
+    pub fn pdf(&self, p: Vec3, w: Vec3) -> f32 {
+        if self.escape(p, w).is_some() {
+            1.0 / (4.0 * PI)
+        } else {
+            0.0
+        }
+    }
+
+    /// Total power through the discs: `pi R^2 integral L dw = 4 pi^2 R^2 L`.
+    pub fn power(&self) -> Rgb {
+        self.radiance * (4.0 * PI * PI * self.radius * self.radius)
+    }
 }
 
 /// A light at infinity: directional (`one_minus_cos = 0`, a delta in direction) or a sun of
@@ -143,15 +238,7 @@ impl DistantLight {
     /// Where the ray from `p` against the travel direction `w` meets the disc: the distance
     /// and the point; `None` when it misses the disc (or `p` is behind it).
     fn back_to_disc(&self, p: Vec3, w: Vec3) -> Option<(f32, Vec3)> {
-        let o = self.disc_centre();
-        let along = (p - o).dot(self.dir);
-        let cos = w.dot(self.dir);
-        if !(along > 0.0 && cos > 0.0) {
-            return None;
-        }
-        let t = along / cos;
-        let q = p - w * t;
-        ((q - o).length_squared() <= self.radius * self.radius).then_some((t, q))
+        back_to_disc(p, w, self.disc_centre(), self.dir, self.radius)
     }
 
     /// Total power through the disc: `E pi R^2`.
@@ -331,7 +418,7 @@ impl Light {
                 .iter()
                 .map(|&t| (p - closest_on_triangle(p, t)).length())
                 .fold(f32::INFINITY, f32::min),
-            Light::Distant(_) => f32::INFINITY,
+            Light::Distant(_) | Light::Environment(_) => f32::INFINITY,
         }
     }
 
@@ -362,6 +449,9 @@ impl Light {
                 irradiance,
                 angle_deg,
             } => Light::Distant(DistantLight::new(direction, irradiance, angle_deg)),
+            LightDesc::Environment { radiance } => {
+                Light::Environment(EnvironmentLight::new(radiance))
+            }
         }
     }
 
@@ -369,7 +459,7 @@ impl Light {
     /// point and spot lights, and distant lights, whose cone camera and scattered rays do not
     /// see (their light arrives by next-event estimation and photons only).
     pub fn is_delta(&self) -> bool {
-        !matches!(self, Light::Area(_))
+        !matches!(self, Light::Area(_) | Light::Environment(_))
     }
 
     /// Total emitted power (W): `4 pi I` for a point light; for a spot,
@@ -386,6 +476,7 @@ impl Light {
             } => *intensity * (2.0 * PI * ((1.0 - cos_start) + 0.5 * (cos_start - cos_cone))),
             Light::Area(a) => a.emission * (PI * a.area()),
             Light::Distant(d) => d.power(),
+            Light::Environment(e) => e.power(),
         }
     }
 
@@ -446,6 +537,19 @@ impl Light {
                     normal: None,
                     weight,
                     pdf: 0.0,
+                })
+            }
+            Light::Environment(e) => {
+                let wi = uniform_sphere(u);
+                let dist = e.escape(p, wi)?;
+                let pdf = 1.0 / (4.0 * PI);
+                Some(LightSample {
+                    wi,
+                    dist,
+                    point: p + wi * dist,
+                    normal: None,
+                    weight: e.le(wi) / pdf,
+                    pdf,
                 })
             }
         }
@@ -519,11 +623,7 @@ impl Light {
             Light::Distant(d) => {
                 // A uniform point of the disc, then a direction of the cone: power
                 // L cos / (pdf_area pdf_dir), whose mean is E pi R^2 (cos = 1 for a delta).
-                let (u1, u2) = sampler.next_2d();
-                let r = d.radius * u1.sqrt();
-                let (sin_phi, cos_phi) = sin_cos(2.0 * PI * u2);
-                let origin = d.disc_centre()
-                    + Frame::from_normal(d.dir).to_world(Vec3::new(r * cos_phi, r * sin_phi, 0.0));
+                let origin = disc_point(d.disc_centre(), d.dir, d.radius, sampler.next_2d());
                 let (w, weight) = if d.is_directional() {
                     (d.dir, d.irradiance)
                 } else {
@@ -533,6 +633,16 @@ impl Light {
                 Some(Emission {
                     ray: Ray::new(origin, w),
                     power: weight * (PI * d.radius * d.radius),
+                })
+            }
+            Light::Environment(e) => {
+                // A direction the light comes from (uniform), then a point of its disc:
+                // power L(w) / (pdf_dir pdf_area) = 4 pi^2 R^2 L(w).
+                let w = uniform_sphere(sampler.next_2d());
+                let origin = disc_point(e.centre + w * e.plane, -w, e.radius, sampler.next_2d());
+                Some(Emission {
+                    ray: Ray::new(origin, -w),
+                    power: e.le(w) * (4.0 * PI * PI * e.radius * e.radius),
                 })
             }
         }

@@ -78,7 +78,7 @@ impl LightsInView {
                     Some(*position)
                 }
                 // No image in the frame.
-                LightDesc::Distant { .. } => None,
+                LightDesc::Distant { .. } | LightDesc::Environment { .. } => None,
             })
             .filter(|&p| scatters_at(p))
             .filter_map(|p| camera.project(p))

@@ -35,6 +35,8 @@ pub struct World {
     pub emission: Vec<Rgb>,
     /// Per shape: its index in `lights` when emissive.
     pub light_of_shape: Vec<Option<u32>>,
+    /// The environment light's index in `lights` (a scene has at most one).
+    pub environment: Option<u32>,
     /// Everything that matters for scale: shapes, lights, media boxes and the camera.
     pub bounds: Aabb,
     /// Offset along normals for rays leaving a surface, relative to the scene's extent.
@@ -77,7 +79,7 @@ impl World {
                 Light::Point { position, .. } | Light::Spot { position, .. } => {
                     bounds.grow_point(*position)
                 }
-                Light::Area(_) | Light::Distant(_) => {}
+                Light::Area(_) | Light::Distant(_) | Light::Environment(_) => {}
             }
         }
         for m in &media.media {
@@ -89,10 +91,16 @@ impl World {
         let extent = bounds.diagonal().max_element().max(f32::MIN_POSITIVE);
         let reach = view_reach(&camera, &media, scene);
         for l in &mut lights {
-            if let Light::Distant(d) = l {
-                d.fit(&bounds, &reach);
+            match l {
+                Light::Distant(d) => d.fit(&bounds, &reach),
+                Light::Environment(e) => e.fit(&bounds, &reach),
+                _ => {}
             }
         }
+        let environment = lights
+            .iter()
+            .position(|l| matches!(l, Light::Environment(_)))
+            .map(|i| i as u32);
 
         // A shape that only bounds a medium is no surface: its id is never hit.
         let tri: Vec<TriangleMesh> = meshes
@@ -116,6 +124,7 @@ impl World {
             bsdfs,
             emission,
             light_of_shape,
+            environment,
             bounds,
             epsilon: 1e-5 * extent,
             surfaces,
@@ -204,6 +213,17 @@ impl World {
         }
         self.media
             .transmittance(&Ray::new(from, d / dist), 0.0, dist)
+    }
+
+    /// Where `ray` (unit direction, escaping: no surface ahead) reaches the environment: the
+    /// distance to its disc and the radiance arriving from there; `None` without an
+    /// environment or where the ray misses the disc.
+    pub fn escape(&self, ray: &Ray) -> Option<(f32, Rgb)> {
+        let Light::Environment(e) = &self.lights[self.environment? as usize] else {
+            return None;
+        };
+        let t = e.escape(ray.origin, ray.dir)?;
+        Some((t, e.le(ray.dir)))
     }
 
     /// Power of every light, for choosing lights in proportion to power.

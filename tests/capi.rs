@@ -1861,7 +1861,8 @@ fn albedo_grids_through_the_c_api() {
 }
 
 /// A distant light through the C API lights the scene (the image brightens over the same
-/// scene without it); a zero direction and a negative angle are refused.
+/// scene without it); a zero direction and a negative angle are refused, as are a second
+/// environment and a negative radiance.
 #[test]
 fn distant_lights_through_the_c_api() {
     let smoke = CString::new("smoke").unwrap();
@@ -1906,6 +1907,24 @@ fn distant_lights_through_the_c_api() {
             "angle_deg",
         );
         ok(sun(s, [0.0, -1.0, 0.0], 0.0));
+        let sky = [0.5f32, 0.6, 0.9];
+        ok(scene::beamrad_scene_add_constant_environment(
+            s,
+            sky.as_ptr(),
+        ));
+        expect_error(
+            scene::beamrad_scene_add_constant_environment(s, sky.as_ptr()),
+            ErrorCode::InvalidArgument,
+            "at most one",
+        );
+        let negative = [-1.0f32, 0.0, 0.0];
+        ok(scene::beamrad_scene_release(s));
+        ok(scene::beamrad_scene_new(&mut s));
+        expect_error(
+            scene::beamrad_scene_add_constant_environment(s, negative.as_ptr()),
+            ErrorCode::Scene,
+            "light.0.radiance",
+        );
         ok(scene::beamrad_scene_release(s));
     }
 }

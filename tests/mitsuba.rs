@@ -183,7 +183,7 @@ fn every_unsupported_element_is_refused_with_its_line() {
             r#"<shape type="sphere"><bsdf type="roughdielectric"/></shape>"#,
             "\"roughdielectric\" is not supported",
         ),
-        (r#"<emitter type="envmap"/>"#, "no environment light"),
+        (r#"<emitter type="envmap"/>"#, "no environment map"),
         (r#"<emitter type="sunsky"/>"#, "no sky model"),
         (
             r#"<emitter type="directional"><vector name="direction" x="0" y="0" z="0"/></emitter>"#,
@@ -1171,4 +1171,17 @@ fn directional_emitters_become_directional_lights() {
             (beamrad::math::Vec3::new(3.0, 2.0, 1.0), 0.0)
         );
     }
+}
+
+/// A `constant` emitter is a constant environment of its `radiance`.
+#[test]
+fn constant_emitters_become_environments() {
+    let s = ok(&scene06(
+        r#"<emitter type="constant"><rgb name="radiance" value="0.5, 1, 2"/></emitter>"#,
+    ))
+    .scene;
+    assert!(s.lights.iter().any(|l| *l
+        == LightDesc::Environment {
+            radiance: beamrad::math::Vec3::new(0.5, 1.0, 2.0)
+        }));
 }

@@ -130,6 +130,58 @@ fn diffuse_plane_lit_by_distant_lights() {
     }
 }
 
+/// A constant environment of radiance `L`: a diffuse plane (nothing above it) reflects
+/// `rho L`, and a box of non-absorbing smoke in front of the camera gives `L` back (the white
+/// furnace: every scattering keeps the power), both in `path`, the camera and the smoke's
+/// light arriving from every direction.
+#[test]
+fn constant_environment_furnace_and_plane() {
+    let device = Device::new().unwrap();
+    let plane = std::fs::read_to_string(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/scenes/lit-plane.toml"
+    ))
+    .unwrap()
+    .replace(
+        "type = \"point\"\nposition = [0.5, 1.5, 0.3]\nintensity = [4, 4, 4]\n",
+        "type = \"constant\"\nradiance = [2, 2, 2]\n",
+    );
+    let world = World::new(&parse(&plane, "env.toml", &[]), &device).unwrap();
+    let cam = Vec3::new(0.0, 2.0, -2.0);
+    for (k, target) in [Vec3::ZERO, Vec3::new(1.0, 0.0, 1.0)]
+        .into_iter()
+        .enumerate()
+    {
+        let ray = Ray::new(cam, (target - cam).normalize());
+        let (mean, se) = mean_and_stderr(&estimate(&world, ray, 1, 20_000, 70 + k as u64));
+        assert!(
+            ((mean - 1.0) / se).abs() < 3.5 && (mean - 1.0).abs() < 0.02,
+            "plane at {target}: {mean} +- {se} vs 1"
+        );
+    }
+    let furnace = "[render]\nwidth = 8\nheight = 8\nmax_depth = 256\n\
+        [camera]\nfrom = [0, 0, -3]\nto = [0, 0, 0]\nfov = 40\n\
+        [integrator]\nestimator = \"path\"\n\
+        [[medium]]\nname = \"smoke\"\nsigma_a = [0, 0, 0]\nsigma_s = [2, 2, 2]\ng = 0.4\n\
+        bounds = { min = [-1, -1, -1], max = [1, 1, 1] }\n\
+        [[light]]\ntype = \"constant\"\nradiance = [1.5, 1.5, 1.5]\n";
+    let world = World::new(&parse(furnace, "furnace.toml", &[]), &device).unwrap();
+    for (k, target) in [Vec3::ZERO, Vec3::new(0.5, 0.3, 0.0)]
+        .into_iter()
+        .enumerate()
+    {
+        let ray = Ray::new(
+            Vec3::new(0.0, 0.0, -3.0),
+            (target - Vec3::new(0.0, 0.0, -3.0)).normalize(),
+        );
+        let (mean, se) = mean_and_stderr(&estimate(&world, ray, 256, 20_000, 80 + k as u64));
+        assert!(
+            ((mean - 1.5) / se).abs() < 3.5 && (mean / 1.5 - 1.0).abs() < 0.02,
+            "furnace toward {target}: {mean} +- {se} vs 1.5"
+        );
+    }
+}
+
 #[test]
 fn absorbing_medium_in_front_of_an_emitter() {
     let device = Device::new().unwrap();

@@ -306,3 +306,54 @@ fn sun_over_fog_filling_all_space_matches_path() {
     );
     assert!(seen > 0.01, "{seen}");
 }
+
+/// A box of smoke under a constant environment (light from every direction, through the
+/// environment's discs): the beam and conventional estimates' image means (two seeds)
+/// within 2% and 5% of `path`, and the furnace's conservative box gives the environment's
+/// radiance back in the beam estimate too (within 2%).
+#[test]
+fn constant_environment_lights_a_medium_alike_in_every_estimator() {
+    let text = |sigma_a: f32| {
+        format!(
+            "[render]\nwidth = 20\nheight = 20\nspp = 2\nmax_depth = 32\n\
+             [camera]\nfrom = [0, 0.5, -3]\nto = [0, 0, 0]\nfov = 50\n\
+             [integrator]\nvolume_photons = 150_000\nsurface_photons = 0\npath_spp = 128\n\
+             [[medium]]\nname = \"smoke\"\nsigma_a = [{sigma_a}, {sigma_a}, {sigma_a}]\n\
+             sigma_s = [1.5, 1.2, 0.9]\ng = 0.3\n\
+             bounds = {{ min = [-0.8, -0.8, -0.8], max = [0.8, 0.8, 0.8] }}\n\
+             [[light]]\ntype = \"constant\"\nradiance = [1, 1, 1]\n"
+        )
+    };
+    let mean = |t: &str, overrides: &[(&str, &str)]| {
+        let scene = parse(t, "env.toml", overrides);
+        let image = render(&scene, &RenderOptions::default()).unwrap().image;
+        let n = image.pixels.len() as f64;
+        image
+            .pixels
+            .iter()
+            .map(|p| p.x as f64 + p.z as f64)
+            .sum::<f64>()
+            / (2.0 * n)
+    };
+    let absorbing = text(0.4);
+    let reference = mean(&absorbing, &[("integrator.estimator", "path")]);
+    for (estimator, bound) in [("beam", 0.02), ("conventional", 0.05)] {
+        let m = (mean(&absorbing, &[("integrator.estimator", estimator)])
+            + mean(
+                &absorbing,
+                &[("integrator.estimator", estimator), ("render.seed", "1")],
+            ))
+            / 2.0;
+        eprintln!(
+            "environment: {estimator} {m:.5} vs path {reference:.5} ({:+.2}%)",
+            100.0 * (m / reference - 1.0)
+        );
+        assert!(
+            (m / reference - 1.0).abs() < bound,
+            "{estimator}: {m} vs {reference}"
+        );
+    }
+    let furnace = mean(&text(0.0), &[]);
+    eprintln!("environment furnace: beam {furnace:.5} vs 1");
+    assert!((furnace - 1.0).abs() < 0.02, "furnace {furnace}");
+}

@@ -325,6 +325,13 @@ beamrad_error beamrad_scene_add_point_light(beamrad_scene* scene, const float po
 beamrad_error beamrad_scene_add_distant_light(beamrad_scene* scene, const float direction[3],
                                               const float irradiance[3], float angle_deg);
 
+/* A uniform environment: `radiance` (W/(m^2 sr), >= 0) arriving from every direction, seen
+ * by rays that escape the scene and lighting it like the sky (README, Distant lights: it
+ * enters through discs about the scene). At most one per scene (a second:
+ * BEAMRAD_ERROR_INVALID_ARGUMENT). */
+beamrad_error beamrad_scene_add_constant_environment(beamrad_scene* scene,
+                                                     const float radiance[3]);
+
 /* A spot light at `position` aimed at `to`: full intensity (W/sr) inside falloff_start_deg,
  * smooth falloff to zero at cone_deg (half-angles, 0 <= falloff_start_deg <= cone_deg < 180).
  */

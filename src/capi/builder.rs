@@ -306,6 +306,7 @@ impl SceneBuilder {
             ("direction", "direction"),
             ("irradiance", "irradiance"),
             ("angle", "angle_deg"),
+            ("radiance", "radiance"),
         ];
         let mut p = skeleton();
         // After the skeleton's light: a light that emits nothing is no error of its own.
@@ -550,6 +551,10 @@ impl SceneBuilder {
                     } else {
                         t["type"] = value("directional");
                     }
+                }
+                LightDesc::Environment { radiance } => {
+                    t["type"] = value("constant");
+                    t["radiance"] = vec3(*radiance);
                 }
             }
             lights.push(t);

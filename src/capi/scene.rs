@@ -613,6 +613,33 @@ pub unsafe extern "C" fn beamrad_scene_add_distant_light(
     })
 }
 
+/// `beamrad_scene_add_constant_environment`: radiance in W/(m^2 sr) from every direction.
+///
+/// # Safety
+/// `scene` is NULL or live; `radiance` is `float[3]`.
+#[no_mangle]
+pub unsafe extern "C" fn beamrad_scene_add_constant_environment(
+    scene: *mut SceneHandle,
+    radiance: *const f32,
+) -> ErrorCode {
+    guard(|| {
+        let scene = get_handle(scene)?;
+        // SAFETY: forwarded contract.
+        let radiance = unsafe { vec3(radiance, "radiance") }?;
+        scene.edit(|b| {
+            if b.lights
+                .iter()
+                .any(|l| matches!(l, LightDesc::Environment { .. }))
+            {
+                return Err(ApiError::invalid(
+                    "the scene has an environment already: at most one (add their radiances)",
+                ));
+            }
+            Ok(b.add_light(LightDesc::Environment { radiance })?)
+        })
+    })
+}
+
 /// `beamrad_scene_add_medium`: homogeneous; `bounds_min`/`bounds_max` both NULL (unbounded:
 /// present only as the global medium) or both `float[3]`.
 ///

@@ -38,13 +38,14 @@ pub fn unsupported(scene: &Scene) -> Option<String> {
             m.name
         ));
     }
-    if scene
-        .lights
-        .iter()
-        .any(|l| matches!(l, crate::scene::LightDesc::Distant { .. }))
-    {
+    if scene.lights.iter().any(|l| {
+        matches!(
+            l,
+            crate::scene::LightDesc::Distant { .. } | crate::scene::LightDesc::Environment { .. }
+        )
+    }) {
         return Some(
-            "the scene has a distant light; the analytic estimator handles point or spot lights only (use `path` as the reference)"
+            "the scene has a distant or environment light; the analytic estimator handles point or spot lights only (use `path` as the reference)"
                 .to_string(),
         );
     }
@@ -85,7 +86,7 @@ pub fn single_scatter_radiance(world: &World, ray: &Ray) -> Rgb {
                     intensity,
                     ..
                 } => (*position, intensity.as_dvec3()),
-                Light::Area(_) | Light::Distant(_) => continue,
+                Light::Area(_) | Light::Distant(_) | Light::Environment(_) => continue,
             };
             let o = ray.origin.as_dvec3();
             let w = ray.dir.as_dvec3().normalize();

@@ -51,7 +51,7 @@ impl EquiangularSegment {
                     tb,
                 })
             }
-            Light::Distant(_) => None,
+            Light::Distant(_) | Light::Environment(_) => None,
             _ => Some(*self),
         }
     }

@@ -71,7 +71,7 @@ fn light_point(light: &Light, sampler: &mut Sampler) -> Option<(Vec3, Option<Vec
             let (q, n) = a.sample_point(sampler.next_2d());
             Some((q, Some(n)))
         }
-        Light::Distant(_) => None,
+        Light::Distant(_) | Light::Environment(_) => None,
     }
 }
 
@@ -191,6 +191,24 @@ fn equiangular_direct(
     sum
 }
 
+/// The MIS weight of the environment's light seen by a ray that escaped after `previous`
+/// sampled it, against the environment's light samples from the same point (weighted the
+/// other way in [`direct_in_medium`] and `direct_light`).
+fn escape_weight(world: &World, ray: &Ray, previous: Previous) -> f32 {
+    let Previous::Sampled { pdf, medium, .. } = previous else {
+        return 1.0;
+    };
+    let pdf_light = match world.environment.map(|l| &world.lights[l as usize]) {
+        Some(Light::Environment(e)) => e.pdf(ray.origin, ray.dir),
+        _ => 0.0,
+    };
+    match medium {
+        // No equiangular strategy toward the environment.
+        Some(v) => single_scatter_weight(1, v.pdf_distance, 0.0, pdf_light, pdf),
+        None => power_heuristic(pdf, pdf_light),
+    }
+}
+
 /// One path-traced radiance sample along the camera ray `ray` (unit direction).
 pub fn path_radiance(
     world: &World,
@@ -206,7 +224,9 @@ pub fn path_radiance(
     loop {
         c.rays += 1;
         let hit = world.intersect(&ray, f32::INFINITY);
-        let tmax = hit.map_or(f32::INFINITY, |h| h.t);
+        // A ray that escapes ends on the environment's disc, where its light comes from.
+        let escape = hit.is_none().then(|| world.escape(&ray)).flatten();
+        let tmax = hit.map_or(escape.map_or(f32::INFINITY, |e| e.0), |h| h.t);
         let segment = world
             .media
             .scattering_range(&ray, tmax)
@@ -247,7 +267,12 @@ pub fn path_radiance(
             }
             FreeFlight::Pass { weight } => {
                 beta *= weight;
-                let Some(h) = hit else { break };
+                let Some(h) = hit else {
+                    if let Some((_, le)) = escape {
+                        radiance += beta * le * escape_weight(world, &ray, previous);
+                    }
+                    break;
+                };
                 let emission = world.emission[h.shape as usize];
                 if emission.max_element() > 0.0 && ray.dir.dot(h.ng) < 0.0 {
                     let w = match (previous, world.light_of_shape[h.shape as usize]) {

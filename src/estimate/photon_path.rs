@@ -161,12 +161,21 @@ fn follow(
     loop {
         c.rays += 1;
         let hit = world.intersect(&ray, f32::INFINITY);
-        let tmax = hit.map_or(f32::INFINITY, |h| h.t);
+        // A ray that escapes ends on the environment's disc, where its light comes from.
+        let escape = hit.is_none().then(|| world.escape(&ray)).flatten();
+        let tmax = hit.map_or(escape.map_or(f32::INFINITY, |e| e.0), |h| h.t);
         if !maps.volume.is_empty() && events < max_depth {
             radiance +=
                 beta * volume.segment(world, maps, &ray, 0.0, tmax, max_depth - events, sampler, c);
         }
-        let Some(h) = hit else { break };
+        let Some(h) = hit else {
+            // The environment seen, like emission, on the camera leg only (a gather ray's is
+            // direct light, which next-event estimation counts).
+            if let (Leg::Camera, Some((t, le))) = (leg, escape) {
+                radiance += beta * world.media.transmittance(&ray, 0.0, t) * le;
+            }
+            break;
+        };
         beta *= world.media.transmittance(&ray, 0.0, h.t);
         if beta == Rgb::ZERO {
             break;

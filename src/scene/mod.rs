@@ -324,6 +324,9 @@ pub enum LightDesc {
         irradiance: Rgb,
         angle_deg: f32,
     },
+    /// A uniform environment (`type = "constant"`): `radiance` (W/m^2/sr) from every
+    /// direction, seen by rays that escape the scene.
+    Environment { radiance: Rgb },
 }
 
 /// A scene that cannot be used, with where and why.

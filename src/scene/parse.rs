@@ -232,12 +232,27 @@ fn build_scene(cx: &Context<'_>, root: &Item) -> Result<Scene> {
     }
     check_media(cx, &media, &root)?;
     let lights = each_table(&root, "light", parse_light)?;
+    let mut environments = lights
+        .iter()
+        .enumerate()
+        .filter(|(_, l)| matches!(l, LightDesc::Environment { .. }));
+    if let (Some(_), Some((second, _))) = (environments.next(), environments.next()) {
+        let span = root
+            .get("light")
+            .and_then(|f| f.item.get(second)?.get("type")?.span());
+        return Err(cx.error(
+            &format!("light.{second}.type"),
+            span,
+            "a second environment light: a scene has at most one (add their radiances)",
+        ));
+    }
 
     let emits = lights.iter().any(|l| match l {
         LightDesc::Point { intensity, .. } | LightDesc::Spot { intensity, .. } => {
             intensity.max_element() > 0.0
         }
         LightDesc::Distant { irradiance, .. } => irradiance.max_element() > 0.0,
+        LightDesc::Environment { radiance } => radiance.max_element() > 0.0,
     }) || shapes.iter().any(|s| s.emission.max_element() > 0.0);
     if !emits {
         return Err(cx.error(
@@ -1207,6 +1222,7 @@ fn parse_light(t: &Tbl<'_>) -> Result<LightDesc> {
         Spot,
         Directional,
         Sun,
+        Constant,
     }
     let ty = t.req("type")?.choice(
         "light type",
@@ -1215,8 +1231,15 @@ fn parse_light(t: &Tbl<'_>) -> Result<LightDesc> {
             ("spot", Type::Spot),
             ("directional", Type::Directional),
             ("sun", Type::Sun),
+            ("constant", Type::Constant),
         ],
     )?;
+    if ty == Type::Constant {
+        t.check_keys(&["type", "radiance"])?;
+        return Ok(LightDesc::Environment {
+            radiance: t.req("radiance")?.colour()?,
+        });
+    }
     if ty == Type::Directional || ty == Type::Sun {
         if ty == Type::Sun {
             t.check_keys(&["type", "direction", "irradiance", "angle"])?;

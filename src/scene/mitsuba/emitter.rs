@@ -12,7 +12,8 @@
 //!
 //! A `directional` emitter (both versions) is beamrad's directional light: `irradiance`
 //! (default 1) in W/m^2 on a surface facing it, along `direction` or its `to_world`'s +z; it
-//! enters the scene through a disc about the scene's bounds (README, Distant lights).
+//! enters the scene through a disc about the scene's bounds (README, Distant lights). A
+//! `constant` emitter is beamrad's constant environment (`radiance`, default 1).
 
 use glam::DVec3;
 
@@ -25,6 +26,8 @@ pub(super) struct Light<'d> {
     /// A directional light's direction of travel (then `position` means nothing and
     /// `intensity` is its irradiance).
     pub direction: Option<DVec3>,
+    /// A `constant` environment (then `intensity` is its radiance).
+    pub environment: bool,
     pub position: DVec3,
     pub intensity: DVec3,
     /// The medium Mitsuba says the light sits in.
@@ -55,6 +58,7 @@ pub(super) fn light<'d>(r: &Reader<'d>, el: &'d Element) -> Result<Light<'d>> {
         "point" => false,
         "spot" => true,
         "directional" => return directional(r, el, &p),
+        "constant" => return constant(el, &p),
         "area" => {
             return Err(p.error(
                 "an area emitter belongs inside the <shape> that emits (Mitsuba requires it too)",
@@ -65,7 +69,7 @@ pub(super) fn light<'d>(r: &Reader<'d>, el: &'d Element) -> Result<Light<'d>> {
                 "emitter type \"{other}\" is not supported (beamrad's lights are point, spot, \
                  directional and area emitters){}",
                 match other {
-                    "envmap" | "constant" | "sky" => ": no environment light",
+                    "envmap" | "sky" => ": no environment map (a `constant` environment is read)",
                     "sun" | "sunsky" => {
                         ": no sky model (a `directional` emitter, or beamrad's TOML `sun` light \
                          of a given irradiance and angular radius, lights the scene from a direction)"
@@ -138,6 +142,7 @@ pub(super) fn light<'d>(r: &Reader<'d>, el: &'d Element) -> Result<Light<'d>> {
     Ok(Light {
         spot,
         direction: None,
+        environment: false,
         position,
         intensity,
         medium,
@@ -172,12 +177,35 @@ fn directional<'d>(r: &Reader<'d>, el: &'d Element, p: &Plugin<'_, 'd>) -> Resul
     Ok(Light {
         spot: None,
         direction: Some(direction),
+        environment: false,
         position: DVec3::ZERO,
         intensity: irradiance,
         medium: None,
         el,
         intensity_el: irradiance_el,
         position_el: direction_el,
+        cone_el: el,
+    })
+}
+
+/// `<emitter type="constant">`: a uniform environment of `radiance` (default 1).
+fn constant<'d>(el: &'d Element, p: &Plugin<'_, 'd>) -> Result<Light<'d>> {
+    let (radiance, radiance_el) = p.spectrum("radiance")?.unwrap_or((DVec3::ONE, el));
+    ignore_common(p);
+    p.finish()?;
+    p.note(format!(
+        "-> constant environment, radiance {radiance} W/(m^2 sr)"
+    ));
+    Ok(Light {
+        spot: None,
+        direction: None,
+        environment: true,
+        position: DVec3::ZERO,
+        intensity: radiance,
+        medium: None,
+        el,
+        intensity_el: radiance_el,
+        position_el: el,
         cone_el: el,
     })
 }

@@ -505,7 +505,7 @@ pub(super) fn translate(doc: &Document) -> Result<Translation> {
     let mut lights: Vec<Light<'_>> = Vec::new();
     for el in &emitter_els {
         let l = emitter::light(&r, el)?;
-        if l.direction.is_some() {
+        if l.direction.is_some() || l.environment {
             lights.push(l);
             continue;
         }
@@ -531,7 +531,7 @@ pub(super) fn translate(doc: &Document) -> Result<Translation> {
     if lights.is_empty() && shapes.iter().all(|s| s.emission.is_none()) {
         return Err(r.error(
             root,
-            "no emitter: beamrad needs a point, spot, directional or area light",
+            "no emitter: beamrad needs a point, spot, directional, constant or area light",
         ));
     }
 
@@ -718,6 +718,14 @@ pub(super) fn translate(doc: &Document) -> Result<Translation> {
         let mut a = ArrayOfTables::new();
         for (i, l) in lights.iter().enumerate() {
             let mut t = Table::new();
+            if l.environment {
+                t["type"] = value("constant");
+                t["radiance"] = item3(l.intensity);
+                o.set(&format!("light.{i}"), l.el);
+                o.set(&format!("light.{i}.radiance"), l.intensity_el);
+                a.push(t);
+                continue;
+            }
             if let Some(direction) = l.direction {
                 t["type"] = value("directional");
                 t["direction"] = item3(direction);

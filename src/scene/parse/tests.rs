@@ -1295,3 +1295,41 @@ fn interiors_fill_their_shapes_and_bad_declarations_are_refused() {
         "overlap",
     );
 }
+
+#[test]
+fn distant_and_environment_lights_are_read_and_checked() {
+    let with = |light: &str| format!("{MINIMAL}[[light]]\n{light}\n");
+    let s = parse(&with(
+        "type = \"sun\"\ndirection = [0, -2, 0]\nirradiance = [1, 2, 3]",
+    ))
+    .unwrap();
+    assert!(s.lights.contains(&LightDesc::Distant {
+        direction: Vec3::new(0.0, -1.0, 0.0),
+        irradiance: Vec3::new(1.0, 2.0, 3.0),
+        angle_deg: super::SUN_ANGLE_DEG,
+    }));
+    let s = parse(&with("type = \"constant\"\nradiance = [0.5, 0.5, 0.5]")).unwrap();
+    assert!(s.lights.contains(&LightDesc::Environment {
+        radiance: Vec3::splat(0.5)
+    }));
+    expect_err(
+        &with("type = \"directional\"\ndirection = [0, 0, 0]\nirradiance = [1, 1, 1]"),
+        "light.1.direction",
+        "zero vector",
+    );
+    expect_err(
+        &with("type = \"directional\"\ndirection = [0, 1, 0]\nirradiance = [1, 1, 1]\nangle = 2"),
+        "light.1.angle",
+        "unknown key",
+    );
+    expect_err(
+        &with("type = \"sun\"\ndirection = [0, 1, 0]\nirradiance = [1, 1, 1]\nangle = 90"),
+        "light.1.angle",
+        "(0, 90)",
+    );
+    expect_err(
+        &with("type = \"constant\"\nradiance = [1, 1, 1]\n[[light]]\ntype = \"constant\"\nradiance = [1, 1, 1]"),
+        "light.2.type",
+        "at most one",
+    );
+}
