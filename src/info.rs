@@ -67,6 +67,16 @@ pub fn describe(scene: &Scene, plan: &Plan) -> String {
             LightDesc::Environment { radiance } => {
                 writeln!(s, "  constant environment radiance {radiance}")
             }
+            LightDesc::EnvironmentMap { map } => {
+                let (w, h) = map.dims();
+                writeln!(
+                    s,
+                    "  envmap   {} ({w} x {h}), scale {}, integral of radiance {}",
+                    map.file.display(),
+                    map.scale,
+                    map.integral()
+                )
+            }
         };
     }
     for (k, sh) in scene

@@ -17,7 +17,10 @@
 //! light would arrive): what the camera sees of it on the light's side of the plane, or
 //! beyond the view depth, is unlit.
 
+pub mod envmap;
+
 use std::f32::consts::PI;
+use std::sync::Arc;
 
 use crate::geometry::TriMesh;
 use crate::math::{cos, sin, sin_cos, Aabb, Frame, Ray, Rgb, Vec3};
@@ -73,13 +76,15 @@ fn disc_point(o: Vec3, axis: Vec3, radius: f32, u: (f32, f32)) -> Vec3 {
     o + Frame::from_normal(axis).to_world(Vec3::new(r * cos_phi, r * sin_phi, 0.0))
 }
 
-/// A uniform environment (`type = "constant"`): radiance `radiance` from every direction,
+/// An environment: uniform (`type = "constant"`, `radiance` from every direction) or an
+/// environment map (`type = "envmap"`, [`envmap::EnvMap`]),
 /// entering the scene through the disc perpendicular to each direction (module doc), tangent
 /// to the sphere about the world's bounds and as wide as the sphere about them that holds the
 /// camera's reach, so that a ray that escapes ends there, on the environment.
-#[derive(Clone, Copy, Debug)]
+#[derive(Clone, Debug)]
 pub struct EnvironmentLight {
     pub radiance: Rgb,
+    pub map: Option<Arc<envmap::EnvMap>>,
     centre: Vec3,
     /// The distance of every direction's disc from `centre`.
     plane: f32,
@@ -87,9 +92,10 @@ pub struct EnvironmentLight {
 }
 
 impl EnvironmentLight {
-    pub fn new(radiance: Rgb) -> EnvironmentLight {
+    pub fn new(radiance: Rgb, map: Option<Arc<envmap::EnvMap>>) -> EnvironmentLight {
         EnvironmentLight {
             radiance,
+            map,
             centre: Vec3::ZERO,
             plane: 1.0,
             radius: 1.0,
@@ -120,8 +126,20 @@ impl EnvironmentLight {
 
     /// The radiance arriving along `-w` (from direction `w`).
     #[inline]
-    pub fn le(&self, _w: Vec3) -> Rgb {
-        self.radiance
+    pub fn le(&self, w: Vec3) -> Rgb {
+        match &self.map {
+            Some(m) => m.le(w),
+            None => self.radiance,
+        }
+    }
+
+    /// A direction light arrives from and its solid-angle pdf: the map's distribution, or
+    /// uniform over the sphere.
+    fn sample_direction(&self, u: (f32, f32)) -> Option<(Vec3, f32)> {
+        match &self.map {
+            Some(m) => m.sample(u),
+            None => Some((uniform_sphere(u), 1.0 / (4.0 * PI))),
+        }
     }
 
     /// Where a ray from `p` along `w` reaches the environment: the distance to the disc of
@@ -130,19 +148,25 @@ impl EnvironmentLight {
         back_to_disc(p, -w, self.centre + w * self.plane, -w, self.radius).map(|(t, _)| t)
     }
 
-    /// The solid-angle pdf with which [`Light::sample_li`] draws `w` from `p` (uniform over
-    /// the sphere, where the disc is reached).
+    /// The solid-angle pdf with which [`Light::sample_li`] draws `w` from `p` (where the
+    /// disc is reached).
     pub fn pdf(&self, p: Vec3, w: Vec3) -> f32 {
-        if self.escape(p, w).is_some() {
-            1.0 / (4.0 * PI)
-        } else {
-            0.0
+        if self.escape(p, w).is_none() {
+            return 0.0;
+        }
+        match &self.map {
+            Some(m) => m.pdf(w),
+            None => 1.0 / (4.0 * PI),
         }
     }
 
-    /// Total power through the discs: `pi R^2 integral L dw = 4 pi^2 R^2 L`.
+    /// Total power through the discs: `pi R^2 integral L dw` (`4 pi^2 R^2 L` when uniform).
     pub fn power(&self) -> Rgb {
-        self.radiance * (4.0 * PI * PI * self.radius * self.radius)
+        let integral = match &self.map {
+            Some(m) => m.integral(),
+            None => self.radiance * (4.0 * PI),
+        };
+        integral * (PI * self.radius * self.radius)
     }
 }
 
@@ -450,7 +474,10 @@ impl Light {
                 angle_deg,
             } => Light::Distant(DistantLight::new(direction, irradiance, angle_deg)),
             LightDesc::Environment { radiance } => {
-                Light::Environment(EnvironmentLight::new(radiance))
+                Light::Environment(EnvironmentLight::new(radiance, None))
+            }
+            LightDesc::EnvironmentMap { ref map } => {
+                Light::Environment(EnvironmentLight::new(Rgb::ZERO, Some(map.clone())))
             }
         }
     }
@@ -540,9 +567,8 @@ impl Light {
                 })
             }
             Light::Environment(e) => {
-                let wi = uniform_sphere(u);
+                let (wi, pdf) = e.sample_direction(u)?;
                 let dist = e.escape(p, wi)?;
-                let pdf = 1.0 / (4.0 * PI);
                 Some(LightSample {
                     wi,
                     dist,
@@ -636,13 +662,13 @@ impl Light {
                 })
             }
             Light::Environment(e) => {
-                // A direction the light comes from (uniform), then a point of its disc:
-                // power L(w) / (pdf_dir pdf_area) = 4 pi^2 R^2 L(w).
-                let w = uniform_sphere(sampler.next_2d());
+                // A direction the light comes from, then a point of its disc: power
+                // L(w) / (pdf_dir pdf_area) = L(w) pi R^2 / pdf_dir.
+                let (w, pdf) = e.sample_direction(sampler.next_2d())?;
                 let origin = disc_point(e.centre + w * e.plane, -w, e.radius, sampler.next_2d());
                 Some(Emission {
                     ray: Ray::new(origin, -w),
-                    power: e.le(w) * (4.0 * PI * PI * e.radius * e.radius),
+                    power: e.le(w) * (PI * e.radius * e.radius / pdf),
                 })
             }
         }

@@ -78,7 +78,9 @@ impl LightsInView {
                     Some(*position)
                 }
                 // No image in the frame.
-                LightDesc::Distant { .. } | LightDesc::Environment { .. } => None,
+                LightDesc::Distant { .. }
+                | LightDesc::Environment { .. }
+                | LightDesc::EnvironmentMap { .. } => None,
             })
             .filter(|&p| scatters_at(p))
             .filter_map(|p| camera.project(p))

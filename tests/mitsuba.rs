@@ -183,7 +183,7 @@ fn every_unsupported_element_is_refused_with_its_line() {
             r#"<shape type="sphere"><bsdf type="roughdielectric"/></shape>"#,
             "\"roughdielectric\" is not supported",
         ),
-        (r#"<emitter type="envmap"/>"#, "no environment map"),
+        (r#"<emitter type="envmap"/>"#, "needs a `filename`"),
         (r#"<emitter type="sunsky"/>"#, "no sky model"),
         (
             r#"<emitter type="directional"><vector name="direction" x="0" y="0" z="0"/></emitter>"#,
@@ -1184,4 +1184,38 @@ fn constant_emitters_become_environments() {
         == LightDesc::Environment {
             radiance: beamrad::math::Vec3::new(0.5, 1.0, 2.0)
         }));
+}
+
+/// An `envmap` emitter is an environment map of its image, `scale` and `to_world` rotation.
+#[test]
+fn envmap_emitters_become_environment_maps() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut sky = beamrad::image::Image::new(8, 4);
+    for (k, p) in sky.pixels.iter_mut().enumerate() {
+        *p = beamrad::math::Vec3::splat(1.0 + k as f32);
+    }
+    sky.write(&dir.path().join("sky.exr")).unwrap();
+    let path = dir.path().join("e.xml");
+    std::fs::write(
+        &path,
+        "<scene version=\"3.0.0\"><sensor type=\"perspective\"><film type=\"hdrfilm\">\
+         <integer name=\"width\" value=\"8\"/><integer name=\"height\" value=\"6\"/></film>\
+         </sensor><emitter type=\"envmap\"><string name=\"filename\" value=\"sky.exr\"/>\
+         <float name=\"scale\" value=\"2\"/><transform name=\"to_world\"><rotate y=\"1\" \
+         angle=\"90\"/></transform></emitter></scene>",
+    )
+    .unwrap();
+    let s = read(&path, &[]).scene;
+    let LightDesc::EnvironmentMap { map } = &s.lights[0] else {
+        panic!("{:?}", s.lights[0])
+    };
+    assert_eq!(map.scale, 2.0);
+    assert_eq!(map.dims(), (8, 4));
+    // A quarter turn about y takes the map's -z (its centre column) to -x.
+    let r = map.rotation();
+    let mz = r * beamrad::math::DVec3::new(0.0, 0.0, -1.0);
+    assert!(
+        (mz - beamrad::math::DVec3::new(-1.0, 0.0, 0.0)).length() < 1e-9,
+        "{mz}"
+    );
 }

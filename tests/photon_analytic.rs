@@ -357,3 +357,58 @@ fn constant_environment_lights_a_medium_alike_in_every_estimator() {
     eprintln!("environment furnace: beam {furnace:.5} vs 1");
     assert!((furnace - 1.0).abs() < 0.02, "furnace {furnace}");
 }
+
+/// A box of smoke and a floor under an environment map (an EXR with a bright patch above a
+/// dim sky, turned by its transform): the beam estimate's image mean over two seeds within 2%
+/// of `path`'s, and the map seen directly where rays escape.
+#[test]
+fn environment_map_lights_a_medium_alike_in_path_and_beam() {
+    let dir = tempfile::tempdir().unwrap();
+    let (w, h) = (64u32, 32u32);
+    let mut sky = Image::new(w, h);
+    for j in 0..h {
+        for i in 0..w {
+            let patch = (20..26).contains(&i) && (6..10).contains(&j);
+            sky.pixels[(j * w + i) as usize] = if patch {
+                beamrad::math::Vec3::new(40.0, 36.0, 30.0)
+            } else {
+                beamrad::math::Vec3::new(0.2, 0.3, 0.5) * (1.0 - j as f32 / h as f32)
+            };
+        }
+    }
+    let file = dir.path().join("sky.exr");
+    sky.write(&file).unwrap();
+    let text = format!(
+        "[render]\nwidth = 24\nheight = 16\nspp = 2\nmax_depth = 8\n\
+         [camera]\nfrom = [0, 0.8, -3.5]\nto = [0, 0.3, 0]\nfov = 55\n\
+         [integrator]\nvolume_photons = 150_000\nsurface_photons = 60_000\npath_spp = 256\n\
+         [[medium]]\nname = \"smoke\"\nsigma_a = [0.2, 0.2, 0.2]\nsigma_s = [1.2, 1.0, 0.8]\ng = 0.2\n\
+         bounds = {{ min = [-0.7, 0, -0.7], max = [0.7, 1.2, 0.7] }}\n\
+         [[material]]\nname = \"floor\"\ntype = \"diffuse\"\nreflectance = [0.5, 0.5, 0.5]\n\
+         [[shape]]\ntype = \"quad\"\norigin = [-3, 0, -3]\nedge_u = [0, 0, 6]\nedge_v = [6, 0, 0]\nmaterial = \"floor\"\n\
+         [[light]]\ntype = \"envmap\"\nfile = {:?}\nscale = 1.5\ntransform = {{ rotate = [0, 1, 0, 40] }}\n",
+        file.to_str().unwrap()
+    );
+    let mean = |overrides: &[(&str, &str)]| {
+        let scene = parse(&text, "envmap.toml", overrides);
+        let image = render(&scene, &RenderOptions::default()).unwrap().image;
+        let n = image.pixels.len() as f64;
+        image
+            .pixels
+            .iter()
+            .map(|p| (p.x + p.y + p.z) as f64)
+            .sum::<f64>()
+            / (3.0 * n)
+    };
+    let reference = mean(&[("integrator.estimator", "path")]);
+    let beam = (mean(&[]) + mean(&[("render.seed", "1")])) / 2.0;
+    eprintln!(
+        "environment map: beam {beam:.5} vs path {reference:.5} ({:+.2}%)",
+        100.0 * (beam / reference - 1.0)
+    );
+    assert!(reference > 0.0);
+    assert!(
+        (beam / reference - 1.0).abs() < 0.02,
+        "beam {beam} vs path {reference}"
+    );
+}

@@ -556,6 +556,21 @@ impl SceneBuilder {
                     t["type"] = value("constant");
                     t["radiance"] = vec3(*radiance);
                 }
+                LightDesc::EnvironmentMap { map } => {
+                    t["type"] = value("envmap");
+                    t["file"] = value(map.file.to_string_lossy().as_ref());
+                    t["scale"] = value(f64::from(map.scale));
+                    let r = map.rotation();
+                    let mut rows = toml_edit::Array::new();
+                    for i in 0..3 {
+                        let row = r.row(i);
+                        rows.push(toml_edit::Array::from_iter([row.x, row.y, row.z, 0.0]));
+                    }
+                    rows.push(toml_edit::Array::from_iter([0.0, 0.0, 0.0, 1.0]));
+                    let mut tr = toml_edit::InlineTable::new();
+                    tr.insert("matrix", rows.into());
+                    t["transform"] = value(tr);
+                }
             }
             lights.push(t);
         }

@@ -41,7 +41,9 @@ pub fn unsupported(scene: &Scene) -> Option<String> {
     if scene.lights.iter().any(|l| {
         matches!(
             l,
-            crate::scene::LightDesc::Distant { .. } | crate::scene::LightDesc::Environment { .. }
+            crate::scene::LightDesc::Distant { .. }
+                | crate::scene::LightDesc::Environment { .. }
+                | crate::scene::LightDesc::EnvironmentMap { .. }
         )
     }) {
         return Some(

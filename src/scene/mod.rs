@@ -327,6 +327,11 @@ pub enum LightDesc {
     /// A uniform environment (`type = "constant"`): `radiance` (W/m^2/sr) from every
     /// direction, seen by rays that escape the scene.
     Environment { radiance: Rgb },
+    /// An environment map (`type = "envmap"`): the radiance of a lat-long image (times its
+    /// `scale`, turned by its rotation), read and validated.
+    EnvironmentMap {
+        map: std::sync::Arc<crate::light::envmap::EnvMap>,
+    },
 }
 
 /// A scene that cannot be used, with where and why.

@@ -231,11 +231,13 @@ fn build_scene(cx: &Context<'_>, root: &Item) -> Result<Scene> {
         ));
     }
     check_media(cx, &media, &root)?;
-    let lights = each_table(&root, "light", parse_light)?;
-    let mut environments = lights
-        .iter()
-        .enumerate()
-        .filter(|(_, l)| matches!(l, LightDesc::Environment { .. }));
+    let lights = each_table(&root, "light", |t| parse_light(t, &base_dir))?;
+    let mut environments = lights.iter().enumerate().filter(|(_, l)| {
+        matches!(
+            l,
+            LightDesc::Environment { .. } | LightDesc::EnvironmentMap { .. }
+        )
+    });
     if let (Some(_), Some((second, _))) = (environments.next(), environments.next()) {
         let span = root
             .get("light")
@@ -253,6 +255,7 @@ fn build_scene(cx: &Context<'_>, root: &Item) -> Result<Scene> {
         }
         LightDesc::Distant { irradiance, .. } => irradiance.max_element() > 0.0,
         LightDesc::Environment { radiance } => radiance.max_element() > 0.0,
+        LightDesc::EnvironmentMap { .. } => true,
     }) || shapes.iter().any(|s| s.emission.max_element() > 0.0);
     if !emits {
         return Err(cx.error(
@@ -1211,11 +1214,43 @@ fn parse_transform(t: &Tbl<'_>) -> Result<MeshTransform> {
     })
 }
 
+/// `type = "envmap"`: `file` (a lat-long EXR, HDR, PFM, PNG or JPEG image), `scale` (default
+/// 1) and `transform` (a rotation: `rotate`, or a `matrix` whose 3x3 part is orthonormal).
+fn parse_envmap(t: &Tbl<'_>, base_dir: &Path) -> Result<LightDesc> {
+    t.check_keys(&["type", "file", "scale", "transform"])?;
+    let file_field = t.req("file")?;
+    let file = base_dir.join(file_field.name()?);
+    let scale = t.opt("scale", 1.0, |f| {
+        f.f32_where(|s| s >= 0.0, "must not be negative")
+    })?;
+    let rotation = match t.get("transform") {
+        Some(f) => {
+            let m = parse_transform(&f.table()?)?.to_dmat4();
+            let r = glam::DMat3::from_mat4(m);
+            let off = (r.transpose() * r - glam::DMat3::IDENTITY)
+                .to_cols_array()
+                .iter()
+                .fold(0.0f64, |a, &b| a.max(b.abs()));
+            if off > 1e-5 || r.determinant() < 0.0 || m.w_axis.truncate() != glam::DVec3::ZERO {
+                return Err(f.error(
+                    "an environment map's transform must be a rotation (no scale, mirror, shear or translation)",
+                ));
+            }
+            r
+        }
+        None => glam::DMat3::IDENTITY,
+    };
+    let image = crate::image::Image::read(&file).map_err(|e| file_field.error(e.to_string()))?;
+    let map = crate::light::envmap::EnvMap::new(file.clone(), &image, scale, rotation)
+        .map_err(|reason| file_field.error(format!("`{}`: {reason}", file.display())))?;
+    Ok(LightDesc::EnvironmentMap { map: Arc::new(map) })
+}
+
 /// The angular radius of the sun's disc seen from the earth, in degrees (the `sun` light's
 /// default `angle`).
 pub const SUN_ANGLE_DEG: f32 = 0.2666;
 
-fn parse_light(t: &Tbl<'_>) -> Result<LightDesc> {
+fn parse_light(t: &Tbl<'_>, base_dir: &Path) -> Result<LightDesc> {
     #[derive(Clone, Copy, PartialEq)]
     enum Type {
         Point,
@@ -1223,6 +1258,7 @@ fn parse_light(t: &Tbl<'_>) -> Result<LightDesc> {
         Directional,
         Sun,
         Constant,
+        Envmap,
     }
     let ty = t.req("type")?.choice(
         "light type",
@@ -1232,8 +1268,12 @@ fn parse_light(t: &Tbl<'_>) -> Result<LightDesc> {
             ("directional", Type::Directional),
             ("sun", Type::Sun),
             ("constant", Type::Constant),
+            ("envmap", Type::Envmap),
         ],
     )?;
+    if ty == Type::Envmap {
+        return parse_envmap(t, base_dir);
+    }
     if ty == Type::Constant {
         t.check_keys(&["type", "radiance"])?;
         return Ok(LightDesc::Environment {

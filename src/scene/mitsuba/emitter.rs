@@ -28,6 +28,8 @@ pub(super) struct Light<'d> {
     pub direction: Option<DVec3>,
     /// A `constant` environment (then `intensity` is its radiance).
     pub environment: bool,
+    /// An `envmap`: its `filename` (as written) and element, `scale` and rotation.
+    pub envmap: Option<Envmap<'d>>,
     pub position: DVec3,
     pub intensity: DVec3,
     /// The medium Mitsuba says the light sits in.
@@ -36,6 +38,13 @@ pub(super) struct Light<'d> {
     pub intensity_el: &'d Element,
     pub position_el: &'d Element,
     pub cone_el: &'d Element,
+}
+
+pub(super) struct Envmap<'d> {
+    pub file: &'d str,
+    pub file_el: &'d Element,
+    pub scale: f64,
+    pub to_world: Option<glam::DMat4>,
 }
 
 pub(super) struct Spot {
@@ -59,6 +68,7 @@ pub(super) fn light<'d>(r: &Reader<'d>, el: &'d Element) -> Result<Light<'d>> {
         "spot" => true,
         "directional" => return directional(r, el, &p),
         "constant" => return constant(el, &p),
+        "envmap" => return envmap(el, &p),
         "area" => {
             return Err(p.error(
                 "an area emitter belongs inside the <shape> that emits (Mitsuba requires it too)",
@@ -69,7 +79,7 @@ pub(super) fn light<'d>(r: &Reader<'d>, el: &'d Element) -> Result<Light<'d>> {
                 "emitter type \"{other}\" is not supported (beamrad's lights are point, spot, \
                  directional and area emitters){}",
                 match other {
-                    "envmap" | "sky" => ": no environment map (a `constant` environment is read)",
+                    "sky" => ": no sky model (a `constant` or `envmap` environment is read)",
                     "sun" | "sunsky" => {
                         ": no sky model (a `directional` emitter, or beamrad's TOML `sun` light \
                          of a given irradiance and angular radius, lights the scene from a direction)"
@@ -143,6 +153,7 @@ pub(super) fn light<'d>(r: &Reader<'d>, el: &'d Element) -> Result<Light<'d>> {
         spot,
         direction: None,
         environment: false,
+        envmap: None,
         position,
         intensity,
         medium,
@@ -178,6 +189,7 @@ fn directional<'d>(r: &Reader<'d>, el: &'d Element, p: &Plugin<'_, 'd>) -> Resul
         spot: None,
         direction: Some(direction),
         environment: false,
+        envmap: None,
         position: DVec3::ZERO,
         intensity: irradiance,
         medium: None,
@@ -200,11 +212,55 @@ fn constant<'d>(el: &'d Element, p: &Plugin<'_, 'd>) -> Result<Light<'d>> {
         spot: None,
         direction: None,
         environment: true,
+        envmap: None,
         position: DVec3::ZERO,
         intensity: radiance,
         medium: None,
         el,
         intensity_el: radiance_el,
+        position_el: el,
+        cone_el: el,
+    })
+}
+
+/// `<emitter type="envmap">`: a lat-long image `filename`, `scale` (default 1), `to_world` (a
+/// rotation). beamrad maps directions to the image as Mitsuba 3 does (y up).
+fn envmap<'d>(el: &'d Element, p: &Plugin<'_, 'd>) -> Result<Light<'d>> {
+    let (file, file_el) = p
+        .string("filename")?
+        .ok_or_else(|| p.error("an envmap needs a `filename`"))?;
+    let scale = p.float_or("scale", 1.0)?;
+    let to_world = p.transform("to_world")?.map(|(t, _)| t.matrix);
+    if el.dialect == super::document::Dialect::V06 {
+        p.warn("Mitsuba 0.6's envmap: its image is read with Mitsuba 3's orientation (y up, -z at the image's centre column)");
+    }
+    p.ignore(
+        &[
+            "filter_type",
+            "mis_compensation",
+            "gamma",
+            "cache",
+            "sampling_weight",
+        ],
+        "bilinear lookup",
+    );
+    p.finish()?;
+    p.note(format!("-> envmap {file}, scale {scale}"));
+    Ok(Light {
+        spot: None,
+        direction: None,
+        environment: false,
+        envmap: Some(Envmap {
+            file,
+            file_el,
+            scale,
+            to_world,
+        }),
+        position: DVec3::ZERO,
+        intensity: DVec3::ONE,
+        medium: None,
+        el,
+        intensity_el: el,
         position_el: el,
         cone_el: el,
     })

@@ -505,7 +505,7 @@ pub(super) fn translate(doc: &Document) -> Result<Translation> {
     let mut lights: Vec<Light<'_>> = Vec::new();
     for el in &emitter_els {
         let l = emitter::light(&r, el)?;
-        if l.direction.is_some() || l.environment {
+        if l.direction.is_some() || l.environment || l.envmap.is_some() {
             lights.push(l);
             continue;
         }
@@ -531,7 +531,7 @@ pub(super) fn translate(doc: &Document) -> Result<Translation> {
     if lights.is_empty() && shapes.iter().all(|s| s.emission.is_none()) {
         return Err(r.error(
             root,
-            "no emitter: beamrad needs a point, spot, directional, constant or area light",
+            "no emitter: beamrad needs a point, spot, directional, constant, envmap or area light",
         ));
     }
 
@@ -718,6 +718,21 @@ pub(super) fn translate(doc: &Document) -> Result<Translation> {
         let mut a = ArrayOfTables::new();
         for (i, l) in lights.iter().enumerate() {
             let mut t = Table::new();
+            if let Some(e) = &l.envmap {
+                t["type"] = value("envmap");
+                t["file"] = value(doc.resolve(e.file));
+                t["scale"] = value(e.scale);
+                if let Some(m) = e.to_world {
+                    let mut tr = InlineTable::new();
+                    tr.insert("matrix", matrix_rows(&m));
+                    t["transform"] = value(tr);
+                }
+                o.set(&format!("light.{i}"), l.el);
+                o.set(&format!("light.{i}.file"), e.file_el);
+                o.set(&format!("light.{i}.transform"), l.el);
+                a.push(t);
+                continue;
+            }
             if l.environment {
                 t["type"] = value("constant");
                 t["radiance"] = item3(l.intensity);

@@ -1332,4 +1332,19 @@ fn distant_and_environment_lights_are_read_and_checked() {
         "light.2.type",
         "at most one",
     );
+    expect_err(
+        &with("type = \"envmap\"\nfile = \"no-such-sky.exr\""),
+        "light.1.file",
+        "no-such-sky.exr",
+    );
+    expect_err(
+        &with("type = \"envmap\"\nfile = \"sky.exr\"\ntransform = { scale = 2 }"),
+        "light.1.transform",
+        "must be a rotation",
+    );
+    expect_err(
+        &with("type = \"envmap\"\nfile = \"sky.exr\"\nscale = -1"),
+        "light.1.scale",
+        "negative",
+    );
 }
