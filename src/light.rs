@@ -69,6 +69,28 @@ fn back_to_disc(p: Vec3, w: Vec3, o: Vec3, axis: Vec3, radius: f32) -> Option<(f
     ((q - o).length_squared() <= radius * radius).then_some((t, q))
 }
 
+/// The sphere about `world` that light at infinity enters through: its centre and radius, a
+/// hair beyond the box's half-diagonal (no shape touches a disc tangent to it).
+fn entry_sphere(world: &Aabb) -> (glam::DVec3, f64) {
+    let (lo, hi) = (world.min.as_dvec3(), world.max.as_dvec3());
+    (
+        0.5 * (lo + hi),
+        (0.5 * (hi - lo).length() * (1.0 + 1e-4)).max(1e-6),
+    )
+}
+
+/// The eight corners of `b` (none for an empty box).
+fn corners(b: &Aabb) -> impl Iterator<Item = glam::DVec3> + '_ {
+    let n = if b.min.cmple(b.max).all() { 8 } else { 0 };
+    (0..n).map(move |c| {
+        glam::DVec3::new(
+            if c & 1 == 0 { b.min.x } else { b.max.x } as f64,
+            if c & 2 == 0 { b.min.y } else { b.max.y } as f64,
+            if c & 4 == 0 { b.min.z } else { b.max.z } as f64,
+        )
+    })
+}
+
 /// A uniform point of the disc of centre `o`, normal `axis` and `radius`, from `u`.
 fn disc_point(o: Vec3, axis: Vec3, radius: f32, u: (f32, f32)) -> Vec3 {
     let r = radius * u.0.sqrt();
@@ -105,20 +127,10 @@ impl EnvironmentLight {
     /// Discs tangent to the sphere about `world`, wide enough for the sphere about it that
     /// holds `reach` too.
     pub fn fit(&mut self, world: &Aabb, reach: &Aabb) {
-        let (lo, hi) = (world.min.as_dvec3(), world.max.as_dvec3());
-        let centre = 0.5 * (lo + hi);
-        let plane = (0.5 * (hi - lo).length() * (1.0 + 1e-4)).max(1e-6);
-        let mut radius = plane;
-        if reach.min.cmple(reach.max).all() {
-            for c in 0..8 {
-                let corner = glam::DVec3::new(
-                    if c & 1 == 0 { reach.min.x } else { reach.max.x } as f64,
-                    if c & 2 == 0 { reach.min.y } else { reach.max.y } as f64,
-                    if c & 4 == 0 { reach.min.z } else { reach.max.z } as f64,
-                );
-                radius = radius.max((corner - centre).length() * (1.0 + 1e-4));
-            }
-        }
+        let (centre, plane) = entry_sphere(world);
+        let radius = corners(reach)
+            .map(|c| (c - centre).length() * (1.0 + 1e-4))
+            .fold(plane, f64::max);
         self.centre = centre.as_vec3();
         self.plane = plane as f32;
         self.radius = radius as f32;
@@ -219,22 +231,12 @@ impl DistantLight {
     /// shape reaches the disc's plane) on the light's side, wide enough to cover that sphere
     /// and every corner of `reach` (where the camera sees into a medium filling all space).
     pub fn fit(&mut self, world: &Aabb, reach: &Aabb) {
-        let (lo, hi) = (world.min.as_dvec3(), world.max.as_dvec3());
-        let centre = 0.5 * (lo + hi);
-        // A hair beyond the box's half-diagonal.
-        let sphere = (0.5 * (hi - lo).length() * (1.0 + 1e-4)).max(1e-6);
+        let (centre, sphere) = entry_sphere(world);
         let axis = self.dir.as_dvec3();
-        let mut radius = sphere;
-        if reach.min.cmple(reach.max).all() {
-            for c in 0..8 {
-                let corner = glam::DVec3::new(
-                    if c & 1 == 0 { reach.min.x } else { reach.max.x } as f64,
-                    if c & 2 == 0 { reach.min.y } else { reach.max.y } as f64,
-                    if c & 4 == 0 { reach.min.z } else { reach.max.z } as f64,
-                ) - centre;
-                radius = radius.max((corner - axis * corner.dot(axis)).length() * (1.0 + 1e-4));
-            }
-        }
+        let radius = corners(reach)
+            .map(|c| c - centre)
+            .map(|c| (c - axis * c.dot(axis)).length() * (1.0 + 1e-4))
+            .fold(sphere, f64::max);
         self.disc_centre = (centre - axis * sphere).as_vec3();
         self.radius = radius as f32;
     }

@@ -81,28 +81,44 @@ fn mean(image: &Image) -> f64 {
         / (3 * image.pixels.len()) as f64
 }
 
+/// The scene at `path` is refused at `key` with `reason`, naming its file.
+#[track_caller]
+fn refused(path: &Path, key: &str, reason: &str) {
+    let e = load(path, &[]).unwrap_err();
+    let text = e.to_string();
+    assert_eq!(e.key, key, "{text}");
+    let name = path.file_name().unwrap().to_str().unwrap();
+    assert!(text.contains(reason) && text.contains(name), "{text}");
+}
+
 /// The smoke cube of `scenes/smoke-cube.toml` with `medium` as its medium table, small.
 fn cube_scene(dir: &Path, name: &str, medium: &str) -> PathBuf {
+    let medium = format!("sigma_a = [0.1, 0.2, 0.3]\nsigma_s = [0.9, 0.8, 0.7]\n{medium}");
+    spot_scene(dir, name, &medium, [16, 16, 3, 36, 30_000, 24])
+}
+
+/// The smoke cube's camera and spot light with a medium `smoke` of `g = 0.2` and the keys
+/// `medium`; `[width, height, seed, fov, volume_photons, path_spp]`.
+fn spot_scene(dir: &Path, name: &str, medium: &str, settings: [u32; 6]) -> PathBuf {
+    let [width, height, seed, fov, photons, path_spp] = settings;
     let text = format!(
         r#"
 [render]
-width = 16
-height = 16
+width = {width}
+height = {height}
 spp = 2
-seed = 3
+seed = {seed}
 [camera]
 from = [0, 0, -2.5]
 to = [0, 0, 0]
-fov = 36
+fov = {fov}
 [integrator]
-volume_photons = 30_000
+volume_photons = {photons}
 surface_photons = 0
-path_spp = 24
+path_spp = {path_spp}
 step = 0.02
 [[medium]]
 name = "smoke"
-sigma_a = [0.1, 0.2, 0.3]
-sigma_s = [0.9, 0.8, 0.7]
 g = 0.2
 {medium}
 [[light]]
@@ -404,14 +420,7 @@ bounds = { min = [0, 0, 0], max = [1, 1, 1] }"#,
         ),
     ];
     for (i, (medium, key, reason)) in cases.iter().enumerate() {
-        let path = cube_scene(d, &format!("bad{i}.toml"), medium);
-        let e = load(&path, &[]).unwrap_err();
-        let text = e.to_string();
-        assert_eq!(e.key, *key, "{text}");
-        assert!(
-            text.contains(reason) && text.contains(&format!("bad{i}.toml")),
-            "{text}"
-        );
+        refused(&cube_scene(d, &format!("bad{i}.toml"), medium), key, reason);
     }
 }
 
@@ -470,41 +479,10 @@ fn grid_renders_do_not_depend_on_the_thread_count() {
     }
 }
 
-/// A scene of the smoke cube's camera and spot light with the medium table `medium` (which
-/// gives its own coefficients).
+/// The smoke cube's camera and light, 24 x 24, with the medium keys `medium` (which give
+/// their own coefficients).
 fn albedo_scene(dir: &Path, name: &str, medium: &str, photons: u32) -> PathBuf {
-    let text = format!(
-        r#"
-[render]
-width = 24
-height = 24
-spp = 2
-seed = 5
-[camera]
-from = [0, 0, -2.5]
-to = [0, 0, 0]
-fov = 40
-[integrator]
-volume_photons = {photons}
-surface_photons = 0
-path_spp = 64
-step = 0.02
-[[medium]]
-name = "smoke"
-g = 0.2
-{medium}
-[[light]]
-type = "spot"
-position = [0, 0.9, -0.3]
-to = [0, 0, 0]
-intensity = [2, 2, 2]
-cone = 50
-falloff_start = 40
-"#
-    );
-    let path = dir.join(name);
-    std::fs::write(&path, text).unwrap();
-    path
+    spot_scene(dir, name, medium, [24, 24, 5, 40, photons, 64])
 }
 
 fn channel_means(image: &Image) -> [f64; 3] {
@@ -722,13 +700,10 @@ fn bad_albedos_are_refused_with_file_key_and_reason() {
         ),
     ];
     for (i, (medium, key, reason)) in cases.iter().enumerate() {
-        let path = albedo_scene(d, &format!("bad{i}.toml"), medium, 1000);
-        let e = load(&path, &[]).unwrap_err();
-        let text = e.to_string();
-        assert_eq!(e.key, *key, "{text}");
-        assert!(
-            text.contains(reason) && text.contains(&format!("bad{i}.toml")),
-            "{text}"
+        refused(
+            &albedo_scene(d, &format!("bad{i}.toml"), medium, 1000),
+            key,
+            reason,
         );
     }
 }

@@ -775,6 +775,18 @@ pub unsafe extern "C" fn beamrad_scene_add_grid_medium_file(
     })
 }
 
+/// A dense grid's box from the arguments `box_min`, `box_max`: finite, `min < max`.
+fn check_grid_box(key: &str, lo: Vec3, hi: Vec3) -> ApiResult<()> {
+    if !(lo.is_finite() && hi.is_finite() && lo.cmplt(hi).all()) {
+        return Err(scene_error(
+            key.to_string(),
+            format!("the box {lo} to {hi} needs min < max on every axis (arguments `box_min`, `box_max`)"),
+        )
+        .into());
+    }
+    Ok(())
+}
+
 /// `beamrad_scene_add_grid_medium`: a heterogeneous medium from the caller's dense array of
 /// `nx * ny * nz` densities (`density[(z * ny + y) * nx + x]`, copied; sparse storage keeps only
 /// the non-zero bricks) filling the box `box_min`..`box_max`, voxel centres at
@@ -814,17 +826,16 @@ pub unsafe extern "C" fn beamrad_scene_add_grid_medium(
         let interpolation = interpolation(interpolation_mode)?;
         scene.edit(|b| {
             let key = format!("medium.{}.density", b.media.len());
-            if !(lo.is_finite() && hi.is_finite() && lo.cmplt(hi).all()) {
-                return Err(scene_error(
-                    key,
-                    format!("the box {lo} to {hi} needs min < max on every axis (arguments `box_min`, `box_max`)"),
-                )
-                .into());
-            }
+            check_grid_box(&key, lo, hi)?;
             let dims = [nx, ny, nz];
             let grid = DensityGrid::from_dense(dims, values)
                 .and_then(|grid| {
-                    GridMedium::new(grid, interpolation, box_transform(dims, lo, hi), String::new())
+                    GridMedium::new(
+                        grid,
+                        interpolation,
+                        box_transform(dims, lo, hi),
+                        String::new(),
+                    )
                 })
                 .map_err(|r| scene_error(key, format!("{r} (argument `density`)")))?;
             // SAFETY: forwarded contract.
@@ -888,13 +899,7 @@ pub unsafe extern "C" fn beamrad_scene_set_medium_albedo_grid(
             if m.albedo.is_some() {
                 return Err(scene_error(key, format!("medium \"{name}\" has an albedo grid already")).into());
             }
-            if !(lo.is_finite() && hi.is_finite() && lo.cmplt(hi).all()) {
-                return Err(scene_error(
-                    key,
-                    format!("the box {lo} to {hi} needs min < max on every axis (arguments `box_min`, `box_max`)"),
-                )
-                .into());
-            }
+            check_grid_box(&key, lo, hi)?;
             let dims = [nx, ny, nz];
             let to_world = box_transform(dims, lo, hi);
             let channels = (0..3)
