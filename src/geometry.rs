@@ -13,6 +13,10 @@ pub struct TriMesh {
     pub indices: Vec<[u32; 3]>,
     /// Centre of the sphere this mesh approximates: shading normal = normalize(p - centre).
     pub sphere_center: Option<Vec3>,
+    /// Per-vertex shading normals (a mesh file's), or empty: the faces' normals.
+    pub normals: Vec<Vec3>,
+    /// Per-vertex texture coordinates, or empty (a sphere's are computed at the hit).
+    pub uvs: Vec<[f32; 2]>,
 }
 
 /// Longitude and latitude segments of a tessellated sphere: the chord error at r = 1 is
@@ -35,15 +39,24 @@ impl TriMesh {
                 ],
                 indices: vec![[0, 1, 2], [0, 2, 3]],
                 sphere_center: None,
+                normals: Vec::new(),
+                // `(a, b)` of `origin + a edge_u + b edge_v`, as Mitsuba's rectangle.
+                uvs: vec![[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]],
             },
             Geometry::Box { min, max } => box_mesh(*min, *max),
             Geometry::Sphere { center, radius } => sphere_mesh(*center, *radius),
             Geometry::Mesh {
-                positions, indices, ..
+                positions,
+                indices,
+                normals,
+                uvs,
+                ..
             } => TriMesh {
                 positions: positions.clone(),
                 indices: indices.clone(),
                 sphere_center: None,
+                normals: normals.clone(),
+                uvs: uvs.clone(),
             },
         }
     }
@@ -109,6 +122,8 @@ fn box_mesh(min: Vec3, max: Vec3) -> TriMesh {
         positions,
         indices,
         sphere_center: None,
+        normals: Vec::new(),
+        uvs: Vec::new(),
     }
 }
 
@@ -141,6 +156,8 @@ fn sphere_mesh(center: Vec3, radius: f32) -> TriMesh {
         positions,
         indices,
         sphere_center: Some(center),
+        normals: Vec::new(),
+        uvs: Vec::new(),
     }
 }
 

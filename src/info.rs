@@ -149,12 +149,11 @@ pub fn describe(scene: &Scene, plan: &Plan) -> String {
         let mat = match sh.material.map(|m| &scene.materials[m]) {
             None => "black".to_string(),
             Some(m) => match m.kind {
-                MaterialKind::Diffuse { .. } => format!("{} (diffuse)", m.name),
-                MaterialKind::Mirror { .. } => format!("{} (mirror)", m.name),
                 MaterialKind::Dielectric { ior } => format!("{} (dielectric, ior {ior})", m.name),
                 MaterialKind::ThinDielectric { ior } => {
                     format!("{} (thin dielectric, ior {ior})", m.name)
                 }
+                ref kind => format!("{} ({})", m.name, kind.type_name()),
             },
         };
         let _ = writeln!(s, "  {k:<3} {kind}, material {mat}");

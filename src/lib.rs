@@ -32,4 +32,5 @@ pub mod sampler;
 pub mod scene;
 pub mod stats;
 pub mod sweep;
+pub mod texture;
 pub mod world;

@@ -1,4 +1,12 @@
-//! Surface scattering: diffuse (Lambert), mirror, smooth dielectric and thin dielectric.
+//! Surface scattering: diffuse (Lambert), mirror, smooth dielectric and thin dielectric,
+//! conductors (smooth and microfacet), rough dielectrics and Mitsuba's plastics (the
+//! microfacet models are in [`microfacet`]).
+//!
+//! How the estimators treat a surface follows from three questions this module answers:
+//! [`Bsdf::is_specular`] (every lobe a delta: followed, never lit by next-event estimation),
+//! [`Bsdf::is_diffuse`] (a diffuse part: photons are stored there and the photon-map
+//! estimators read them with that part, [`Bsdf::split`]) and otherwise glossy (lit by
+//! next-event estimation and continued by sampling, as final gathering would).
 //!
 //! Directions point away from the surface: `wo` towards where the light goes (the camera side
 //! for a camera path), `wi` towards where it comes from. `n` is the unit shading normal; for
@@ -8,7 +16,14 @@
 use std::f32::consts::{FRAC_1_PI, PI};
 
 use crate::math::{cos, sin, Frame, Rgb, Vec3};
-use crate::scene::MaterialKind;
+use crate::scene::{MaterialKind, MicrofacetKind, Roughness};
+
+pub mod microfacet;
+
+use microfacet::{
+    fresnel_conductor, Distribution, LobeSample, Microfacet, Plastic, RoughConductor,
+    RoughDielectric,
+};
 
 /// The scattering function of a surface.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -25,6 +40,24 @@ pub enum Bsdf {
     /// with the slab's total reflectance [`thin_slab_reflectance`] and passes straight through
     /// with the rest, leaving into the medium it came from (no refraction, no `1/eta^2`).
     ThinDielectric { ior: f32 },
+    /// A smooth metal: mirror reflection weighted by the conductor Fresnel reflectance of
+    /// `eta + i k` ([`fresnel_conductor`]; `eta = k = 0` reflects everything) times
+    /// `specular_reflectance`.
+    Conductor {
+        eta: Rgb,
+        k: Rgb,
+        specular_reflectance: Rgb,
+    },
+    /// A rough metal (Walter et al. 2007, eq. 20), two-sided.
+    RoughConductor(RoughConductor),
+    /// Frosted glass (Walter et al. 2007, eqs. 20-21), `n`'s side the outside.
+    RoughDielectric(RoughDielectric),
+    /// Mitsuba's plastic or roughplastic (a coating over a diffuse base), two-sided.
+    Plastic(Plastic),
+    /// A plastic's diffuse base alone (what the photon maps are read with, [`Bsdf::split`]).
+    PlasticBase(Plastic),
+    /// A plastic's coating alone (what a camera path continues by, [`Bsdf::split`]).
+    PlasticCoating(Plastic),
 }
 
 /// A sampled incident direction; `weight = f cos / pdf` (for specular lobes the delta
@@ -70,47 +103,219 @@ pub fn thin_slab_reflectance(r: f32) -> f32 {
 }
 
 impl Bsdf {
+    /// The scattering function of a material, textured colours at their mean (see
+    /// [`textured`](Self::textured)). A rough plastic integrates its coating's tables here:
+    /// build it once per material.
     pub fn from_kind(kind: Option<&MaterialKind>) -> Bsdf {
+        let Some(kind) = kind else {
+            return Bsdf::Black;
+        };
+        let microfacet = |r: &Roughness| {
+            let d = match r.distribution {
+                MicrofacetKind::Ggx => Distribution::Ggx,
+                MicrofacetKind::Beckmann => Distribution::Beckmann,
+            };
+            Microfacet::new(d, r.alpha_u, r.alpha_v)
+        };
         match kind {
-            None => Bsdf::Black,
-            Some(MaterialKind::Diffuse { reflectance }) => Bsdf::Diffuse {
-                reflectance: *reflectance,
+            MaterialKind::Diffuse { reflectance } => Bsdf::Diffuse {
+                reflectance: reflectance.mean(),
             },
-            Some(MaterialKind::Mirror { reflectance }) => Bsdf::Mirror {
-                reflectance: *reflectance,
+            MaterialKind::Mirror { reflectance } => Bsdf::Mirror {
+                reflectance: reflectance.mean(),
             },
-            Some(MaterialKind::Dielectric { ior }) => Bsdf::Dielectric { ior: *ior },
-            Some(MaterialKind::ThinDielectric { ior }) => Bsdf::ThinDielectric { ior: *ior },
+            MaterialKind::Dielectric { ior } => Bsdf::Dielectric { ior: *ior },
+            MaterialKind::ThinDielectric { ior } => Bsdf::ThinDielectric { ior: *ior },
+            MaterialKind::Conductor {
+                eta,
+                k,
+                specular_reflectance,
+                roughness,
+            } => match roughness {
+                None => Bsdf::Conductor {
+                    eta: *eta,
+                    k: *k,
+                    specular_reflectance: specular_reflectance.mean(),
+                },
+                Some(r) => Bsdf::RoughConductor(RoughConductor {
+                    microfacet: microfacet(r),
+                    eta: *eta,
+                    k: *k,
+                    specular_reflectance: specular_reflectance.mean(),
+                }),
+            },
+            MaterialKind::RoughDielectric { ior, roughness } => {
+                Bsdf::RoughDielectric(RoughDielectric {
+                    microfacet: microfacet(roughness),
+                    ior: *ior,
+                })
+            }
+            MaterialKind::Plastic {
+                ior,
+                reflectance,
+                specular_reflectance,
+                roughness,
+            } => Bsdf::Plastic(Plastic::new(
+                roughness.as_ref().map(microfacet),
+                *ior,
+                reflectance.mean(),
+                *specular_reflectance,
+                false,
+            )),
         }
     }
 
-    /// True for purely specular surfaces (followed, never shaded by density estimation).
+    /// This material's scattering function (`self`, from [`from_kind`](Self::from_kind)
+    /// of `kind`) with its textured colours looked up at `uv`.
+    pub fn textured(&self, kind: &MaterialKind, uv: [f32; 2]) -> Bsdf {
+        match (*self, kind) {
+            (Bsdf::Diffuse { .. }, MaterialKind::Diffuse { reflectance }) => Bsdf::Diffuse {
+                reflectance: reflectance.eval(uv),
+            },
+            (Bsdf::Mirror { .. }, MaterialKind::Mirror { reflectance }) => Bsdf::Mirror {
+                reflectance: reflectance.eval(uv),
+            },
+            (
+                Bsdf::Conductor { eta, k, .. },
+                MaterialKind::Conductor {
+                    specular_reflectance,
+                    ..
+                },
+            ) => Bsdf::Conductor {
+                eta,
+                k,
+                specular_reflectance: specular_reflectance.eval(uv),
+            },
+            (
+                Bsdf::RoughConductor(c),
+                MaterialKind::Conductor {
+                    specular_reflectance,
+                    ..
+                },
+            ) => Bsdf::RoughConductor(RoughConductor {
+                specular_reflectance: specular_reflectance.eval(uv),
+                ..c
+            }),
+            (Bsdf::Plastic(p), MaterialKind::Plastic { reflectance, .. }) => {
+                Bsdf::Plastic(p.with_diffuse_reflectance(reflectance.eval(uv)))
+            }
+            (b, _) => b,
+        }
+    }
+
+    /// True for purely specular surfaces (every lobe a delta: followed, never shaded by
+    /// density estimation or lit by next-event estimation).
     pub fn is_specular(&self) -> bool {
+        match self {
+            Bsdf::Mirror { .. }
+            | Bsdf::Dielectric { .. }
+            | Bsdf::ThinDielectric { .. }
+            | Bsdf::Conductor { .. } => true,
+            Bsdf::PlasticCoating(p) => p.coating().is_none(),
+            _ => false,
+        }
+    }
+
+    /// True for surfaces with a diffuse part, where photons are stored and the photon-map
+    /// estimators read them (with [`split`](Self::split)'s base).
+    pub fn is_diffuse(&self) -> bool {
         matches!(
             self,
-            Bsdf::Mirror { .. } | Bsdf::Dielectric { .. } | Bsdf::ThinDielectric { .. }
+            Bsdf::Diffuse { .. } | Bsdf::Plastic(_) | Bsdf::PlasticBase(_)
         )
     }
 
-    /// True for surfaces that store photons and take next-event estimation.
-    pub fn is_diffuse(&self) -> bool {
-        matches!(self, Bsdf::Diffuse { .. })
+    /// The surface as the photon-map estimators shade it: the diffuse part they read the
+    /// photon map with, and the rest, which camera paths continue by sampling. A diffuse
+    /// surface is all base; a plastic is its base and its coating; every other surface is
+    /// all rest; black is neither.
+    pub fn split(&self) -> (Option<Bsdf>, Option<Bsdf>) {
+        match *self {
+            Bsdf::Black => (None, None),
+            Bsdf::Diffuse { .. } | Bsdf::PlasticBase(_) => (Some(*self), None),
+            Bsdf::Plastic(p) => (Some(Bsdf::PlasticBase(p)), Some(Bsdf::PlasticCoating(p))),
+            b => (None, Some(b)),
+        }
     }
 
-    /// `f(wo, wi)` for the non-delta part (diffuse only): `R/pi` when both are on one side.
+    /// `n` turned to `wo`'s side: the two-sided surfaces' frame.
+    fn facing(wo: Vec3, n: Vec3) -> Vec3 {
+        if wo.dot(n) < 0.0 {
+            -n
+        } else {
+            n
+        }
+    }
+
+    /// `f(wo, wi)` for the non-delta part, in 1/sr: `R/pi` for diffuse when both are on one
+    /// side, the microfacet models' values, and 0 for delta lobes.
     pub fn eval(&self, wo: Vec3, wi: Vec3, n: Vec3) -> Rgb {
+        self.eval_in(wo, wi, n, Transport::Radiance)
+    }
+
+    /// [`eval`](Self::eval) for a path carrying `mode` (only a rough dielectric's
+    /// transmission differs).
+    pub fn eval_in(&self, wo: Vec3, wi: Vec3, n: Vec3, mode: Transport) -> Rgb {
+        let local = |n: Vec3| {
+            let f = Frame::from_normal(n);
+            (f.to_local(wo), f.to_local(wi))
+        };
         match self {
             Bsdf::Diffuse { reflectance } if wo.dot(n) * wi.dot(n) > 0.0 => {
                 *reflectance * FRAC_1_PI
+            }
+            Bsdf::RoughConductor(c) => {
+                let (o, i) = local(Bsdf::facing(wo, n));
+                c.eval(o, i)
+            }
+            Bsdf::RoughDielectric(d) => {
+                let (o, i) = local(n);
+                d.eval(o, i, mode)
+            }
+            Bsdf::Plastic(p) => {
+                let (o, i) = local(Bsdf::facing(wo, n));
+                p.eval(o, i)
+            }
+            Bsdf::PlasticBase(p) => {
+                let (o, i) = local(Bsdf::facing(wo, n));
+                p.eval_base(o, i)
+            }
+            Bsdf::PlasticCoating(p) => {
+                let (o, i) = local(Bsdf::facing(wo, n));
+                p.eval_coating(o, i)
             }
             _ => Rgb::ZERO,
         }
     }
 
-    /// Solid-angle pdf of [`sample`](Self::sample) for `wi` (cosine-weighted, diffuse only).
+    /// Solid-angle pdf of [`sample`](Self::sample) for `wi` (its non-delta part).
     pub fn pdf(&self, wo: Vec3, wi: Vec3, n: Vec3) -> f32 {
+        let local = |n: Vec3| {
+            let f = Frame::from_normal(n);
+            (f.to_local(wo), f.to_local(wi))
+        };
         match self {
             Bsdf::Diffuse { .. } if wo.dot(n) * wi.dot(n) > 0.0 => wi.dot(n).abs() * FRAC_1_PI,
+            Bsdf::RoughConductor(c) => {
+                let (o, i) = local(Bsdf::facing(wo, n));
+                c.pdf(o, i)
+            }
+            Bsdf::RoughDielectric(d) => {
+                let (o, i) = local(n);
+                d.pdf(o, i)
+            }
+            Bsdf::Plastic(p) => {
+                let (o, i) = local(Bsdf::facing(wo, n));
+                p.pdf(o, i)
+            }
+            Bsdf::PlasticBase(p) => {
+                let (o, i) = local(Bsdf::facing(wo, n));
+                p.pdf_base(o, i)
+            }
+            Bsdf::PlasticCoating(p) => {
+                let (o, i) = local(Bsdf::facing(wo, n));
+                p.pdf_coating(o, i)
+            }
             _ => 0.0,
         }
     }
@@ -185,6 +390,40 @@ impl Bsdf {
                     })
                 }
             }
+            Bsdf::Conductor {
+                eta,
+                k,
+                specular_reflectance,
+            } => {
+                let nn = Bsdf::facing(wo, n);
+                let f = fresnel_conductor(wo.dot(nn), eta, k);
+                Some(BsdfSample {
+                    wi: reflect(wo, nn),
+                    weight: f * specular_reflectance,
+                    pdf: 0.0,
+                    specular: true,
+                })
+            }
+            Bsdf::RoughConductor(c) => {
+                let frame = Frame::from_normal(Bsdf::facing(wo, n));
+                world_sample(&frame, c.sample(frame.to_local(wo), (u.0, u.1)))
+            }
+            Bsdf::RoughDielectric(d) => {
+                let frame = Frame::from_normal(n);
+                world_sample(&frame, d.sample(frame.to_local(wo), u, mode))
+            }
+            Bsdf::Plastic(p) => {
+                let frame = Frame::from_normal(Bsdf::facing(wo, n));
+                world_sample(&frame, p.sample(frame.to_local(wo), u))
+            }
+            Bsdf::PlasticBase(p) => {
+                let frame = Frame::from_normal(Bsdf::facing(wo, n));
+                world_sample(&frame, p.sample_base(frame.to_local(wo), (u.0, u.1)))
+            }
+            Bsdf::PlasticCoating(p) => {
+                let frame = Frame::from_normal(Bsdf::facing(wo, n));
+                world_sample(&frame, p.sample_coating(frame.to_local(wo), (u.0, u.1)))
+            }
             Bsdf::ThinDielectric { ior } => {
                 // Either side: the slab is symmetric, and light meets its first face from air.
                 let f = thin_slab_reflectance(fresnel_dielectric(wo.dot(n).abs(), ior));
@@ -203,6 +442,17 @@ impl Bsdf {
             }
         }
     }
+}
+
+/// A local-frame lobe sample in world space.
+fn world_sample(frame: &Frame, s: Option<LobeSample>) -> Option<BsdfSample> {
+    let s = s?;
+    Some(BsdfSample {
+        wi: frame.to_world(s.wi).normalize(),
+        weight: s.weight,
+        pdf: s.pdf,
+        specular: s.specular,
+    })
 }
 
 /// Mirror `wo` about `n`.

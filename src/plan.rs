@@ -4,7 +4,7 @@
 //! photons (and no marching or gathering), no diffuse surface or `surface_photons = 0` or
 //! `max_depth = 1` means no surface photon map, the `path` estimator uses no photon maps.
 
-use crate::scene::{EstimatorKind, MaterialKind, RadiusRule, Scene};
+use crate::scene::{EstimatorKind, RadiusRule, Scene};
 
 /// One stage of the pipeline and whether it runs.
 #[derive(Clone, Debug, PartialEq, Eq)]
@@ -69,7 +69,8 @@ impl Plan {
             .filter(|(i, m)| m.bounds.is_some() || scene.global_medium == Some(*i))
             .any(|(_, m)| m.sigma_s.max_element() > 0.0);
         let diffuse = scene.shapes.iter().any(|s| {
-            matches!(s.material.map(|m| &scene.materials[m].kind), Some(MaterialKind::Diffuse { reflectance }) if reflectance.max_element() > 0.0)
+            s.material
+                .is_some_and(|m| scene.materials[m].kind.has_diffuse_part())
         });
 
         let volume = if !photon_based {

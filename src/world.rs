@@ -7,9 +7,9 @@ use crate::embree::{Device, EmbreeError, SurfaceScene, TriangleMesh};
 use crate::geometry::TriMesh;
 use crate::light::{AreaLight, Light};
 use crate::material::Bsdf;
-use crate::math::{Aabb, Ray, Rgb, Vec3};
+use crate::math::{acos, atan2, Aabb, Ray, Rgb, Vec3};
 use crate::medium::Media;
-use crate::scene::Scene;
+use crate::scene::{MaterialKind, Scene};
 
 /// A ray's first surface hit, in world terms.
 #[derive(Clone, Copy, Debug)]
@@ -21,6 +21,20 @@ pub struct SurfaceHit {
     /// Unit shading normal on the same side as `ng` (the true normal for spheres).
     pub ns: Vec3,
     pub shape: u32,
+    /// Texture coordinates: the mesh's interpolated, a quad's `(a, b)`, a sphere's
+    /// longitude and colatitude as Mitsuba's (`u = phi / 2 pi` about +z from +x,
+    /// `v = theta / pi` from +z); `[0, 0]` on surfaces without them.
+    pub uv: [f32; 2],
+}
+
+impl SurfaceHit {
+    /// True when `w` is on the same side of the surface by its shading normal as by its
+    /// geometric one. A direction sampled about an interpolated normal can point into the
+    /// surface it left; following it would leak light through (the usual guard: such
+    /// samples end the path).
+    pub fn sides_agree(&self, w: Vec3) -> bool {
+        w.dot(self.ns) * w.dot(self.ng) > 0.0
+    }
 }
 
 pub struct World {
@@ -29,8 +43,11 @@ pub struct World {
     /// Point and spot lights, then one area light per emissive shape.
     pub lights: Vec<Light>,
     pub meshes: Vec<TriMesh>,
-    /// Per shape.
+    /// Per shape (a textured material's with its mean colours: [`World::bsdf`] looks the
+    /// texture up at a hit).
     pub bsdfs: Vec<Bsdf>,
+    /// Per shape: its material when a colour of it is a texture.
+    textured: Vec<Option<MaterialKind>>,
     /// Per shape: one-sided emitted radiance.
     pub emission: Vec<Rgb>,
     /// Per shape: its index in `lights` when emissive.
@@ -67,6 +84,14 @@ impl World {
             .shapes
             .iter()
             .map(|s| Bsdf::from_kind(s.material.map(|m| &scene.materials[m].kind)))
+            .collect();
+        let textured = scene
+            .shapes
+            .iter()
+            .map(|s| {
+                let kind = &scene.materials[s.material?].kind;
+                kind.is_textured().then(|| kind.clone())
+            })
             .collect();
         let emission = scene.shapes.iter().map(|s| s.emission).collect();
 
@@ -122,6 +147,7 @@ impl World {
             lights,
             meshes,
             bsdfs,
+            textured,
             emission,
             light_of_shape,
             environment,
@@ -141,16 +167,48 @@ impl World {
             return None;
         }
         let shape = hit.geom_id;
-        let ns = match self.meshes[shape as usize].sphere_center {
-            Some(c) => {
-                let n = (p - c).normalize_or_zero();
-                if n.dot(ng) > 0.0 {
-                    n
-                } else {
-                    ng
-                }
+        let mesh = &self.meshes[shape as usize];
+        let n = match mesh.sphere_center {
+            Some(c) => (p - c).normalize_or_zero(),
+            None if !mesh.normals.is_empty() => {
+                // The vertex normals interpolated by the hit's barycentrics.
+                let [a, b, c] =
+                    mesh.indices[hit.prim_id as usize].map(|i| mesh.normals[i as usize]);
+                (a * (1.0 - hit.u - hit.v) + b * hit.u + c * hit.v).normalize_or_zero()
             }
             None => ng,
+        };
+        // The shading normal on the geometric normal's side (a file's vertex normals may
+        // face against its winding: their flip), the face's own where it is zero or at
+        // right angles. Which side a direction is on is always decided by `ng` (direct light
+        // and BSDF samples test it), so a shading normal bends shading, never lets light
+        // through a surface.
+        let cos = n.dot(ng);
+        let ns = if cos > 1e-6 {
+            n
+        } else if cos < -1e-6 && mesh.sphere_center.is_none() {
+            -n
+        } else {
+            ng
+        };
+        let uv = match mesh.sphere_center {
+            Some(c) => {
+                let d = (p - c).normalize_or_zero();
+                let phi = atan2(d.y, d.x) * std::f32::consts::FRAC_1_PI * 0.5;
+                [
+                    phi - phi.floor(),
+                    acos(d.z.clamp(-1.0, 1.0)) * std::f32::consts::FRAC_1_PI,
+                ]
+            }
+            None if !mesh.uvs.is_empty() => {
+                let [a, b, c] = mesh.indices[hit.prim_id as usize].map(|i| mesh.uvs[i as usize]);
+                let w = 1.0 - hit.u - hit.v;
+                [
+                    a[0] * w + b[0] * hit.u + c[0] * hit.v,
+                    a[1] * w + b[1] * hit.u + c[1] * hit.v,
+                ]
+            }
+            None => [0.0, 0.0],
         };
         Some(SurfaceHit {
             t: hit.t,
@@ -158,7 +216,18 @@ impl World {
             ng,
             ns,
             shape,
+            uv,
         })
+    }
+
+    /// The scattering function at a hit: the shape's, with its textures looked up at the
+    /// hit's `uv`.
+    pub fn bsdf(&self, h: &SurfaceHit) -> Bsdf {
+        let bsdf = self.bsdfs[h.shape as usize];
+        match &self.textured[h.shape as usize] {
+            Some(kind) => bsdf.textured(kind, h.uv),
+            None => bsdf,
+        }
     }
 
     /// A ray origin just off the surface at `p` on the side of `dir`, so the new ray does not

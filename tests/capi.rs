@@ -276,7 +276,7 @@ fn pipeline_scene() -> Scene {
         materials: vec![MaterialDesc {
             name: "floor".into(),
             kind: MaterialKind::Diffuse {
-                reflectance: Vec3::splat(0.7),
+                reflectance: Vec3::splat(0.7).into(),
             },
         }],
         shapes: vec![ShapeDesc {
@@ -288,6 +288,8 @@ fn pipeline_scene() -> Scene {
                     v(3.0, 0.0, -3.0),
                 ],
                 indices: vec![[0, 1, 2], [0, 2, 3]],
+                normals: Vec::new(),
+                uvs: Vec::new(),
                 file: PathBuf::new(),
             },
             material: Some(0),

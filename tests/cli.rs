@@ -576,7 +576,7 @@ fn a_mitsuba_scene_renders_and_its_path_render_matches_the_toml_twin() {
 fn mitsuba_errors_exit_2_with_one_line_naming_file_line_and_element() {
     let dir = tempfile::tempdir().unwrap();
     let text = "<scene version=\"0.6.0\">\n  <sensor type=\"perspective\"/>\n  <emitter \
-                type=\"point\"/>\n  <shape type=\"sphere\">\n    <bsdf type=\"roughplastic\"/>\n  \
+                type=\"point\"/>\n  <shape type=\"sphere\">\n    <bsdf type=\"bumpmap\"/>\n  \
                 </shape>\n</scene>\n";
     std::fs::write(dir.path().join("bad.xml"), text).unwrap();
     for cmd in ["render", "info"] {
@@ -588,7 +588,7 @@ fn mitsuba_errors_exit_2_with_one_line_naming_file_line_and_element() {
         let e = stderr(&o);
         assert_eq!(e.lines().count(), 1, "{e}");
         assert!(
-            e.starts_with("error: bad.xml:5:5: `<bsdf type=\"roughplastic\">`: BSDF type"),
+            e.starts_with("error: bad.xml:5:5: `<bsdf type=\"bumpmap\">`: BSDF type"),
             "{e}"
         );
         assert!(!dir.path().join("bad.exr").exists());

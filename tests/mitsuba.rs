@@ -172,16 +172,16 @@ fn refused(text: &str, overrides: &[(&str, &str)], line: usize, needle: &str) {
 fn every_unsupported_element_is_refused_with_its_line() {
     let cases: &[(&str, &str)] = &[
         (
-            r#"<shape type="sphere"><bsdf type="diffuse"><texture name="reflectance" type="checkerboard"/></bsdf></shape>"#,
-            "textures are not supported",
+            r#"<shape type="sphere"><bsdf type="diffuse"><texture name="reflectance" type="volume"/></bsdf></shape>"#,
+            "texture type \"volume\" is not supported",
         ),
         (
-            r#"<shape type="sphere"><bsdf type="roughplastic"/></shape>"#,
-            "BSDF type \"roughplastic\" is not supported",
+            r#"<shape type="sphere"><bsdf type="blendbsdf"/></shape>"#,
+            "BSDF type \"blendbsdf\" is not supported",
         ),
         (
-            r#"<shape type="sphere"><bsdf type="roughdielectric"/></shape>"#,
-            "\"roughdielectric\" is not supported",
+            r#"<shape type="sphere"><bsdf type="roughplastic"><boolean name="nonlinear" value="true"/></bsdf></shape>"#,
+            "nonlinear plastic",
         ),
         (r#"<emitter type="envmap"/>"#, "needs a `filename`"),
         (r#"<emitter type="sunsky"/>"#, "no sky model"),
@@ -373,13 +373,13 @@ fn includes_defaults_aliases_and_defines() {
     assert_eq!(
         s.materials[0].kind,
         scene::MaterialKind::Diffuse {
-            reflectance: beamrad::math::Vec3::splat(0.75)
+            reflectance: beamrad::math::Vec3::splat(0.75).into()
         }
     );
     // An error inside the included file names that file and its line.
     std::fs::write(
         dir.path().join("materials.xml"),
-        "<scene version=\"3.0.0\">\n\n<bsdf type=\"plastic\" id=\"gray\"/>\n</scene>",
+        "<scene version=\"3.0.0\">\n\n<bsdf type=\"bumpmap\" id=\"gray\"/>\n</scene>",
     )
     .unwrap();
     let e = scene::read_file(&main, None, &[]).unwrap_err();
@@ -545,24 +545,25 @@ fn lights_and_materials_convert_as_documented() {
             ior: (1.5046f64 / 1.000277) as f32
         }
     );
-    // eta = 2 in air (1.000277), k = 0: F0 = ((n - 1) / (n + 1))^2.
-    let n = 2.0 / 1.000277f64;
-    let f0 = ((n - 1.0) * (n - 1.0) / ((n + 1.0) * (n + 1.0))) as f32;
+    // eta = 2 in air (1.000277), k = 0, relative to the air.
     assert_eq!(
         kinds[1],
-        scene::MaterialKind::Mirror {
-            reflectance: beamrad::math::Vec3::splat(f0)
+        scene::MaterialKind::Conductor {
+            eta: beamrad::math::Vec3::splat((2.0 / 1.000277f64) as f32),
+            k: beamrad::math::Vec3::ZERO,
+            specular_reflectance: beamrad::math::Vec3::ONE.into(),
+            roughness: None,
         }
     );
     assert_eq!(
         kinds[2],
         scene::MaterialKind::Diffuse {
-            reflectance: beamrad::math::Vec3::splat(0.5)
+            reflectance: beamrad::math::Vec3::splat(0.5).into()
         }
     );
     let warned = |what: &str| l.notes.iter().any(|n| n.warning && n.text.contains(what));
     assert!(warned("smoothstep"), "the spot's falloff");
-    assert!(warned("Fresnel"), "the conductor");
+    assert!(warned("black from behind"), "the conductor");
     assert!(warned("black seen from behind"), "a bare diffuse");
     assert!(warned("Gaussian"), "the default reconstruction filter");
 }
@@ -1218,4 +1219,162 @@ fn envmap_emitters_become_environment_maps() {
         (mz - beamrad::math::DVec3::new(-1.0, 0.0, 0.0)).length() < 1e-9,
         "{mz}"
     );
+}
+
+/// `<texture>`: a checkerboard inline and a bitmap declared at the top and referenced, on
+/// diffuse reflectances, as beamrad's texture tables (Mitsuba 3's `to_uv` and 0.6's
+/// `uscale`/`vscale` both), and what cannot be honoured refused at its line.
+#[test]
+fn textures_read_as_texture_tables() {
+    use beamrad::texture::{Filter, SurfaceColour, Texture, UvTransform, Wrap};
+    let dir = tempfile::tempdir().unwrap();
+    let mut img = beamrad::image::Image::new(2, 2);
+    img.pixels = vec![beamrad::math::Vec3::splat(0.25); 4];
+    img.write(&dir.path().join("wood.exr")).unwrap();
+    let xml = r#"<scene version="3.0.0">
+<sensor type="perspective"><film type="hdrfilm"><integer name="width" value="8"/><integer name="height" value="6"/></film></sensor>
+<emitter type="point"><point name="position" x="0" y="0" z="2"/></emitter>
+<texture type="bitmap" id="wood"><string name="filename" value="wood.exr"/><string name="filter_type" value="nearest"/><string name="wrap_mode" value="mirror"/></texture>
+<shape type="rectangle"><bsdf type="twosided"><bsdf type="diffuse"><texture type="checkerboard" name="reflectance"><rgb name="color0" value="0.9"/><transform name="to_uv"><scale x="4" y="2"/><translate x="0.5" y="0"/></transform></texture></bsdf></bsdf></shape>
+<shape type="rectangle"><bsdf type="twosided"><bsdf type="diffuse"><ref name="reflectance" id="wood"/></bsdf></bsdf></shape>
+</scene>
+"#;
+    let file = dir.path().join("t.xml");
+    std::fs::write(&file, xml).unwrap();
+    let l = scene::read_file(&file, None, &[]).unwrap_or_else(|e| panic!("{e}"));
+    let colour = |i: usize| match &l.scene.materials[i].kind {
+        scene::MaterialKind::Diffuse {
+            reflectance: SurfaceColour::Texture(t),
+        } => (**t).clone(),
+        other => panic!("{other:?}"),
+    };
+    assert_eq!(
+        colour(0),
+        Texture::Checkerboard {
+            color0: beamrad::math::Vec3::splat(0.9),
+            color1: beamrad::math::Vec3::splat(0.2),
+            to_uv: UvTransform([4.0, 0.0, 0.5, 0.0, 2.0, 0.0]),
+        }
+    );
+    let Texture::Bitmap {
+        width,
+        filter,
+        wrap,
+        to_uv,
+        ..
+    } = colour(1)
+    else {
+        panic!()
+    };
+    assert_eq!(
+        (width, filter, wrap, to_uv),
+        (2, Filter::Nearest, Wrap::Mirror, UvTransform::IDENTITY)
+    );
+    assert!(
+        !l.notes.iter().any(|n| n.text.contains("never referenced")),
+        "the referenced texture is used"
+    );
+    render_checked(&l.scene);
+
+    // 0.6's offsets and scales; an unknown filter refused at its line.
+    let l = ok(&scene06(
+        r#"<shape type="sphere"><bsdf type="diffuse"><texture type="checkerboard" name="reflectance"><float name="uscale" value="3"/><float name="voffset" value="0.25"/></texture></bsdf></shape>"#,
+    ));
+    let scene::MaterialKind::Diffuse {
+        reflectance: SurfaceColour::Texture(t),
+    } = &l.scene.materials[0].kind
+    else {
+        panic!()
+    };
+    assert!(matches!(**t, Texture::Checkerboard { to_uv, .. }
+        if to_uv == UvTransform([3.0, 0.0, 0.0, 0.0, 1.0, 0.25])));
+    refused(
+        &scene06(
+            r#"<shape type="sphere"><bsdf type="diffuse"><texture type="bitmap" name="reflectance">
+<string name="filename" value="x.png"/><string name="filterType" value="cubic"/></texture></bsdf></shape>"#,
+        ),
+        &[],
+        5,
+        "unknown filter_type \"cubic\"",
+    );
+}
+
+/// tests/mitsuba/surfaces-v3.xml, a Mitsuba 3 file with an environment map, a directional
+/// light, a checkerboard roughplastic floor, a roughconductor, a roughdielectric OBJ sphere
+/// with vertex normals and a bitmap-textured plastic, in fog: it reads as documented and
+/// renders in every estimator, the photon estimators' image means within 6% of `path`'s.
+#[test]
+fn a_mitsuba_3_scene_of_textures_lights_and_rough_surfaces_renders_in_every_estimator() {
+    use beamrad::texture::{SurfaceColour, Texture};
+    let path = manifest().join("tests/mitsuba/surfaces-v3.xml");
+    let loaded = read(&path, &[]);
+    let s = &loaded.scene;
+    assert!(s
+        .lights
+        .iter()
+        .any(|l| matches!(l, LightDesc::EnvironmentMap { .. })));
+    assert!(s
+        .lights
+        .iter()
+        .any(|l| matches!(l, LightDesc::Distant { angle_deg, .. } if *angle_deg == 0.0)));
+    let kind = |f: &dyn Fn(&scene::MaterialKind) -> bool| s.materials.iter().any(|m| f(&m.kind));
+    assert!(kind(&|k| matches!(k, scene::MaterialKind::Plastic {
+        reflectance: SurfaceColour::Texture(t), roughness: Some(r), ..
+    } if matches!(**t, Texture::Checkerboard { .. }) && r.alpha_u == 0.2)));
+    assert!(kind(&|k| matches!(k, scene::MaterialKind::Plastic {
+        reflectance: SurfaceColour::Texture(t), roughness: None, ..
+    } if matches!(**t, Texture::Bitmap { .. }))));
+    assert!(kind(&|k| matches!(k, scene::MaterialKind::Conductor {
+        roughness: Some(r), eta, ..
+    } if r.distribution == scene::MicrofacetKind::Ggx && (eta.x - 0.143).abs() < 1e-3)));
+    assert!(kind(
+        &|k| matches!(k, scene::MaterialKind::RoughDielectric { roughness, .. }
+        if roughness.distribution == scene::MicrofacetKind::Beckmann)
+    ));
+    let (ball, material) = s
+        .shapes
+        .iter()
+        .find_map(|sh| match &sh.geometry {
+            Geometry::Mesh { normals, uvs, .. } if !normals.is_empty() => {
+                Some((uvs.len(), sh.material))
+            }
+            _ => None,
+        })
+        .expect("the OBJ with its vertex normals");
+    assert_eq!(ball, 17 * 9, "a texture coordinate per vertex");
+    assert!(matches!(
+        s.materials[material.unwrap()].kind,
+        scene::MaterialKind::RoughDielectric { .. }
+    ));
+    let mean = |estimator: &str| {
+        let loaded = read(
+            &path,
+            &[
+                ("integrator.estimator", estimator),
+                ("integrator.path_spp", "128"),
+                ("integrator.volume_photons", "40000"),
+                ("integrator.surface_photons", "40000"),
+            ],
+        );
+        let image = render_checked(&loaded.scene);
+        image
+            .pixels
+            .iter()
+            .map(|p| (p.x + p.y + p.z) as f64)
+            .sum::<f64>()
+            / image.pixels.len() as f64
+    };
+    let reference = mean("path");
+    assert!(reference > 0.1, "{reference}");
+    for estimator in ["beam", "conventional"] {
+        let m = mean(estimator);
+        eprintln!(
+            "{estimator}: {m:.4} vs path {reference:.4} ({:+.2}%)",
+            100.0 * (m / reference - 1.0)
+        );
+        assert!(
+            (m / reference - 1.0).abs() < 0.06,
+            "{estimator}: {m} vs path {reference}"
+        );
+    }
 }

@@ -12,11 +12,22 @@ use beamrad::world::World;
 use common::*;
 
 fn estimate(world: &World, ray: Ray, max_depth: u32, n: usize, stream: u64) -> Vec<f64> {
+    estimate_channel(world, ray, max_depth, n, stream, 0)
+}
+
+fn estimate_channel(
+    world: &World,
+    ray: Ray,
+    max_depth: u32,
+    n: usize,
+    stream: u64,
+    channel: usize,
+) -> Vec<f64> {
     let mut c = Counters::default();
     (0..n)
         .map(|i| {
             let mut sampler = Sampler::independent(Rng::new(stream, Domain::Test, i as u64));
-            path_radiance(world, ray, max_depth, &mut sampler, &mut c).x as f64
+            path_radiance(world, ray, max_depth, &mut sampler, &mut c)[channel] as f64
         })
         .collect()
 }
@@ -595,4 +606,351 @@ fn every_estimator_renders_media_inside_shapes() {
         (tessellated / exact - 1.0).abs() < 5e-3,
         "beam: sphere {exact} vs its mesh {tessellated}"
     );
+}
+
+/// Shading normals: a coarse OBJ sphere (16 x 8 segments) with its exact vertex normals,
+/// lit by a point light (direct light only), shades like the exact sphere far more closely
+/// than the same mesh with `face_normals = true` (its facets: relMSE 5.2e-3 against 1.3e-2,
+/// the rest is the coarse silhouette); and a hit's shading normal is the barycentric blend of
+/// its vertices' normals, on the side of the face's.
+#[test]
+fn vertex_normals_shade_a_coarse_sphere_smoothly() {
+    use beamrad::render::{render, RenderOptions};
+    let dir = tempfile::tempdir().unwrap();
+    let (nu, nv) = (16, 8);
+    let mut obj = String::new();
+    for j in 0..=nv {
+        for i in 0..=nu {
+            let (st, ct) = beamrad::math::sin_cos(std::f64::consts::PI * j as f64 / nv as f64);
+            let (sp, cp) =
+                beamrad::math::sin_cos(2.0 * std::f64::consts::PI * i as f64 / nu as f64);
+            let (x, y, z) = (st * cp, ct, st * sp);
+            obj += &format!("v {x} {y} {z}\nvn {x} {y} {z}\n");
+        }
+    }
+    for j in 0..nv {
+        for i in 0..nu {
+            let a = j * (nu + 1) + i + 1;
+            let (b, c, d) = (a + 1, a + nu + 2, a + nu + 1);
+            obj += &format!("f {a}//{a} {d}//{d} {c}//{c}\nf {a}//{a} {c}//{c} {b}//{b}\n");
+        }
+    }
+    let file = dir.path().join("ball.obj");
+    std::fs::write(&file, obj).unwrap();
+    let text = |shape: &str| {
+        format!(
+            "[render]\nwidth = 48\nheight = 48\nspp = 4\nmax_depth = 1\n\
+             [camera]\nfrom = [0, 0, -4]\nto = [0, 0, 0]\nfov = 35\n\
+             [integrator]\nestimator = \"path\"\npath_spp = 4\n\
+             [[material]]\nname = \"white\"\ntype = \"diffuse\"\nreflectance = [0.8, 0.8, 0.8]\n\
+             [[shape]]\n{shape}material = \"white\"\n\
+             [[light]]\ntype = \"point\"\nposition = [2, 3, -3]\nintensity = [20, 20, 20]\n"
+        )
+    };
+    let image = |shape: &str| {
+        render(
+            &parse(&text(shape), "ball.toml", &[]),
+            &RenderOptions::default(),
+        )
+        .unwrap()
+        .image
+    };
+    let mesh = format!("type = \"mesh\"\nfile = {:?}\n", file.to_str().unwrap());
+    let exact = image("type = \"sphere\"\ncenter = [0, 0, 0]\nradius = 1\n");
+    let smooth = image(&mesh);
+    let faceted = image(&format!("{mesh}face_normals = true\n"));
+    let e_smooth = beamrad::compare::compare(&smooth, &exact, None)
+        .unwrap()
+        .relmse;
+    let e_faceted = beamrad::compare::compare(&faceted, &exact, None)
+        .unwrap()
+        .relmse;
+    eprintln!("relMSE against the exact sphere: smooth {e_smooth:.3e}, faceted {e_faceted:.3e}");
+    assert!(
+        e_smooth < 0.5 * e_faceted,
+        "smooth {e_smooth} vs faceted {e_faceted}"
+    );
+
+    // At a hit, the interpolated normal: within 1e-4 of the exact one, closer than the
+    // face's, on the face normal's side (here inwards: the winding's).
+    let scene = parse(&text(&mesh), "ball.toml", &[]);
+    let device = Device::new().unwrap();
+    let world = World::new(&scene, &device).unwrap();
+    let ray = Ray::new(
+        Vec3::new(0.0, 0.0, -4.0),
+        Vec3::new(0.1, 0.05, 1.0).normalize(),
+    );
+    let h = world.intersect(&ray, f32::INFINITY).unwrap();
+    let exact_normal = h.p.normalize();
+    assert!(h.ns.dot(h.ng) > 0.0);
+    assert!(
+        h.ns.dot(exact_normal).abs() > 0.9999,
+        "{} vs {exact_normal}",
+        h.ns
+    );
+    assert!(h.ng.dot(exact_normal).abs() < h.ns.dot(exact_normal).abs());
+}
+
+/// Textures: a diffuse quad facing the camera under a constant sky of radiance `L` reflects
+/// `rho(u, v) L` exactly. A checkerboard (Mitsuba's: `color0` where `u` and `v` are on the
+/// same side of 1/2) and a 2x2 PNG bitmap (8-bit, sRGB-decoded, `v = 0` its top row), both
+/// looked up at the hit's `(u, v)` (a quad's `(a, b)` of `origin + a edge_u + b edge_v`):
+/// in `path` per ray against the exact value, and in the beam estimate's render pixel by
+/// pixel against `rho(uv) L` at each pixel's centre.
+#[test]
+fn textured_reflectance_is_looked_up_at_the_hit() {
+    use beamrad::render::{render, RenderOptions};
+    let dir = tempfile::tempdir().unwrap();
+    // sRGB 8-bit texels: top row 255 and 128 (red), bottom row 64 (green), 200 (blue).
+    let png = dir.path().join("tex.png");
+    let decode = beamrad::image::srgb_decode;
+    let mut image = beamrad::image::Image::new(2, 2);
+    let stored = [
+        Vec3::new(1.0, 0.0, 0.0),
+        Vec3::new(128.0 / 255.0, 0.0, 0.0),
+        Vec3::new(0.0, 64.0 / 255.0, 0.0),
+        Vec3::new(0.0, 0.0, 200.0 / 255.0),
+    ];
+    // The writer encodes linear values: give it the decoded ones so the file holds `stored`.
+    for (p, s) in image.pixels.iter_mut().zip(stored) {
+        *p = Vec3::new(decode(s.x), decode(s.y), decode(s.z));
+    }
+    image.write(&png).unwrap();
+    let scene = |reflectance: &str, estimator: &str| {
+        format!(
+            "[render]\nwidth = 24\nheight = 24\nspp = 16\nmax_depth = 1\n\
+             [camera]\nfrom = [0, 0, 3]\nto = [0, 0, 0]\nfov = 30\n\
+             [integrator]\nestimator = \"{estimator}\"\npath_spp = 16\n\
+             surface_photons = 20000\nvolume_photons = 0\n\
+             [[material]]\nname = \"floor\"\ntype = \"diffuse\"\nreflectance = {reflectance}\n\
+             [[shape]]\ntype = \"quad\"\norigin = [-1, -1, 0]\nedge_u = [2, 0, 0]\n\
+             edge_v = [0, 2, 0]\nmaterial = \"floor\"\n\
+             [[light]]\ntype = \"constant\"\nradiance = [1.5, 1.5, 1.5]\n"
+        )
+    };
+    let checker = "{ checkerboard = [[0.8, 0.6, 0.4], [0.1, 0.2, 0.3]] }";
+    let bitmap = format!(
+        "{{ bitmap = {:?}, filter = \"nearest\" }}",
+        png.to_str().unwrap()
+    );
+    let device = Device::new().unwrap();
+    // (world point, its uv, the exact reflectance there)
+    let c0 = Vec3::new(0.8, 0.6, 0.4);
+    let c1 = Vec3::new(0.1, 0.2, 0.3);
+    let texel = |i: usize| {
+        Vec3::new(
+            decode(stored[i].x),
+            decode(stored[i].y),
+            decode(stored[i].z),
+        )
+    };
+    let cases = [
+        (
+            checker.to_string(),
+            [
+                (-0.5, -0.5, c0),
+                (0.5, -0.5, c1),
+                (-0.5, 0.5, c1),
+                (0.5, 0.5, c0),
+            ],
+        ),
+        // uv (0.25, 0.25) is the top-left texel, (0.75, 0.25) top-right, v = 0.75 the bottom row.
+        (
+            bitmap,
+            [
+                (-0.5, -0.5, texel(0)),
+                (0.5, -0.5, texel(1)),
+                (-0.5, 0.5, texel(2)),
+                (0.5, 0.5, texel(3)),
+            ],
+        ),
+    ];
+    // Under a directional light straight down the quad's normal (irradiance E = 2), the
+    // checkerboard's direct light is exactly rho(uv) E / pi, per square.
+    let distant = scene(checker, "path").replace(
+        "type = \"constant\"\nradiance = [1.5, 1.5, 1.5]",
+        "type = \"directional\"\ndirection = [0, 0, -1]\nirradiance = [2, 2, 2]",
+    );
+    let world = World::new(&parse(&distant, "tex.toml", &[]), &device).unwrap();
+    for (j, &(x, y, rho)) in cases[0].1.iter().enumerate() {
+        let cam = Vec3::new(0.0, 0.0, 3.0);
+        let ray = Ray::new(cam, (Vec3::new(x, y, 0.0) - cam).normalize());
+        for c in 0..3 {
+            let (mean, _) =
+                mean_and_stderr(&estimate_channel(&world, ray, 1, 16, 350 + j as u64, c));
+            let want = (rho[c] * 2.0 / std::f32::consts::PI) as f64;
+            assert!(
+                (mean - want).abs() < 1e-5,
+                "({x}, {y}) channel {c}: {mean} vs {want}"
+            );
+        }
+    }
+    for (k, (reflectance, points)) in cases.iter().enumerate() {
+        let world = World::new(
+            &parse(&scene(reflectance, "path"), "tex.toml", &[]),
+            &device,
+        )
+        .unwrap();
+        for (j, &(x, y, rho)) in points.iter().enumerate() {
+            let cam = Vec3::new(0.0, 0.0, 3.0);
+            let ray = Ray::new(cam, (Vec3::new(x, y, 0.0) - cam).normalize());
+            let hit = world.intersect(&ray, f32::INFINITY).unwrap();
+            let uv = [(x + 1.0) / 2.0, (y + 1.0) / 2.0];
+            assert!(
+                (hit.uv[0] - uv[0]).abs() < 1e-5 && (hit.uv[1] - uv[1]).abs() < 1e-5,
+                "{:?}",
+                hit.uv
+            );
+            let exact = 1.5 * rho;
+            for c in 0..3 {
+                let samples =
+                    estimate_channel(&world, ray, 1, 20_000, 300 + (10 * k + j) as u64, c);
+                let (mean, se) = mean_and_stderr(&samples);
+                let want = exact[c] as f64;
+                assert!(
+                    ((mean - want) / se.max(1e-9)).abs() < 4.0
+                        && (mean - want).abs() < 0.02 * want.max(0.05),
+                    "texture {k} at ({x}, {y}) channel {c}: {mean} +- {se} vs {want}"
+                );
+            }
+        }
+        // The beam estimator's render (surface NEE), each pixel against rho(uv) L at its
+        // centre, away from the texture's edges (pixels whose corners see one value).
+        let s = parse(&scene(reflectance, "beam"), "tex.toml", &[]);
+        let out = render(&s, &RenderOptions::default()).unwrap().image;
+        let (mut sum, mut want_sum, mut n) = (0.0f64, 0.0f64, 0);
+        for py in 0..24u32 {
+            for px in 0..24u32 {
+                let value_at = |fx: f32, fy: f32| {
+                    let ray = world.camera.ray(fx, fy);
+                    let h = world.intersect(&ray, f32::INFINITY)?;
+                    Some(world.bsdf(&h))
+                };
+                let corners: Vec<_> = [
+                    (0.01, 0.01),
+                    (0.99, 0.01),
+                    (0.01, 0.99),
+                    (0.99, 0.99),
+                    (0.5, 0.5),
+                ]
+                .iter()
+                .map(|&(dx, dy)| value_at(px as f32 + dx, py as f32 + dy))
+                .collect();
+                if corners.iter().any(|c| c.is_none() || *c != corners[4]) {
+                    continue;
+                }
+                let Some(beamrad::material::Bsdf::Diffuse { reflectance }) = corners[4] else {
+                    panic!("a diffuse quad");
+                };
+                let got = out.pixels[(py * 24 + px) as usize];
+                sum += (got.x + got.y + got.z) as f64;
+                want_sum += (1.5 * (reflectance.x + reflectance.y + reflectance.z)) as f64;
+                n += 1;
+                assert!(
+                    (got - 1.5 * reflectance).abs().max_element()
+                        < 0.35 * 1.5 * reflectance.max_element() + 0.02,
+                    "texture {k}, pixel ({px}, {py}): {got} vs {}",
+                    1.5 * reflectance
+                );
+            }
+        }
+        assert!(n > 300, "{n} pixels away from edges");
+        assert!(
+            (sum / want_sum - 1.0).abs() < 0.02,
+            "texture {k}: image {sum} vs {want_sum}"
+        );
+    }
+}
+
+/// Glossy and layered surfaces: a smooth conductor under a constant sky reflects exactly
+/// `F(cos) L` (the conductor Fresnel term of its `eta + i k`), and rough metals, rough glass
+/// and plastics (smooth and rough) in a small smoky scene lit by a point light render the
+/// same image mean in the beam and conventional estimators (photons stored on diffuse parts
+/// only, next-event estimation and BSDF sampling at glossy hits, a plastic's base read from
+/// the photon map and its coating followed) as in `path`.
+#[test]
+fn glossy_and_plastic_surfaces_agree_across_estimators() {
+    use beamrad::render::{render, RenderOptions};
+    let device = Device::new().unwrap();
+    // Smooth gold under a sky of 2: F(cos theta) * 2 along the ray that sees it.
+    let gold = "[render]\nwidth = 8\nheight = 8\nmax_depth = 1\n\
+        [camera]\nfrom = [0, 2, -2]\nto = [0, 0, 0]\nfov = 40\n\
+        [integrator]\nestimator = \"path\"\n\
+        [[material]]\nname = \"gold\"\ntype = \"conductor\"\nmetal = \"Au\"\n\
+        [[shape]]\ntype = \"quad\"\norigin = [-5, 0, -5]\nedge_u = [0, 0, 10]\nedge_v = [10, 0, 0]\n\
+        material = \"gold\"\n\
+        [[light]]\ntype = \"constant\"\nradiance = [2, 2, 2]\n";
+    let world = World::new(&parse(gold, "gold.toml", &[]), &device).unwrap();
+    let cam = Vec3::new(0.0, 2.0, -2.0);
+    let ray = Ray::new(cam, (Vec3::new(0.3, 0.0, 0.5) - cam).normalize());
+    let cos = -ray.dir.y;
+    let (eta, k) = (
+        Vec3::new(0.143, 0.374, 1.442),
+        Vec3::new(3.983, 2.385, 1.603),
+    );
+    let f = beamrad::material::microfacet::fresnel_conductor(cos, eta, k);
+    for c in 0..3 {
+        let (mean, _) = mean_and_stderr(&estimate_channel(&world, ray, 1, 64, 400, c));
+        let want = 2.0 * f[c] as f64;
+        assert!(
+            (mean - want).abs() < 1e-4 * want,
+            "channel {c}: {mean} vs {want}"
+        );
+    }
+    // Gold's colour: red reflects more than blue at this angle.
+    assert!(f.x > 0.9 && f.z < 0.5, "{f}");
+
+    let scene = |material: &str, estimator: &str| {
+        format!(
+            "[render]\nwidth = 32\nheight = 24\nspp = 16\nmax_depth = 4\n\
+             [camera]\nfrom = [0, 1.2, -3]\nto = [0, 0.4, 0]\nfov = 45\n\
+             [integrator]\nestimator = \"{estimator}\"\npath_spp = 256\n\
+             volume_photons = 60000\nsurface_photons = 60000\n\
+             [[medium]]\nname = \"smoke\"\nsigma_a = [0.05, 0.05, 0.05]\nsigma_s = [0.4, 0.4, 0.4]\n\
+             g = 0.3\nbounds = {{ min = [-1.5, 0, -1.5], max = [1.5, 1.5, 1.5] }}\n\
+             [[material]]\nname = \"test\"\n{material}\n\
+             [[material]]\nname = \"white\"\ntype = \"diffuse\"\nreflectance = [0.7, 0.7, 0.7]\n\
+             [[shape]]\ntype = \"quad\"\norigin = [-2, 0, -2]\nedge_u = [0, 0, 4]\nedge_v = [4, 0, 0]\n\
+             material = \"test\"\n\
+             [[shape]]\ntype = \"quad\"\norigin = [-2, 0, 1.5]\nedge_u = [4, 0, 0]\nedge_v = [0, 2, 0]\n\
+             material = \"white\"\n\
+             [[shape]]\ntype = \"sphere\"\ncenter = [0.4, 0.35, 0.2]\nradius = 0.35\n\
+             material = \"test\"\n\
+             [[light]]\ntype = \"point\"\nposition = [-0.6, 1.3, -0.4]\nintensity = [3, 3, 3]\n"
+        )
+    };
+    let materials = [
+        "type = \"conductor\"\nmetal = \"Cu\"\nroughness = 0.25\ndistribution = \"ggx\"",
+        "type = \"conductor\"\nmetal = \"Al\"\nroughness = [0.1, 0.4]\ndistribution = \"beckmann\"",
+        "type = \"plastic\"\nreflectance = [0.6, 0.3, 0.2]",
+        "type = \"plastic\"\nreflectance = [0.2, 0.5, 0.6]\nroughness = 0.15",
+        "type = \"roughdielectric\"\nior = 1.5\nroughness = 0.2",
+    ];
+    let mean = |s: &beamrad::scene::Scene| {
+        let image = render(s, &RenderOptions::default()).unwrap().image;
+        assert!(image
+            .pixels
+            .iter()
+            .all(|p| p.is_finite() && p.min_element() >= 0.0));
+        image
+            .pixels
+            .iter()
+            .map(|p| (p.x + p.y + p.z) as f64)
+            .sum::<f64>()
+            / image.pixels.len() as f64
+    };
+    for m in materials {
+        let reference = mean(&parse(&scene(m, "path"), "glossy.toml", &[]));
+        for estimator in ["beam", "conventional"] {
+            let got = mean(&parse(&scene(m, estimator), "glossy.toml", &[]));
+            eprintln!(
+                "{m:?} {estimator}: {got:.5} vs path {reference:.5} ({:+.2}%)",
+                100.0 * (got / reference - 1.0)
+            );
+            assert!(
+                (got / reference - 1.0).abs() < 0.05,
+                "{m}: {estimator} {got} vs path {reference}"
+            );
+        }
+    }
 }

@@ -93,6 +93,8 @@ pub fn check_mesh_shape(index: usize, mesh: &MeshShape) -> Result<(), SceneError
     let tri = TriMesh {
         positions: mesh.positions.clone(),
         indices: mesh.indices.clone(),
+        normals: Vec::new(),
+        uvs: Vec::new(),
     };
     check_mesh(&tri).map_err(|reason| scene_error(key.clone(), format!("mesh: {reason}")))?;
     if let Some(i) = mesh
@@ -279,7 +281,7 @@ impl SceneBuilder {
             p.materials.push(MaterialDesc {
                 name: name.clone(),
                 kind: MaterialKind::Diffuse {
-                    reflectance: Vec3::ZERO,
+                    reflectance: Vec3::ZERO.into(),
                 },
             });
         }
@@ -405,6 +407,18 @@ impl SceneBuilder {
 
     /// The TOML document of everything but the mesh geometry (see the module docs).
     fn to_toml(&self) -> String {
+        fn write_roughness(t: &mut Table, r: Option<&crate::scene::Roughness>) {
+            if let Some(r) = r {
+                t["roughness"] = value(Array::from_iter([
+                    f64::from(r.alpha_u),
+                    f64::from(r.alpha_v),
+                ]));
+                t["distribution"] = value(match r.distribution {
+                    crate::scene::MicrofacetKind::Ggx => "ggx",
+                    crate::scene::MicrofacetKind::Beckmann => "beckmann",
+                });
+            }
+        }
         let mut doc = DocumentMut::new();
         if let Some(r) = &self.render {
             let mut t = Table::new();
@@ -478,22 +492,53 @@ impl SceneBuilder {
         for m in &self.materials {
             let mut t = Table::new();
             t["name"] = value(m.name.as_str());
-            match m.kind {
+            // The C API's materials are constants (it has no textures).
+            match &m.kind {
                 MaterialKind::Diffuse { reflectance } => {
                     t["type"] = value("diffuse");
-                    t["reflectance"] = vec3(reflectance);
+                    t["reflectance"] = vec3(reflectance.mean());
                 }
                 MaterialKind::Mirror { reflectance } => {
                     t["type"] = value("mirror");
-                    t["reflectance"] = vec3(reflectance);
+                    t["reflectance"] = vec3(reflectance.mean());
                 }
                 MaterialKind::Dielectric { ior } => {
                     t["type"] = value("dielectric");
-                    t["ior"] = value(f64::from(ior));
+                    t["ior"] = value(f64::from(*ior));
                 }
                 MaterialKind::ThinDielectric { ior } => {
                     t["type"] = value("thindielectric");
-                    t["ior"] = value(f64::from(ior));
+                    t["ior"] = value(f64::from(*ior));
+                }
+                // Kinds the C API has no call for yet, written out for completeness.
+                MaterialKind::Conductor {
+                    eta,
+                    k,
+                    specular_reflectance,
+                    roughness,
+                } => {
+                    t["type"] = value("conductor");
+                    t["eta"] = vec3(*eta);
+                    t["k"] = vec3(*k);
+                    t["specular_reflectance"] = vec3(specular_reflectance.mean());
+                    write_roughness(&mut t, roughness.as_ref());
+                }
+                MaterialKind::RoughDielectric { ior, roughness } => {
+                    t["type"] = value("roughdielectric");
+                    t["ior"] = value(f64::from(*ior));
+                    write_roughness(&mut t, Some(roughness));
+                }
+                MaterialKind::Plastic {
+                    ior,
+                    reflectance,
+                    specular_reflectance,
+                    roughness,
+                } => {
+                    t["type"] = value("plastic");
+                    t["ior"] = value(f64::from(*ior));
+                    t["reflectance"] = vec3(reflectance.mean());
+                    t["specular_reflectance"] = vec3(*specular_reflectance);
+                    write_roughness(&mut t, roughness.as_ref());
                 }
             }
             materials.push(t);
@@ -610,6 +655,8 @@ impl SceneBuilder {
             shape.geometry = Geometry::Mesh {
                 positions: std::mem::take(&mut mesh.positions),
                 indices: std::mem::take(&mut mesh.indices),
+                normals: Vec::new(),
+                uvs: Vec::new(),
                 file: PathBuf::new(),
             };
         }

@@ -449,10 +449,10 @@ pub unsafe extern "C" fn beamrad_scene_add_material(
         let reflectance = || unsafe { vec3(reflectance, "reflectance") };
         let kind = match ty {
             0 => MaterialKind::Diffuse {
-                reflectance: reflectance()?,
+                reflectance: reflectance()?.into(),
             },
             1 => MaterialKind::Mirror {
-                reflectance: reflectance()?,
+                reflectance: reflectance()?.into(),
             },
             2 => MaterialKind::Dielectric { ior },
             _ => MaterialKind::ThinDielectric { ior },

@@ -353,9 +353,9 @@ fn first_diffuse_hit<V>(
         if events >= job.max_depth {
             return None;
         }
-        let bsdf = world.bsdfs[hit.shape as usize];
+        let bsdf = world.bsdf(&hit);
         let wo = -ray.dir;
-        if bsdf.is_diffuse() {
+        if matches!(bsdf, Bsdf::Diffuse { .. }) {
             let n = if wo.dot(hit.ns) < 0.0 {
                 -hit.ns
             } else {
@@ -371,7 +371,12 @@ fn first_diffuse_hit<V>(
                 footprint,
             });
         }
-        let s = bsdf.sample(wo, hit.ns, sampler.next_3d(), Transport::Radiance)?;
+        // Camera paths go on from a plastic by its coating alone (its base is read there).
+        let rest = bsdf.split().1?;
+        let s = rest.sample(wo, hit.ns, sampler.next_3d(), Transport::Radiance)?;
+        if !hit.sides_agree(s.wi) {
+            return None;
+        }
         ray = Ray::new(world.offset(hit.p, hit.ng, s.wi), s.wi);
     }
 }

@@ -25,7 +25,7 @@
 //! [`Media::sample_free_flight`]: crate::medium::Media::sample_free_flight
 
 use crate::light::Light;
-use crate::material::Transport;
+use crate::material::{Bsdf, Transport};
 use crate::math::{Ray, Rgb, Vec3};
 use crate::medium::{Along, FreeFlight};
 use crate::phase::HenyeyGreenstein;
@@ -297,9 +297,9 @@ pub fn path_radiance(
                 if depth > max_depth {
                     break;
                 }
-                let bsdf = world.bsdfs[h.shape as usize];
+                let bsdf = world.bsdf(&h);
                 let wo = -ray.dir;
-                if bsdf.is_diffuse() {
+                if !bsdf.is_specular() && bsdf != Bsdf::Black {
                     radiance += beta
                         * direct_light(
                             world,
@@ -317,6 +317,9 @@ pub fn path_radiance(
                 let Some(s) = bsdf.sample(wo, h.ns, u, Transport::Radiance) else {
                     break;
                 };
+                if !h.sides_agree(s.wi) {
+                    break;
+                }
                 beta *= s.weight;
                 previous = if s.specular {
                     Previous::Delta

@@ -28,8 +28,9 @@
 //! camera depth, each the mean of `N` gather rays followed exactly as above, or, where no
 //! record reaches, the direct read (all the surface photons at `x1`).
 
+use crate::light::Light;
 use crate::material::{Bsdf, Transport};
-use crate::math::{Ray, Rgb};
+use crate::math::{Ray, Rgb, Vec3};
 use crate::sampler::Sampler;
 use crate::scene::IntegratorSettings;
 use crate::world::World;
@@ -37,6 +38,7 @@ use crate::world::World;
 use super::cache::IrradianceCache;
 use super::gather::final_gather;
 use super::maps::PhotonMaps;
+use super::mis::power_heuristic;
 use super::surface::{direct_light, indirect_from_photons, Mis, SurfacePhotons};
 use super::Counters;
 
@@ -158,6 +160,11 @@ fn follow(
 ) -> Rgb {
     let mut radiance = Rgb::ZERO;
     let mut beta = Rgb::ONE;
+    // Emission and the environment are counted on the camera leg (a gather ray's first
+    // segment is direct light, which next-event estimation at its origin counts) and after
+    // a glossy bounce on either leg, weighted against that bounce's next-event estimation.
+    let mut count_emission = leg == Leg::Camera;
+    let mut glossy_from: Option<(Vec3, f32)> = None;
     loop {
         c.rays += 1;
         let hit = world.intersect(&ray, f32::INFINITY);
@@ -169,10 +176,16 @@ fn follow(
                 beta * volume.segment(world, maps, &ray, 0.0, tmax, max_depth - events, sampler, c);
         }
         let Some(h) = hit else {
-            // The environment seen, like emission, on the camera leg only (a gather ray's is
-            // direct light, which next-event estimation counts).
-            if let (Leg::Camera, Some((t, le))) = (leg, escape) {
-                radiance += beta * world.media.transmittance(&ray, 0.0, t) * le;
+            // The environment seen, like emission.
+            if let (true, Some((t, le))) = (count_emission, escape) {
+                let w = glossy_from.map_or(1.0, |(_, pdf)| {
+                    let pdf_light = match world.environment.map(|l| &world.lights[l as usize]) {
+                        Some(Light::Environment(e)) => e.pdf(ray.origin, ray.dir),
+                        _ => 0.0,
+                    };
+                    power_heuristic(pdf, pdf_light)
+                });
+                radiance += beta * world.media.transmittance(&ray, 0.0, t) * le * w;
             }
             break;
         };
@@ -181,20 +194,29 @@ fn follow(
             break;
         }
         let emission = world.emission[h.shape as usize];
-        if leg == Leg::Camera && emission.max_element() > 0.0 && ray.dir.dot(h.ng) < 0.0 {
-            radiance += beta * emission;
+        if count_emission && emission.max_element() > 0.0 && ray.dir.dot(h.ng) < 0.0 {
+            let w = match (glossy_from, world.light_of_shape[h.shape as usize]) {
+                (Some((point, pdf)), Some(l)) => {
+                    power_heuristic(pdf, world.lights[l as usize].pdf_li(point, h.p, h.ng))
+                }
+                _ => 1.0,
+            };
+            radiance += beta * emission * w;
         }
         events += 1;
         if events > max_depth {
             break;
         }
-        let bsdf = world.bsdfs[h.shape as usize];
+        let (base, rest) = world.bsdf(&h).split();
         let wo = -ray.dir;
-        if bsdf.is_diffuse() {
+        if let Some(bsdf) = base {
             let direct = direct_light(world, h.p, h.ng, h.ns, wo, &bsdf, Mis::Off, sampler, c);
+            // Final gathering and its cache take the Lambertian base (a plastic's is read
+            // from the photons directly).
+            let lambertian = matches!(bsdf, Bsdf::Diffuse { .. });
             let mut gathers = match leg {
-                Leg::Camera => shading.final_gather,
-                Leg::Gather => 0,
+                Leg::Camera if lambertian => shading.final_gather,
+                _ => 0,
             };
             // The cache's gather near `x1`, or (no record reaches) the direct read there.
             let mut cached = None;
@@ -246,12 +268,39 @@ fn follow(
                 }
             };
             radiance += beta * (direct + photons + gathered);
+        }
+        // A glossy or specular rest (all of a metal or glass, a plastic's coating) is
+        // continued by sampling it; a glossy one takes next-event estimation first.
+        let Some(bsdf) = rest else {
             break;
+        };
+        if !bsdf.is_specular() {
+            radiance += beta
+                * direct_light(
+                    world,
+                    h.p,
+                    h.ng,
+                    h.ns,
+                    wo,
+                    &bsdf,
+                    Mis::WithBsdfSampling,
+                    sampler,
+                    c,
+                );
         }
         let u = sampler.next_3d();
         let Some(s) = bsdf.sample(wo, h.ns, u, Transport::Radiance) else {
             break;
         };
+        if !h.sides_agree(s.wi) {
+            break;
+        }
+        if s.specular {
+            glossy_from = None;
+        } else {
+            count_emission = true;
+            glossy_from = Some((h.p, s.pdf));
+        }
         beta *= s.weight;
         ray = Ray::new(world.offset(h.p, h.ng, s.wi), s.wi);
     }

@@ -178,7 +178,7 @@ fn trace_path(
                 if depth > s.max_depth {
                     return;
                 }
-                let bsdf = world.bsdfs[h.shape as usize];
+                let bsdf = world.bsdf(&h);
                 if s.kind == MapKind::Surface
                     && depth >= 2
                     && bsdf.is_diffuse()
@@ -197,6 +197,9 @@ fn trace_path(
                 let Some(bs) = bsdf.sample(-ray.dir, h.ns, u, Transport::Power) else {
                     return;
                 };
+                if !h.sides_agree(bs.wi) {
+                    return;
+                }
                 beta *= bs.weight;
                 caustic &= bs.specular;
                 ray = Ray::new(world.offset(h.p, h.ng, bs.wi), bs.wi);

@@ -21,6 +21,11 @@ use crate::math::Vec3;
 pub(crate) struct TriMesh {
     pub positions: Vec<Vec3>,
     pub indices: Vec<[u32; 3]>,
+    /// Per-vertex normals from the file (OBJ `vn`, PLY `nx ny nz`), or empty.
+    pub normals: Vec<Vec3>,
+    /// Per-vertex texture coordinates (OBJ `vt` with `v` flipped, PLY `u v`, `s t` or
+    /// `texture_u texture_v`), or empty.
+    pub uvs: Vec<[f32; 2]>,
 }
 
 /// The `transform` table of a mesh shape: `p' = R (S p) + t`, scale first, then the rotation
@@ -61,6 +66,14 @@ impl MeshTransform {
         DMat4::from_translation(self.translate.as_dvec3())
             * rotation
             * DMat4::from_scale(self.scale.as_dvec3())
+    }
+
+    /// The matrix that takes normals along with [`MeshTransform::apply`]: the inverse
+    /// transpose of its linear part.
+    pub fn normal_matrix(&self) -> glam::DMat3 {
+        glam::DMat3::from_mat4(self.to_dmat4())
+            .inverse()
+            .transpose()
     }
 
     /// Applies the transform to one point.
@@ -105,6 +118,29 @@ pub(crate) fn load_mesh(path: &Path, transform: &MeshTransform) -> Result<TriMes
     for p in &mut mesh.positions {
         *p = transform.apply(*p);
     }
+    if mesh.normals.len() != mesh.positions.len() {
+        // Normals on some vertices only (or none): the faces' own.
+        mesh.normals.clear();
+    }
+    if mesh.uvs.len() != mesh.positions.len() {
+        mesh.uvs.clear();
+    }
+    if let Some(i) = mesh
+        .uvs
+        .iter()
+        .position(|uv| !(uv[0].is_finite() && uv[1].is_finite()))
+    {
+        return Err(format!(
+            "mesh `{}`: the texture coordinates of vertex {i} are not finite",
+            path.display()
+        ));
+    }
+    let normal_matrix = transform.normal_matrix();
+    for n in &mut mesh.normals {
+        // A zero or non-finite normal stays zero: the hit falls back to the face's normal.
+        let m = (normal_matrix * n.as_dvec3()).normalize_or_zero().as_vec3();
+        *n = if m.is_finite() { m } else { Vec3::ZERO };
+    }
     if let Some(i) = mesh.positions.iter().position(|p| !p.is_finite()) {
         return Err(format!(
             "mesh `{}`: vertex {i} is not finite after the transform",
@@ -121,7 +157,12 @@ pub(crate) fn inline_mesh(
     indices: Vec<[u32; 3]>,
     transform: &MeshTransform,
 ) -> Result<TriMesh, String> {
-    let mut mesh = TriMesh { positions, indices };
+    let mut mesh = TriMesh {
+        positions,
+        indices,
+        normals: Vec::new(),
+        uvs: Vec::new(),
+    };
     check_mesh(&mesh).map_err(|e| e.replace("the file has", "the mesh has"))?;
     for p in &mut mesh.positions {
         *p = transform.apply(*p);
@@ -195,6 +236,19 @@ fn parse_obj(reader: &mut impl std::io::BufRead) -> Result<TriMesh, String> {
                 .chunks_exact(3)
                 .map(|c| Vec3::new(c[0], c[1], c[2])),
         );
+        // With `single_index` tobj gives one normal per position when the file has them.
+        if m.normals.len() == m.positions.len() {
+            mesh.normals.extend(
+                m.normals
+                    .chunks_exact(3)
+                    .map(|c| Vec3::new(c[0], c[1], c[2])),
+            );
+        }
+        // OBJ's `vt` runs up from the image's bottom; ours (Mitsuba's) down from its top.
+        if m.texcoords.len() * 3 == m.positions.len() * 2 {
+            mesh.uvs
+                .extend(m.texcoords.chunks_exact(2).map(|c| [c[0], 1.0 - c[1]]));
+        }
         for tri in m.indices.chunks_exact(3) {
             let index = |k: usize| {
                 tri[k]
@@ -473,8 +527,19 @@ fn read_vertices(
             .ok_or_else(|| format!("element `vertex` has no scalar property `{name}`"))
     };
     let (ix, iy, iz) = (axis("x")?, axis("y")?, axis("z")?);
+    // Vertex normals when the file has all three.
+    let normal = match (axis("nx"), axis("ny"), axis("nz")) {
+        (Ok(a), Ok(b), Ok(c)) => Some([a, b, c]),
+        _ => None,
+    };
+    // Texture coordinates under any of the names PLY writers use.
+    let uv = [("u", "v"), ("s", "t"), ("texture_u", "texture_v")]
+        .iter()
+        .find_map(|(a, b)| Some([axis(a).ok()?, axis(b).ok()?]));
     for _ in 0..element.count {
         let mut p = [0.0f64; 3];
+        let mut n = [0.0f64; 3];
+        let mut t = [0.0f64; 2];
         for (k, prop) in element.properties.iter().enumerate() {
             read_property(reader, &prop.kind, "vertex", |v| {
                 if k == ix {
@@ -483,12 +548,23 @@ fn read_vertices(
                     p[1] = v;
                 } else if k == iz {
                     p[2] = v;
+                } else if let Some(a) = normal.and_then(|ns| ns.iter().position(|&i| i == k)) {
+                    n[a] = v;
+                } else if let Some(a) = uv.and_then(|ts| ts.iter().position(|&i| i == k)) {
+                    t[a] = v;
                 }
                 Ok(())
             })?;
         }
         mesh.positions
             .push(Vec3::new(p[0] as f32, p[1] as f32, p[2] as f32));
+        if normal.is_some() {
+            mesh.normals
+                .push(Vec3::new(n[0] as f32, n[1] as f32, n[2] as f32));
+        }
+        if uv.is_some() {
+            mesh.uvs.push([t[0] as f32, t[1] as f32]);
+        }
     }
     Ok(())
 }
@@ -645,6 +721,84 @@ element vertex 3\nproperty float x\nproperty float y\nproperty float z\n\
 element face 1\nproperty list uchar uint vertex_index\nend_header\n0 0 0 1 0 0 0 1 0 3 0 1 2\n";
         let mesh = parse_ply(bytes).unwrap();
         assert_eq!(mesh.indices, vec![[0, 1, 2]]);
+    }
+
+    #[test]
+    fn vertex_normals_are_read_and_follow_the_inverse_transpose() {
+        // A triangle in the plane x + y = 1 with its normal on every vertex, from PLY and OBJ.
+        let dir = std::env::temp_dir().join(format!("beamrad-normals-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let ply = dir.join("tri.ply");
+        std::fs::write(
+            &ply,
+            "ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\n\
+             property float z\nproperty float nx\nproperty float ny\nproperty float nz\n\
+             element face 1\nproperty list uchar int vertex_indices\nend_header\n\
+             1 0 0 0.70710678 0.70710678 0\n0 1 0 0.70710678 0.70710678 0\n\
+             1 0 1 0.70710678 0.70710678 0\n3 0 1 2\n",
+        )
+        .unwrap();
+        let obj = dir.join("tri.obj");
+        std::fs::write(
+            &obj,
+            "v 1 0 0\nv 0 1 0\nv 1 0 1\nvn 0.70710678 0.70710678 0\nf 1//1 2//1 3//1\n",
+        )
+        .unwrap();
+        // Stretching x by 2 turns the plane into x/2 + y = 1: its normal is along (1, 2, 0),
+        // not the stretched (2, 1, 0).
+        let stretch = MeshTransform {
+            scale: Vec3::new(2.0, 1.0, 1.0),
+            ..MeshTransform::default()
+        };
+        let expect = Vec3::new(1.0, 2.0, 0.0).normalize();
+        for path in [&ply, &obj] {
+            let mesh = load_mesh(path, &stretch).unwrap();
+            assert_eq!(mesh.normals.len(), 3, "{}", path.display());
+            for n in &mesh.normals {
+                assert!((*n - expect).length() < 1e-5, "{}: {n}", path.display());
+            }
+        }
+        // Without normals in the file: none, the faces' own are used.
+        assert!(load("quad.obj").unwrap().normals.is_empty());
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn texture_coordinates_are_read_with_v_from_the_top() {
+        let dir = std::env::temp_dir().join(format!("beamrad-uvs-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let obj = dir.join("tri.obj");
+        std::fs::write(
+            &obj,
+            "v 0 0 0\nv 1 0 0\nv 0 1 0\nvt 0 0\nvt 1 0.25\nvt 0 1\nf 1/1 2/2 3/3\n",
+        )
+        .unwrap();
+        let mesh = load_mesh(&obj, &MeshTransform::default()).unwrap();
+        // OBJ's v = 0 is the bottom row: flipped, as Mitsuba's flip_tex_coords.
+        assert_eq!(mesh.uvs, vec![[0.0, 1.0], [1.0, 0.75], [0.0, 0.0]]);
+        for names in [("u", "v"), ("s", "t"), ("texture_u", "texture_v")] {
+            let ply = dir.join("tri.ply");
+            std::fs::write(
+                &ply,
+                format!(
+                    "ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\n\
+                     property float y\nproperty float z\nproperty float {}\n\
+                     property float {}\nelement face 1\n\
+                     property list uchar int vertex_indices\nend_header\n\
+                     0 0 0 0 0\n1 0 0 1 0.25\n0 1 0 0 1\n3 0 1 2\n",
+                    names.0, names.1
+                ),
+            )
+            .unwrap();
+            let mesh = load_mesh(&ply, &MeshTransform::default()).unwrap();
+            // PLY's as stored (Mitsuba reads them so).
+            assert_eq!(
+                mesh.uvs,
+                vec![[0.0, 0.0], [1.0, 0.25], [0.0, 1.0]],
+                "{names:?}"
+            );
+        }
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 
     #[test]

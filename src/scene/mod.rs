@@ -6,6 +6,7 @@ use std::fmt;
 use std::path::PathBuf;
 
 use crate::math::{Aabb, Rgb, Vec3};
+pub use crate::texture::SurfaceColour;
 
 pub(crate) mod mesh;
 mod mitsuba;
@@ -13,7 +14,7 @@ pub(crate) mod origins;
 mod parse;
 mod read;
 
-pub use parse::{Override, MAX_COUNT, MAX_IMAGE_SIZE, MAX_MEDIA};
+pub use parse::{Override, MAX_COUNT, MAX_IMAGE_SIZE, MAX_MEDIA, METALS, PLASTIC_IOR};
 pub use read::{load, parse_str, read_file, read_str, Format, Loaded, Note};
 
 /// A whole scene, as the renderer sees it.
@@ -234,11 +235,13 @@ pub struct MediumDesc {
 
 #[derive(Clone, Debug, PartialEq)]
 pub enum MaterialKind {
+    /// Lambertian reflection of `reflectance` (a colour or a texture).
     Diffuse {
-        reflectance: Rgb,
+        reflectance: SurfaceColour,
     },
+    /// Perfect specular reflection scaled by `reflectance`.
     Mirror {
-        reflectance: Rgb,
+        reflectance: SurfaceColour,
     },
     Dielectric {
         ior: f32,
@@ -247,6 +250,95 @@ pub enum MaterialKind {
     ThinDielectric {
         ior: f32,
     },
+    /// A metal (`type = "conductor"`): Fresnel reflectance of the complex index `eta + i k`
+    /// (relative to the outside) times `specular_reflectance`; a mirror when `roughness` is
+    /// `None`, else a microfacet surface (Walter et al. 2007).
+    Conductor {
+        eta: Rgb,
+        k: Rgb,
+        specular_reflectance: SurfaceColour,
+        roughness: Option<Roughness>,
+    },
+    /// Frosted glass (`type = "roughdielectric"`): Walter et al.'s microfacet reflection and
+    /// refraction, index `ior` inside.
+    RoughDielectric {
+        ior: f32,
+        roughness: Roughness,
+    },
+    /// Mitsuba's `plastic` and `roughplastic` (`type = "plastic"`): a dielectric coating of
+    /// index `ior` (smooth, or microfacet with `roughness`) over a diffuse base of
+    /// `reflectance`; the coating's reflection scaled by `specular_reflectance`.
+    Plastic {
+        ior: f32,
+        reflectance: SurfaceColour,
+        specular_reflectance: Rgb,
+        roughness: Option<Roughness>,
+    },
+}
+
+/// A microfacet distribution's kind.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum MicrofacetKind {
+    Ggx,
+    Beckmann,
+}
+
+/// The roughness of a microfacet surface: `alpha` along the surface's two tangents (equal:
+/// isotropic), in (0, 1]-ish (Mitsuba's and pbrt's `alpha`, the RMS slope for Beckmann).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Roughness {
+    pub distribution: MicrofacetKind,
+    pub alpha_u: f32,
+    pub alpha_v: f32,
+}
+
+impl MaterialKind {
+    /// True when a colour of the material is a texture.
+    pub fn is_textured(&self) -> bool {
+        match self {
+            MaterialKind::Diffuse { reflectance } | MaterialKind::Mirror { reflectance } => {
+                reflectance.is_textured()
+            }
+            MaterialKind::Conductor {
+                specular_reflectance,
+                ..
+            } => specular_reflectance.is_textured(),
+            MaterialKind::Plastic { reflectance, .. } => reflectance.is_textured(),
+            MaterialKind::Dielectric { .. }
+            | MaterialKind::ThinDielectric { .. }
+            | MaterialKind::RoughDielectric { .. } => false,
+        }
+    }
+
+    /// True for materials with a diffuse part, where photons are stored and read: `diffuse`
+    /// and the base of `plastic` (with a reflectance above 0).
+    pub fn has_diffuse_part(&self) -> bool {
+        match self {
+            MaterialKind::Diffuse { reflectance } | MaterialKind::Plastic { reflectance, .. } => {
+                reflectance.max().max_element() > 0.0
+            }
+            _ => false,
+        }
+    }
+
+    /// The type's name as the scene format spells it.
+    pub fn type_name(&self) -> &'static str {
+        match self {
+            MaterialKind::Diffuse { .. } => "diffuse",
+            MaterialKind::Mirror { .. } => "mirror",
+            MaterialKind::Dielectric { .. } => "dielectric",
+            MaterialKind::ThinDielectric { .. } => "thindielectric",
+            MaterialKind::Conductor {
+                roughness: None, ..
+            } => "conductor",
+            MaterialKind::Conductor { .. } => "conductor (rough)",
+            MaterialKind::RoughDielectric { .. } => "roughdielectric",
+            MaterialKind::Plastic {
+                roughness: None, ..
+            } => "plastic",
+            MaterialKind::Plastic { .. } => "plastic (rough)",
+        }
+    }
 }
 
 /// `[[material]]`.
@@ -272,6 +364,12 @@ pub enum Geometry {
     Mesh {
         positions: Vec<Vec3>,
         indices: Vec<[u32; 3]>,
+        /// Per-vertex shading normals (unit, or zero where the file's was unusable), or
+        /// empty: the faces' normals (`face_normals = true`, or a file without normals).
+        normals: Vec<Vec3>,
+        /// Per-vertex texture coordinates (Mitsuba's orientation: `v = 0` at an image's top
+        /// row), or empty.
+        uvs: Vec<[f32; 2]>,
         /// The mesh file; empty for an inline mesh (or one built in memory).
         file: PathBuf,
     },

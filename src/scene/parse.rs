@@ -48,13 +48,15 @@ use super::mesh::{affine_matrix, inline_mesh, load_mesh, MeshTransform};
 use super::origins::Origins;
 use super::{
     Backend, CameraDesc, EstimatorKind, Geometry, IntegratorSettings, Kernel, LightDesc,
-    MaterialDesc, MaterialKind, MediumDesc, RadiusRule, RenderSettings, SampleSequence, Scene,
-    SceneError, ShapeDesc,
+    MaterialDesc, MaterialKind, MediumDesc, MicrofacetKind, RadiusRule, RenderSettings, Roughness,
+    SampleSequence, Scene, SceneError, ShapeDesc,
 };
 use crate::embree::MAX_COORDINATE;
+use crate::image::srgb_encode;
 use crate::math::{Aabb, Rgb, Vec3};
 use crate::medium::albedo::AlbedoGrid;
 use crate::medium::grid::{GridLoadError, GridMedium, Interpolation};
+use crate::texture::{Filter, SurfaceColour, Texture, UvTransform, Wrap};
 use std::sync::Arc;
 
 /// One `--set KEY=VALUE` override, applied to the document before validation.
@@ -213,7 +215,7 @@ fn build_scene(cx: &Context<'_>, root: &Item) -> Result<Scene> {
         Some(f) => parse_scene_table(&f.table()?, &media)?,
         None => None,
     };
-    let materials = each_table(&root, "material", parse_material)?;
+    let materials = each_table(&root, "material", |t| parse_material(t, &base_dir))?;
     check_unique_names(&root, "material", materials.iter().map(|m| m.name.as_str()))?;
     let mut shapes = each_table(&root, "shape", |t| {
         parse_shape(t, &materials, &media, &base_dir)
@@ -737,21 +739,125 @@ fn resolve_name<'n>(
     })
 }
 
-fn parse_material(t: &Tbl<'_>) -> Result<MaterialDesc> {
+/// A reflectance: `[r, g, b]`, or a texture table (see [`parse_texture`]); in [0, 1].
+fn parse_reflectance(t: &Tbl<'_>, key: &str, base_dir: &Path) -> Result<SurfaceColour> {
+    let field = t.req(key)?;
+    let (colour, max) = if field.item.is_table_like() {
+        let texture = parse_texture(&field.table()?, base_dir)?;
+        let max = texture.max();
+        (SurfaceColour::Texture(Arc::new(texture)), max)
+    } else {
+        let c = field.colour()?;
+        (SurfaceColour::Constant(c), c)
+    };
+    if max.max_element() > 1.0 {
+        return Err(field.error(format!(
+            "must be in [0, 1] per channel (a surface cannot reflect more than it \
+             receives), found{} [{}, {}, {}]",
+            if colour.is_textured() {
+                " texels up to"
+            } else {
+                ""
+            },
+            max.x,
+            max.y,
+            max.z
+        )));
+    }
+    Ok(colour)
+}
+
+/// A texture table: `{ bitmap = "wood.png", filter = "bilinear" | "nearest" }` (an image
+/// read through OpenImageIO, 8-bit formats sRGB-decoded) or `{ checkerboard = [[r, g, b],
+/// [r, g, b]] }` (Mitsuba's `color0`, `color1`), either with `uv_scale = [su, sv]` (or one
+/// number) or the full `to_uv = [[a, b, c], [d, e, f]]`: `(u', v') = (a u + b v + c,
+/// d u + e v + f)`.
+fn parse_texture(t: &Tbl<'_>, base_dir: &Path) -> Result<Texture> {
+    let mut to_uv = UvTransform::IDENTITY;
+    if let Some(f) = t.get("uv_scale") {
+        let scale = match f.f32() {
+            Ok(s) => [s, s],
+            Err(_) => f.numbers::<2>("a number or an array of 2 numbers [su, sv]")?,
+        };
+        to_uv = UvTransform::scale_offset(scale, [0.0, 0.0]);
+    }
+    if let Some(f) = t.get("to_uv") {
+        if t.get("uv_scale").is_some() {
+            return Err(f.error("give `to_uv` or `uv_scale`, not both"));
+        }
+        let rows = f.vec3_list()?;
+        let affine = rows.len() == 2 || (rows.len() == 3 && rows[2] == Vec3::new(0.0, 0.0, 1.0));
+        if !affine {
+            return Err(f.error(
+                "expected 2 rows [[a, b, c], [d, e, f]] (or 3 with the last [0, 0, 1]): an affine map of (u, v)",
+            ));
+        }
+        to_uv = UvTransform([
+            rows[0].x, rows[0].y, rows[0].z, rows[1].x, rows[1].y, rows[1].z,
+        ]);
+    }
+    match (t.get("bitmap"), t.get("checkerboard")) {
+        (Some(file_field), None) => {
+            t.check_keys(&["bitmap", "filter", "wrap", "raw", "uv_scale", "to_uv"])?;
+            let filter = t.opt("filter", Filter::Bilinear, |f| {
+                f.choice(
+                    "texture filter",
+                    &[("bilinear", Filter::Bilinear), ("nearest", Filter::Nearest)],
+                )
+            })?;
+            let wrap = t.opt("wrap", Wrap::Repeat, |f| {
+                f.choice(
+                    "texture wrap mode",
+                    &[
+                        ("repeat", Wrap::Repeat),
+                        ("clamp", Wrap::Clamp),
+                        ("mirror", Wrap::Mirror),
+                    ],
+                )
+            })?;
+            let raw = t.opt("raw", false, |f| f.boolean())?;
+            let file = base_dir.join(file_field.name()?);
+            let mut image =
+                crate::image::Image::read(&file).map_err(|e| file_field.error(e.to_string()))?;
+            let encoded =
+                crate::image::ImageFormat::from_path(&file).is_ok_and(|f| f.is_display_encoded());
+            if raw && encoded {
+                // The stored 8-bit values themselves (a roughness or mask map, say), undoing
+                // the reader's sRGB decode.
+                for p in &mut image.pixels {
+                    *p = Rgb::new(srgb_encode(p.x), srgb_encode(p.y), srgb_encode(p.z));
+                }
+            }
+            Ok(Texture::bitmap(file, &image, filter, wrap, to_uv))
+        }
+        (None, Some(f)) => {
+            t.check_keys(&["checkerboard", "uv_scale", "to_uv"])?;
+            let colours = f.vec3_list()?;
+            let [color0, color1] = <[Vec3; 2]>::try_from(colours).map_err(|_| {
+                f.error("expected two colours [[r, g, b], [r, g, b]] (color0, color1)")
+            })?;
+            if color0.min_element() < 0.0 || color1.min_element() < 0.0 {
+                return Err(f.error("colours must not be negative"));
+            }
+            Ok(Texture::Checkerboard {
+                color0,
+                color1,
+                to_uv,
+            })
+        }
+        (Some(_), Some(f)) => Err(f.error("a texture is a `bitmap` or a `checkerboard`, not both")),
+        (None, None) => Err(t.error(
+            "bitmap",
+            "a texture table needs `bitmap = \"file\"` or `checkerboard = [[r, g, b], [r, g, b]]`",
+        )),
+    }
+}
+
+fn parse_material(t: &Tbl<'_>, base_dir: &Path) -> Result<MaterialDesc> {
     let name = t.req("name")?.name()?.to_string();
     let ty = t.req("type")?;
-    let reflectance = |t: &Tbl<'_>| {
-        let field = t.req("reflectance")?;
-        let r = field.colour()?;
-        if r.max_element() > 1.0 {
-            return Err(field.error(format!(
-                "must be in [0, 1] per channel (a surface cannot reflect more than it \
-                 receives), found [{}, {}, {}]",
-                r.x, r.y, r.z
-            )));
-        }
-        Ok(r)
-    };
+    let reflectance = |t: &Tbl<'_>| parse_reflectance(t, "reflectance", base_dir);
+    let specular_reflectance = |t: &Tbl<'_>| specular_reflectance_or_default(t, base_dir);
     let kind = match ty.choice(
         "material type",
         &[
@@ -759,6 +865,9 @@ fn parse_material(t: &Tbl<'_>) -> Result<MaterialDesc> {
             ("mirror", 1),
             ("dielectric", 2),
             ("thindielectric", 3),
+            ("conductor", 4),
+            ("roughdielectric", 5),
+            ("plastic", 6),
         ],
     )? {
         0 => {
@@ -779,14 +888,173 @@ fn parse_material(t: &Tbl<'_>) -> Result<MaterialDesc> {
                 ior: t.req("ior")?.f32_where(|x| x > 0.0, "must be > 0")?,
             }
         }
-        _ => {
+        3 => {
             t.check_keys(&["name", "type", "ior"])?;
             MaterialKind::ThinDielectric {
                 ior: t.req("ior")?.f32_where(|x| x > 0.0, "must be > 0")?,
             }
         }
+        4 => {
+            t.check_keys(&[
+                "name",
+                "type",
+                "eta",
+                "k",
+                "metal",
+                "specular_reflectance",
+                "roughness",
+                "distribution",
+            ])?;
+            let (eta, k) = conductor_index(t)?;
+            MaterialKind::Conductor {
+                eta,
+                k,
+                specular_reflectance: specular_reflectance(t)?,
+                roughness: parse_roughness(t, false)?,
+            }
+        }
+        5 => {
+            t.check_keys(&["name", "type", "ior", "roughness", "distribution"])?;
+            MaterialKind::RoughDielectric {
+                ior: t.req("ior")?.f32_where(|x| x > 0.0, "must be > 0")?,
+                roughness: parse_roughness(t, true)?
+                    .expect("a required roughness is given or refused"),
+            }
+        }
+        _ => {
+            t.check_keys(&[
+                "name",
+                "type",
+                "ior",
+                "reflectance",
+                "specular_reflectance",
+                "roughness",
+                "distribution",
+            ])?;
+            let reflectance = match t.get("reflectance") {
+                Some(_) => parse_reflectance(t, "reflectance", base_dir)?,
+                None => SurfaceColour::Constant(Rgb::splat(0.5)),
+            };
+            MaterialKind::Plastic {
+                ior: t.opt("ior", PLASTIC_IOR, |f| {
+                    f.f32_where(|x| x > 0.0, "must be > 0")
+                })?,
+                reflectance,
+                specular_reflectance: match specular_reflectance(t)? {
+                    SurfaceColour::Constant(c) => c,
+                    SurfaceColour::Texture(_) => {
+                        return Err(t.error(
+                            "specular_reflectance",
+                            "a plastic's specular reflectance is one colour (its \
+                             `reflectance` may be a texture)",
+                        ))
+                    }
+                },
+                roughness: parse_roughness(t, false)?,
+            }
+        }
     };
     Ok(MaterialDesc { name, kind })
+}
+
+/// Mitsuba's default index of a plastic's coating (polypropylene).
+pub const PLASTIC_IOR: f32 = 1.49;
+
+/// `specular_reflectance`: a colour or texture in [0, 1], default white.
+fn specular_reflectance_or_default(t: &Tbl<'_>, base_dir: &Path) -> Result<SurfaceColour> {
+    match t.get("specular_reflectance") {
+        Some(_) => parse_reflectance(t, "specular_reflectance", base_dir),
+        None => Ok(SurfaceColour::Constant(Rgb::ONE)),
+    }
+}
+
+/// RGB fits of measured metals' complex indices (eta, k) at about 650, 550 and 450 nm, as
+/// renderers commonly tabulate them for RGB (Mitsuba's spectral data sampled at those
+/// wavelengths).
+pub const METALS: &[(&str, [f32; 3], [f32; 3])] = &[
+    ("Ag", [0.155, 0.117, 0.138], [4.828, 3.122, 2.147]),
+    ("Al", [1.657, 0.880, 0.521], [9.224, 6.270, 4.837]),
+    ("Au", [0.143, 0.374, 1.442], [3.983, 2.385, 1.603]),
+    ("Cu", [0.200, 0.924, 1.102], [3.912, 2.452, 2.142]),
+];
+
+/// A conductor's `eta` and `k` (both, or neither with `metal`: a name of [`METALS`], or
+/// `"none"`, a perfect reflector: `eta = 0`, `k = 0`, for which the Fresnel term is 1).
+fn conductor_index(t: &Tbl<'_>) -> Result<(Rgb, Rgb)> {
+    match (t.get("eta"), t.get("k"), t.get("metal")) {
+        (Some(e), Some(k), None) => Ok((e.colour()?, k.colour()?)),
+        (None, None, Some(m)) => {
+            let name = m.str()?;
+            if name.eq_ignore_ascii_case("none") {
+                return Ok((Rgb::ZERO, Rgb::ZERO));
+            }
+            METALS
+                .iter()
+                .find(|(n, _, _)| n.eq_ignore_ascii_case(name))
+                .map(|(_, e, k)| (Rgb::from_array(*e), Rgb::from_array(*k)))
+                .ok_or_else(|| {
+                    let names: Vec<&str> = METALS.iter().map(|m| m.0).collect();
+                    m.error(format!(
+                        "unknown metal \"{name}\" (known: {}, or \"none\")",
+                        names.join(", ")
+                    ))
+                })
+        }
+        (None, None, None) => Ok((Rgb::ZERO, Rgb::ZERO)),
+        (Some(_), Some(_), Some(m)) => Err(m.error("give `metal` or `eta` and `k`, not both")),
+        (Some(_), None, _) => Err(t.error("k", "a conductor with `eta` needs `k` too")),
+        (None, Some(_), _) => Err(t.error("eta", "a conductor with `k` needs `eta` too")),
+    }
+}
+
+/// `roughness = alpha` or `[alpha_u, alpha_v]` (in [0, 4]; 0 on both axes: smooth, `None`)
+/// and `distribution = "ggx"` (default) or `"beckmann"`; `required`: it must be given and
+/// above 0.
+fn parse_roughness(t: &Tbl<'_>, required: bool) -> Result<Option<Roughness>> {
+    let distribution = t.opt("distribution", MicrofacetKind::Ggx, |f| {
+        f.choice(
+            "microfacet distribution",
+            &[
+                ("ggx", MicrofacetKind::Ggx),
+                ("beckmann", MicrofacetKind::Beckmann),
+            ],
+        )
+    })?;
+    let field = match (t.get("roughness"), required) {
+        (Some(f), _) => f,
+        (None, true) => {
+            return Err(t.error(
+                "roughness",
+                "missing: a rough dielectric needs its `roughness` (alpha > 0)",
+            ))
+        }
+        (None, false) => {
+            if let Some(d) = t.get("distribution") {
+                return Err(d.error("a distribution without a `roughness`"));
+            }
+            return Ok(None);
+        }
+    };
+    let [alpha_u, alpha_v] = match field.f32() {
+        Ok(a) => [a, a],
+        Err(_) => field.numbers::<2>("a number or an array of 2 numbers [alpha_u, alpha_v]")?,
+    };
+    if !(0.0..=4.0).contains(&alpha_u) || !(0.0..=4.0).contains(&alpha_v) {
+        return Err(field.error(format!(
+            "must be in [0, 4] (alpha, the microfacets' RMS slope), found [{alpha_u}, {alpha_v}]"
+        )));
+    }
+    if alpha_u == 0.0 && alpha_v == 0.0 {
+        if required {
+            return Err(field.error("must be > 0 (a smooth dielectric is `type = \"dielectric\"`)"));
+        }
+        return Ok(None);
+    }
+    Ok(Some(Roughness {
+        distribution,
+        alpha_u,
+        alpha_v,
+    }))
 }
 
 #[derive(Clone, Copy)]
@@ -816,7 +1084,13 @@ fn parse_shape(
         ShapeType::Quad => &["origin", "edge_u", "edge_v"],
         ShapeType::Box => &["min", "max"],
         ShapeType::Sphere => &["center", "radius"],
-        ShapeType::Mesh => &["file", "transform", "positions", "triangles"],
+        ShapeType::Mesh => &[
+            "file",
+            "transform",
+            "positions",
+            "triangles",
+            "face_normals",
+        ],
     };
     let known: Vec<&str> = ["type", "material", "emission", "interior", "exterior"]
         .into_iter()
@@ -1141,6 +1415,8 @@ fn parse_mesh(t: &Tbl<'_>, base_dir: &Path) -> Result<Geometry> {
         return Ok(Geometry::Mesh {
             positions: mesh.positions,
             indices: mesh.indices,
+            normals: Vec::new(),
+            uvs: Vec::new(),
             file: PathBuf::new(),
         });
     }
@@ -1155,9 +1431,16 @@ fn parse_mesh(t: &Tbl<'_>, base_dir: &Path) -> Result<Geometry> {
     let file_field = t.req("file")?;
     let file = base_dir.join(file_field.name()?);
     let mesh = load_mesh(&file, &transform).map_err(|reason| file_field.error(reason))?;
+    let face_normals = t.opt("face_normals", false, |f| f.boolean())?;
     Ok(Geometry::Mesh {
         positions: mesh.positions,
         indices: mesh.indices,
+        normals: if face_normals {
+            Vec::new()
+        } else {
+            mesh.normals
+        },
+        uvs: mesh.uvs,
         file,
     })
 }

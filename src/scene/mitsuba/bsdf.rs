@@ -8,26 +8,57 @@
 //!   `"bk7"` from Mitsuba's table, default bk7 inside and air outside).
 //! - `thindielectric`: the same indices, as beamrad's thin dielectric (a slab's reflectance
 //!   `2R / (1 + R)`, straight transmission): Mitsuba's model exactly.
-//! - `conductor`: a mirror of reflectance `specularReflectance` times the normal-incidence
-//!   Fresnel reflectance `((n-1)^2 + k^2) / ((n+1)^2 + k^2)` of `eta`/`k` when given (the
-//!   angular falloff is dropped, a warning); a named metal (`material`, 0.6's default `Cu`) is
-//!   not tabulated: its colour is dropped, a warning; `material="none"` is exact.
-//!   `roughconductor` is the same mirror, its roughness dropped (a warning).
+//! - `conductor`, `roughconductor`: beamrad's conductor with `eta`, `k` relative to
+//!   `extEta` (the exact Fresnel term), or a named metal (`material`: Ag, Al, Au and Cu from
+//!   beamrad's RGB table; 0.6's default is Cu, Mitsuba 3's `none`, a perfect reflector; other
+//!   names become `none` with a warning), times `specular_reflectance` (a colour or a
+//!   texture); rough ones with `distribution` (beckmann, Mitsuba's default, or ggx) and
+//!   `alpha` (default 0.1) or `alpha_u`, `alpha_v`.
+//! - `roughdielectric`: beamrad's rough dielectric, `ior = intIOR / extIOR`, the same
+//!   roughness parameters.
+//! - `plastic`, `roughplastic`: beamrad's plastic, `ior = intIOR / extIOR` (default
+//!   polypropylene in air), `diffuse_reflectance` (0.5, or a texture),
+//!   `specular_reflectance` (1); `nonlinear` is refused.
 
 use glam::DVec3;
 
 use super::document::Element;
 use super::plugin::{Plugin, Reader, Result};
+use super::texture::Colour;
 
 /// What a `<bsdf>` becomes.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub(super) enum Kind {
-    Diffuse(DVec3),
-    Mirror(DVec3),
+    Diffuse(Colour),
     Dielectric(f64),
     ThinDielectric(f64),
+    Conductor {
+        eta: DVec3,
+        k: DVec3,
+        specular: Colour,
+        roughness: Option<Rough>,
+    },
+    RoughDielectric {
+        ior: f64,
+        roughness: Rough,
+    },
+    Plastic {
+        ior: f64,
+        diffuse: Colour,
+        specular: DVec3,
+        roughness: Option<Rough>,
+    },
     /// `null`: no surface at all.
     Null,
+}
+
+/// A microfacet roughness: the distribution's name as beamrad spells it, and alpha along
+/// the two tangents.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub(super) struct Rough {
+    pub distribution: &'static str,
+    pub alpha_u: f64,
+    pub alpha_v: f64,
 }
 
 #[derive(Clone, Copy, Debug)]
@@ -64,8 +95,8 @@ const IOR: &[(&str, f64)] = &[
     ("diamond", 2.419),
 ];
 
-const SUPPORTED: &str =
-    "diffuse, dielectric, thindielectric, conductor, roughconductor, twosided, null";
+const SUPPORTED: &str = "diffuse, dielectric, thindielectric, roughdielectric, conductor, \
+     roughconductor, plastic, roughplastic, twosided, null";
 
 /// Reads the `<bsdf>` `el`.
 pub(super) fn bsdf<'d>(r: &Reader<'d>, el: &'d Element) -> Result<Material<'d>> {
@@ -77,33 +108,89 @@ fn read<'d>(r: &Reader<'d>, el: &'d Element, two_sided: bool) -> Result<Material
     let m = match p.ty.as_str() {
         "diffuse" => {
             let (c, c_el) = p
-                .spectrum("reflectance")?
-                .unwrap_or((DVec3::splat(0.5), el));
+                .colour("reflectance")?
+                .unwrap_or((Colour::Rgb(DVec3::splat(0.5)), el));
             if !two_sided {
                 p.warn(
                     "Mitsuba's diffuse is black seen from behind its normal; beamrad's \
                      reflects on both sides (the same wherever only the front is seen and lit)",
                 );
             }
-            p.note(format!("-> diffuse, reflectance {c}"));
+            match c {
+                Colour::Rgb(c) => p.note(format!("-> diffuse, reflectance {c}")),
+                Colour::Texture(_) => p.note("-> diffuse, reflectance textured"),
+            }
             Material {
                 kind: Kind::Diffuse(c),
                 value_el: c_el,
             }
         }
+        "plastic" | "roughplastic" => {
+            let (int, int_el) = ior(&p, "int_ior", "polypropylene")?;
+            let (ext, _) = ior(&p, "ext_ior", "air")?;
+            let (diffuse, _) = p
+                .colour("diffuse_reflectance")?
+                .unwrap_or((Colour::Rgb(DVec3::splat(0.5)), el));
+            let specular = match p.colour("specular_reflectance")? {
+                None => DVec3::ONE,
+                Some((Colour::Rgb(c), _)) => c,
+                Some((Colour::Texture(_), t_el)) => {
+                    return Err(r.error(
+                        t_el,
+                        "a textured specular reflectance on a plastic is not supported (its \
+                         diffuse reflectance may be textured)",
+                    ))
+                }
+            };
+            if let Some((true, n_el)) = p.boolean("nonlinear")? {
+                return Err(r.error(
+                    n_el,
+                    "nonlinear plastic (internal scattering that shifts the colour) is not \
+                     supported: beamrad's plastic is Mitsuba's default, nonlinear = false",
+                ));
+            }
+            let roughness = if p.ty == "roughplastic" {
+                Some(roughness(&p, false)?)
+            } else {
+                None
+            };
+            if !two_sided {
+                p.warn(
+                    "Mitsuba's plastic is black seen from behind its normal; beamrad's \
+                     reflects on both sides",
+                );
+            }
+            let eta = int / ext;
+            p.note(format!("-> plastic, ior {int} / {ext} = {eta}"));
+            Material {
+                kind: Kind::Plastic {
+                    ior: eta,
+                    diffuse,
+                    specular,
+                    roughness,
+                },
+                value_el: int_el.unwrap_or(el),
+            }
+        }
+        "roughdielectric" => {
+            let (int, int_el) = ior(&p, "int_ior", "bk7")?;
+            let (ext, _) = ior(&p, "ext_ior", "air")?;
+            clear_glass(&p)?;
+            let roughness = roughness(&p, true)?;
+            let eta = int / ext;
+            p.note(format!("-> rough dielectric, ior {int} / {ext} = {eta}"));
+            Material {
+                kind: Kind::RoughDielectric {
+                    ior: eta,
+                    roughness,
+                },
+                value_el: int_el.unwrap_or(el),
+            }
+        }
         "dielectric" | "thindielectric" => {
             let (int, int_el) = ior(&p, "int_ior", "bk7")?;
             let (ext, _) = ior(&p, "ext_ior", "air")?;
-            for key in ["specular_reflectance", "specular_transmittance"] {
-                if let Some((c, c_el)) = p.spectrum(key)? {
-                    if c != DVec3::ONE {
-                        return Err(r.error(
-                            c_el,
-                            "a tinted dielectric is not supported: beamrad's glass is clear",
-                        ));
-                    }
-                }
-            }
+            clear_glass(&p)?;
             let eta = int / ext;
             let (kind, name) = if p.ty == "thindielectric" {
                 (Kind::ThinDielectric(eta), "thin dielectric")
@@ -135,13 +222,13 @@ fn read<'d>(r: &Reader<'d>, el: &'d Element, two_sided: bool) -> Result<Material
                 .to_ascii_lowercase();
             if !matches!(
                 inner_ty.as_str(),
-                "diffuse" | "conductor" | "roughconductor"
+                "diffuse" | "conductor" | "roughconductor" | "plastic" | "roughplastic"
             ) {
                 return Err(r.error(
                     child.written,
                     format!(
-                        "twosided around \"{inner_ty}\": beamrad makes diffuse and conductor \
-                         surfaces two-sided"
+                        "twosided around \"{inner_ty}\": beamrad makes diffuse, conductor and \
+                         plastic surfaces two-sided"
                     ),
                 ));
             }
@@ -208,10 +295,77 @@ fn named_ior(name: &str) -> Option<f64> {
     IOR.iter().find(|(n, _)| *n == lower).map(|&(_, v)| v)
 }
 
+/// A dielectric's `specular_reflectance` and `specular_transmittance` must be white:
+/// beamrad's glass is clear.
+fn clear_glass(p: &Plugin<'_, '_>) -> Result<()> {
+    for key in ["specular_reflectance", "specular_transmittance"] {
+        if let Some((c, c_el)) = p.spectrum(key)? {
+            if c != DVec3::ONE {
+                return Err(p.r.error(
+                    c_el,
+                    "a tinted dielectric is not supported: beamrad's glass is clear",
+                ));
+            }
+        }
+    }
+    Ok(())
+}
+
+/// A rough BSDF's `distribution` (default beckmann) and `alpha` (default 0.1) or `alpha_u`
+/// and `alpha_v`; unless `anisotropic_ok`, unequal ones are refused (as Mitsuba's roughplastic does).
+fn roughness(p: &Plugin<'_, '_>, anisotropic_ok: bool) -> Result<Rough> {
+    let distribution = match p.string("distribution")? {
+        None | Some(("beckmann", _)) => "beckmann",
+        Some(("ggx", _)) => "ggx",
+        Some((other, d_el)) => {
+            return Err(p.r.error(
+                d_el,
+                format!("microfacet distribution \"{other}\" is not supported (beckmann, ggx)"),
+            ))
+        }
+    };
+    let (alpha_u, alpha_v) = match (p.float("alpha")?, p.float("alpha_u")?, p.float("alpha_v")?) {
+        (Some((a, _)), None, None) => (a, a),
+        (None, None, None) => (0.1, 0.1),
+        (None, Some((u, u_el)), Some((v, _))) => {
+            if !anisotropic_ok && u != v {
+                return Err(p
+                    .r
+                    .error(u_el, "an anisotropic roughness is not supported here"));
+            }
+            (u, v)
+        }
+        _ => return Err(p.error("give `alpha`, or both `alpha_u` and `alpha_v`")),
+    };
+    p.ignore(
+        &["sample_visible"],
+        "beamrad always samples visible normals",
+    );
+    Ok(Rough {
+        distribution,
+        alpha_u,
+        alpha_v,
+    })
+}
+
+/// RGB fits of measured metals' complex indices, as `material` names them: beamrad's
+/// table (the scene format's `metal`).
+fn named_metal(name: &str) -> Option<(DVec3, DVec3)> {
+    crate::scene::METALS
+        .iter()
+        .find(|(n, _, _)| n.eq_ignore_ascii_case(name))
+        .map(|(_, e, k)| {
+            (
+                DVec3::from_array(e.map(f64::from)),
+                DVec3::from_array(k.map(f64::from)),
+            )
+        })
+}
+
 fn conductor<'d>(p: &Plugin<'_, 'd>, two_sided: bool) -> Result<Material<'d>> {
-    let (scale, scale_el) = p
-        .spectrum("specular_reflectance")?
-        .unwrap_or((DVec3::ONE, p.el));
+    let (specular, specular_el) = p
+        .colour("specular_reflectance")?
+        .unwrap_or((Colour::Rgb(DVec3::ONE), p.el));
     let eta = p.spectrum("eta")?;
     let k = p.spectrum("k")?;
     let (ext, _) = ior(p, "ext_eta", "air")?;
@@ -223,45 +377,37 @@ fn conductor<'d>(p: &Plugin<'_, 'd>, two_sided: bool) -> Result<Material<'d>> {
         Some((m, _)) => m.to_string(),
         None => default_material.to_string(),
     };
-    let reflectance = match (eta, k) {
-        (Some((n, _)), Some((k, _))) => {
-            let (n, k) = (n / ext, k / ext);
-            let f0 = ((n - 1.0) * (n - 1.0) + k * k) / ((n + 1.0) * (n + 1.0) + k * k);
-            p.warn(
-                "a conductor as a mirror of its normal-incidence Fresnel reflectance: the \
-                 angular falloff is dropped",
-            );
-            scale * f0
-        }
-        (None, None) if material.eq_ignore_ascii_case("none") => scale,
-        (None, None) => {
-            p.warn(format!(
-                "the metal \"{material}\" is not tabulated in beamrad: a mirror of reflectance \
-                 specularReflectance ({scale}), its colour dropped"
-            ));
-            scale
-        }
+    let (eta, k) = match (eta, k) {
+        (Some((n, _)), Some((k, _))) => (n / ext, k / ext),
+        (None, None) if material.eq_ignore_ascii_case("none") => (DVec3::ZERO, DVec3::ZERO),
+        (None, None) => match named_metal(&material) {
+            Some((n, k)) => (n / ext, k / ext),
+            None => {
+                p.warn(format!(
+                    "the metal \"{material}\" is not in beamrad's table (Ag, Al, Au, Cu): a \
+                     perfect reflector times specularReflectance, its colour dropped"
+                ));
+                (DVec3::ZERO, DVec3::ZERO)
+            }
+        },
         _ => return Err(p.error("a conductor needs both `eta` and `k`, or neither")),
     };
-    if p.ty == "roughconductor" {
-        p.warn("a rough conductor as a smooth mirror: its roughness is dropped");
-        p.ignore(
-            &[
-                "distribution",
-                "alpha",
-                "alpha_u",
-                "alpha_v",
-                "sample_visible",
-            ],
-            "beamrad's mirror is smooth",
-        );
-    }
+    let roughness = if p.ty == "roughconductor" {
+        Some(roughness(p, true)?)
+    } else {
+        None
+    };
     if !two_sided {
-        p.warn("Mitsuba's conductor is black from behind; beamrad's mirror reflects on both sides");
+        p.warn("Mitsuba's conductor is black from behind; beamrad's reflects on both sides");
     }
-    p.note(format!("-> mirror, reflectance {reflectance}"));
+    p.note(format!("-> conductor, eta {eta}, k {k}"));
     Ok(Material {
-        kind: Kind::Mirror(reflectance),
-        value_el: scale_el,
+        kind: Kind::Conductor {
+            eta,
+            k,
+            specular,
+            roughness,
+        },
+        value_el: specular_el,
     })
 }

@@ -19,6 +19,7 @@ mod integrator;
 mod medium;
 mod plugin;
 mod shape;
+mod texture;
 mod transform;
 mod translate;
 

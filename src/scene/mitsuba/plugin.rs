@@ -12,6 +12,7 @@ use std::collections::HashMap;
 use glam::DVec3;
 
 use super::document::{Dialect, Document, Element};
+use super::texture::{self, Colour, TextureSpec};
 use super::transform::{parse_transform, Transform};
 use crate::math::powf;
 use crate::scene::{Note, SceneError};
@@ -57,6 +58,8 @@ pub(super) struct Reader<'d> {
     pub doc: &'d Document,
     ids: HashMap<&'d str, &'d Element>,
     notes: RefCell<Vec<Note>>,
+    /// The textures read so far, with the element each came from.
+    textures: RefCell<Vec<(TextureSpec, &'d Element)>>,
 }
 
 impl<'d> Reader<'d> {
@@ -67,6 +70,7 @@ impl<'d> Reader<'d> {
             doc,
             ids: HashMap::new(),
             notes: RefCell::new(Vec::new()),
+            textures: RefCell::new(Vec::new()),
         };
         let mut aliases = Vec::new();
         let mut stack = vec![&doc.root];
@@ -110,6 +114,27 @@ impl<'d> Reader<'d> {
             }
         }
         Ok(r)
+    }
+
+    /// The texture of `el`, read once: its index in [`Reader::textures`].
+    fn texture(&self, el: &'d Element) -> Result<usize> {
+        if let Some(i) = self
+            .textures
+            .borrow()
+            .iter()
+            .position(|(_, e)| std::ptr::eq(*e, el))
+        {
+            return Ok(i);
+        }
+        let spec = texture::texture(self, el)?;
+        let mut all = self.textures.borrow_mut();
+        all.push((spec, el));
+        Ok(all.len() - 1)
+    }
+
+    /// The textures read, in the order their indices give, with their elements.
+    pub fn textures(&self) -> Vec<(TextureSpec, &'d Element)> {
+        self.textures.borrow().clone()
     }
 
     /// The element `id` names.
@@ -403,6 +428,23 @@ impl<'r, 'd> Plugin<'r, 'd> {
         Ok(Some((v, p)))
     }
 
+    /// A colour or a texture: a `<texture>` (or a `<ref>` to one) named `name`, else
+    /// [`spectrum`](Self::spectrum).
+    pub fn colour(&self, name: &str) -> Result<Option<(Colour, &'d Element)>> {
+        let named = self
+            .children()?
+            .into_iter()
+            .find(|(_, c)| c.name.is_some_and(|n| canonical(c.written, n) == name));
+        if let Some((i, c)) = named {
+            if c.el.name == "texture" {
+                self.used.borrow_mut()[i] = true;
+                let index = self.r.texture(c.el)?;
+                return Ok(Some((Colour::Texture(index), c.written)));
+            }
+        }
+        Ok(self.spectrum(name)?.map(|(c, el)| (Colour::Rgb(c), el)))
+    }
+
     /// A colour: `<rgb>` (linear; one or three numbers, or `#rrggbb` over 255), `<srgb>`
     /// (decoded with the sRGB curve), `<spectrum value="v">` (grey) or `<float>` (grey).
     /// Spectral data, black bodies and textures are refused: beamrad renders RGB.
@@ -411,7 +453,8 @@ impl<'r, 'd> Plugin<'r, 'd> {
             return Err(self.r.error(
                 c.written,
                 format!(
-                    "`{name}` is a {}: beamrad takes one colour here (textures are not supported)",
+                    "`{name}` is a {}: beamrad takes one colour here (a texture only on a \
+                     diffuse reflectance or a specular reflectance)",
                     c.el.describe()
                 ),
             ));

@@ -43,6 +43,7 @@ pub(super) enum Geometry {
     MeshFile {
         file: String,
         matrix: Option<DMat4>,
+        face_normals: bool,
     },
     Inline {
         positions: Vec<DVec3>,
@@ -156,15 +157,14 @@ pub(super) fn shape<'d>(r: &Reader<'d>, el: &'d Element) -> Result<Shape<'d>> {
                 .string("filename")?
                 .ok_or_else(|| p.error("a mesh needs a `filename`"))?;
             geometry_el = f_el;
-            match p.boolean("face_normals")? {
-                Some((true, _)) => {}
-                _ => p.warn(
-                    "beamrad shades triangles with their face normals (Mitsuba interpolates the \
-                     file's vertex normals, if it has any, unless faceNormals is true)",
-                ),
-            }
+            // As Mitsuba: the file's vertex normals, if it has any, unless faceNormals.
+            let face_normals = p.boolean("face_normals")?.is_some_and(|(b, _)| b);
             if let Some((_, a_el)) = p.float("max_smooth_angle")? {
-                r.warn(a_el, "beamrad shades triangles with their face normals");
+                r.warn(
+                    a_el,
+                    "maxSmoothAngle: beamrad does not compute normals (it interpolates the \
+                     file's vertex normals, or shades with the faces')",
+                );
             }
             p.ignore(
                 &["flip_tex_coords", "srgb", "collapse", "shape_index"],
@@ -181,6 +181,7 @@ pub(super) fn shape<'d>(r: &Reader<'d>, el: &'d Element) -> Result<Shape<'d>> {
             Geometry::MeshFile {
                 file: r.doc.resolve(file),
                 matrix: (m != DMat4::IDENTITY).then_some(m),
+                face_normals,
             }
         }
         "serialized" => {

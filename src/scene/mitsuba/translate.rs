@@ -33,6 +33,7 @@ use super::integrator;
 use super::medium::{self, GridPlacement, Medium};
 use super::plugin::{Child, Reader, Result};
 use super::shape::{self, Geometry};
+use super::texture::{Colour, TextureSpec};
 use crate::scene::origins::{Origin, Origins};
 use crate::scene::Note;
 
@@ -50,6 +51,55 @@ fn vec3(v: DVec3) -> Value {
 
 fn item3(v: DVec3) -> Item {
     Item::Value(vec3(v))
+}
+
+/// `roughness = [alpha_u, alpha_v]` and `distribution`, when rough.
+fn roughness_keys(t: &mut Table, r: Option<bsdf::Rough>) {
+    if let Some(r) = r {
+        t["roughness"] = value(Array::from_iter([r.alpha_u, r.alpha_v]));
+        t["distribution"] = value(r.distribution);
+    }
+}
+
+/// A colour as the scene format writes it: `[r, g, b]` or a texture table.
+fn colour_item(c: Colour, textures: &[TextureSpec]) -> Item {
+    let uv = |m: &[f64; 6]| {
+        let row = |r: &[f64]| Value::Array(Array::from_iter(r.iter().copied()));
+        Value::Array(Array::from_iter([row(&m[0..3]), row(&m[3..6])]))
+    };
+    let mut t = InlineTable::new();
+    match c {
+        Colour::Rgb(c) => return item3(c),
+        Colour::Texture(i) => match &textures[i] {
+            TextureSpec::Bitmap {
+                file,
+                filter,
+                wrap,
+                raw,
+                to_uv,
+            } => {
+                t.insert("bitmap", file.as_str().into());
+                t.insert("filter", (*filter).into());
+                t.insert("wrap", (*wrap).into());
+                if *raw {
+                    t.insert("raw", true.into());
+                }
+                t.insert("to_uv", uv(to_uv));
+            }
+            TextureSpec::Checkerboard {
+                color0,
+                color1,
+                to_uv,
+            } => {
+                t.insert(
+                    "checkerboard",
+                    Value::Array(Array::from_iter([vec3(*color0), vec3(*color1)])),
+                );
+                t.insert("to_uv", uv(to_uv));
+            }
+        },
+    }
+    Item::Value(Value::InlineTable(t))
 }
 
 /// A material entry.
@@ -167,7 +217,7 @@ impl<'r, 'd> Walk<'r, 'd> {
         let name = self.unique("default-diffuse");
         self.materials.push(MaterialOut {
             name,
-            kind: Kind::Diffuse(DVec3::splat(0.5)),
+            kind: Kind::Diffuse(Colour::Rgb(DVec3::splat(0.5))),
             el: shape,
             value_el: shape,
         });
@@ -290,7 +340,7 @@ pub(super) fn translate(doc: &Document) -> Result<Translation> {
             }
             None if emission.is_some() => {
                 r.note(el, "no <bsdf> on an emitter: black (Mitsuba's rule)");
-                (Kind::Diffuse(DVec3::ZERO), None, *el)
+                (Kind::Diffuse(Colour::Rgb(DVec3::ZERO)), None, *el)
             }
             None if el.dialect == Dialect::V06 && (interior.is_some() || exterior.is_some()) => {
                 r.note(
@@ -552,8 +602,14 @@ pub(super) fn translate(doc: &Document) -> Result<Translation> {
             None
         }
     };
+    let textures_read: Vec<*const Element> = r
+        .textures()
+        .iter()
+        .map(|(_, el)| *el as *const Element)
+        .collect();
     for el in declared {
-        if !w.used.contains(&(el as *const Element)) {
+        let key = el as *const Element;
+        if !w.used.contains(&key) && !textures_read.contains(&key) {
             r.note(el, "declared but never referenced: not read");
         }
     }
@@ -647,6 +703,7 @@ pub(super) fn translate(doc: &Document) -> Result<Translation> {
         d["medium"] = Item::ArrayOfTables(a);
     }
     if !w.materials.is_empty() {
+        let textures: Vec<TextureSpec> = r.textures().into_iter().map(|(t, _)| t).collect();
         let mut a = ArrayOfTables::new();
         for (i, m) in w.materials.iter().enumerate() {
             let mut t = Table::new();
@@ -654,11 +711,7 @@ pub(super) fn translate(doc: &Document) -> Result<Translation> {
             match m.kind {
                 Kind::Diffuse(c) => {
                     t["type"] = value("diffuse");
-                    t["reflectance"] = item3(c);
-                }
-                Kind::Mirror(c) => {
-                    t["type"] = value("mirror");
-                    t["reflectance"] = item3(c);
+                    t["reflectance"] = colour_item(c, &textures);
                 }
                 Kind::Dielectric(ior) => {
                     t["type"] = value("dielectric");
@@ -667,6 +720,45 @@ pub(super) fn translate(doc: &Document) -> Result<Translation> {
                 Kind::ThinDielectric(ior) => {
                     t["type"] = value("thindielectric");
                     t["ior"] = value(ior);
+                }
+                // A smooth perfect reflector (`material="none"`) is exactly a mirror.
+                Kind::Conductor {
+                    eta,
+                    k,
+                    specular,
+                    roughness: None,
+                } if eta == DVec3::ZERO && k == DVec3::ZERO => {
+                    t["type"] = value("mirror");
+                    t["reflectance"] = colour_item(specular, &textures);
+                }
+                Kind::Conductor {
+                    eta,
+                    k,
+                    specular,
+                    roughness,
+                } => {
+                    t["type"] = value("conductor");
+                    t["eta"] = item3(eta);
+                    t["k"] = item3(k);
+                    t["specular_reflectance"] = colour_item(specular, &textures);
+                    roughness_keys(&mut t, roughness);
+                }
+                Kind::RoughDielectric { ior, roughness } => {
+                    t["type"] = value("roughdielectric");
+                    t["ior"] = value(ior);
+                    roughness_keys(&mut t, Some(roughness));
+                }
+                Kind::Plastic {
+                    ior,
+                    diffuse,
+                    specular,
+                    roughness,
+                } => {
+                    t["type"] = value("plastic");
+                    t["ior"] = value(ior);
+                    t["reflectance"] = colour_item(diffuse, &textures);
+                    t["specular_reflectance"] = item3(specular);
+                    roughness_keys(&mut t, roughness);
                 }
                 Kind::Null => {}
             }
@@ -852,9 +944,16 @@ fn geometry_table(g: &Geometry) -> Table {
             t["center"] = item3(*center);
             t["radius"] = value(*radius);
         }
-        Geometry::MeshFile { file, matrix } => {
+        Geometry::MeshFile {
+            file,
+            matrix,
+            face_normals,
+        } => {
             t["type"] = value("mesh");
             t["file"] = value(file.as_str());
+            if *face_normals {
+                t["face_normals"] = value(true);
+            }
             if let Some(m) = matrix {
                 let mut tr = InlineTable::new();
                 tr.insert("matrix", matrix_rows(m));

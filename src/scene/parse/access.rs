@@ -326,6 +326,12 @@ impl<'a> Field<'a> {
         self.item.as_value().ok_or_else(|| self.expected(what))
     }
 
+    /// `true` or `false`.
+    pub fn boolean(&self) -> Result<bool> {
+        let value = self.value("a boolean")?;
+        value.as_bool().ok_or_else(|| self.expected("a boolean"))
+    }
+
     pub fn str(&self) -> Result<&'a str> {
         let value = self.value("a string")?;
         value.as_str().ok_or_else(|| self.expected("a string"))

@@ -907,6 +907,7 @@ fn mesh_shapes_load_relative_to_the_scene() {
         positions,
         indices,
         file,
+        ..
     } = &s.shapes[0].geometry
     else {
         panic!("not a mesh")
@@ -1346,5 +1347,119 @@ fn distant_and_environment_lights_are_read_and_checked() {
         &with("type = \"envmap\"\nfile = \"sky.exr\"\nscale = -1"),
         "light.1.scale",
         "negative",
+    );
+}
+
+#[test]
+fn texture_tables_are_read_and_bad_ones_refused() {
+    use crate::texture::{Filter, SurfaceColour, Texture, UvTransform, Wrap};
+    let white = "reflectance = [0.73, 0.73, 0.73]";
+    let s = parse(&full_with(
+        white,
+        "reflectance = { checkerboard = [[0.9, 0.9, 0.9], [0.1, 0.2, 0.3]], uv_scale = [4, 2] }",
+    ))
+    .unwrap();
+    let MaterialKind::Diffuse {
+        reflectance: SurfaceColour::Texture(t),
+    } = &s.materials[0].kind
+    else {
+        panic!("{:?}", s.materials[0].kind)
+    };
+    assert_eq!(
+        **t,
+        Texture::Checkerboard {
+            color0: Rgb::splat(0.9),
+            color1: Rgb::new(0.1, 0.2, 0.3),
+            to_uv: UvTransform::scale_offset([4.0, 2.0], [0.0, 0.0]),
+        }
+    );
+    assert!(s.materials[0].kind.is_textured() && !s.materials[1].kind.is_textured());
+    let s = parse(&full_with(
+        white,
+        "reflectance = { checkerboard = [[0.5, 0.5, 0.5], [0, 0, 0]], \
+         to_uv = [[0, 1, 0.5], [1, 0, 0], [0, 0, 1]] }",
+    ))
+    .unwrap();
+    let MaterialKind::Diffuse {
+        reflectance: SurfaceColour::Texture(t),
+    } = &s.materials[0].kind
+    else {
+        panic!()
+    };
+    assert!(matches!(**t, Texture::Checkerboard { to_uv, .. }
+        if to_uv == UvTransform([0.0, 1.0, 0.5, 1.0, 0.0, 0.0])));
+
+    // A bitmap next to the scene (relative to its folder), with its keys.
+    let dir = tempfile::tempdir().unwrap();
+    let mut img = crate::image::Image::new(2, 1);
+    img.pixels = vec![Rgb::new(0.5, 0.25, 0.0), Rgb::new(2.0, 0.0, 0.0)];
+    img.write(&dir.path().join("hot.exr")).unwrap();
+    img.pixels[1] = Rgb::splat(1.0);
+    img.write(&dir.path().join("ok.exr")).unwrap();
+    let scene_path = dir.path().join("scene.toml");
+    let with = |r: &str| parse_str(&full_with(white, r), &scene_path, &[]);
+    let s = with("reflectance = { bitmap = \"ok.exr\", filter = \"nearest\", wrap = \"clamp\" }")
+        .unwrap();
+    let MaterialKind::Diffuse {
+        reflectance: SurfaceColour::Texture(t),
+    } = &s.materials[0].kind
+    else {
+        panic!()
+    };
+    let Texture::Bitmap {
+        width,
+        height,
+        filter,
+        wrap,
+        ref texels,
+        ..
+    } = **t
+    else {
+        panic!()
+    };
+    assert_eq!(
+        (width, height, filter, wrap),
+        (2, 1, Filter::Nearest, Wrap::Clamp)
+    );
+    assert_eq!(texels[0], Rgb::new(0.5, 0.25, 0.0));
+    let refused = |r: &str, key: &str, needle: &str| {
+        let e = with(r).unwrap_err();
+        assert_eq!(e.key, key, "{e}");
+        assert!(e.to_string().contains(needle), "{needle:?} not in {e}");
+    };
+    refused(
+        "reflectance = { bitmap = \"hot.exr\" }",
+        "material.0.reflectance",
+        "texels up to [2, 0.25, 0]",
+    );
+    refused(
+        "reflectance = { bitmap = \"missing.png\" }",
+        "material.0.reflectance.bitmap",
+        "missing.png",
+    );
+    refused(
+        "reflectance = { bitmap = \"ok.exr\", filter = \"cubic\" }",
+        "material.0.reflectance.filter",
+        "bilinear",
+    );
+    refused(
+        "reflectance = { bitmap = \"ok.exr\", checkerboard = [[0, 0, 0], [1, 1, 1]] }",
+        "material.0.reflectance.checkerboard",
+        "not both",
+    );
+    refused(
+        "reflectance = { checkerboard = [[0, 0, 0]] }",
+        "material.0.reflectance.checkerboard",
+        "two colours",
+    );
+    refused(
+        "reflectance = { checkerboard = [[0, 0, 0], [1, 1, 1]], to_uv = [[1, 0, 0], [0, 1, 0], [1, 0, 1]] }",
+        "material.0.reflectance.to_uv",
+        "affine",
+    );
+    refused(
+        "reflectance = { uv_scale = 2 }",
+        "material.0.reflectance.bitmap",
+        "needs",
     );
 }
