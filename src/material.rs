@@ -247,6 +247,15 @@ impl Bsdf {
         }
     }
 
+    /// The local frame of a microfacet lobe: a rough dielectric's `n` as given (its side
+    /// tells outside from inside), the two-sided surfaces' turned to `wo`.
+    fn lobe_frame(&self, wo: Vec3, n: Vec3) -> Frame {
+        match self {
+            Bsdf::RoughDielectric(_) => Frame::from_normal(n),
+            _ => Frame::from_normal(Bsdf::facing(wo, n)),
+        }
+    }
+
     /// `f(wo, wi)` for the non-delta part, in 1/sr: `R/pi` for diffuse when both are on one
     /// side, the microfacet models' values, and 0 for delta lobes.
     pub fn eval(&self, wo: Vec3, wi: Vec3, n: Vec3) -> Rgb {
@@ -256,66 +265,48 @@ impl Bsdf {
     /// [`eval`](Self::eval) for a path carrying `mode` (only a rough dielectric's
     /// transmission differs).
     pub fn eval_in(&self, wo: Vec3, wi: Vec3, n: Vec3, mode: Transport) -> Rgb {
-        let local = |n: Vec3| {
-            let f = Frame::from_normal(n);
-            (f.to_local(wo), f.to_local(wi))
-        };
-        match self {
-            Bsdf::Diffuse { reflectance } if wo.dot(n) * wi.dot(n) > 0.0 => {
+        if let Bsdf::Diffuse { reflectance } = self {
+            return if wo.dot(n) * wi.dot(n) > 0.0 {
                 *reflectance * FRAC_1_PI
-            }
-            Bsdf::RoughConductor(c) => {
-                let (o, i) = local(Bsdf::facing(wo, n));
-                c.eval(o, i)
-            }
-            Bsdf::RoughDielectric(d) => {
-                let (o, i) = local(n);
-                d.eval(o, i, mode)
-            }
-            Bsdf::Plastic(p) => {
-                let (o, i) = local(Bsdf::facing(wo, n));
-                p.eval(o, i)
-            }
-            Bsdf::PlasticBase(p) => {
-                let (o, i) = local(Bsdf::facing(wo, n));
-                p.eval_base(o, i)
-            }
-            Bsdf::PlasticCoating(p) => {
-                let (o, i) = local(Bsdf::facing(wo, n));
-                p.eval_coating(o, i)
-            }
+            } else {
+                Rgb::ZERO
+            };
+        }
+        if self.is_specular() || matches!(self, Bsdf::Black) {
+            return Rgb::ZERO;
+        }
+        let frame = self.lobe_frame(wo, n);
+        let (o, i) = (frame.to_local(wo), frame.to_local(wi));
+        match self {
+            Bsdf::RoughConductor(c) => c.eval(o, i),
+            Bsdf::RoughDielectric(d) => d.eval(o, i, mode),
+            Bsdf::Plastic(p) => p.eval(o, i),
+            Bsdf::PlasticBase(p) => p.eval_base(o, i),
+            Bsdf::PlasticCoating(p) => p.eval_coating(o, i),
             _ => Rgb::ZERO,
         }
     }
 
     /// Solid-angle pdf of [`sample`](Self::sample) for `wi` (its non-delta part).
     pub fn pdf(&self, wo: Vec3, wi: Vec3, n: Vec3) -> f32 {
-        let local = |n: Vec3| {
-            let f = Frame::from_normal(n);
-            (f.to_local(wo), f.to_local(wi))
-        };
+        if let Bsdf::Diffuse { .. } = self {
+            return if wo.dot(n) * wi.dot(n) > 0.0 {
+                wi.dot(n).abs() * FRAC_1_PI
+            } else {
+                0.0
+            };
+        }
+        if self.is_specular() || matches!(self, Bsdf::Black) {
+            return 0.0;
+        }
+        let frame = self.lobe_frame(wo, n);
+        let (o, i) = (frame.to_local(wo), frame.to_local(wi));
         match self {
-            Bsdf::Diffuse { .. } if wo.dot(n) * wi.dot(n) > 0.0 => wi.dot(n).abs() * FRAC_1_PI,
-            Bsdf::RoughConductor(c) => {
-                let (o, i) = local(Bsdf::facing(wo, n));
-                c.pdf(o, i)
-            }
-            Bsdf::RoughDielectric(d) => {
-                let (o, i) = local(n);
-                d.pdf(o, i)
-            }
-            Bsdf::Plastic(p) => {
-                let (o, i) = local(Bsdf::facing(wo, n));
-                p.pdf(o, i)
-            }
-            Bsdf::PlasticBase(p) => {
-                let (o, i) = local(Bsdf::facing(wo, n));
-                p.pdf_base(o, i)
-            }
-            Bsdf::PlasticCoating(p) => {
-                let (o, i) = local(Bsdf::facing(wo, n));
-                p.pdf_coating(o, i)
-            }
+            Bsdf::RoughConductor(c) => c.pdf(o, i),
+            Bsdf::RoughDielectric(d) => d.pdf(o, i),
+            Bsdf::Plastic(p) => p.pdf(o, i),
+            Bsdf::PlasticBase(p) => p.pdf_base(o, i),
+            Bsdf::PlasticCoating(p) => p.pdf_coating(o, i),
             _ => 0.0,
         }
     }
@@ -404,25 +395,22 @@ impl Bsdf {
                     specular: true,
                 })
             }
-            Bsdf::RoughConductor(c) => {
-                let frame = Frame::from_normal(Bsdf::facing(wo, n));
-                world_sample(&frame, c.sample(frame.to_local(wo), (u.0, u.1)))
-            }
-            Bsdf::RoughDielectric(d) => {
-                let frame = Frame::from_normal(n);
-                world_sample(&frame, d.sample(frame.to_local(wo), u, mode))
-            }
-            Bsdf::Plastic(p) => {
-                let frame = Frame::from_normal(Bsdf::facing(wo, n));
-                world_sample(&frame, p.sample(frame.to_local(wo), u))
-            }
-            Bsdf::PlasticBase(p) => {
-                let frame = Frame::from_normal(Bsdf::facing(wo, n));
-                world_sample(&frame, p.sample_base(frame.to_local(wo), (u.0, u.1)))
-            }
-            Bsdf::PlasticCoating(p) => {
-                let frame = Frame::from_normal(Bsdf::facing(wo, n));
-                world_sample(&frame, p.sample_coating(frame.to_local(wo), (u.0, u.1)))
+            Bsdf::RoughConductor(_)
+            | Bsdf::RoughDielectric(_)
+            | Bsdf::Plastic(_)
+            | Bsdf::PlasticBase(_)
+            | Bsdf::PlasticCoating(_) => {
+                let frame = self.lobe_frame(wo, n);
+                let o = frame.to_local(wo);
+                let s = match self {
+                    Bsdf::RoughConductor(c) => c.sample(o, (u.0, u.1)),
+                    Bsdf::RoughDielectric(d) => d.sample(o, u, mode),
+                    Bsdf::Plastic(p) => p.sample(o, u),
+                    Bsdf::PlasticBase(p) => p.sample_base(o, (u.0, u.1)),
+                    Bsdf::PlasticCoating(p) => p.sample_coating(o, (u.0, u.1)),
+                    _ => None,
+                };
+                world_sample(&frame, s)
             }
             Bsdf::ThinDielectric { ior } => {
                 // Either side: the slab is symmetric, and light meets its first face from air.

@@ -299,7 +299,7 @@ pub fn path_radiance(
                 }
                 let bsdf = world.bsdf(&h);
                 let wo = -ray.dir;
-                if !bsdf.is_specular() && bsdf != Bsdf::Black {
+                if !bsdf.is_specular() && !matches!(bsdf, Bsdf::Black) {
                     radiance += beta
                         * direct_light(
                             world,
