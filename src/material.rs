@@ -19,11 +19,13 @@ use crate::math::{cos, sin, Frame, Rgb, Vec3};
 use crate::scene::{MaterialKind, MicrofacetKind, Roughness};
 
 pub mod microfacet;
+pub mod rough_diffuse;
 
 use microfacet::{
     fresnel_conductor, Distribution, LobeSample, Microfacet, Plastic, RoughConductor,
     RoughDielectric,
 };
+use rough_diffuse::RoughDiffuse;
 
 /// The scattering function of a surface.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -48,6 +50,8 @@ pub enum Bsdf {
         k: Rgb,
         specular_reflectance: Rgb,
     },
+    /// Oren-Nayar reflection ([`RoughDiffuse`]), two-sided.
+    RoughDiffuse(RoughDiffuse),
     /// A rough metal (Walter et al. 2007, eq. 20), two-sided.
     RoughConductor(RoughConductor),
     /// Frosted glass (Walter et al. 2007, eqs. 20-21), `n`'s side the outside.
@@ -121,6 +125,15 @@ impl Bsdf {
             MaterialKind::Diffuse { reflectance } => Bsdf::Diffuse {
                 reflectance: reflectance.mean(),
             },
+            MaterialKind::RoughDiffuse {
+                reflectance,
+                alpha,
+                fast,
+            } => Bsdf::RoughDiffuse(RoughDiffuse {
+                reflectance: reflectance.mean(),
+                alpha: *alpha,
+                fast: *fast,
+            }),
             MaterialKind::Mirror { reflectance } => Bsdf::Mirror {
                 reflectance: reflectance.mean(),
             },
@@ -172,6 +185,12 @@ impl Bsdf {
             (Bsdf::Diffuse { .. }, MaterialKind::Diffuse { reflectance }) => Bsdf::Diffuse {
                 reflectance: reflectance.eval(uv),
             },
+            (Bsdf::RoughDiffuse(d), MaterialKind::RoughDiffuse { reflectance, .. }) => {
+                Bsdf::RoughDiffuse(RoughDiffuse {
+                    reflectance: reflectance.eval(uv),
+                    ..d
+                })
+            }
             (Bsdf::Mirror { .. }, MaterialKind::Mirror { reflectance }) => Bsdf::Mirror {
                 reflectance: reflectance.eval(uv),
             },
@@ -221,7 +240,7 @@ impl Bsdf {
     pub fn is_diffuse(&self) -> bool {
         matches!(
             self,
-            Bsdf::Diffuse { .. } | Bsdf::Plastic(_) | Bsdf::PlasticBase(_)
+            Bsdf::Diffuse { .. } | Bsdf::RoughDiffuse(_) | Bsdf::Plastic(_) | Bsdf::PlasticBase(_)
         )
     }
 
@@ -232,7 +251,9 @@ impl Bsdf {
     pub fn split(&self) -> (Option<Bsdf>, Option<Bsdf>) {
         match *self {
             Bsdf::Black => (None, None),
-            Bsdf::Diffuse { .. } | Bsdf::PlasticBase(_) => (Some(*self), None),
+            Bsdf::Diffuse { .. } | Bsdf::RoughDiffuse(_) | Bsdf::PlasticBase(_) => {
+                (Some(*self), None)
+            }
             Bsdf::Plastic(p) => (Some(Bsdf::PlasticBase(p)), Some(Bsdf::PlasticCoating(p))),
             b => (None, Some(b)),
         }
@@ -278,6 +299,7 @@ impl Bsdf {
         let frame = self.lobe_frame(wo, n);
         let (o, i) = (frame.to_local(wo), frame.to_local(wi));
         match self {
+            Bsdf::RoughDiffuse(d) => d.eval(o, i),
             Bsdf::RoughConductor(c) => c.eval(o, i),
             Bsdf::RoughDielectric(d) => d.eval(o, i, mode),
             Bsdf::Plastic(p) => p.eval(o, i),
@@ -302,6 +324,7 @@ impl Bsdf {
         let frame = self.lobe_frame(wo, n);
         let (o, i) = (frame.to_local(wo), frame.to_local(wi));
         match self {
+            Bsdf::RoughDiffuse(d) => d.pdf(o, i),
             Bsdf::RoughConductor(c) => c.pdf(o, i),
             Bsdf::RoughDielectric(d) => d.pdf(o, i),
             Bsdf::Plastic(p) => p.pdf(o, i),
@@ -396,6 +419,7 @@ impl Bsdf {
                 })
             }
             Bsdf::RoughConductor(_)
+            | Bsdf::RoughDiffuse(_)
             | Bsdf::RoughDielectric(_)
             | Bsdf::Plastic(_)
             | Bsdf::PlasticBase(_)
@@ -404,6 +428,7 @@ impl Bsdf {
                 let o = frame.to_local(wo);
                 let s = match self {
                     Bsdf::RoughConductor(c) => c.sample(o, (u.0, u.1)),
+                    Bsdf::RoughDiffuse(d) => d.sample(o, (u.0, u.1)),
                     Bsdf::RoughDielectric(d) => d.sample(o, u, mode),
                     Bsdf::Plastic(p) => p.sample(o, u),
                     Bsdf::PlasticBase(p) => p.sample_base(o, (u.0, u.1)),

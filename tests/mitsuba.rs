@@ -525,7 +525,8 @@ fn lights_and_materials_convert_as_documented() {
         r#"<emitter type="spot"><transform name="toWorld"><lookat origin="0,0,0" target="0,0,-1"/></transform></emitter>
 <shape type="sphere"><bsdf type="dielectric"/></shape>
 <shape type="sphere"><bsdf type="conductor"><rgb name="eta" value="2"/><rgb name="k" value="0"/></bsdf></shape>
-<shape type="sphere"><bsdf type="diffuse"/></shape>"#,
+<shape type="sphere"><bsdf type="diffuse"/></shape>
+<shape type="sphere"><bsdf type="roughdiffuse"><float name="alpha" value="0.3"/></bsdf></shape>"#,
     ));
     let LightDesc::Spot {
         cone_deg,
@@ -559,6 +560,14 @@ fn lights_and_materials_convert_as_documented() {
         kinds[2],
         scene::MaterialKind::Diffuse {
             reflectance: beamrad::math::Vec3::splat(0.5).into()
+        }
+    );
+    assert_eq!(
+        kinds[3],
+        scene::MaterialKind::RoughDiffuse {
+            reflectance: beamrad::math::Vec3::splat(0.5).into(),
+            alpha: 0.3,
+            fast: false,
         }
     );
     let warned = |what: &str| l.notes.iter().any(|n| n.warning && n.text.contains(what));

@@ -925,6 +925,7 @@ fn glossy_and_plastic_surfaces_agree_across_estimators() {
         "type = \"plastic\"\nreflectance = [0.6, 0.3, 0.2]",
         "type = \"plastic\"\nreflectance = [0.2, 0.5, 0.6]\nroughness = 0.15",
         "type = \"roughdielectric\"\nior = 1.5\nroughness = 0.2",
+        "type = \"diffuse\"\nreflectance = [0.7, 0.6, 0.5]\nroughness = 0.5",
     ];
     let mean = |s: &beamrad::scene::Scene| {
         let image = render(s, &RenderOptions::default()).unwrap().image;

@@ -511,6 +511,16 @@ impl SceneBuilder {
                     t["ior"] = value(f64::from(*ior));
                 }
                 // Kinds the C API has no call for yet, written out for completeness.
+                MaterialKind::RoughDiffuse {
+                    reflectance,
+                    alpha,
+                    fast,
+                } => {
+                    t["type"] = value("diffuse");
+                    t["reflectance"] = vec3(reflectance.mean());
+                    t["roughness"] = value(f64::from(*alpha));
+                    t["fast_approximation"] = value(*fast);
+                }
                 MaterialKind::Conductor {
                     eta,
                     k,

@@ -239,6 +239,13 @@ pub enum MaterialKind {
     Diffuse {
         reflectance: SurfaceColour,
     },
+    /// Oren-Nayar reflection (`type = "diffuse"` with a `roughness`): Lambertian
+    /// microfacets of RMS slope `alpha`, the full model or (`fast`) its qualitative form.
+    RoughDiffuse {
+        reflectance: SurfaceColour,
+        alpha: f32,
+        fast: bool,
+    },
     /// Perfect specular reflection scaled by `reflectance`.
     Mirror {
         reflectance: SurfaceColour,
@@ -296,9 +303,9 @@ impl MaterialKind {
     /// True when a colour of the material is a texture.
     pub fn is_textured(&self) -> bool {
         match self {
-            MaterialKind::Diffuse { reflectance } | MaterialKind::Mirror { reflectance } => {
-                reflectance.is_textured()
-            }
+            MaterialKind::Diffuse { reflectance }
+            | MaterialKind::Mirror { reflectance }
+            | MaterialKind::RoughDiffuse { reflectance, .. } => reflectance.is_textured(),
             MaterialKind::Conductor {
                 specular_reflectance,
                 ..
@@ -314,9 +321,9 @@ impl MaterialKind {
     /// and the base of `plastic` (with a reflectance above 0).
     pub fn has_diffuse_part(&self) -> bool {
         match self {
-            MaterialKind::Diffuse { reflectance } | MaterialKind::Plastic { reflectance, .. } => {
-                reflectance.max().max_element() > 0.0
-            }
+            MaterialKind::Diffuse { reflectance }
+            | MaterialKind::RoughDiffuse { reflectance, .. }
+            | MaterialKind::Plastic { reflectance, .. } => reflectance.max().max_element() > 0.0,
             _ => false,
         }
     }
@@ -325,6 +332,7 @@ impl MaterialKind {
     pub fn type_name(&self) -> &'static str {
         match self {
             MaterialKind::Diffuse { .. } => "diffuse",
+            MaterialKind::RoughDiffuse { .. } => "diffuse (rough)",
             MaterialKind::Mirror { .. } => "mirror",
             MaterialKind::Dielectric { .. } => "dielectric",
             MaterialKind::ThinDielectric { .. } => "thindielectric",

@@ -871,9 +871,32 @@ fn parse_material(t: &Tbl<'_>, base_dir: &Path) -> Result<MaterialDesc> {
         ],
     )? {
         0 => {
-            t.check_keys(&["name", "type", "reflectance"])?;
-            MaterialKind::Diffuse {
-                reflectance: reflectance(t)?,
+            t.check_keys(&[
+                "name",
+                "type",
+                "reflectance",
+                "roughness",
+                "fast_approximation",
+            ])?;
+            let alpha = t.opt("roughness", 0.0, |f| {
+                f.f32_where(
+                    |a| (0.0..=4.0).contains(&a),
+                    "must be in [0, 4] (alpha, the facets' RMS slope; 0: Lambert)",
+                )
+            })?;
+            if alpha > 0.0 {
+                MaterialKind::RoughDiffuse {
+                    reflectance: reflectance(t)?,
+                    alpha,
+                    fast: t.opt("fast_approximation", false, |f| f.boolean())?,
+                }
+            } else {
+                if let Some(f) = t.get("fast_approximation") {
+                    return Err(f.error("needs a `roughness` above 0"));
+                }
+                MaterialKind::Diffuse {
+                    reflectance: reflectance(t)?,
+                }
             }
         }
         1 => {

@@ -30,6 +30,8 @@ use super::texture::Colour;
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub(super) enum Kind {
     Diffuse(Colour),
+    /// `roughdiffuse`: reflectance, alpha, the fast approximation.
+    RoughDiffuse(Colour, f64, bool),
     Dielectric(f64),
     ThinDielectric(f64),
     Conductor {
@@ -95,7 +97,8 @@ const IOR: &[(&str, f64)] = &[
     ("diamond", 2.419),
 ];
 
-const SUPPORTED: &str = "diffuse, dielectric, thindielectric, roughdielectric, conductor, \
+const SUPPORTED: &str =
+    "diffuse, roughdiffuse, dielectric, thindielectric, roughdielectric, conductor, \
      roughconductor, plastic, roughplastic, twosided, null";
 
 /// Reads the `<bsdf>` `el`.
@@ -122,6 +125,24 @@ fn read<'d>(r: &Reader<'d>, el: &'d Element, two_sided: bool) -> Result<Material
             }
             Material {
                 kind: Kind::Diffuse(c),
+                value_el: c_el,
+            }
+        }
+        "roughdiffuse" => {
+            let (c, c_el) = p
+                .colour("reflectance")?
+                .unwrap_or((Colour::Rgb(DVec3::splat(0.5)), el));
+            let alpha = p.float_or("alpha", 0.2)?;
+            let fast = p.boolean("use_fast_approx")?.is_some_and(|(b, _)| b);
+            if !two_sided {
+                p.warn(
+                    "Mitsuba's roughdiffuse is black seen from behind its normal; beamrad's \
+                     reflects on both sides",
+                );
+            }
+            p.note(format!("-> rough diffuse (Oren-Nayar), alpha {alpha}"));
+            Material {
+                kind: Kind::RoughDiffuse(c, alpha, fast),
                 value_el: c_el,
             }
         }
@@ -222,7 +243,12 @@ fn read<'d>(r: &Reader<'d>, el: &'d Element, two_sided: bool) -> Result<Material
                 .to_ascii_lowercase();
             if !matches!(
                 inner_ty.as_str(),
-                "diffuse" | "conductor" | "roughconductor" | "plastic" | "roughplastic"
+                "diffuse"
+                    | "roughdiffuse"
+                    | "conductor"
+                    | "roughconductor"
+                    | "plastic"
+                    | "roughplastic"
             ) {
                 return Err(r.error(
                     child.written,

@@ -713,6 +713,14 @@ pub(super) fn translate(doc: &Document) -> Result<Translation> {
                     t["type"] = value("diffuse");
                     t["reflectance"] = colour_item(c, &textures);
                 }
+                Kind::RoughDiffuse(c, alpha, fast) => {
+                    t["type"] = value("diffuse");
+                    t["reflectance"] = colour_item(c, &textures);
+                    t["roughness"] = value(alpha);
+                    if fast {
+                        t["fast_approximation"] = value(true);
+                    }
+                }
                 Kind::Dielectric(ior) => {
                     t["type"] = value("dielectric");
                     t["ior"] = value(ior);
