@@ -1930,3 +1930,613 @@ fn distant_lights_through_the_c_api() {
         ok(scene::beamrad_scene_release(s));
     }
 }
+
+// ------------------------------------------------------------------------------------------
+// Glossy materials and environment maps.
+
+/// `[render]`, `[camera]` and a point light, as a scene file and through the C API: what the
+/// tests below add to.
+const SCENE_HEAD: &str = "[render]\nwidth = 8\nheight = 8\n\
+     [camera]\nfrom = [0, 1, -4]\nto = [0, 1, 0]\nfov = 40\n\
+     [[light]]\ntype = \"point\"\nposition = [0, 2, 0]\nintensity = [1, 1, 1]\n";
+
+/// A scene under construction with what [`SCENE_HEAD`] holds.
+fn capi_scene_head() -> *mut SceneHandle {
+    let mut s = null_mut();
+    // SAFETY: every pointer is a live local or a constant array of the documented size.
+    unsafe {
+        ok(scene::beamrad_scene_new(&mut s));
+        let mut render = std::mem::zeroed::<RenderSettingsC>();
+        ok(scene::beamrad_render_settings_default(&mut render));
+        render.width = 8;
+        render.height = 8;
+        ok(scene::beamrad_scene_set_render(s, &render));
+        let (from, to) = ([0.0f32, 1.0, -4.0], [0.0f32, 1.0, 0.0]);
+        ok(scene::beamrad_scene_set_camera(
+            s,
+            from.as_ptr(),
+            to.as_ptr(),
+            null(),
+            40.0,
+        ));
+        let (at, power) = ([0.0f32, 2.0, 0.0], [1.0f32; 3]);
+        ok(scene::beamrad_scene_add_point_light(
+            s,
+            at.as_ptr(),
+            power.as_ptr(),
+        ));
+    }
+    s
+}
+
+/// Commits `s`, releases it and returns the validated scene.
+fn commit_and_take(s: *mut SceneHandle) -> std::sync::Arc<Scene> {
+    // SAFETY: `s` is a live handle; the scene is taken before it is released.
+    unsafe {
+        ok(scene::beamrad_scene_commit(s));
+        let committed = scene::committed_scene(s).expect("committed");
+        ok(scene::beamrad_scene_release(s));
+        committed
+    }
+}
+
+/// [`SCENE_HEAD`] and `tables` as a scene file.
+fn toml_scene(tables: &str) -> Scene {
+    let text = format!("{SCENE_HEAD}{tables}");
+    beamrad::scene::parse_str(&text, Path::new("equivalent.toml"), &[])
+        .unwrap_or_else(|e| panic!("{e}\n{text}"))
+}
+
+/// The reason the scene file reader gives for `tables` after [`SCENE_HEAD`].
+fn toml_reason(tables: &str) -> String {
+    let text = format!("{SCENE_HEAD}{tables}");
+    beamrad::scene::parse_str(&text, Path::new("equivalent.toml"), &[])
+        .expect_err("the scene file is refused")
+        .reason
+}
+
+/// A 32x16 lat-long sky (a bright patch above a dim gradient) written as an EXR in `dir`.
+fn write_sky(dir: &Path) -> PathBuf {
+    let (w, h) = (32u32, 16u32);
+    let mut sky = beamrad::image::Image::new(w, h);
+    for j in 0..h {
+        for i in 0..w {
+            let patch = (10..13).contains(&i) && (3..5).contains(&j);
+            sky.pixels[(j * w + i) as usize] = if patch {
+                Vec3::new(30.0, 27.0, 22.0)
+            } else {
+                Vec3::new(0.25, 0.3, 0.5) * (1.0 - j as f32 / h as f32)
+            };
+        }
+    }
+    let file = dir.join("sky.exr");
+    sky.write(&file).unwrap();
+    file
+}
+
+const GGX: i32 = 0;
+const BECKMANN: i32 = 1;
+
+/// Conductors, rough dielectrics and plastics added through the C API are exactly the
+/// materials of the equivalent scene file (NULL specular reflectances white, zero roughness
+/// smooth); their refusals carry the scene file's key and reason, with the C arguments.
+#[test]
+fn glossy_materials_through_the_c_api_equal_the_scene_files() {
+    let s = capi_scene_head();
+    let (gold, brushed, frosted, red, satin) = (c"gold", c"brushed", c"frosted", c"red", c"satin");
+    // Values exact in binary, so that the scene file's decimals parse to the same floats.
+    let (eta, k) = ([0.125f32, 0.375, 1.5], [4.0f32, 2.375, 1.625]);
+    let tint = [0.875f32, 0.75, 0.625];
+    let (base, satin_base, grey) = (
+        [0.625f32, 0.125, 0.125],
+        [0.25f32, 0.375, 0.5],
+        [0.75f32; 3],
+    );
+    // SAFETY: live handle, C-string literals, constant arrays of the documented sizes.
+    unsafe {
+        ok(scene::beamrad_scene_add_conductor(
+            s,
+            gold.as_ptr(),
+            eta.as_ptr(),
+            k.as_ptr(),
+            null(),
+            0.0,
+            0.0,
+            GGX,
+        ));
+        ok(scene::beamrad_scene_add_conductor(
+            s,
+            brushed.as_ptr(),
+            eta.as_ptr(),
+            k.as_ptr(),
+            tint.as_ptr(),
+            0.0625,
+            0.25,
+            BECKMANN,
+        ));
+        ok(scene::beamrad_scene_add_rough_dielectric(
+            s,
+            frosted.as_ptr(),
+            1.5,
+            0.125,
+            0.125,
+            GGX,
+        ));
+        ok(scene::beamrad_scene_add_plastic(
+            s,
+            red.as_ptr(),
+            1.5,
+            base.as_ptr(),
+            null(),
+            0.0,
+            0.0,
+            BECKMANN,
+        ));
+        ok(scene::beamrad_scene_add_plastic(
+            s,
+            satin.as_ptr(),
+            1.625,
+            satin_base.as_ptr(),
+            grey.as_ptr(),
+            0.1875,
+            0.1875,
+            GGX,
+        ));
+    }
+    let built = commit_and_take(s);
+    let file = toml_scene(
+        "[[material]]\nname = \"gold\"\ntype = \"conductor\"\neta = [0.125, 0.375, 1.5]\nk = [4, 2.375, 1.625]\n\
+         [[material]]\nname = \"brushed\"\ntype = \"conductor\"\neta = [0.125, 0.375, 1.5]\nk = [4, 2.375, 1.625]\n\
+         specular_reflectance = [0.875, 0.75, 0.625]\nroughness = [0.0625, 0.25]\ndistribution = \"beckmann\"\n\
+         [[material]]\nname = \"frosted\"\ntype = \"roughdielectric\"\nior = 1.5\nroughness = 0.125\n\
+         [[material]]\nname = \"red\"\ntype = \"plastic\"\nior = 1.5\nreflectance = [0.625, 0.125, 0.125]\n\
+         [[material]]\nname = \"satin\"\ntype = \"plastic\"\nior = 1.625\nreflectance = [0.25, 0.375, 0.5]\n\
+         specular_reflectance = [0.75, 0.75, 0.75]\nroughness = 0.1875\n",
+    );
+    assert_eq!(built.materials, file.materials);
+    assert!(matches!(
+        built.materials[0].kind,
+        MaterialKind::Conductor {
+            roughness: None,
+            ..
+        }
+    ));
+
+    let in_memory = beamrad::capi::builder::IN_MEMORY;
+    let s = capi_scene_head();
+    let name = c"m";
+    // SAFETY (all closures): live handle, C-string literals, constant arrays of the
+    // documented sizes or NULL where the header allows it.
+    let conductor = |au: f32, av: f32, distribution: i32, eta: [f32; 3]| unsafe {
+        scene::beamrad_scene_add_conductor(
+            s,
+            name.as_ptr(),
+            eta.as_ptr(),
+            [1.0f32; 3].as_ptr(),
+            null(),
+            au,
+            av,
+            distribution,
+        )
+    };
+    let rough_glass = |ior: f32, au: f32, av: f32, distribution: i32| unsafe {
+        scene::beamrad_scene_add_rough_dielectric(s, name.as_ptr(), ior, au, av, distribution)
+    };
+    let plastic = |reflectance: *const f32, specular: *const f32| unsafe {
+        scene::beamrad_scene_add_plastic(
+            s,
+            name.as_ptr(),
+            1.5,
+            reflectance,
+            specular,
+            0.1,
+            0.1,
+            GGX,
+        )
+    };
+    // The reader's own reason, with the key renumbered and the arguments named.
+    let negative = toml_reason(
+        "[[material]]\nname = \"m\"\ntype = \"conductor\"\neta = [1, 1, 1]\nk = [1, 1, 1]\nroughness = [-0.5, 0.25]\n",
+    );
+    expect_error(
+        conductor(-0.5, 0.25, GGX, [1.0; 3]),
+        ErrorCode::Scene,
+        &format!(
+            "{in_memory}: `material.0.roughness`: {negative} (arguments `alpha_u`, `alpha_v`)"
+        ),
+    );
+    assert_eq!(
+        message(),
+        format!("{in_memory}: `material.0.roughness`: {negative} (arguments `alpha_u`, `alpha_v`)")
+    );
+    expect_error(
+        conductor(0.25, 4.5, GGX, [1.0; 3]),
+        ErrorCode::Scene,
+        "must be in [0, 4]",
+    );
+    expect_error(
+        conductor(0.25, f32::NAN, GGX, [1.0; 3]),
+        ErrorCode::Scene,
+        "`material.0.roughness`: element 1: must be a finite number, found NaN (arguments `alpha_u`, `alpha_v`)",
+    );
+    expect_error(
+        conductor(0.25, 0.25, GGX, [f32::NAN, 1.0, 1.0]),
+        ErrorCode::Scene,
+        "`material.0.eta`: element 0: must be a finite number, found NaN (argument `eta`)",
+    );
+    expect_error(
+        conductor(0.25, 0.25, GGX, [-1.0, 1.0, 1.0]),
+        ErrorCode::Scene,
+        "`material.0.eta`: must not be negative",
+    );
+    for bad in [2, -1] {
+        expect_error(
+            conductor(0.25, 0.25, bad, [1.0; 3]),
+            ErrorCode::InvalidArgument,
+            &format!("{bad} is not a valid beamrad_microfacet"),
+        );
+        // Checked even where the surface is smooth and the distribution unused.
+        expect_error(
+            conductor(0.0, 0.0, bad, [1.0; 3]),
+            ErrorCode::InvalidArgument,
+            "beamrad_microfacet",
+        );
+        expect_error(
+            rough_glass(1.5, 0.1, 0.1, bad),
+            ErrorCode::InvalidArgument,
+            "beamrad_microfacet",
+        );
+    }
+    let smooth = toml_reason(
+        "[[material]]\nname = \"m\"\ntype = \"roughdielectric\"\nior = 1.5\nroughness = [0, 0]\n",
+    );
+    expect_error(
+        rough_glass(1.5, 0.0, 0.0, GGX),
+        ErrorCode::Scene,
+        &format!("`material.0.roughness`: {smooth} (arguments `alpha_u`, `alpha_v`)"),
+    );
+    assert!(smooth.contains("must be > 0"), "{smooth}");
+    expect_error(
+        rough_glass(f32::NAN, 0.1, 0.1, GGX),
+        ErrorCode::Scene,
+        "`material.0.ior`: must be a finite number, found NaN (argument `ior`)",
+    );
+    expect_error(
+        rough_glass(-1.0, 0.1, 0.1, GGX),
+        ErrorCode::Scene,
+        "`material.0.ior`: must be > 0",
+    );
+    let (bright, dim) = ([1.5f32, 0.5, 0.5], [0.5f32; 3]);
+    expect_error(
+        plastic(bright.as_ptr(), null()),
+        ErrorCode::Scene,
+        "`material.0.reflectance`",
+    );
+    expect_error(
+        plastic(dim.as_ptr(), bright.as_ptr()),
+        ErrorCode::Scene,
+        "`material.0.specular_reflectance`",
+    );
+    expect_error(
+        plastic(null(), null()),
+        ErrorCode::InvalidArgument,
+        "`reflectance` is NULL",
+    );
+    // Refused items were not added: the next one is material.0, and names stay unique.
+    ok(plastic(dim.as_ptr(), null()));
+    expect_error(
+        conductor(0.1, 0.1, GGX, [1.0; 3]),
+        ErrorCode::Scene,
+        "`material.1.name`: duplicate name \"m\"",
+    );
+    // SAFETY: NULL handle and NULL name are refused before anything is read.
+    unsafe {
+        expect_error(
+            scene::beamrad_scene_add_conductor(
+                null_mut(),
+                name.as_ptr(),
+                eta.as_ptr(),
+                k.as_ptr(),
+                null(),
+                0.0,
+                0.0,
+                GGX,
+            ),
+            ErrorCode::InvalidHandle,
+            "scene",
+        );
+        expect_error(
+            scene::beamrad_scene_add_rough_dielectric(s, null(), 1.5, 0.1, 0.1, GGX),
+            ErrorCode::InvalidArgument,
+            "`name` is NULL",
+        );
+        expect_error(
+            scene::beamrad_scene_add_conductor(
+                s,
+                c"n".as_ptr(),
+                null(),
+                k.as_ptr(),
+                null(),
+                0.0,
+                0.0,
+                GGX,
+            ),
+            ErrorCode::InvalidArgument,
+            "`eta` is NULL",
+        );
+    }
+    let built = commit_and_take(s);
+    assert_eq!(built.materials.len(), 1);
+}
+
+/// An environment map added through the C API is the scene file's light (the same image,
+/// scale and rotation), read once; a missing or unreadable file names the file, bad values
+/// name the key and argument, and a second environment of either kind is refused.
+#[test]
+fn environment_maps_through_the_c_api_equal_the_scene_files() {
+    let dir = tempfile::tempdir().unwrap();
+    let sky = write_sky(dir.path());
+    let path = CString::new(sky.to_str().unwrap()).unwrap();
+    let axis = [0.0f32, 2.0, 0.0];
+    // SAFETY (all closures): live handles, C strings, constant arrays or NULL.
+    let envmap = |s, path: &CStr, scale: f32, axis: *const f32, deg: f32| unsafe {
+        scene::beamrad_scene_add_environment_map(s, path.as_ptr(), scale, axis, deg)
+    };
+    let constant =
+        |s| unsafe { scene::beamrad_scene_add_constant_environment(s, [0.5f32; 3].as_ptr()) };
+    for rotated in [true, false] {
+        let s = capi_scene_head();
+        let (axis_ptr, transform) = if rotated {
+            (axis.as_ptr(), "transform = { rotate = [0, 2, 0, 40] }\n")
+        } else {
+            (null(), "")
+        };
+        ok(envmap(s, &path, 1.5, axis_ptr, 40.0));
+        let built = commit_and_take(s);
+        let file = toml_scene(&format!(
+            "[[light]]\ntype = \"envmap\"\nfile = {:?}\nscale = 1.5\n{transform}",
+            sky.to_str().unwrap()
+        ));
+        assert_eq!(built.lights, file.lights, "rotated: {rotated}");
+        assert!(matches!(&built.lights[1], LightDesc::EnvironmentMap { map } if map.scale == 1.5));
+    }
+
+    // The image is read when it is added, not again at the commit.
+    let copy = dir.path().join("copy.exr");
+    std::fs::copy(&sky, &copy).unwrap();
+    let s = capi_scene_head();
+    ok(envmap(
+        s,
+        &CString::new(copy.to_str().unwrap()).unwrap(),
+        1.0,
+        null(),
+        0.0,
+    ));
+    std::fs::remove_file(&copy).unwrap();
+    let built = commit_and_take(s);
+    assert!(matches!(&built.lights[1], LightDesc::EnvironmentMap { .. }));
+
+    let s = capi_scene_head();
+    let missing = dir.path().join("missing.exr");
+    let missing_c = CString::new(missing.to_str().unwrap()).unwrap();
+    expect_error(
+        envmap(s, &missing_c, 1.0, null(), 0.0),
+        ErrorCode::Scene,
+        &format!(
+            "`light.1.file`: {}: no such file (argument `path`)",
+            missing.display()
+        ),
+    );
+    let garbage = dir.path().join("garbage.exr");
+    std::fs::write(&garbage, b"not an image").unwrap();
+    expect_error(
+        envmap(
+            s,
+            &CString::new(garbage.to_str().unwrap()).unwrap(),
+            1.0,
+            null(),
+            0.0,
+        ),
+        ErrorCode::Scene,
+        &format!("`light.1.file`: {}", garbage.display()),
+    );
+    expect_error(
+        envmap(s, c"", 1.0, null(), 0.0),
+        ErrorCode::Scene,
+        "`light.1.file`: must not be empty",
+    );
+    let negative = toml_reason(&format!(
+        "[[light]]\ntype = \"envmap\"\nfile = {:?}\nscale = -1\n",
+        sky.to_str().unwrap()
+    ));
+    expect_error(
+        envmap(s, &path, -1.0, null(), 0.0),
+        ErrorCode::Scene,
+        &format!("`light.1.scale`: {negative} (argument `scale`)"),
+    );
+    expect_error(
+        envmap(s, &path, f32::NAN, null(), 0.0),
+        ErrorCode::Scene,
+        "`light.1.scale`: must be a finite number, found NaN (argument `scale`)",
+    );
+    expect_error(
+        envmap(s, &path, 1.0, [0.0f32; 3].as_ptr(), 30.0),
+        ErrorCode::Scene,
+        "`light.1.transform.rotate`: the rotation axis is zero (arguments `rotation_axis`, `rotation_deg`)",
+    );
+    expect_error(
+        envmap(s, &path, 1.0, axis.as_ptr(), f32::INFINITY),
+        ErrorCode::Scene,
+        "`light.1.transform.rotate`: element 3: must be a finite number",
+    );
+    // SAFETY: NULL handle and NULL path are refused before anything is read.
+    unsafe {
+        expect_error(
+            scene::beamrad_scene_add_environment_map(null_mut(), path.as_ptr(), 1.0, null(), 0.0),
+            ErrorCode::InvalidHandle,
+            "scene",
+        );
+        expect_error(
+            scene::beamrad_scene_add_environment_map(s, null(), 1.0, null(), 0.0),
+            ErrorCode::InvalidArgument,
+            "`path` is NULL",
+        );
+    }
+    // Nothing refused was added: the map is light.1, and one environment is all a scene holds.
+    ok(envmap(s, &path, 1.0, null(), 0.0));
+    expect_error(
+        envmap(s, &path, 1.0, null(), 0.0),
+        ErrorCode::InvalidArgument,
+        "at most one",
+    );
+    expect_error(
+        constant(s),
+        ErrorCode::InvalidArgument,
+        "`light.1`): at most one",
+    );
+    let built = commit_and_take(s);
+    assert_eq!(built.lights.len(), 2);
+
+    let s = capi_scene_head();
+    ok(constant(s));
+    expect_error(
+        envmap(s, &path, 1.0, null(), 0.0),
+        ErrorCode::InvalidArgument,
+        "at most one",
+    );
+    // SAFETY: `s` is live.
+    unsafe { ok(scene::beamrad_scene_commit(s)) };
+    expect_error(
+        envmap(s, &path, 1.0, null(), 0.0),
+        ErrorCode::WrongState,
+        "committed",
+    );
+    // SAFETY: `s` is live.
+    unsafe { ok(scene::beamrad_scene_release(s)) };
+}
+
+/// A plastic floor and a rough metal wall under an environment map (its only light), built
+/// and rendered through the C API: a finite, non-negative image, lit, with the sky seen above.
+#[test]
+fn plastic_and_conductor_under_an_environment_map_render_through_the_c_api() {
+    let dir = tempfile::tempdir().unwrap();
+    let sky = CString::new(write_sky(dir.path()).to_str().unwrap()).unwrap();
+    let (width, height) = (24u32, 16u32);
+    let mut rgb = vec![f32::NAN; (width * height * 3) as usize];
+    let mut s = null_mut();
+    // SAFETY: every pointer is a live local, a C string or a constant array of the
+    // documented size.
+    unsafe {
+        ok(scene::beamrad_scene_new(&mut s));
+        let mut render = std::mem::zeroed::<RenderSettingsC>();
+        ok(scene::beamrad_render_settings_default(&mut render));
+        render.width = width;
+        render.height = height;
+        render.spp = 2;
+        render.max_depth = 4;
+        ok(scene::beamrad_scene_set_render(s, &render));
+        let (from, to) = ([0.0f32, 1.0, -3.0], [0.0f32, 0.6, 0.0]);
+        ok(scene::beamrad_scene_set_camera(
+            s,
+            from.as_ptr(),
+            to.as_ptr(),
+            null(),
+            60.0,
+        ));
+        let mut integrator = std::mem::zeroed::<IntegratorSettingsC>();
+        ok(scene::beamrad_integrator_settings_default(&mut integrator));
+        integrator.volume_photons = 0;
+        integrator.surface_photons = 5000;
+        integrator.k = 10;
+        ok(scene::beamrad_scene_set_integrator(s, &integrator));
+        let (base, copper) = (
+            [0.5f32, 0.25, 0.125],
+            ([0.2f32, 0.92, 1.1], [3.9f32, 2.45, 2.14]),
+        );
+        ok(scene::beamrad_scene_add_plastic(
+            s,
+            c"plastic".as_ptr(),
+            1.49,
+            base.as_ptr(),
+            null(),
+            0.1,
+            0.1,
+            GGX,
+        ));
+        ok(scene::beamrad_scene_add_conductor(
+            s,
+            c"copper".as_ptr(),
+            copper.0.as_ptr(),
+            copper.1.as_ptr(),
+            null(),
+            0.2,
+            0.05,
+            BECKMANN,
+        ));
+        let floor = [
+            -2.0f32, 0.0, -2.0, -2.0, 0.0, 2.0, 2.0, 0.0, 2.0, 2.0, 0.0, -2.0,
+        ];
+        let wall = [
+            -0.8f32, 0.0, 0.5, 0.8, 0.0, 0.5, 0.8, 1.2, 0.5, -0.8, 1.2, 0.5,
+        ];
+        let quads = [0u32, 1, 2, 0, 2, 3];
+        ok(scene::beamrad_scene_add_mesh(
+            s,
+            floor.as_ptr(),
+            4,
+            quads.as_ptr(),
+            2,
+            c"plastic".as_ptr(),
+            null(),
+        ));
+        ok(scene::beamrad_scene_add_mesh(
+            s,
+            wall.as_ptr(),
+            4,
+            quads.as_ptr(),
+            2,
+            c"copper".as_ptr(),
+            null(),
+        ));
+        let axis = [0.0f32, 1.0, 0.0];
+        ok(scene::beamrad_scene_add_environment_map(
+            s,
+            sky.as_ptr(),
+            1.0,
+            axis.as_ptr(),
+            30.0,
+        ));
+        ok(scene::beamrad_scene_commit(s));
+        let mut p = null_mut();
+        ok(prepared::beamrad_prepared_new(
+            s,
+            2,
+            None,
+            null_mut(),
+            &mut p,
+        ));
+        ok(scene::beamrad_scene_release(s));
+        ok(prepared::beamrad_prepared_render(
+            p,
+            rgb.as_mut_ptr(),
+            rgb.len(),
+            None,
+            null_mut(),
+        ));
+        ok(prepared::beamrad_prepared_release(p));
+    }
+    assert!(
+        rgb.iter().all(|v| v.is_finite() && *v >= 0.0),
+        "a pixel is not finite or negative"
+    );
+    let mean = |rows: std::ops::Range<u32>| {
+        let px = &rgb[(rows.start * width * 3) as usize..(rows.end * width * 3) as usize];
+        px.iter().map(|&v| v as f64).sum::<f64>() / px.len() as f64
+    };
+    // The top rows see the sky; the bottom ones the lit floor and the wall.
+    assert!(mean(0..2) > 0.0, "the sky is black");
+    assert!(
+        mean(height / 2..height) > 0.0,
+        "the floor and wall are black"
+    );
+}

@@ -24,7 +24,7 @@
  *   error, out-parameters and output buffers are left untouched unless stated otherwise.
  *   Scene validation errors name the key as in a scene file; in-memory scenes number their
  *   arrays in the order of the add calls: "medium.N", "material.N", "shape.N" (meshes),
- *   "light.N" (point and spot lights share one counter).
+ *   "light.N" (every kind of light shares one counter).
  *
  * HANDLES
  *   Handles are opaque and reference-counted: *_new / *_load return a handle with a count of
@@ -46,11 +46,14 @@
  *   Mesh vertex_count, triangle_count    1 .. 4294967295 (Embree's 32-bit ids)
  *   Mesh vertex coordinates              finite, magnitude at most 1e18
  *   Every float                          finite (NaN and infinity are refused)
- *   Colours (intensity, emission,        >= 0 per channel; reflectance also <= 1
- *     sigma_a, sigma_s, reflectance)
+ *   Colours (intensity, emission,        >= 0 per channel; reflectance and
+ *     sigma_a, sigma_s, reflectance,       specular_reflectance also <= 1
+ *     specular_reflectance, eta, k)
  *   Angles (fov_deg, cone_deg)           (0, 180) degrees; 0 <= falloff_start_deg <= cone_deg
  *   Henyey-Greenstein g                  (-1, 1)
  *   ior, step                            > 0;  radius >= 0
+ *   Roughness (alpha_u, alpha_v)         [0, 4] each (see beamrad_scene_add_conductor)
+ *   Environment map scale                > 0 (0 leaves the map black, which is refused)
  *   Rays                                 see beamrad_ray
  *   Memory                               see MEMORY
  *
@@ -187,7 +190,14 @@ typedef enum beamrad_material_type {
   BEAMRAD_MATERIAL_MIRROR = 1,    /* reflectance in [0, 1] */
   BEAMRAD_MATERIAL_DIELECTRIC = 2,     /* smooth glass, ior > 0 */
   BEAMRAD_MATERIAL_THIN_DIELECTRIC = 3 /* a thin glass slab: reflects, passes straight on */
-} beamrad_material_type;
+} beamrad_material_type;              /* metals, frosted glass, plastics: their own calls */
+
+/* The microfacet distribution of a rough surface (beamrad_scene_add_conductor,
+ * beamrad_scene_add_rough_dielectric, beamrad_scene_add_plastic). */
+typedef enum beamrad_microfacet {
+  BEAMRAD_MICROFACET_GGX = 0,     /* Trowbridge-Reitz / GGX (the scene file's default) */
+  BEAMRAD_MICROFACET_BECKMANN = 1 /* Beckmann: alpha is the RMS slope */
+} beamrad_microfacet;
 
 /* The scene file's [render] table. Start from beamrad_render_settings_default(). */
 typedef struct beamrad_render_settings {
@@ -303,6 +313,39 @@ beamrad_error beamrad_scene_add_material(beamrad_scene* scene, const char* name,
                                          beamrad_material_type type, const float reflectance[3],
                                          float ior);
 
+/* The three calls below are the scene file's "conductor", "roughdielectric" and "plastic"
+ * (README, Glossy and layered surfaces), named and checked as beamrad_scene_add_material's.
+ * Their roughness is the file's `roughness = [alpha_u, alpha_v]`: alpha (dimensionless, the
+ * microfacets' RMS slope for Beckmann) along the surface's two tangents, each in [0, 4], equal
+ * for an isotropic surface; alpha_u = alpha_v = 0 is a smooth surface (where one is allowed).
+ * `distribution` is a beamrad_microfacet, checked even where the surface is smooth (it is then
+ * unused). A bad value is BEAMRAD_ERROR_SCENE with the file's key and the argument, e.g.
+ * "`material.2.roughness`: must be in [0, 4] ... (arguments `alpha_u`, `alpha_v`)". */
+
+/* A metal: the Fresnel reflectance of the complex index eta + i k (float[3] each, per channel,
+ * >= 0, relative to the medium outside; eta = k = 0 reflects everything) times
+ * `specular_reflectance` (float[3] in [0, 1]; NULL: white). A mirror for alpha_u = alpha_v = 0,
+ * else a microfacet surface. */
+beamrad_error beamrad_scene_add_conductor(beamrad_scene* scene, const char* name,
+                                          const float eta[3], const float k[3],
+                                          const float specular_reflectance[3], float alpha_u,
+                                          float alpha_v, beamrad_microfacet distribution);
+
+/* Frosted glass of index `ior` (> 0) inside: microfacet reflection and refraction. Its
+ * roughness must be above 0 on some axis (a smooth glass is BEAMRAD_MATERIAL_DIELECTRIC). */
+beamrad_error beamrad_scene_add_rough_dielectric(beamrad_scene* scene, const char* name,
+                                                 float ior, float alpha_u, float alpha_v,
+                                                 beamrad_microfacet distribution);
+
+/* A plastic: a dielectric coating of index `ior` (> 0; the scene file's default is 1.49,
+ * polypropylene) over a diffuse base of `reflectance` (float[3] in [0, 1], required), the
+ * coating's reflection scaled by `specular_reflectance` (float[3] in [0, 1]; NULL: white).
+ * A smooth coating for alpha_u = alpha_v = 0, else a microfacet one. */
+beamrad_error beamrad_scene_add_plastic(beamrad_scene* scene, const char* name, float ior,
+                                        const float reflectance[3],
+                                        const float specular_reflectance[3], float alpha_u,
+                                        float alpha_v, beamrad_microfacet distribution);
+
 /* A triangle mesh, copied: `vertices` holds vertex_count xyz triples (3 * vertex_count
  * floats), `indices` triangle_count index triples (3 * triangle_count uint32s, each below
  * vertex_count). `material` names a material, added before or after (NULL: black);
@@ -327,10 +370,26 @@ beamrad_error beamrad_scene_add_distant_light(beamrad_scene* scene, const float 
 
 /* A uniform environment: `radiance` (W/(m^2 sr), >= 0) arriving from every direction, seen
  * by rays that escape the scene and lighting it like the sky (README, Distant lights: it
- * enters through discs about the scene). At most one per scene (a second:
- * BEAMRAD_ERROR_INVALID_ARGUMENT). */
+ * enters through discs about the scene). At most one environment per scene, constant or map
+ * (a second: BEAMRAD_ERROR_INVALID_ARGUMENT). */
 beamrad_error beamrad_scene_add_constant_environment(beamrad_scene* scene,
                                                      const float radiance[3]);
+
+/* An environment map: the radiance (W/(m^2 sr)) arriving from each direction, read from the
+ * lat-long image at `path` (EXR, HDR, PFM, PNG or JPEG; a relative path is taken from the
+ * process's working directory) times `scale` (> 0) and turned by rotation_deg degrees
+ * (right-handed) about `rotation_axis` (float[3], non-zero, any length; NULL: not turned, and
+ * rotation_deg is ignored). The scene file's `type = "envmap"` with `file`, `scale` and
+ * `transform = { rotate = [x, y, z, deg] }`, in Mitsuba 3's orientation (y up): seen by rays
+ * that escape, and lighting the scene as a constant environment does. The image is read here,
+ * once (the commit does not read it again). A file that is missing or cannot be read, or an
+ * image that is black everywhere (also at scale 0) or has a negative or non-finite pixel:
+ * BEAMRAD_ERROR_SCENE, "`light.N.file`: <path>: <reason> (argument `path`)"; a bad scale or
+ * axis: BEAMRAD_ERROR_SCENE, keys "light.N.scale", "light.N.transform.rotate". At most one
+ * environment per scene, as for beamrad_scene_add_constant_environment. */
+beamrad_error beamrad_scene_add_environment_map(beamrad_scene* scene, const char* path,
+                                                float scale, const float rotation_axis[3],
+                                                float rotation_deg);
 
 /* A spot light at `position` aimed at `to`: full intensity (W/sr) inside falloff_start_deg,
  * smooth falloff to zero at cone_deg (half-angles, 0 <= falloff_start_deg <= cone_deg < 180).

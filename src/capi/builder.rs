@@ -10,13 +10,17 @@
 //! geometry is swapped in after parsing. The geometry itself is checked with the mesh loader's
 //! own rules (`check_mesh`) when it is added. A grid medium goes the same way: it is written as
 //! the homogeneous medium of its grid's box (so names, coefficients and overlaps are checked as
-//! in a file), its grid read or checked when it is added and swapped in after parsing.
+//! in a file), its grid read or checked when it is added and swapped in after parsing. An
+//! environment map is added as the `type = "envmap"` table a file would hold, which the parser
+//! reads (the image) and checks when it is added; afterwards a constant environment stands in
+//! for it and the map the parser loaded is swapped in, so the image is read once.
 //!
 //! Each call's values are checked when the call is made, so a bad value is refused and never
 //! added (a scene cannot drop an item again): the call's item alone is parsed inside a minimal
 //! valid scene (a [`probe`]), with the same rules and messages, its key renumbered to the
 //! item's own index and the C argument named. What the probe cannot see is checked against
-//! the items added so far: unique names, media boxes that do not overlap, the number of media.
+//! the items added so far: unique names, media boxes that do not overlap, the number of media,
+//! one environment.
 //! [`SceneBuilder::build`] (`beamrad_scene_commit`) keeps what needs the whole scene and can
 //! still be fixed by later calls: `render` and `camera` set, at least one light that emits,
 //! the materials meshes name and the global medium (by name) defined, the global medium
@@ -45,6 +49,17 @@ pub struct MeshShape {
     /// A material name (resolved by the parser); `None`: black.
     pub material: Option<String>,
     pub emission: Rgb,
+}
+
+/// An environment map as the host named it (`beamrad_scene_add_environment_map`).
+#[derive(Clone, Debug, PartialEq)]
+pub struct EnvMapSource {
+    /// The image's path, as given (a relative one from the process's working directory).
+    pub file: String,
+    /// The factor on the image's values.
+    pub scale: f32,
+    /// `[axis_x, axis_y, axis_z, degrees]`, the file's `transform.rotate`; `None`: unturned.
+    pub rotate: Option<[f32; 4]>,
 }
 
 /// A scene under construction: the library's plain descriptions, not yet validated.
@@ -143,9 +158,15 @@ fn probe(
     key: &str,
     args: &[(&str, &str)],
 ) -> Result<(), SceneError> {
-    let Err(mut e) = scene.build() else {
-        return Ok(());
-    };
+    match scene.build() {
+        Ok(_) => Ok(()),
+        Err(e) => Err(rekey(e, at, key, args)),
+    }
+}
+
+/// [`probe`]'s renaming of an error: the key under `at` moved to `key`, the reason followed by
+/// the C argument `args` gives for it (`"alpha_u, alpha_v"`: several).
+fn rekey(mut e: SceneError, at: &str, key: &str, args: &[(&str, &str)]) -> SceneError {
     let under = if e.key == at {
         Some("")
     } else {
@@ -153,7 +174,13 @@ fn probe(
     };
     if let Some(rest) = under {
         if let Some((_, arg)) = args.iter().find(|(k, _)| *k == rest) {
-            e.reason = format!("{} (argument `{arg}`)", e.reason);
+            let names: Vec<String> = arg.split(", ").map(|a| format!("`{a}`")).collect();
+            let noun = if names.len() > 1 {
+                "arguments"
+            } else {
+                "argument"
+            };
+            e.reason = format!("{} ({noun} {})", e.reason, names.join(", "));
         }
         e.key = if rest.is_empty() {
             key.to_string()
@@ -161,7 +188,16 @@ fn probe(
             format!("{key}.{rest}")
         };
     }
-    Err(e)
+    e
+}
+
+/// Parses a document the builder wrote, with the scene file's rules.
+fn parse_generated(doc: &DocumentMut) -> Result<Scene, SceneError> {
+    parse_str(&doc.to_string(), &PathBuf::from(IN_MEMORY), &[]).map_err(|mut e| {
+        // Line and column point into the generated document, which the host never sees.
+        e.location = None;
+        e
+    })
 }
 
 fn vec3(v: Vec3) -> Item {
@@ -249,8 +285,9 @@ impl SceneBuilder {
         Ok(())
     }
 
-    /// `beamrad_scene_add_material`: checked with the `[[material]]` rules and against the
-    /// names added so far.
+    /// `beamrad_scene_add_material`, `beamrad_scene_add_conductor`,
+    /// `beamrad_scene_add_rough_dielectric` and `beamrad_scene_add_plastic`: checked with the
+    /// `[[material]]` rules and against the names added so far.
     pub fn add_material(&mut self, material: MaterialDesc) -> Result<(), SceneError> {
         let index = self.materials.len();
         let key = format!("material.{index}");
@@ -260,6 +297,11 @@ impl SceneBuilder {
             ("name", "name"),
             ("reflectance", "reflectance"),
             ("ior", "ior"),
+            ("eta", "eta"),
+            ("k", "k"),
+            ("specular_reflectance", "specular_reflectance"),
+            ("roughness", "alpha_u, alpha_v"),
+            ("distribution", "distribution"),
         ];
         probe(p, "material.0", &key, &args)?;
         let names = self.materials.iter().map(|m| m.name.as_str());
@@ -296,8 +338,9 @@ impl SceneBuilder {
         Ok(())
     }
 
-    /// `beamrad_scene_add_point_light` and `beamrad_scene_add_spot_light`: checked with the
-    /// `[[light]]` rules.
+    /// `beamrad_scene_add_point_light`, `beamrad_scene_add_spot_light`,
+    /// `beamrad_scene_add_distant_light` and `beamrad_scene_add_constant_environment`: checked
+    /// with the `[[light]]` rules.
     pub fn add_light(&mut self, light: LightDesc) -> Result<(), SceneError> {
         let args = [
             ("position", "position"),
@@ -316,6 +359,50 @@ impl SceneBuilder {
         probe(p, "light.1", &format!("light.{}", self.lights.len()), &args)?;
         self.lights.push(light);
         Ok(())
+    }
+
+    /// `beamrad_scene_add_environment_map`: the `[[light]]` table a scene file would hold
+    /// (`type = "envmap"`, `file`, `scale`, `transform = { rotate }`), parsed inside the
+    /// skeleton, so that the parser itself reads the image and checks it and the values, once.
+    /// The map it loaded is what the builder keeps (see [`SceneBuilder::to_toml`]).
+    pub fn add_environment_map(&mut self, source: &EnvMapSource) -> Result<(), SceneError> {
+        let key = format!("light.{}", self.lights.len());
+        let mut t = Table::new();
+        t["type"] = value("envmap");
+        t["file"] = value(source.file.as_str());
+        t["scale"] = value(f64::from(source.scale));
+        if let Some(rotate) = source.rotate {
+            let mut transform = InlineTable::new();
+            transform.insert("rotate", Array::from_iter(rotate.map(f64::from)).into());
+            t["transform"] = value(transform);
+        }
+        let mut doc = skeleton().to_toml();
+        let Some(lights) = doc["light"].as_array_of_tables_mut() else {
+            unreachable!("the skeleton has a light");
+        };
+        // After the skeleton's light, as in `add_light`.
+        lights.push(t);
+        let args = [
+            ("file", "path"),
+            ("scale", "scale"),
+            ("transform.rotate", "rotation_axis, rotation_deg"),
+        ];
+        let mut scene = parse_generated(&doc).map_err(|e| rekey(e, "light.1", &key, &args))?;
+        match scene.lights.pop() {
+            Some(map @ LightDesc::EnvironmentMap { .. }) => self.lights.push(map),
+            other => unreachable!("an envmap table parsed as {other:?}"),
+        }
+        Ok(())
+    }
+
+    /// The index of the scene's environment light (constant or map; a scene has at most one).
+    pub fn environment(&self) -> Option<usize> {
+        self.lights.iter().position(|l| {
+            matches!(
+                l,
+                LightDesc::Environment { .. } | LightDesc::EnvironmentMap { .. }
+            )
+        })
     }
 
     /// `beamrad_scene_add_medium`: checked with the `[[medium]]` rules, and against the media
@@ -405,8 +492,9 @@ impl SceneBuilder {
         Ok(())
     }
 
-    /// The TOML document of everything but the mesh geometry (see the module docs).
-    fn to_toml(&self) -> String {
+    /// The TOML document of everything but the mesh geometry and the environment maps' images
+    /// (see the module docs).
+    fn to_toml(&self) -> DocumentMut {
         fn write_roughness(t: &mut Table, r: Option<&crate::scene::Roughness>) {
             if let Some(r) = r {
                 t["roughness"] = value(Array::from_iter([
@@ -510,7 +598,7 @@ impl SceneBuilder {
                     t["type"] = value("thindielectric");
                     t["ior"] = value(f64::from(*ior));
                 }
-                // Kinds the C API has no call for yet, written out for completeness.
+                // A kind the C API has no call for yet, written out for completeness.
                 MaterialKind::RoughDiffuse {
                     reflectance,
                     alpha,
@@ -611,20 +699,13 @@ impl SceneBuilder {
                     t["type"] = value("constant");
                     t["radiance"] = vec3(*radiance);
                 }
-                LightDesc::EnvironmentMap { map } => {
-                    t["type"] = value("envmap");
-                    t["file"] = value(map.file.to_string_lossy().as_ref());
-                    t["scale"] = value(f64::from(map.scale));
-                    let r = map.rotation();
-                    let mut rows = toml_edit::Array::new();
-                    for i in 0..3 {
-                        let row = r.row(i);
-                        rows.push(toml_edit::Array::from_iter([row.x, row.y, row.z, 0.0]));
-                    }
-                    rows.push(toml_edit::Array::from_iter([0.0, 0.0, 0.0, 1.0]));
-                    let mut tr = toml_edit::InlineTable::new();
-                    tr.insert("matrix", rows.into());
-                    t["transform"] = value(tr);
+                LightDesc::EnvironmentMap { .. } => {
+                    // Read and checked when it was added (`add_environment_map`); a constant
+                    // environment that emits stands in for it (the same "one environment" and
+                    // "a light that emits" rules apply) and the map is swapped in after
+                    // parsing, so the image is not read again.
+                    t["type"] = value("constant");
+                    t["radiance"] = vec3(Vec3::ONE);
                 }
             }
             lights.push(t);
@@ -639,19 +720,14 @@ impl SceneBuilder {
                 doc[key] = Item::ArrayOfTables(tables);
             }
         }
-        doc.to_string()
+        doc
     }
 
     /// Validates the scene with the scene file's rules. On success the mesh data moves into
     /// the scene (the builder is spent); on failure the builder is left as it was, so the host
     /// can fix it and commit again.
     pub fn build(&mut self) -> Result<Scene, SceneError> {
-        let text = self.to_toml();
-        let mut scene = parse_str(&text, &PathBuf::from(IN_MEMORY), &[]).map_err(|mut e| {
-            // Line and column point into the generated document, which the host never sees.
-            e.location = None;
-            e
-        })?;
+        let mut scene = parse_generated(&self.to_toml())?;
         scene.source = PathBuf::new();
         if let Some(r) = &self.render {
             scene.render.seed = r.seed;
@@ -659,6 +735,12 @@ impl SceneBuilder {
         for (medium, desc) in scene.media.iter_mut().zip(&self.media) {
             medium.density = desc.density.clone();
             medium.albedo = desc.albedo.clone();
+        }
+        debug_assert_eq!(scene.lights.len(), self.lights.len());
+        for (light, desc) in scene.lights.iter_mut().zip(&self.lights) {
+            if let LightDesc::EnvironmentMap { .. } = desc {
+                *light = desc.clone();
+            }
         }
         debug_assert_eq!(scene.shapes.len(), self.meshes.len());
         for (shape, mesh) in scene.shapes.iter_mut().zip(&mut self.meshes) {
@@ -749,6 +831,43 @@ mod tests {
         assert!(
             matches!(&scene.shapes[0].geometry, Geometry::Mesh { indices, .. } if indices.len() == 1)
         );
+    }
+
+    #[test]
+    fn an_environment_map_is_read_when_added_and_swapped_in_at_the_build() {
+        let dir = tempfile::tempdir().unwrap();
+        let file = dir.path().join("sky.pfm");
+        let mut sky = crate::image::Image::new(4, 2);
+        sky.pixels.fill(Vec3::new(0.5, 0.25, 1.0));
+        sky.write(&file).unwrap();
+        let mut b = minimal();
+        let source = EnvMapSource {
+            file: file.to_str().unwrap().to_string(),
+            scale: 2.0,
+            rotate: Some([0.0, 0.0, 0.0, 10.0]),
+        };
+        let e = b.add_environment_map(&source).unwrap_err();
+        assert_eq!(e.key, "light.1.transform.rotate");
+        assert!(
+            e.reason
+                .ends_with("(arguments `rotation_axis`, `rotation_deg`)"),
+            "{}",
+            e.reason
+        );
+        assert_eq!(b.lights.len(), 1);
+        b.add_environment_map(&EnvMapSource {
+            rotate: Some([0.0, 1.0, 0.0, 10.0]),
+            ..source
+        })
+        .unwrap();
+        assert_eq!(b.environment(), Some(1));
+        // The commit does not read the image again.
+        std::fs::remove_file(&file).unwrap();
+        let scene = b.build().unwrap();
+        assert!(matches!(
+            &scene.lights[1],
+            LightDesc::EnvironmentMap { map } if map.scale == 2.0 && map.file == file
+        ));
     }
 
     #[test]

@@ -12,10 +12,11 @@ use std::sync::{Arc, Mutex, MutexGuard};
 use crate::math::{Aabb, Vec3};
 use crate::scene::{
     parse_str, Backend, CameraDesc, EstimatorKind, IntegratorSettings, Kernel, LightDesc,
-    MaterialDesc, MaterialKind, MediumDesc, Override, RenderSettings, Scene, MAX_COUNT,
+    MaterialDesc, MaterialKind, MediumDesc, MicrofacetKind, Override, RenderSettings, Roughness,
+    Scene, SurfaceColour, MAX_COUNT,
 };
 
-use super::builder::{scene_error, MeshShape, SceneBuilder, IN_MEMORY};
+use super::builder::{scene_error, EnvMapSource, MeshShape, SceneBuilder, IN_MEMORY};
 use super::error::{guard, ApiError, ApiResult, ErrorCode};
 use super::handle::{borrow, new_handle, ref_count, release, retain};
 use super::{c_str, opt_c_str, slice, vec3, vec3_or, write_out};
@@ -122,6 +123,18 @@ fn get_handle<'a>(scene: *const SceneHandle) -> ApiResult<&'a SceneHandle> {
 pub unsafe fn scene_ref_count(scene: *const SceneHandle) -> usize {
     // SAFETY: forwarded contract.
     unsafe { ref_count(scene) }
+}
+
+/// The validated scene behind a committed handle, `None` before the commit (for tests that
+/// compare what the C API built with a scene file's; not exported to C).
+///
+/// # Safety
+/// `scene` is a live handle.
+#[doc(hidden)]
+pub unsafe fn committed_scene(scene: *const SceneHandle) -> Option<Arc<Scene>> {
+    // SAFETY: forwarded contract.
+    let handle = unsafe { borrow(scene, "scene") }.ok()?;
+    handle.committed().ok()
 }
 
 /// `beamrad_scene_load`: reads and validates a scene file (TOML, or Mitsuba XML by its
@@ -461,6 +474,128 @@ pub unsafe extern "C" fn beamrad_scene_add_material(
     })
 }
 
+/// The distribution of a `beamrad_microfacet` (a C `int`).
+fn microfacet(value: i32) -> ApiResult<MicrofacetKind> {
+    enum_value(
+        value,
+        "beamrad_microfacet",
+        &[(0, MicrofacetKind::Ggx), (1, MicrofacetKind::Beckmann)],
+    )
+}
+
+/// A microfacet roughness from C. Its values are the parser's to check (the builder writes
+/// them as `roughness = [alpha_u, alpha_v]`; `[0, 0]` reads as smooth where that is allowed).
+fn roughness(alpha_u: f32, alpha_v: f32, distribution: i32) -> ApiResult<Roughness> {
+    Ok(Roughness {
+        distribution: microfacet(distribution)?,
+        alpha_u,
+        alpha_v,
+    })
+}
+
+/// `beamrad_scene_add_conductor`: the file's `type = "conductor"` with `eta` and `k`,
+/// `specular_reflectance` (NULL: white) and `roughness = [alpha_u, alpha_v]` (0, 0: a smooth
+/// metal) with its `distribution`.
+///
+/// # Safety
+/// `scene` is NULL or live; `name` a C string; `eta`, `k` `float[3]`; `specular_reflectance`
+/// NULL or `float[3]`.
+#[no_mangle]
+pub unsafe extern "C" fn beamrad_scene_add_conductor(
+    scene: *mut SceneHandle,
+    name: *const c_char,
+    eta: *const f32,
+    k: *const f32,
+    specular_reflectance: *const f32,
+    alpha_u: f32,
+    alpha_v: f32,
+    distribution: i32,
+) -> ErrorCode {
+    guard(|| {
+        let scene = get_handle(scene)?;
+        // SAFETY: forwarded contract.
+        let (name, eta, k, specular_reflectance) = unsafe {
+            (
+                c_str(name, "name")?.to_string(),
+                vec3(eta, "eta")?,
+                vec3(k, "k")?,
+                vec3_or(specular_reflectance, Vec3::ONE, "specular_reflectance")?,
+            )
+        };
+        let kind = MaterialKind::Conductor {
+            eta,
+            k,
+            specular_reflectance: SurfaceColour::Constant(specular_reflectance),
+            roughness: Some(roughness(alpha_u, alpha_v, distribution)?),
+        };
+        scene.edit(|b| Ok(b.add_material(MaterialDesc { name, kind })?))
+    })
+}
+
+/// `beamrad_scene_add_rough_dielectric`: the file's `type = "roughdielectric"`, frosted glass
+/// of index `ior` with `roughness = [alpha_u, alpha_v]` (above 0) and its `distribution`.
+///
+/// # Safety
+/// `scene` is NULL or live; `name` a C string.
+#[no_mangle]
+pub unsafe extern "C" fn beamrad_scene_add_rough_dielectric(
+    scene: *mut SceneHandle,
+    name: *const c_char,
+    ior: f32,
+    alpha_u: f32,
+    alpha_v: f32,
+    distribution: i32,
+) -> ErrorCode {
+    guard(|| {
+        let scene = get_handle(scene)?;
+        // SAFETY: forwarded contract.
+        let name = unsafe { c_str(name, "name") }?.to_string();
+        let kind = MaterialKind::RoughDielectric {
+            ior,
+            roughness: roughness(alpha_u, alpha_v, distribution)?,
+        };
+        scene.edit(|b| Ok(b.add_material(MaterialDesc { name, kind })?))
+    })
+}
+
+/// `beamrad_scene_add_plastic`: the file's `type = "plastic"`, a coating of index `ior` over a
+/// diffuse base of `reflectance`, `specular_reflectance` (NULL: white) and `roughness =
+/// [alpha_u, alpha_v]` (0, 0: a smooth coating) with its `distribution`.
+///
+/// # Safety
+/// `scene` is NULL or live; `name` a C string; `reflectance` `float[3]`;
+/// `specular_reflectance` NULL or `float[3]`.
+#[no_mangle]
+pub unsafe extern "C" fn beamrad_scene_add_plastic(
+    scene: *mut SceneHandle,
+    name: *const c_char,
+    ior: f32,
+    reflectance: *const f32,
+    specular_reflectance: *const f32,
+    alpha_u: f32,
+    alpha_v: f32,
+    distribution: i32,
+) -> ErrorCode {
+    guard(|| {
+        let scene = get_handle(scene)?;
+        // SAFETY: forwarded contract.
+        let (name, reflectance, specular_reflectance) = unsafe {
+            (
+                c_str(name, "name")?.to_string(),
+                vec3(reflectance, "reflectance")?,
+                vec3_or(specular_reflectance, Vec3::ONE, "specular_reflectance")?,
+            )
+        };
+        let kind = MaterialKind::Plastic {
+            ior,
+            reflectance: SurfaceColour::Constant(reflectance),
+            specular_reflectance,
+            roughness: Some(roughness(alpha_u, alpha_v, distribution)?),
+        };
+        scene.edit(|b| Ok(b.add_material(MaterialDesc { name, kind })?))
+    })
+}
+
 /// Copies a flat C array of triples into a `Vec` (one `f` per triple), reporting an
 /// allocation failure as out-of-memory rather than aborting.
 fn copy_triples<T: Copy, U>(src: &[T], f: impl Fn(&[T]) -> U, what: &str) -> ApiResult<Vec<U>> {
@@ -627,15 +762,59 @@ pub unsafe extern "C" fn beamrad_scene_add_constant_environment(
         // SAFETY: forwarded contract.
         let radiance = unsafe { vec3(radiance, "radiance") }?;
         scene.edit(|b| {
-            if b.lights
-                .iter()
-                .any(|l| matches!(l, LightDesc::Environment { .. }))
-            {
-                return Err(ApiError::invalid(
-                    "the scene has an environment already: at most one (add their radiances)",
-                ));
-            }
+            one_environment(b)?;
             Ok(b.add_light(LightDesc::Environment { radiance })?)
+        })
+    })
+}
+
+/// Refuses a second environment light (constant or map): the scene file allows one, and a
+/// scene cannot drop the first again.
+fn one_environment(b: &SceneBuilder) -> ApiResult {
+    match b.environment() {
+        Some(i) => Err(ApiError::invalid(format!(
+            "the scene has an environment already (`light.{i}`): at most one, constant or map \
+             (add their radiances)"
+        ))),
+        None => Ok(()),
+    }
+}
+
+/// `beamrad_scene_add_environment_map`: the file's `type = "envmap"` with `file = path`,
+/// `scale` and, when `rotation_axis` is not NULL, `transform = { rotate = [x, y, z,
+/// rotation_deg] }`; the image is read (and checked) by the scene parser, here, once.
+///
+/// # Safety
+/// `scene` is NULL or live; `path` a C string; `rotation_axis` NULL or `float[3]`.
+#[no_mangle]
+pub unsafe extern "C" fn beamrad_scene_add_environment_map(
+    scene: *mut SceneHandle,
+    path: *const c_char,
+    scale: f32,
+    rotation_axis: *const f32,
+    rotation_deg: f32,
+) -> ErrorCode {
+    guard(|| {
+        let scene = get_handle(scene)?;
+        // SAFETY: forwarded contract.
+        let (file, axis) = unsafe {
+            (
+                c_str(path, "path")?.to_string(),
+                if rotation_axis.is_null() {
+                    None
+                } else {
+                    Some(vec3(rotation_axis, "rotation_axis")?)
+                },
+            )
+        };
+        let source = EnvMapSource {
+            file,
+            scale,
+            rotate: axis.map(|a| [a.x, a.y, a.z, rotation_deg]),
+        };
+        scene.edit(|b| {
+            one_environment(b)?;
+            Ok(b.add_environment_map(&source)?)
         })
     })
 }
