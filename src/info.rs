@@ -149,8 +149,10 @@ pub fn describe(scene: &Scene, plan: &Plan) -> String {
         let mat = match sh.material.map(|m| &scene.materials[m]) {
             None => "black".to_string(),
             Some(m) => match m.kind {
-                MaterialKind::Dielectric { ior } => format!("{} (dielectric, ior {ior})", m.name),
-                MaterialKind::ThinDielectric { ior } => {
+                MaterialKind::Dielectric { ior, .. } => {
+                    format!("{} (dielectric, ior {ior})", m.name)
+                }
+                MaterialKind::ThinDielectric { ior, .. } => {
                     format!("{} (thin dielectric, ior {ior})", m.name)
                 }
                 ref kind => format!("{} ({})", m.name, kind.type_name()),

@@ -16,7 +16,8 @@
 use std::f32::consts::{FRAC_1_PI, PI};
 
 use crate::math::{cos, sin, Frame, Rgb, Vec3};
-use crate::scene::{MaterialKind, MicrofacetKind, Roughness};
+use crate::scene::{DielectricTint, MaterialKind, MicrofacetKind, Roughness};
+use crate::texture::SurfaceColour;
 
 pub mod microfacet;
 pub mod rough_diffuse;
@@ -36,12 +37,13 @@ pub enum Bsdf {
     Diffuse { reflectance: Rgb },
     /// Perfect specular reflection scaled by `reflectance`.
     Mirror { reflectance: Rgb },
-    /// Smooth glass of index `ior` (outside: 1), Fresnel-weighted reflection and refraction.
-    Dielectric { ior: f32 },
+    /// Smooth glass of index `ior` (outside: 1), Fresnel-weighted reflection and refraction,
+    /// each scaled by its `tint`.
+    Dielectric { ior: f32, tint: Tint },
     /// A thin slab of glass of index `ior` (a window pane, a bottle's wall): light reflects
     /// with the slab's total reflectance [`thin_slab_reflectance`] and passes straight through
     /// with the rest, leaving into the medium it came from (no refraction, no `1/eta^2`).
-    ThinDielectric { ior: f32 },
+    ThinDielectric { ior: f32, tint: Tint },
     /// A smooth metal: mirror reflection weighted by the conductor Fresnel reflectance of
     /// `eta + i k` ([`fresnel_conductor`]; `eta = k = 0` reflects everything) times
     /// `specular_reflectance`.
@@ -54,14 +56,45 @@ pub enum Bsdf {
     RoughDiffuse(RoughDiffuse),
     /// A rough metal (Walter et al. 2007, eq. 20), two-sided.
     RoughConductor(RoughConductor),
-    /// Frosted glass (Walter et al. 2007, eqs. 20-21), `n`'s side the outside.
-    RoughDielectric(RoughDielectric),
+    /// Frosted glass (Walter et al. 2007, eqs. 20-21), `n`'s side the outside, tinted.
+    RoughDielectric(RoughDielectric, Tint),
     /// Mitsuba's plastic or roughplastic (a coating over a diffuse base), two-sided.
     Plastic(Plastic),
     /// A plastic's diffuse base alone (what the photon maps are read with, [`Bsdf::split`]).
     PlasticBase(Plastic),
     /// A plastic's coating alone (what a camera path continues by, [`Bsdf::split`]).
     PlasticCoating(Plastic),
+}
+
+/// The factors of a dielectric's reflection and transmission (1: clear glass).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Tint {
+    pub reflectance: Rgb,
+    pub transmittance: Rgb,
+}
+
+impl Tint {
+    pub const CLEAR: Tint = Tint {
+        reflectance: Rgb::ONE,
+        transmittance: Rgb::ONE,
+    };
+
+    fn of(tint: &DielectricTint, colour: impl Fn(&SurfaceColour) -> Rgb) -> Tint {
+        Tint {
+            reflectance: colour(&tint.reflectance),
+            transmittance: colour(&tint.transmittance),
+        }
+    }
+
+    /// The factor for light going from `wo` to `wi` about `n`: reflection when they are
+    /// on one side.
+    fn towards(&self, wo: Vec3, wi: Vec3, n: Vec3) -> Rgb {
+        if wo.dot(n) * wi.dot(n) > 0.0 {
+            self.reflectance
+        } else {
+            self.transmittance
+        }
+    }
 }
 
 /// A sampled incident direction; `weight = f cos / pdf` (for specular lobes the delta
@@ -137,8 +170,14 @@ impl Bsdf {
             MaterialKind::Mirror { reflectance } => Bsdf::Mirror {
                 reflectance: reflectance.mean(),
             },
-            MaterialKind::Dielectric { ior } => Bsdf::Dielectric { ior: *ior },
-            MaterialKind::ThinDielectric { ior } => Bsdf::ThinDielectric { ior: *ior },
+            MaterialKind::Dielectric { ior, tint } => Bsdf::Dielectric {
+                ior: *ior,
+                tint: Tint::of(tint, SurfaceColour::mean),
+            },
+            MaterialKind::ThinDielectric { ior, tint } => Bsdf::ThinDielectric {
+                ior: *ior,
+                tint: Tint::of(tint, SurfaceColour::mean),
+            },
             MaterialKind::Conductor {
                 eta,
                 k,
@@ -157,12 +196,17 @@ impl Bsdf {
                     specular_reflectance: specular_reflectance.mean(),
                 }),
             },
-            MaterialKind::RoughDielectric { ior, roughness } => {
-                Bsdf::RoughDielectric(RoughDielectric {
+            MaterialKind::RoughDielectric {
+                ior,
+                roughness,
+                tint,
+            } => Bsdf::RoughDielectric(
+                RoughDielectric {
                     microfacet: microfacet(roughness),
                     ior: *ior,
-                })
-            }
+                },
+                Tint::of(tint, SurfaceColour::mean),
+            ),
             MaterialKind::Plastic {
                 ior,
                 reflectance,
@@ -215,6 +259,21 @@ impl Bsdf {
                 specular_reflectance: specular_reflectance.eval(uv),
                 ..c
             }),
+            (Bsdf::Dielectric { ior, .. }, MaterialKind::Dielectric { tint, .. }) => {
+                Bsdf::Dielectric {
+                    ior,
+                    tint: Tint::of(tint, |c| c.eval(uv)),
+                }
+            }
+            (Bsdf::ThinDielectric { ior, .. }, MaterialKind::ThinDielectric { tint, .. }) => {
+                Bsdf::ThinDielectric {
+                    ior,
+                    tint: Tint::of(tint, |c| c.eval(uv)),
+                }
+            }
+            (Bsdf::RoughDielectric(d, _), MaterialKind::RoughDielectric { tint, .. }) => {
+                Bsdf::RoughDielectric(d, Tint::of(tint, |c| c.eval(uv)))
+            }
             (Bsdf::Plastic(p), MaterialKind::Plastic { reflectance, .. }) => {
                 Bsdf::Plastic(p.with_diffuse_reflectance(reflectance.eval(uv)))
             }
@@ -272,7 +331,7 @@ impl Bsdf {
     /// tells outside from inside), the two-sided surfaces' turned to `wo`.
     fn lobe_frame(&self, wo: Vec3, n: Vec3) -> Frame {
         match self {
-            Bsdf::RoughDielectric(_) => Frame::from_normal(n),
+            Bsdf::RoughDielectric(..) => Frame::from_normal(n),
             _ => Frame::from_normal(Bsdf::facing(wo, n)),
         }
     }
@@ -301,7 +360,7 @@ impl Bsdf {
         match self {
             Bsdf::RoughDiffuse(d) => d.eval(o, i),
             Bsdf::RoughConductor(c) => c.eval(o, i),
-            Bsdf::RoughDielectric(d) => d.eval(o, i, mode),
+            Bsdf::RoughDielectric(d, tint) => d.eval(o, i, mode) * tint.towards(wo, wi, n),
             Bsdf::Plastic(p) => p.eval(o, i),
             Bsdf::PlasticBase(p) => p.eval_base(o, i),
             Bsdf::PlasticCoating(p) => p.eval_coating(o, i),
@@ -326,7 +385,7 @@ impl Bsdf {
         match self {
             Bsdf::RoughDiffuse(d) => d.pdf(o, i),
             Bsdf::RoughConductor(c) => c.pdf(o, i),
-            Bsdf::RoughDielectric(d) => d.pdf(o, i),
+            Bsdf::RoughDielectric(d, _) => d.pdf(o, i),
             Bsdf::Plastic(p) => p.pdf(o, i),
             Bsdf::PlasticBase(p) => p.pdf_base(o, i),
             Bsdf::PlasticCoating(p) => p.pdf_coating(o, i),
@@ -373,7 +432,7 @@ impl Bsdf {
                     specular: true,
                 })
             }
-            Bsdf::Dielectric { ior } => {
+            Bsdf::Dielectric { ior, tint } => {
                 let cos_o = wo.dot(n);
                 // Entering when wo is on the outside (n's side): eta = ior / 1.
                 let (eta, nn) = if cos_o >= 0.0 {
@@ -386,7 +445,7 @@ impl Bsdf {
                 if u.2 < f {
                     Some(BsdfSample {
                         wi: reflect(wo, nn),
-                        weight: Rgb::ONE,
+                        weight: tint.reflectance,
                         pdf: 0.0,
                         specular: true,
                     })
@@ -398,7 +457,7 @@ impl Bsdf {
                     };
                     Some(BsdfSample {
                         wi,
-                        weight: Rgb::splat(scale),
+                        weight: tint.transmittance * scale,
                         pdf: 0.0,
                         specular: true,
                     })
@@ -420,7 +479,7 @@ impl Bsdf {
             }
             Bsdf::RoughConductor(_)
             | Bsdf::RoughDiffuse(_)
-            | Bsdf::RoughDielectric(_)
+            | Bsdf::RoughDielectric(..)
             | Bsdf::Plastic(_)
             | Bsdf::PlasticBase(_)
             | Bsdf::PlasticCoating(_) => {
@@ -429,7 +488,15 @@ impl Bsdf {
                 let s = match self {
                     Bsdf::RoughConductor(c) => c.sample(o, (u.0, u.1)),
                     Bsdf::RoughDiffuse(d) => d.sample(o, (u.0, u.1)),
-                    Bsdf::RoughDielectric(d) => d.sample(o, u, mode),
+                    Bsdf::RoughDielectric(d, tint) => d.sample(o, u, mode).map(|s| LobeSample {
+                        weight: s.weight
+                            * if s.wi.z * o.z > 0.0 {
+                                tint.reflectance
+                            } else {
+                                tint.transmittance
+                            },
+                        ..s
+                    }),
                     Bsdf::Plastic(p) => p.sample(o, u),
                     Bsdf::PlasticBase(p) => p.sample_base(o, (u.0, u.1)),
                     Bsdf::PlasticCoating(p) => p.sample_coating(o, (u.0, u.1)),
@@ -437,18 +504,18 @@ impl Bsdf {
                 };
                 world_sample(&frame, s)
             }
-            Bsdf::ThinDielectric { ior } => {
+            Bsdf::ThinDielectric { ior, tint } => {
                 // Either side: the slab is symmetric, and light meets its first face from air.
                 let f = thin_slab_reflectance(fresnel_dielectric(wo.dot(n).abs(), ior));
-                let wi = if u.2 < f {
+                let (wi, weight) = if u.2 < f {
                     let nn = if wo.dot(n) >= 0.0 { n } else { -n };
-                    reflect(wo, nn)
+                    (reflect(wo, nn), tint.reflectance)
                 } else {
-                    -wo
+                    (-wo, tint.transmittance)
                 };
                 Some(BsdfSample {
                     wi,
-                    weight: Rgb::ONE,
+                    weight,
                     pdf: 0.0,
                     specular: true,
                 })
@@ -547,7 +614,10 @@ mod tests {
         assert!((thin_slab_reflectance(0.04) - 0.08 / 1.04).abs() < 1e-7);
         assert_eq!(thin_slab_reflectance(0.0), 0.0);
         assert_eq!(thin_slab_reflectance(1.0), 1.0);
-        let b = Bsdf::ThinDielectric { ior: 1.5 };
+        let b = Bsdf::ThinDielectric {
+            ior: 1.5,
+            tint: Tint::CLEAR,
+        };
         let n = Vec3::Y;
         for wo in [
             Vec3::new(0.6, 0.8, 0.0),

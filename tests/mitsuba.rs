@@ -526,7 +526,8 @@ fn lights_and_materials_convert_as_documented() {
 <shape type="sphere"><bsdf type="dielectric"/></shape>
 <shape type="sphere"><bsdf type="conductor"><rgb name="eta" value="2"/><rgb name="k" value="0"/></bsdf></shape>
 <shape type="sphere"><bsdf type="diffuse"/></shape>
-<shape type="sphere"><bsdf type="roughdiffuse"><float name="alpha" value="0.3"/></bsdf></shape>"#,
+<shape type="sphere"><bsdf type="roughdiffuse"><float name="alpha" value="0.3"/></bsdf></shape>
+<shape type="sphere"><bsdf type="thindielectric"><rgb name="specularTransmittance" value="0.2, 0.6, 0.9"/></bsdf></shape>"#,
     ));
     let LightDesc::Spot {
         cone_deg,
@@ -543,7 +544,8 @@ fn lights_and_materials_convert_as_documented() {
     assert_eq!(
         kinds[0],
         scene::MaterialKind::Dielectric {
-            ior: (1.5046f64 / 1.000277) as f32
+            ior: (1.5046f64 / 1.000277) as f32,
+            tint: scene::DielectricTint::clear(),
         }
     );
     // eta = 2 in air (1.000277), k = 0, relative to the air.
@@ -568,6 +570,17 @@ fn lights_and_materials_convert_as_documented() {
             reflectance: beamrad::math::Vec3::splat(0.5).into(),
             alpha: 0.3,
             fast: false,
+        }
+    );
+    // A tinted pane: its transmission's colour, its reflection clear.
+    assert_eq!(
+        kinds[4],
+        scene::MaterialKind::ThinDielectric {
+            ior: (1.5046f64 / 1.000277) as f32,
+            tint: scene::DielectricTint {
+                reflectance: beamrad::math::Vec3::ONE.into(),
+                transmittance: beamrad::math::Vec3::new(0.2, 0.6, 0.9).into(),
+            },
         }
     );
     let warned = |what: &str| l.notes.iter().any(|n| n.warning && n.text.contains(what));
@@ -872,7 +885,10 @@ fn paths_moments_and_thin_dielectrics_read_and_render() {
     }
     assert_eq!(
         s.materials[0].kind,
-        scene::MaterialKind::ThinDielectric { ior: 1.5 }
+        scene::MaterialKind::ThinDielectric {
+            ior: 1.5,
+            tint: scene::DielectricTint::clear(),
+        }
     );
     assert_eq!(s.integrator.estimator, beamrad::scene::EstimatorKind::Path);
     assert_eq!(s.render.max_depth, 3);

@@ -926,6 +926,8 @@ fn glossy_and_plastic_surfaces_agree_across_estimators() {
         "type = \"plastic\"\nreflectance = [0.2, 0.5, 0.6]\nroughness = 0.15",
         "type = \"roughdielectric\"\nior = 1.5\nroughness = 0.2",
         "type = \"diffuse\"\nreflectance = [0.7, 0.6, 0.5]\nroughness = 0.5",
+        "type = \"roughdielectric\"\nior = 1.33\nroughness = 0.3\n\
+         specular_transmittance = [0.9, 0.6, 0.3]",
     ];
     let mean = |s: &beamrad::scene::Scene| {
         let image = render(s, &RenderOptions::default()).unwrap().image;
@@ -954,4 +956,86 @@ fn glossy_and_plastic_surfaces_agree_across_estimators() {
             );
         }
     }
+}
+
+/// Tinted glass: under a sky of radiance `L`, a camera ray through a thin pane sees
+/// `L (R' t_r + (1 - R') t_t)` (`R'` the slab's reflectance at that angle, `t_r`, `t_t` the
+/// `specular_reflectance` and `specular_transmittance` tints) and through a smooth glass
+/// ball, whose every path ends on the sky after reflections and refractions each tinted,
+/// no more than the clear ball's; per channel, in `path`.
+#[test]
+fn tinted_glass_scales_reflection_and_transmission() {
+    let device = Device::new().unwrap();
+    let scene = |material: &str, shape: &str| {
+        format!(
+            "[render]\nwidth = 8\nheight = 8\nmax_depth = 16\n\
+             [camera]\nfrom = [0, 0, -3]\nto = [0, 0, 0]\nfov = 40\n\
+             [integrator]\nestimator = \"path\"\n\
+             [[material]]\nname = \"glass\"\n{material}\n\
+             [[shape]]\n{shape}material = \"glass\"\n\
+             [[light]]\ntype = \"constant\"\nradiance = [2, 2, 2]\n"
+        )
+    };
+    let pane = "type = \"quad\"\norigin = [-1, -1, 0]\nedge_u = [2, 0, 0]\nedge_v = [0, 2, 0]\n";
+    let tinted = "type = \"thindielectric\"\nior = 1.5\n\
+                  specular_reflectance = [1, 0.5, 0.25]\nspecular_transmittance = [0.2, 0.6, 0.9]";
+    let world = World::new(&parse(&scene(tinted, pane), "pane.toml", &[]), &device).unwrap();
+    let cam = Vec3::new(0.0, 0.0, -3.0);
+    let ray = Ray::new(cam, (Vec3::new(0.3, 0.2, 0.0) - cam).normalize());
+    let cos = ray.dir.z.abs();
+    let r =
+        beamrad::material::thin_slab_reflectance(beamrad::material::fresnel_dielectric(cos, 1.5));
+    let (t_r, t_t) = ([1.0, 0.5, 0.25], [0.2, 0.6, 0.9]);
+    for c in 0..3 {
+        let (mean, se) = mean_and_stderr(&estimate_channel(
+            &world,
+            ray,
+            16,
+            20_000,
+            500 + c as u64,
+            c,
+        ));
+        let want = 2.0 * (r * t_r[c] + (1.0 - r) * t_t[c]) as f64;
+        assert!(
+            ((mean - want) / se.max(1e-9)).abs() < 4.0 && (mean - want).abs() < 0.02 * want,
+            "pane channel {c}: {mean} +- {se} vs {want}"
+        );
+    }
+    // A ball: clear glass gives the sky back (every path leaves to it), a tint only takes.
+    let ball = "type = \"sphere\"\ncenter = [0, 0, 0]\nradius = 0.8\n";
+    let ray = Ray::new(cam, (Vec3::new(0.1, 0.1, 0.0) - cam).normalize());
+    let clear = World::new(
+        &parse(
+            &scene("type = \"dielectric\"\nior = 1.5", ball),
+            "b.toml",
+            &[],
+        ),
+        &device,
+    )
+    .unwrap();
+    let (mean, se) = mean_and_stderr(&estimate_channel(&clear, ray, 16, 20_000, 510, 0));
+    assert!(
+        (mean - 2.0).abs() < 4.0 * se + 0.02,
+        "clear ball: {mean} +- {se}"
+    );
+    let blue = World::new(
+        &parse(
+            &scene(
+                "type = \"dielectric\"\nior = 1.5\nspecular_transmittance = [0.5, 0.8, 1]",
+                ball,
+            ),
+            "b.toml",
+            &[],
+        ),
+        &device,
+    )
+    .unwrap();
+    let means: Vec<f64> = (0..3)
+        .map(|c| mean_and_stderr(&estimate_channel(&blue, ray, 16, 20_000, 520 + c as u64, c)).0)
+        .collect();
+    // Two refractions at about 96% each: red about 0.5^2 of the sky, blue all of it.
+    assert!(
+        means[0] < 0.35 * 2.0 && means[1] < means[2] && (means[2] - 2.0).abs() < 0.05,
+        "{means:?}"
+    );
 }

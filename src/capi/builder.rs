@@ -590,11 +590,12 @@ impl SceneBuilder {
                     t["type"] = value("mirror");
                     t["reflectance"] = vec3(reflectance.mean());
                 }
-                MaterialKind::Dielectric { ior } => {
+                // The C API's glass is clear.
+                MaterialKind::Dielectric { ior, .. } => {
                     t["type"] = value("dielectric");
                     t["ior"] = value(f64::from(*ior));
                 }
-                MaterialKind::ThinDielectric { ior } => {
+                MaterialKind::ThinDielectric { ior, .. } => {
                     t["type"] = value("thindielectric");
                     t["ior"] = value(f64::from(*ior));
                 }
@@ -621,7 +622,7 @@ impl SceneBuilder {
                     t["specular_reflectance"] = vec3(specular_reflectance.mean());
                     write_roughness(&mut t, roughness.as_ref());
                 }
-                MaterialKind::RoughDielectric { ior, roughness } => {
+                MaterialKind::RoughDielectric { ior, roughness, .. } => {
                     t["type"] = value("roughdielectric");
                     t["ior"] = value(f64::from(*ior));
                     write_roughness(&mut t, Some(roughness));

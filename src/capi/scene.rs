@@ -11,9 +11,9 @@ use std::sync::{Arc, Mutex, MutexGuard};
 
 use crate::math::{Aabb, Vec3};
 use crate::scene::{
-    parse_str, Backend, CameraDesc, EstimatorKind, IntegratorSettings, Kernel, LightDesc,
-    MaterialDesc, MaterialKind, MediumDesc, MicrofacetKind, Override, RenderSettings, Roughness,
-    Scene, SurfaceColour, MAX_COUNT,
+    parse_str, Backend, CameraDesc, DielectricTint, EstimatorKind, IntegratorSettings, Kernel,
+    LightDesc, MaterialDesc, MaterialKind, MediumDesc, MicrofacetKind, Override, RenderSettings,
+    Roughness, Scene, SurfaceColour, MAX_COUNT,
 };
 
 use super::builder::{scene_error, EnvMapSource, MeshShape, SceneBuilder, IN_MEMORY};
@@ -467,8 +467,14 @@ pub unsafe extern "C" fn beamrad_scene_add_material(
             1 => MaterialKind::Mirror {
                 reflectance: reflectance()?.into(),
             },
-            2 => MaterialKind::Dielectric { ior },
-            _ => MaterialKind::ThinDielectric { ior },
+            2 => MaterialKind::Dielectric {
+                ior,
+                tint: DielectricTint::clear(),
+            },
+            _ => MaterialKind::ThinDielectric {
+                ior,
+                tint: DielectricTint::clear(),
+            },
         };
         scene.edit(|b| Ok(b.add_material(MaterialDesc { name, kind })?))
     })
@@ -553,6 +559,7 @@ pub unsafe extern "C" fn beamrad_scene_add_rough_dielectric(
         let kind = MaterialKind::RoughDielectric {
             ior,
             roughness: roughness(alpha_u, alpha_v, distribution)?,
+            tint: DielectricTint::clear(),
         };
         scene.edit(|b| Ok(b.add_material(MaterialDesc { name, kind })?))
     })

@@ -236,9 +236,7 @@ pub struct MediumDesc {
 #[derive(Clone, Debug, PartialEq)]
 pub enum MaterialKind {
     /// Lambertian reflection of `reflectance` (a colour or a texture).
-    Diffuse {
-        reflectance: SurfaceColour,
-    },
+    Diffuse { reflectance: SurfaceColour },
     /// Oren-Nayar reflection (`type = "diffuse"` with a `roughness`): Lambertian
     /// microfacets of RMS slope `alpha`, the full model or (`fast`) its qualitative form.
     RoughDiffuse {
@@ -247,16 +245,11 @@ pub enum MaterialKind {
         fast: bool,
     },
     /// Perfect specular reflection scaled by `reflectance`.
-    Mirror {
-        reflectance: SurfaceColour,
-    },
-    Dielectric {
-        ior: f32,
-    },
+    Mirror { reflectance: SurfaceColour },
+    /// Smooth glass of index `ior` inside, its reflection and transmission tinted.
+    Dielectric { ior: f32, tint: DielectricTint },
     /// A thin glass slab (`type = "thindielectric"`): reflection and straight transmission.
-    ThinDielectric {
-        ior: f32,
-    },
+    ThinDielectric { ior: f32, tint: DielectricTint },
     /// A metal (`type = "conductor"`): Fresnel reflectance of the complex index `eta + i k`
     /// (relative to the outside) times `specular_reflectance`; a mirror when `roughness` is
     /// `None`, else a microfacet surface (Walter et al. 2007).
@@ -271,6 +264,7 @@ pub enum MaterialKind {
     RoughDielectric {
         ior: f32,
         roughness: Roughness,
+        tint: DielectricTint,
     },
     /// Mitsuba's `plastic` and `roughplastic` (`type = "plastic"`): a dielectric coating of
     /// index `ior` (smooth, or microfacet with `roughness`) over a diffuse base of
@@ -281,6 +275,29 @@ pub enum MaterialKind {
         specular_reflectance: Rgb,
         roughness: Option<Roughness>,
     },
+}
+
+/// The factors of a dielectric's reflection and transmission (Mitsuba's
+/// `specular_reflectance` and `specular_transmittance`): white for clear glass; other
+/// colours tint it (not physical, as in Mitsuba: an artist's control).
+#[derive(Clone, Debug, PartialEq)]
+pub struct DielectricTint {
+    pub reflectance: SurfaceColour,
+    pub transmittance: SurfaceColour,
+}
+
+impl DielectricTint {
+    /// Clear glass.
+    pub fn clear() -> DielectricTint {
+        DielectricTint {
+            reflectance: SurfaceColour::Constant(Rgb::ONE),
+            transmittance: SurfaceColour::Constant(Rgb::ONE),
+        }
+    }
+
+    pub fn is_textured(&self) -> bool {
+        self.reflectance.is_textured() || self.transmittance.is_textured()
+    }
 }
 
 /// A microfacet distribution's kind.
@@ -311,9 +328,9 @@ impl MaterialKind {
                 ..
             } => specular_reflectance.is_textured(),
             MaterialKind::Plastic { reflectance, .. } => reflectance.is_textured(),
-            MaterialKind::Dielectric { .. }
-            | MaterialKind::ThinDielectric { .. }
-            | MaterialKind::RoughDielectric { .. } => false,
+            MaterialKind::Dielectric { tint, .. }
+            | MaterialKind::ThinDielectric { tint, .. }
+            | MaterialKind::RoughDielectric { tint, .. } => tint.is_textured(),
         }
     }
 

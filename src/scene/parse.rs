@@ -47,9 +47,9 @@ use self::access::{suggestion, Context, Field, Result, Tbl};
 use super::mesh::{affine_matrix, inline_mesh, load_mesh, MeshTransform};
 use super::origins::Origins;
 use super::{
-    Backend, CameraDesc, EstimatorKind, Geometry, IntegratorSettings, Kernel, LightDesc,
-    MaterialDesc, MaterialKind, MediumDesc, MicrofacetKind, RadiusRule, RenderSettings, Roughness,
-    SampleSequence, Scene, SceneError, ShapeDesc,
+    Backend, CameraDesc, DielectricTint, EstimatorKind, Geometry, IntegratorSettings, Kernel,
+    LightDesc, MaterialDesc, MaterialKind, MediumDesc, MicrofacetKind, RadiusRule, RenderSettings,
+    Roughness, SampleSequence, Scene, SceneError, ShapeDesc,
 };
 use crate::embree::MAX_COORDINATE;
 use crate::image::srgb_encode;
@@ -906,15 +906,17 @@ fn parse_material(t: &Tbl<'_>, base_dir: &Path) -> Result<MaterialDesc> {
             }
         }
         2 => {
-            t.check_keys(&["name", "type", "ior"])?;
+            t.check_keys(&["name", "type", "ior", TINT[0], TINT[1]])?;
             MaterialKind::Dielectric {
                 ior: t.req("ior")?.f32_where(|x| x > 0.0, "must be > 0")?,
+                tint: parse_tint(t, base_dir)?,
             }
         }
         3 => {
-            t.check_keys(&["name", "type", "ior"])?;
+            t.check_keys(&["name", "type", "ior", TINT[0], TINT[1]])?;
             MaterialKind::ThinDielectric {
                 ior: t.req("ior")?.f32_where(|x| x > 0.0, "must be > 0")?,
+                tint: parse_tint(t, base_dir)?,
             }
         }
         4 => {
@@ -937,11 +939,20 @@ fn parse_material(t: &Tbl<'_>, base_dir: &Path) -> Result<MaterialDesc> {
             }
         }
         5 => {
-            t.check_keys(&["name", "type", "ior", "roughness", "distribution"])?;
+            t.check_keys(&[
+                "name",
+                "type",
+                "ior",
+                "roughness",
+                "distribution",
+                TINT[0],
+                TINT[1],
+            ])?;
             MaterialKind::RoughDielectric {
                 ior: t.req("ior")?.f32_where(|x| x > 0.0, "must be > 0")?,
                 roughness: parse_roughness(t, true)?
                     .expect("a required roughness is given or refused"),
+                tint: parse_tint(t, base_dir)?,
             }
         }
         _ => {
@@ -978,6 +989,22 @@ fn parse_material(t: &Tbl<'_>, base_dir: &Path) -> Result<MaterialDesc> {
         }
     };
     Ok(MaterialDesc { name, kind })
+}
+
+/// A dielectric's tint keys.
+const TINT: [&str; 2] = ["specular_reflectance", "specular_transmittance"];
+
+/// `specular_reflectance` and `specular_transmittance` of a dielectric: colours or
+/// textures in [0, 1], default white (clear glass).
+fn parse_tint(t: &Tbl<'_>, base_dir: &Path) -> Result<DielectricTint> {
+    let colour = |key: &str| match t.get(key) {
+        Some(_) => parse_reflectance(t, key, base_dir),
+        None => Ok(SurfaceColour::Constant(Rgb::ONE)),
+    };
+    Ok(DielectricTint {
+        reflectance: colour(TINT[0])?,
+        transmittance: colour(TINT[1])?,
+    })
 }
 
 /// Mitsuba's default index of a plastic's coating (polypropylene).

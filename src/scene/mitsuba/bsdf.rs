@@ -32,8 +32,8 @@ pub(super) enum Kind {
     Diffuse(Colour),
     /// `roughdiffuse`: reflectance, alpha, the fast approximation.
     RoughDiffuse(Colour, f64, bool),
-    Dielectric(f64),
-    ThinDielectric(f64),
+    Dielectric(f64, GlassTint),
+    ThinDielectric(f64, GlassTint),
     Conductor {
         eta: DVec3,
         k: DVec3,
@@ -43,6 +43,7 @@ pub(super) enum Kind {
     RoughDielectric {
         ior: f64,
         roughness: Rough,
+        tint: GlassTint,
     },
     Plastic {
         ior: f64,
@@ -52,6 +53,13 @@ pub(super) enum Kind {
     },
     /// `null`: no surface at all.
     Null,
+}
+
+/// A dielectric's `specular_reflectance` and `specular_transmittance` (white: clear).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub(super) struct GlassTint {
+    pub reflectance: Colour,
+    pub transmittance: Colour,
 }
 
 /// A microfacet roughness: the distribution's name as beamrad spells it, and alpha along
@@ -196,7 +204,7 @@ fn read<'d>(r: &Reader<'d>, el: &'d Element, two_sided: bool) -> Result<Material
         "roughdielectric" => {
             let (int, int_el) = ior(&p, "int_ior", "bk7")?;
             let (ext, _) = ior(&p, "ext_ior", "air")?;
-            clear_glass(&p)?;
+            let tint = glass_tint(&p)?;
             let roughness = roughness(&p, true)?;
             let eta = int / ext;
             p.note(format!("-> rough dielectric, ior {int} / {ext} = {eta}"));
@@ -204,6 +212,7 @@ fn read<'d>(r: &Reader<'d>, el: &'d Element, two_sided: bool) -> Result<Material
                 kind: Kind::RoughDielectric {
                     ior: eta,
                     roughness,
+                    tint,
                 },
                 value_el: int_el.unwrap_or(el),
             }
@@ -211,12 +220,12 @@ fn read<'d>(r: &Reader<'d>, el: &'d Element, two_sided: bool) -> Result<Material
         "dielectric" | "thindielectric" => {
             let (int, int_el) = ior(&p, "int_ior", "bk7")?;
             let (ext, _) = ior(&p, "ext_ior", "air")?;
-            clear_glass(&p)?;
+            let tint = glass_tint(&p)?;
             let eta = int / ext;
             let (kind, name) = if p.ty == "thindielectric" {
-                (Kind::ThinDielectric(eta), "thin dielectric")
+                (Kind::ThinDielectric(eta, tint), "thin dielectric")
             } else {
-                (Kind::Dielectric(eta), "dielectric")
+                (Kind::Dielectric(eta, tint), "dielectric")
             };
             p.note(format!("-> {name}, ior {int} / {ext} = {eta}"));
             Material {
@@ -321,20 +330,16 @@ fn named_ior(name: &str) -> Option<f64> {
     IOR.iter().find(|(n, _)| *n == lower).map(|&(_, v)| v)
 }
 
-/// A dielectric's `specular_reflectance` and `specular_transmittance` must be white:
-/// beamrad's glass is clear.
-fn clear_glass(p: &Plugin<'_, '_>) -> Result<()> {
-    for key in ["specular_reflectance", "specular_transmittance"] {
-        if let Some((c, c_el)) = p.spectrum(key)? {
-            if c != DVec3::ONE {
-                return Err(p.r.error(
-                    c_el,
-                    "a tinted dielectric is not supported: beamrad's glass is clear",
-                ));
-            }
-        }
-    }
-    Ok(())
+/// A dielectric's `specular_reflectance` and `specular_transmittance` (colours or
+/// textures; default white, clear glass).
+fn glass_tint(p: &Plugin<'_, '_>) -> Result<GlassTint> {
+    let white = Colour::Rgb(DVec3::ONE);
+    Ok(GlassTint {
+        reflectance: p.colour("specular_reflectance")?.map_or(white, |(c, _)| c),
+        transmittance: p
+            .colour("specular_transmittance")?
+            .map_or(white, |(c, _)| c),
+    })
 }
 
 /// A rough BSDF's `distribution` (default beckmann) and `alpha` (default 0.1) or `alpha_u`

@@ -53,6 +53,19 @@ fn item3(v: DVec3) -> Item {
     Item::Value(vec3(v))
 }
 
+/// A dielectric's tint keys, where not white.
+fn tint_keys(t: &mut Table, tint: bsdf::GlassTint, textures: &[TextureSpec]) {
+    let white = Colour::Rgb(DVec3::ONE);
+    for (key, c) in [
+        ("specular_reflectance", tint.reflectance),
+        ("specular_transmittance", tint.transmittance),
+    ] {
+        if c != white {
+            t[key] = colour_item(c, textures);
+        }
+    }
+}
+
 /// `roughness = [alpha_u, alpha_v]` and `distribution`, when rough.
 fn roughness_keys(t: &mut Table, r: Option<bsdf::Rough>) {
     if let Some(r) = r {
@@ -721,13 +734,15 @@ pub(super) fn translate(doc: &Document) -> Result<Translation> {
                         t["fast_approximation"] = value(true);
                     }
                 }
-                Kind::Dielectric(ior) => {
+                Kind::Dielectric(ior, tint) => {
                     t["type"] = value("dielectric");
                     t["ior"] = value(ior);
+                    tint_keys(&mut t, tint, &textures);
                 }
-                Kind::ThinDielectric(ior) => {
+                Kind::ThinDielectric(ior, tint) => {
                     t["type"] = value("thindielectric");
                     t["ior"] = value(ior);
+                    tint_keys(&mut t, tint, &textures);
                 }
                 // A smooth perfect reflector (`material="none"`) is exactly a mirror.
                 Kind::Conductor {
@@ -751,10 +766,15 @@ pub(super) fn translate(doc: &Document) -> Result<Translation> {
                     t["specular_reflectance"] = colour_item(specular, &textures);
                     roughness_keys(&mut t, roughness);
                 }
-                Kind::RoughDielectric { ior, roughness } => {
+                Kind::RoughDielectric {
+                    ior,
+                    roughness,
+                    tint,
+                } => {
                     t["type"] = value("roughdielectric");
                     t["ior"] = value(ior);
                     roughness_keys(&mut t, Some(roughness));
+                    tint_keys(&mut t, tint, &textures);
                 }
                 Kind::Plastic {
                     ior,

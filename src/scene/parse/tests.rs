@@ -217,7 +217,13 @@ fn full_scene_values() {
             Vec3::new(1.0, 2.0, 1.0)
         ))
     );
-    assert_eq!(s.materials[1].kind, MaterialKind::Dielectric { ior: 1.5 });
+    assert_eq!(
+        s.materials[1].kind,
+        MaterialKind::Dielectric {
+            ior: 1.5,
+            tint: crate::scene::DielectricTint::clear()
+        }
+    );
     assert_eq!(s.shapes.len(), 4);
     assert_eq!(s.shapes[0].material, Some(0));
     assert_eq!(s.shapes[1].material, Some(1));
