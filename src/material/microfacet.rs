@@ -301,9 +301,16 @@ pub fn fresnel_conductor(cos_i: f32, eta: Rgb, k: Rgb) -> Rgb {
         let a2b2 = (t0 * t0 + 4.0 * eta * eta * k * k).max(0.0).sqrt();
         let (t1, t2) = (a2b2 + c2, 2.0 * (c2 * 0.5 * (a2b2 + t0)).max(0.0).sqrt());
         let (t3, t4) = (a2b2 * c2 + s2 * s2, t2 * s2);
-        let rs = (t1 - t2) / (t1 + t2);
         // NaN only for eta = 1, k = 0 at grazing (0/0), where 0 is as good a limit as any.
-        clamp(0.5 * rs * (1.0 + (t3 - t4) / (t3 + t4)), 0.0, 1.0)
+        let rs = (t1 - t2) / (t1 + t2);
+        // r_p / r_s is 0/0 only at normal incidence on eta = k = 0 (the perfect reflector),
+        // where s and p coincide: 1.
+        let rp_rs = if t3 + t4 > 0.0 {
+            (t3 - t4) / (t3 + t4)
+        } else {
+            1.0
+        };
+        clamp(0.5 * rs * (1.0 + rp_rs), 0.0, 1.0)
     };
     Rgb::from_array([0, 1, 2].map(channel))
 }
