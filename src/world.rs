@@ -220,6 +220,16 @@ impl World {
         })
     }
 
+    /// The solid-angle pdf with which next-event estimation from `ray.origin` samples the
+    /// environment along `ray.dir` (0 without an environment): what a BSDF or phase sample
+    /// that escaped is weighted against.
+    pub fn environment_pdf(&self, ray: &Ray) -> f32 {
+        match self.environment.map(|l| &self.lights[l as usize]) {
+            Some(Light::Environment(e)) => e.pdf(ray.origin, ray.dir),
+            _ => 0.0,
+        }
+    }
+
     /// The scattering function at a hit: the shape's, with its textures looked up at the
     /// hit's `uv`.
     pub fn bsdf(&self, h: &SurfaceHit) -> Bsdf {

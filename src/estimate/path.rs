@@ -198,10 +198,7 @@ fn escape_weight(world: &World, ray: &Ray, previous: Previous) -> f32 {
     let Previous::Sampled { pdf, medium, .. } = previous else {
         return 1.0;
     };
-    let pdf_light = match world.environment.map(|l| &world.lights[l as usize]) {
-        Some(Light::Environment(e)) => e.pdf(ray.origin, ray.dir),
-        _ => 0.0,
-    };
+    let pdf_light = world.environment_pdf(ray);
     match medium {
         // No equiangular strategy toward the environment.
         Some(v) => single_scatter_weight(1, v.pdf_distance, 0.0, pdf_light, pdf),

@@ -28,7 +28,6 @@
 //! camera depth, each the mean of `N` gather rays followed exactly as above, or, where no
 //! record reaches, the direct read (all the surface photons at `x1`).
 
-use crate::light::Light;
 use crate::material::{Bsdf, Transport};
 use crate::math::{Ray, Rgb, Vec3};
 use crate::sampler::Sampler;
@@ -179,11 +178,7 @@ fn follow(
             // The environment seen, like emission.
             if let (true, Some((t, le))) = (count_emission, escape) {
                 let w = glossy_from.map_or(1.0, |(_, pdf)| {
-                    let pdf_light = match world.environment.map(|l| &world.lights[l as usize]) {
-                        Some(Light::Environment(e)) => e.pdf(ray.origin, ray.dir),
-                        _ => 0.0,
-                    };
-                    power_heuristic(pdf, pdf_light)
+                    power_heuristic(pdf, world.environment_pdf(&ray))
                 });
                 radiance += beta * world.media.transmittance(&ray, 0.0, t) * le * w;
             }

@@ -69,8 +69,7 @@ pub(super) fn texture<'d>(r: &Reader<'d>, el: &'d Element) -> Result<TextureSpec
                 .string("filename")?
                 .ok_or_else(|| p.error("a bitmap needs a `filename`"))?;
             let filter = match p.string("filter_type")? {
-                None => "bilinear",
-                Some(("bilinear", _)) => "bilinear",
+                None | Some(("bilinear", _)) => "bilinear",
                 Some(("nearest", _)) => "nearest",
                 Some((f @ ("ewa" | "trilinear"), f_el)) => {
                     r.warn(
@@ -87,12 +86,9 @@ pub(super) fn texture<'d>(r: &Reader<'d>, el: &'d Element) -> Result<TextureSpec
                 }
             };
             let wrap = match p.string("wrap_mode")? {
-                None => "repeat",
-                Some((w @ ("repeat" | "clamp" | "mirror"), _)) => match w {
-                    "repeat" => "repeat",
-                    "clamp" => "clamp",
-                    _ => "mirror",
-                },
+                None | Some(("repeat", _)) => "repeat",
+                Some(("clamp", _)) => "clamp",
+                Some(("mirror", _)) => "mirror",
                 Some((other, w_el)) => {
                     return Err(r.error(
                         w_el,
