@@ -1,0 +1,135 @@
+//! Fingerprints of a validated scene: what a maps file was made for and which tiles belong to
+//! one render.
+//!
+//! A fingerprint is the XXH3-64 of the scene's `Debug` text, streamed into the hasher (no
+//! string is built), so it covers every value the renderer reads, loaded meshes, grids and
+//! textures included, with floats printed exactly (Rust's shortest round-trip form). It is
+//! stable for one build of beamrad; the files that carry one also carry the version that made
+//! it, and that is checked first.
+
+use std::fmt::Write as _;
+
+use xxhash_rust::xxh3::Xxh3;
+
+use crate::scene::Scene;
+
+/// `fmt::Write` into an XXH3 state.
+struct HashWriter(Xxh3);
+
+impl std::fmt::Write for HashWriter {
+    fn write_str(&mut self, s: &str) -> std::fmt::Result {
+        self.0.update(s.as_bytes());
+        Ok(())
+    }
+}
+
+fn hash_debug(parts: &[&dyn std::fmt::Debug]) -> u64 {
+    let mut w = HashWriter(Xxh3::new());
+    for p in parts {
+        // Writing into the hasher cannot fail; a `Debug` impl that fails would only make the
+        // hash cover less.
+        let _ = write!(w, "{p:?}\u{0}");
+    }
+    w.0.digest()
+}
+
+/// The scene itself: camera, media, materials, shapes and lights (not its file name, nor the
+/// `[render]` and `[integrator]` settings).
+pub fn scene_hash(scene: &Scene) -> u64 {
+    hash_debug(&[
+        &scene.camera,
+        &scene.media,
+        &scene.global_medium,
+        &scene.materials,
+        &scene.shapes,
+        &scene.lights,
+    ])
+}
+
+/// The settings a prepared render's data (photon maps, radii, disc hierarchy, irradiance
+/// cache) depends on: all of `[render]` and `[integrator]` but the samples per pixel, which
+/// only the pixel pass reads (the cache's pre-pass places its records by pixel, not by
+/// sample).
+pub fn settings_hash(scene: &Scene) -> u64 {
+    let mut render = scene.render.clone();
+    render.spp = 0;
+    let mut integrator = scene.integrator.clone();
+    integrator.path_spp = 0;
+    hash_debug(&[&render, &integrator])
+}
+
+/// The identity of one image: the scene, every setting (samples per pixel included) and the
+/// version of beamrad, as 16 hex digits. Tiles of one render carry the same id; tiles of
+/// another render (other settings, another scene, another build) do not.
+pub fn render_id(scene: &Scene) -> String {
+    let all = hash_debug(&[
+        &scene_hash(scene),
+        &scene.render,
+        &scene.integrator,
+        &env!("CARGO_PKG_VERSION"),
+    ]);
+    format!("{all:016x}")
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::scene::parse_str;
+
+    const SCENE: &str = r#"
+        [render]
+        width = 8
+        height = 8
+        spp = 2
+        [camera]
+        from = [0, 0, 5]
+        to = [0, 0, 0]
+        fov = 40
+        [[light]]
+        type = "point"
+        position = [0, 1, 0]
+        intensity = [1, 1, 1]
+        [[medium]]
+        name = "fog"
+        sigma_a = [0.1, 0.1, 0.1]
+        sigma_s = [0.5, 0.5, 0.5]
+        [scene]
+        medium = "fog"
+    "#;
+
+    fn scene(extra: &str) -> Scene {
+        parse_str(
+            &format!("{SCENE}{extra}"),
+            std::path::Path::new("test.toml"),
+            &[],
+        )
+        .unwrap()
+    }
+
+    #[test]
+    fn each_fingerprint_covers_its_part_and_only_it() {
+        let a = scene("");
+        let mut b = a.clone();
+        assert_eq!(
+            (scene_hash(&a), settings_hash(&a), render_id(&a)),
+            (scene_hash(&b), settings_hash(&b), render_id(&b))
+        );
+        b.render.spp = 7;
+        b.source = "elsewhere.toml".into();
+        assert_eq!(scene_hash(&a), scene_hash(&b));
+        assert_eq!(
+            settings_hash(&a),
+            settings_hash(&b),
+            "spp is not a map setting"
+        );
+        assert_ne!(render_id(&a), render_id(&b), "spp changes the image");
+        b.integrator.volume_photons += 1;
+        assert_ne!(settings_hash(&a), settings_hash(&b));
+        assert_eq!(scene_hash(&a), scene_hash(&b));
+        let mut c = a.clone();
+        c.media[0].g = 0.25;
+        assert_ne!(scene_hash(&a), scene_hash(&c));
+        assert_eq!(settings_hash(&a), settings_hash(&c));
+        assert_eq!(render_id(&a).len(), 16);
+    }
+}
