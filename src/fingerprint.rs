@@ -47,15 +47,77 @@ pub fn scene_hash(scene: &Scene) -> u64 {
 }
 
 /// The settings a prepared render's data (photon maps, radii, disc hierarchy, irradiance
-/// cache) depends on: all of `[render]` and `[integrator]` but the samples per pixel, which
-/// only the pixel pass reads (the cache's pre-pass places its records by pixel, not by
-/// sample).
-pub fn settings_hash(scene: &Scene) -> u64 {
+/// cache) depends on, as text: all of `[render]` and `[integrator]` but the samples per pixel,
+/// which only the pixel pass reads (the cache's pre-pass places its records by pixel, not by
+/// sample). A maps file keeps it, so that a mismatch can name the keys ([`differences`]).
+pub fn settings_text(scene: &Scene) -> String {
     let mut render = scene.render.clone();
     render.spp = 0;
     let mut integrator = scene.integrator.clone();
     integrator.path_spp = 0;
-    hash_debug(&[&render, &integrator])
+    format!("{render:?}\n{integrator:?}")
+}
+
+/// The hash of [`settings_text`].
+pub fn settings_hash(scene: &Scene) -> u64 {
+    xxhash_rust::xxh3::xxh3_64(settings_text(scene).as_bytes())
+}
+
+/// The keys whose values differ between two [`settings_text`]s, as `render.seed = 1 (other:
+/// 2)` lines, in the scene file's key names where they match (`render.*`, `integrator.*`).
+pub fn differences(ours: &str, other: &str) -> Vec<String> {
+    let fields = |text: &str| -> Vec<(String, String)> {
+        text.lines()
+            .flat_map(|line| {
+                let (table, body) = line.split_once(" { ").unwrap_or(("", line));
+                let table = match table {
+                    "RenderSettings" => "render",
+                    "IntegratorSettings" => "integrator",
+                    t => t,
+                };
+                top_level_fields(body.strip_suffix(" }").unwrap_or(body))
+                    .into_iter()
+                    .map(move |(k, v)| (format!("{table}.{k}"), v))
+            })
+            .collect()
+    };
+    let (a, b) = (fields(ours), fields(other));
+    let mut out: Vec<String> = a
+        .iter()
+        .filter_map(|(k, v)| match b.iter().find(|(k2, _)| k2 == k) {
+            Some((_, w)) if w == v => None,
+            Some((_, w)) => Some(format!("{k} = {v} (other: {w})")),
+            None => Some(format!("{k} = {v} (other: not set)")),
+        })
+        .collect();
+    if out.is_empty() && ours != other {
+        out.push("the settings differ".into());
+    }
+    out
+}
+
+/// `a: 1, b: Foo { c: 2 }` as `[(a, 1), (b, Foo { c: 2 })]`: split at the commas outside
+/// brackets.
+fn top_level_fields(body: &str) -> Vec<(String, String)> {
+    let (mut out, mut depth, mut start) = (Vec::new(), 0i32, 0usize);
+    let mut push = |piece: &str| {
+        if let Some((k, v)) = piece.split_once(": ") {
+            out.push((k.trim().to_string(), v.trim().to_string()));
+        }
+    };
+    for (i, c) in body.char_indices() {
+        match c {
+            '{' | '[' | '(' => depth += 1,
+            '}' | ']' | ')' => depth -= 1,
+            ',' if depth == 0 => {
+                push(&body[start..i]);
+                start = i + 1;
+            }
+            _ => {}
+        }
+    }
+    push(&body[start..]);
+    out
 }
 
 /// The identity of one image: the scene, every setting (samples per pixel included) and the
@@ -131,5 +193,15 @@ mod tests {
         assert_ne!(scene_hash(&a), scene_hash(&c));
         assert_eq!(settings_hash(&a), settings_hash(&c));
         assert_eq!(render_id(&a).len(), 16);
+        let mut d = a.clone();
+        d.render.seed = 9;
+        d.integrator.k = 3;
+        assert_eq!(
+            differences(&settings_text(&d), &settings_text(&a)),
+            [
+                format!("render.seed = 9 (other: {})", a.render.seed),
+                format!("integrator.k = 3 (other: {})", a.integrator.k)
+            ]
+        );
     }
 }

@@ -19,6 +19,7 @@ pub mod geometry;
 pub mod image;
 pub mod info;
 pub mod light;
+pub mod maps_file;
 pub mod material;
 pub mod math;
 pub mod medium;

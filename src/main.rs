@@ -13,7 +13,7 @@ use beamrad::atomic_file::write_atomically;
 use beamrad::compare::{compare, Crop};
 use beamrad::image::{Image, ImageError, ImageFormat};
 use beamrad::plan::Plan;
-use beamrad::render::{render_region, RenderError, RenderOptions};
+use beamrad::render::{render_region, Prepared, RenderError, RenderOptions};
 use beamrad::scene::{self, Format, Loaded, Override};
 
 /// `println!` for a command's output on stdout, except that a closed pipe (`beamrad compare a b
@@ -78,6 +78,44 @@ enum Command {
         /// assemble into the full image, bit for bit).
         #[arg(long, value_name = "X0,Y0,X1,Y1")]
         crop: Option<String>,
+        /// Render from the photon maps, radii, disc hierarchy and irradiance cache of a maps
+        /// file written by `beamrad prepare` for this scene and settings, instead of tracing
+        /// them: the image is bit-identical.
+        #[arg(long, value_name = "MAPS.bpm")]
+        maps: Option<PathBuf>,
+    },
+    /// Trace a scene's photon maps once and write them, with everything else a render reuses
+    /// across pixels, to a maps file for `render --maps` (tiles on a render farm).
+    #[command(
+        after_help = "The file holds the photon maps (kD-tree order), the photon radii, the disc hierarchy and the irradiance cache's records, with the scene's and the settings' fingerprints: `render --maps` refuses a file made for another scene, other settings (the samples per pixel may differ) or another build of beamrad, and a truncated or damaged one.\n\nExamples:\n  beamrad prepare scenes/smoky-box.toml -o box.bpm\n  beamrad render scenes/smoky-box.toml --maps box.bpm --crop 0,0,256,128 -o tile-0.exr\n  beamrad prepare scene.toml --set integrator.volume_photons=10000000 -o big.bpm --stats prepare.json"
+    )]
+    Prepare {
+        /// The scene file: beamrad TOML or Mitsuba XML (by extension, or --format).
+        scene: PathBuf,
+        #[command(flatten)]
+        source: SourceArgs,
+        /// The maps file to write (conventionally .bpm).
+        #[arg(short = 'o', long = "output", value_name = "MAPS.bpm")]
+        output: PathBuf,
+        /// Override integrator.estimator.
+        #[arg(long, value_parser = ["beam", "conventional", "path", "analytic"])]
+        estimator: Option<String>,
+        /// Override any scene key by its dotted path (repeatable): the renders from the
+        /// file must use the same settings.
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        set: Vec<String>,
+        /// Override render.seed.
+        #[arg(long)]
+        seed: Option<u64>,
+        /// Worker threads (default: all cores). The file does not depend on it.
+        #[arg(long)]
+        threads: Option<usize>,
+        /// Write the photon stages' statistics as JSON.
+        #[arg(long)]
+        stats: Option<PathBuf>,
+        /// Print nothing but errors.
+        #[arg(long, short = 'q')]
+        quiet: bool,
     },
     /// Validate a scene and print what a render would do.
     #[command(
@@ -257,6 +295,7 @@ fn main() -> ExitCode {
             stats,
             quiet,
             crop,
+            maps,
         } => source.defines().and_then(|mut o| {
             o.extend(render_overrides(&set, estimator, spp, seed)?);
             let crop = crop.as_deref().map(parse_crop).transpose()?;
@@ -269,7 +308,22 @@ fn main() -> ExitCode {
                 stats,
                 quiet,
                 crop,
+                maps.as_deref(),
             )
+        }),
+        Command::Prepare {
+            scene,
+            source,
+            output,
+            estimator,
+            set,
+            seed,
+            threads,
+            stats,
+            quiet,
+        } => source.defines().and_then(|mut o| {
+            o.extend(render_overrides(&set, estimator, None, seed)?);
+            cmd_prepare(&scene, source.format(), &o, &output, threads, stats, quiet)
         }),
         Command::Info { scene, source, set } => source.defines().and_then(|mut o| {
             o.extend(parse_overrides(&set)?);
@@ -391,6 +445,168 @@ fn progress_bar(quiet: bool) -> Option<indicatif::ProgressBar> {
     Some(bar)
 }
 
+/// A long command's progress: one bar on stderr, restarted at each stage.
+struct Progress {
+    bar: Option<indicatif::ProgressBar>,
+    stage: Mutex<String>,
+}
+
+impl Progress {
+    fn new(quiet: bool) -> Progress {
+        Progress {
+            bar: progress_bar(quiet),
+            stage: Mutex::new(String::new()),
+        }
+    }
+
+    /// The library's progress callback: `(stage, done, total)`, from worker threads.
+    fn report(&self, name: &str, done: u64, total: u64) {
+        if let Some(b) = &self.bar {
+            if let Ok(mut s) = self.stage.lock() {
+                if *s != name {
+                    *s = name.to_string();
+                    b.set_prefix(name.to_string());
+                    b.reset();
+                }
+            }
+            b.set_length(total);
+            b.set_position(done);
+        }
+    }
+
+    fn finish(&self) {
+        if let Some(b) = &self.bar {
+            b.finish_and_clear();
+        }
+    }
+}
+
+/// SIGINT/SIGTERM set the returned cancel flag, so the work stops at its next check and
+/// nothing is written. The second flag is to be set once outputs are being written: from then
+/// on a signal no longer ends the process early (a temporary file could be left behind).
+fn cancel_on_signal() -> (Arc<AtomicBool>, Arc<AtomicBool>) {
+    let cancel = Arc::new(AtomicBool::new(false));
+    let writing = Arc::new(AtomicBool::new(false));
+    let (c, w) = (Arc::clone(&cancel), Arc::clone(&writing));
+    // Without a handler the default SIGINT kills the process mid-write; with it the work stops
+    // and nothing is written. If a handler cannot be installed the default stays, which is
+    // still safe for the final name (outputs are renamed into place).
+    let _ = ctrlc::set_handler(move || {
+        c.store(true, Ordering::SeqCst);
+        // The kD-tree and hierarchy builds do not poll the cancel flag: if the work has not
+        // stopped on its own within the grace period and nothing is being written, stop here.
+        std::thread::sleep(std::time::Duration::from_millis(1500));
+        if !w.load(Ordering::SeqCst) {
+            eprintln!("error: interrupted: nothing was written");
+            std::process::exit(130);
+        }
+    });
+    (cancel, writing)
+}
+
+fn interrupted() -> Failure {
+    Failure {
+        code: 130,
+        message: "interrupted: nothing was written".into(),
+    }
+}
+
+/// An output's folder must exist: refused before the work, not after it.
+fn check_folder(p: &Path) -> Result<(), Failure> {
+    let dir = p
+        .parent()
+        .filter(|d| !d.as_os_str().is_empty())
+        .unwrap_or(Path::new("."));
+    if dir.is_dir() {
+        Ok(())
+    } else {
+        Err(usage(format!(
+            "{}: the folder {} does not exist",
+            p.display(),
+            dir.display()
+        )))
+    }
+}
+
+/// A render's or prepare's failure as the CLI reports it: bad input (the scene, a maps file,
+/// too large for memory) exits 2, an interrupt 130, the rest 1.
+fn render_failure(scene_path: &Path, e: RenderError) -> Failure {
+    match e {
+        _ if e.is_out_of_memory() => usage(format!("{}: {e}", scene_path.display())),
+        RenderError::Settings(_) => usage(format!("{}: {e}", scene_path.display())),
+        RenderError::MapsFile(m) if m.is_bad_input() => usage(m.to_string()),
+        RenderError::Cancelled => interrupted(),
+        other => internal(other.to_string()),
+    }
+}
+
+fn cmd_prepare(
+    scene_path: &Path,
+    format: Option<Format>,
+    overrides: &[Override],
+    output: &Path,
+    threads: Option<usize>,
+    stats_path: Option<PathBuf>,
+    quiet: bool,
+) -> Result<(), Failure> {
+    let loaded = load_scene(scene_path, format, overrides)?;
+    if !quiet {
+        for n in loaded.notes.iter().filter(|n| n.warning) {
+            eprintln!("warning: {n}");
+        }
+    }
+    for p in std::iter::once(output).chain(stats_path.as_deref()) {
+        check_folder(p)?;
+        if p.is_dir() {
+            return Err(usage(format!("{}: is a folder", p.display())));
+        }
+    }
+    if threads == Some(0) {
+        return Err(usage("--threads must be at least 1"));
+    }
+    let progress = Progress::new(quiet);
+    let report = |name: &str, done: u64, total: u64| progress.report(name, done, total);
+    let (cancel, writing) = cancel_on_signal();
+    let options = RenderOptions {
+        threads,
+        progress: Some(&report),
+        cancel: Some(&cancel),
+    };
+    let start = std::time::Instant::now();
+    let prepared =
+        Prepared::new(loaded.scene, &options).map_err(|e| render_failure(scene_path, e))?;
+    writing.store(true, Ordering::SeqCst);
+    if cancel.load(Ordering::SeqCst) {
+        return Err(interrupted());
+    }
+    progress.finish();
+    let t = std::time::Instant::now();
+    let bytes = prepared
+        .write_maps(output)
+        .map_err(|e| internal(format!("{}: {e}", output.display())))?;
+    let mut stats = prepared.stats().clone();
+    stats.record_seconds("maps_write", t.elapsed().as_secs_f64());
+    stats
+        .seconds
+        .insert("total".into(), start.elapsed().as_secs_f64());
+    if let Some(p) = &stats_path {
+        write_atomically(p, stats.to_json().as_bytes())
+            .map_err(|e| internal(format!("{}: {e}", p.display())))?;
+    }
+    if !quiet {
+        let photons = |name: &str| stats.maps.get(name).map_or(0, |m| m.photons_stored);
+        eprintln!(
+            "wrote {} ({} volume and {} surface photons, {:.1} MB, {:.2} s)",
+            output.display(),
+            photons("volume"),
+            photons("surface"),
+            bytes as f64 / 1e6,
+            start.elapsed().as_secs_f64()
+        );
+    }
+    Ok(())
+}
+
 #[allow(clippy::too_many_arguments)]
 fn cmd_render(
     scene_path: &Path,
@@ -401,6 +617,7 @@ fn cmd_render(
     stats_path: Option<PathBuf>,
     quiet: bool,
     crop: Option<Crop>,
+    maps: Option<&Path>,
 ) -> Result<(), Failure> {
     let loaded = load_scene(scene_path, format, overrides)?;
     let (width, height) = (loaded.scene.render.width, loaded.scene.render.height);
@@ -428,82 +645,35 @@ fn cmd_render(
         ImageFormat::from_path(o).map_err(|e| usage(e.to_string()))?;
     }
     for p in outputs.iter().chain(stats_path.as_ref()) {
-        let dir = p
-            .parent()
-            .filter(|d| !d.as_os_str().is_empty())
-            .unwrap_or(Path::new("."));
-        if !dir.is_dir() {
-            return Err(usage(format!(
-                "{}: the folder {} does not exist",
-                p.display(),
-                dir.display()
-            )));
-        }
+        check_folder(p)?;
         // Refuse an unwritable output now rather than after a long render.
         Image::check_writable(p).map_err(|e| usage(e.to_string()))?;
     }
     if threads == Some(0) {
         return Err(usage("--threads must be at least 1"));
     }
-    let bar = progress_bar(quiet);
-    let stage = Mutex::new(String::new());
-    let progress = |name: &str, done: u64, total: u64| {
-        if let Some(b) = &bar {
-            if let Ok(mut s) = stage.lock() {
-                if *s != name {
-                    *s = name.to_string();
-                    b.set_prefix(name.to_string());
-                    b.reset();
-                }
-            }
-            b.set_length(total);
-            b.set_position(done);
-        }
-    };
-    let cancel = Arc::new(AtomicBool::new(false));
-    // Set once outputs are about to be written: from then on a signal no longer ends the
-    // process early (a temporary file could be left behind).
-    let writing = Arc::new(AtomicBool::new(false));
-    {
-        let cancel = Arc::clone(&cancel);
-        let writing = Arc::clone(&writing);
-        // Without a handler the default SIGINT kills the process mid-write; with it the render
-        // stops at the next row and nothing is written. If a handler cannot be installed the
-        // default stays, which is still safe for the final name (outputs are renamed into place).
-        let _ = ctrlc::set_handler(move || {
-            cancel.store(true, Ordering::SeqCst);
-            // The kD-tree and hierarchy builds do not poll the cancel flag: if the render has
-            // not stopped on its own within the grace period and nothing is being written,
-            // stop here.
-            std::thread::sleep(std::time::Duration::from_millis(1500));
-            if !writing.load(Ordering::SeqCst) {
-                eprintln!("error: interrupted: nothing was written");
-                std::process::exit(130);
-            }
-        });
+    if let Some(m) = maps.filter(|m| !m.is_file()) {
+        return Err(usage(format!("--maps {}: no such file", m.display())));
     }
+    let progress = Progress::new(quiet);
+    let report = |name: &str, done: u64, total: u64| progress.report(name, done, total);
+    let (cancel, writing) = cancel_on_signal();
     let options = RenderOptions {
         threads,
-        progress: Some(&progress),
+        progress: Some(&report),
         cancel: Some(&cancel),
     };
-    let interrupted = || Failure {
-        code: 130,
-        message: "interrupted: nothing was written".into(),
-    };
-    let out = render_region(&scene, crop, &options).map_err(|e| match e {
-        _ if e.is_out_of_memory() => usage(format!("{}: {e}", scene_path.display())),
-        RenderError::Settings(_) => usage(format!("{}: {e}", scene_path.display())),
-        RenderError::Cancelled => interrupted(),
-        other => internal(other.to_string()),
-    })?;
+    let out = match maps {
+        Some(m) => Prepared::with_maps_file(scene, m, &options)
+            .and_then(|p| p.render_region(&options, crop)),
+        None => render_region(&scene, crop, &options),
+    }
+    .map_err(|e| render_failure(scene_path, e))?;
     writing.store(true, Ordering::SeqCst);
     if cancel.load(Ordering::SeqCst) {
         return Err(interrupted());
     }
-    if let Some(b) = &bar {
-        b.finish_and_clear();
-    }
+    progress.finish();
     for o in &outputs {
         out.image.write(o).map_err(|e| match e {
             ImageError::OutOfMemory { .. } => usage(e.to_string()),

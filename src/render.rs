@@ -8,6 +8,7 @@
 //! same values as those pixels of a full render: tiles rendered apart (in other processes,
 //! on other machines of the same build, see the README) assemble into the full image.
 
+use std::path::Path;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::time::Instant;
 
@@ -21,6 +22,7 @@ use crate::estimate::maps::{PhotonError, PhotonMaps};
 use crate::estimate::photon_path::{photon_path_radiance, SurfaceShading, VolumeEstimate};
 use crate::estimate::{analytic, path, Counters};
 use crate::image::{Crop, Image};
+use crate::maps_file::{self, MapsFileError};
 use crate::math::{Ray, Rgb};
 use crate::memory::AllocError;
 use crate::pixel::LightsInView;
@@ -69,6 +71,9 @@ pub enum RenderError {
     },
     #[error("cancelled")]
     Cancelled,
+    /// A maps file (`render --maps`) that cannot be used.
+    #[error("{0}")]
+    MapsFile(#[from] crate::maps_file::MapsFileError),
     /// Settings that are valid alone but unusable for this scene (e.g. a marching step that
     /// would take millions of steps per ray through the photons' extent).
     #[error("{0}")]
@@ -100,6 +105,7 @@ impl RenderError {
         match self {
             RenderError::TooLarge(_) | RenderError::OutOfMemory { .. } => true,
             RenderError::Embree(e) => e.is_out_of_memory(),
+            RenderError::MapsFile(e) => matches!(e, MapsFileError::OutOfMemory { .. }),
             _ => false,
         }
     }
@@ -191,6 +197,32 @@ impl Prepared {
     /// allocated, and again once the world is built), builds the world and runs the planned
     /// photon stages (tracing, kD-trees, radii, hierarchy).
     pub fn new(scene: Scene, options: &RenderOptions) -> Result<Prepared, RenderError> {
+        Self::build(scene, None, options)
+    }
+
+    /// [`new`](Self::new) with the photon stages and the irradiance cache read from the maps
+    /// file at `maps` ([`crate::maps_file`]) instead of run: renders from it are bit-identical
+    /// to renders of [`new`](Self::new). [`RenderError::MapsFile`] when the file was made for
+    /// another scene or other settings, by another format or build, or is damaged.
+    pub fn with_maps_file(
+        scene: Scene,
+        maps: &Path,
+        options: &RenderOptions,
+    ) -> Result<Prepared, RenderError> {
+        Self::build(scene, Some(maps), options)
+    }
+
+    /// Writes what this render reuses across pixels (photon maps, radii, hierarchy,
+    /// irradiance cache) to a maps file at `path`, atomically; returns its size in bytes.
+    pub fn write_maps(&self, path: &Path) -> std::io::Result<u64> {
+        maps_file::write(path, &self.scene, self.maps.as_ref(), self.cache.as_ref())
+    }
+
+    fn build(
+        scene: Scene,
+        maps_path: Option<&Path>,
+        options: &RenderOptions,
+    ) -> Result<Prepared, RenderError> {
         let plan = Plan::new(&scene);
         plan.check_memory().map_err(RenderError::TooLarge)?;
         if scene.integrator.estimator == EstimatorKind::Analytic {
@@ -213,7 +245,15 @@ impl Prepared {
                 p(name, done, total);
             }
         };
-        let maps = if matches!(
+        let mut loaded_cache = None;
+        let maps = if let Some(path) = maps_path {
+            let t = Instant::now();
+            let loaded = maps_file::read(path, &scene, &device)?;
+            stats.record_seconds("maps_load", t.elapsed().as_secs_f64());
+            stats.record_maps(&plan, loaded.maps.as_ref());
+            loaded_cache = loaded.cache;
+            loaded.maps
+        } else if matches!(
             scene.integrator.estimator,
             EstimatorKind::Path | EstimatorKind::Analytic
         ) {
@@ -238,6 +278,12 @@ impl Prepared {
             check_march(&scene, &world, m, threads)?;
         }
         let cache = match &maps {
+            _ if maps_path.is_some() => {
+                if let Some(c) = &loaded_cache {
+                    stats.set_cache(c.len(), &Counters::default());
+                }
+                loaded_cache
+            }
             Some(m) if plan.runs("irradiance_cache") => {
                 let t = Instant::now();
                 let (cache, c) = pool
@@ -276,6 +322,11 @@ impl Prepared {
 
     pub fn maps(&self) -> Option<&PhotonMaps> {
         self.maps.as_ref()
+    }
+
+    /// The build stages' statistics (times, photon counts); a render's own add to them.
+    pub fn stats(&self) -> &Stats {
+        &self.stats
     }
 
     /// Worker threads of its pool (`RenderOptions::threads`, or all cores).
@@ -385,7 +436,8 @@ impl Prepared {
 }
 
 /// The stages [`Prepared::new`] runs before rendering, whose seconds a render's total counts.
-const BUILD_STAGES: [&str; 5] = [
+const BUILD_STAGES: [&str; 6] = [
+    "maps_load",
     "photon_trace",
     "kdtree",
     "radii",

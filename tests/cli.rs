@@ -1034,3 +1034,118 @@ fn images_are_bit_identical_under_every_kernel_without_fused_multiply_adds() {
         }
     }
 }
+
+/// `render --maps` with a file it must not use: made for another scene, with other settings
+/// (the message names the key), of another format version or build, truncated, damaged in a
+/// section or in its header, not a maps file at all, or missing: exit 2, one `error:` line
+/// saying which, no output. Other samples per pixel are not other settings.
+#[test]
+fn a_maps_file_for_something_else_or_damaged_is_refused_naming_why() {
+    let dir = tempfile::tempdir().unwrap();
+    let scene = scenes().join("smoky-box.toml");
+    let scene = scene.to_str().unwrap();
+    let small = [
+        "--set",
+        "render.width=16",
+        "--set",
+        "render.height=12",
+        "--set",
+        "integrator.volume_photons=5000",
+        "--set",
+        "integrator.surface_photons=2000",
+        "--set",
+        "integrator.final_gather=4",
+        "--quiet",
+    ];
+    let with = |head: &[&str], extra: &[&str]| -> Vec<String> {
+        head.iter()
+            .chain(&small)
+            .chain(extra)
+            .map(|s| s.to_string())
+            .collect()
+    };
+    let run = |args: &[String]| {
+        beamrad(
+            &args.iter().map(String::as_str).collect::<Vec<_>>(),
+            dir.path(),
+        )
+    };
+    let o = run(&with(&["prepare", scene, "-o", "box.bpm"], &[]));
+    assert!(o.status.success(), "{}", stderr(&o));
+    let good = std::fs::read(dir.path().join("box.bpm")).unwrap();
+    let o = run(&with(
+        &["render", scene, "--maps", "box.bpm", "-o", "ok.pfm"],
+        &["--spp", "3"],
+    ));
+    assert!(o.status.success(), "other spp is fine: {}", stderr(&o));
+
+    let variant = |name: &str, bytes: Vec<u8>| {
+        std::fs::write(dir.path().join(name), bytes).unwrap();
+        name.to_string()
+    };
+    let patched = |at: usize, with: &[u8]| {
+        let mut b = good.clone();
+        b[at..at + with.len()].copy_from_slice(with);
+        b
+    };
+    let last = good.len() - 1;
+    let cases: Vec<(String, Vec<&str>, &str)> = vec![
+        (
+            "box.bpm".into(),
+            vec!["--set", "medium.0.g=0.5"],
+            "made for another scene",
+        ),
+        (
+            "box.bpm".into(),
+            vec!["--set", "integrator.volume_photons=6000"],
+            "integrator.volume_photons = 5000 (this render: 6000)",
+        ),
+        ("box.bpm".into(), vec!["--seed", "3"], "render.seed"),
+        (
+            variant("v.bpm", patched(8, &[9, 0, 0, 0])),
+            vec![],
+            "format version 9",
+        ),
+        (
+            variant("b.bpm", patched(16, b"0.0.0-other\0\0\0\0\0")),
+            vec![],
+            "made by beamrad 0.0.0-other",
+        ),
+        (
+            variant("t.bpm", good[..good.len() / 2].to_vec()),
+            vec![],
+            "truncated",
+        ),
+        (
+            variant("s.bpm", patched(last, &[good[last] ^ 1])),
+            vec![],
+            "fail their checksum",
+        ),
+        (
+            variant("h.bpm", patched(64 + 8, &[0x7f])),
+            vec![],
+            "header fails its checksum",
+        ),
+        (
+            variant("n.bpm", b"P6 not a maps file".to_vec()),
+            vec![],
+            "not a beamrad maps file",
+        ),
+        ("missing.bpm".into(), vec![], "no such file"),
+    ];
+    for (file, extra, want) in cases {
+        let o = run(&with(
+            &["render", scene, "--maps", &file, "-o", "bad.pfm"],
+            &extra,
+        ));
+        let err = stderr(&o);
+        assert_eq!(o.status.code(), Some(2), "{file} {extra:?}: {err}");
+        assert_eq!(err.lines().count(), 1, "{err}");
+        assert!(err.starts_with("error: ") && err.contains(&file), "{err}");
+        assert!(
+            err.contains(want),
+            "{file} {extra:?}: wanted {want:?} in {err}"
+        );
+        assert!(!dir.path().join("bad.pfm").exists());
+    }
+}

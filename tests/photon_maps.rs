@@ -124,6 +124,81 @@ fn thread_count_changes_neither_the_maps_nor_the_image() {
     }
 }
 
+/// A maps file holds what a render reuses across pixels: a render from it, whole or in crop
+/// tiles, on any thread count, is bit-identical to the render that traced its own maps, for
+/// every estimator (the beam estimate with and without the irradiance cache, on either
+/// backend, the conventional one, `path`); and the file does not depend on the threads that
+/// wrote it.
+#[test]
+fn renders_from_a_maps_file_match_the_traced_render_bit_for_bit() {
+    let dir = tempfile::tempdir().unwrap();
+    let small = [
+        ("render.width", "20"),
+        ("render.height", "14"),
+        ("integrator.volume_photons", "20000"),
+        ("integrator.surface_photons", "10000"),
+        ("integrator.path_spp", "2"),
+        ("integrator.final_gather", "8"),
+    ];
+    let bits = |img: &beamrad::image::Image| -> Vec<[u32; 3]> {
+        img.pixels
+            .iter()
+            .map(|p| p.to_array().map(f32::to_bits))
+            .collect()
+    };
+    for (name, extra) in [
+        ("beam, cache", vec![]),
+        ("beam, no gather", vec![("integrator.final_gather", "0")]),
+        ("beam, embree", vec![("integrator.backend", "embree")]),
+        (
+            "conventional",
+            vec![("integrator.estimator", "conventional")],
+        ),
+        ("path", vec![("integrator.estimator", "path")]),
+    ] {
+        let mut o = small.to_vec();
+        o.extend(extra);
+        let scene = load("smoky-box.toml", &o);
+        let traced = Prepared::new(scene.clone(), &threads(1)).unwrap();
+        let full = traced.render(&threads(1)).unwrap().image;
+        assert!(full.pixels.iter().any(|p| p.max_element() > 0.0), "{name}");
+        let (a, b) = (dir.path().join("a.bpm"), dir.path().join("b.bpm"));
+        traced.write_maps(&a).unwrap();
+        Prepared::new(scene.clone(), &threads(2))
+            .unwrap()
+            .write_maps(&b)
+            .unwrap();
+        assert!(
+            std::fs::read(&a).unwrap() == std::fs::read(&b).unwrap(),
+            "{name}: the maps file depends on the thread count"
+        );
+        let loaded = Prepared::with_maps_file(scene, &a, &threads(2)).unwrap();
+        assert_eq!(
+            loaded.maps().is_some(),
+            name != "path",
+            "{name}: maps where the estimator has them"
+        );
+        assert_eq!(
+            bits(&loaded.render(&threads(2)).unwrap().image),
+            bits(&full),
+            "{name}"
+        );
+        for (x0, y0, x1, y1) in [(0, 0, 7, 14), (7, 0, 20, 5), (7, 5, 20, 14)] {
+            let crop = beamrad::image::Crop { x0, y0, x1, y1 };
+            let tile = loaded.render_region(&threads(1), crop).unwrap().image;
+            let want: Vec<[u32; 3]> = (y0..y1)
+                .flat_map(|y| (x0..x1).map(move |x| (x, y)))
+                .map(|(x, y)| {
+                    full.pixels[(y * 20 + x) as usize]
+                        .to_array()
+                        .map(f32::to_bits)
+                })
+                .collect();
+            assert_eq!(bits(&tile), want, "{name}: tile {crop}");
+        }
+    }
+}
+
 #[test]
 fn bbh_and_embree_render_the_same_image() {
     let o = [

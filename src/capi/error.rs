@@ -75,6 +75,8 @@ impl From<RenderError> for ApiError {
             _ if e.is_out_of_memory() => ErrorCode::OutOfMemory,
             RenderError::Cancelled => ErrorCode::Cancelled,
             RenderError::Settings(_) => ErrorCode::Scene,
+            RenderError::MapsFile(ref m) if m.is_bad_input() => ErrorCode::InvalidArgument,
+            RenderError::MapsFile(_) => ErrorCode::Runtime,
             RenderError::TooLarge(_)
             | RenderError::OutOfMemory { .. }
             | RenderError::Embree(_)

@@ -64,9 +64,11 @@ pub const COVERED: f32 = 0.5;
 /// Tolerance of Ward's "in front" test, in record radii.
 const IN_FRONT: f32 = 0.01;
 
-/// One cached final gather.
-#[derive(Clone, Copy, Debug)]
-struct Record {
+/// One cached final gather. Public only so that a maps file's reader can fill an array of
+/// them ([`IrradianceCache::from_parts`]).
+#[derive(Clone, Copy, Debug, bytemuck::Pod, bytemuck::Zeroable)]
+#[repr(C)]
+pub struct Record {
     p: Vec3,
     /// Unit shading normal on the side the record was seen from.
     n: Vec3,
@@ -182,6 +184,28 @@ impl IrradianceCache {
             first = false;
         }
         Ok((cache, total))
+    }
+
+    /// The cache's error bound `a` and its records, for a maps file.
+    pub fn parts(&self) -> (f32, &[Record]) {
+        (self.a, &self.records)
+    }
+
+    /// The cache of [`parts`](Self::parts): the lookup grid is rebuilt from the records (it is
+    /// a function of them). `Err` when `a` or a record's radius is not a positive finite
+    /// number, which the grid's cell size needs.
+    pub fn from_parts(a: f32, records: Vec<Record>) -> Result<IrradianceCache, String> {
+        if !(a > 0.0 && a.is_finite())
+            || records
+                .iter()
+                .any(|r| !(r.r > 0.0 && r.r.is_finite() && r.p.is_finite()))
+        {
+            return Err(format!(
+                "an irradiance cache of error {a} with an invalid record"
+            ));
+        }
+        let grid = Grid::new(&records, a);
+        Ok(IrradianceCache { a, records, grid })
     }
 
     /// Number of records.

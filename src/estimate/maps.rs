@@ -15,7 +15,7 @@ use crate::photon::radius::adaptive_radii_cancellable;
 use crate::photon::trace::{trace_photons_cancellable, MapKind, TraceSettings};
 use crate::plan::Plan;
 use crate::scene::{Backend, EstimatorKind, RadiusRule, Scene};
-use crate::stats::{MapStats, Stats};
+use crate::stats::Stats;
 use crate::world::World;
 use wide::{f32x4, i32x4};
 
@@ -353,6 +353,25 @@ impl PhotonDiscs {
         })
     }
 
+    /// The discs of a maps file: `radii` with the hierarchy it held (`bbh`, for the BBH
+    /// backend), or the index of `backend` built here (Embree's BVH cannot be saved).
+    pub fn with_index(
+        map: &PhotonMap,
+        radii: Vec<f32>,
+        bbh: Option<Bbh>,
+        backend: Backend,
+        device: &Device,
+    ) -> Result<PhotonDiscs, PhotonError> {
+        match (backend, bbh) {
+            (Backend::Bbh, Some(b)) => Ok(PhotonDiscs {
+                radii2: try_collect(radii.iter().map(|r| r * r), "the photon radii squared")?,
+                radii,
+                index: DiscIndex::Bbh(b),
+            }),
+            (backend, _) => PhotonDiscs::from_radii(map, radii, backend, device),
+        }
+    }
+
     /// Memory held by the radii and the index, in bytes (Embree: the bounds it reads; the
     /// BVH Embree allocates itself is not counted).
     pub fn bytes(&self) -> u64 {
@@ -483,21 +502,8 @@ impl PhotonMaps {
         let surface = PhotonMap::try_build(&surface_trace.photons, surface_trace.paths_emitted)?;
         drop((volume_trace, surface_trace));
         stats.record_seconds("kdtree", t.elapsed().as_secs_f64());
-        for (name, map, planned) in [
-            ("volume", &volume, plan.volume_photons),
-            ("surface", &surface, plan.surface_photons),
-        ] {
-            if planned > 0 {
-                stats.maps.insert(
-                    name.to_string(),
-                    MapStats {
-                        photons_stored: map.len() as u64,
-                        paths_emitted: map.paths_emitted,
-                        bytes: map.bytes(),
-                    },
-                );
-            }
-        }
+        stats.record_map(plan, "volume", &volume);
+        stats.record_map(plan, "surface", &surface);
 
         let discs = if plan.runs("hierarchy") && !volume.is_empty() {
             let settings = DiscSettings {
@@ -521,6 +527,19 @@ impl PhotonMaps {
         } else {
             None
         };
+        Ok(PhotonMaps::complete(scene, volume, surface, discs))
+    }
+
+    /// The maps of `volume` and `surface` with `discs` (the beam estimator's, or none), and
+    /// what follows from them: the volume photons' bounds and, for the conventional estimator,
+    /// their occupancy boxes. Shared by [`build`](Self::build) and a maps file's reader, so a
+    /// loaded render holds what a traced one does.
+    pub fn complete(
+        scene: &Scene,
+        volume: PhotonMap,
+        surface: PhotonMap,
+        discs: Option<PhotonDiscs>,
+    ) -> PhotonMaps {
         let mut volume_bounds = Aabb::EMPTY;
         for &p in volume.positions() {
             volume_bounds.grow_point(p);
@@ -545,12 +564,12 @@ impl PhotonMaps {
             };
             Occupancy::build(&volume.tree, reach)
         });
-        Ok(PhotonMaps {
+        PhotonMaps {
             volume,
             surface,
             discs,
             volume_bounds,
             occupancy,
-        })
+        }
     }
 }

@@ -60,9 +60,12 @@ const NO_NODE: u32 = u32::MAX;
 /// One wide node: the boxes of up to four kD-tree subtrees (structure of arrays, so one
 /// four-lane slab test covers them all), each subtree's slot range, the wide node that
 /// continues it (or [`NO_NODE`] for a leaf subtree), and up to three photons of its own.
-#[derive(Clone, Copy, Debug)]
+///
+/// Public only so that a maps file's reader can allocate and fill an array of them
+/// ([`Bbh::from_parts`] checks them).
+#[derive(Clone, Copy, Debug, bytemuck::Pod, bytemuck::Zeroable)]
 #[repr(C, align(16))]
-struct Wide {
+pub struct Wide {
     lo: [[f32; 4]; 3],
     hi: [[f32; 4]; 3],
     /// First slot and length of each lane's kD-tree subtree.
@@ -77,13 +80,17 @@ struct Wide {
     valid: u32,
     /// Bit `j` set when lane `j` holds a leaf subtree.
     leaves: u32,
+    /// Explicit padding to the 16-byte alignment, so the node has no uninitialised bytes and
+    /// can be written to a file as it is.
+    pad: u32,
 }
 
 /// A wide node's own photons (1 to 3), copied into the node so that testing them reads the
 /// node's cache lines and not four arrays at three scattered slots (measured: see
 /// docs/benchmarks.md). Padded to four lanes with a disc at the origin with `r^2 = 0`, which
 /// no segment gathers (`d2 < 0` is false), so all four can be tested without a branch.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, bytemuck::Pod, bytemuck::Zeroable)]
+#[repr(C)]
 pub struct OwnDiscs {
     pub x: [f32; 4],
     pub y: [f32; 4],
@@ -104,7 +111,7 @@ pub struct OwnDiscs {
 /// - The sphere record holds, in lane `k`, the centre and radius `[cx, cy, cz, R]` of a
 ///   sphere around quad `k`'s discs (see `Bbh::leaf_spheres`); `R = -inf` past the last
 ///   quad.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, bytemuck::Pod, bytemuck::Zeroable)]
 #[repr(C, align(64))]
 pub struct LeafQuad {
     pub lanes: [[f32; 4]; 4],
@@ -400,7 +407,80 @@ impl Bbh {
             },
             valid: 0,
             leaves: 0,
+            pad: 0,
         }
+    }
+
+    /// The hierarchy's arrays (wide nodes, leaf records, the root, the coordinates' extent),
+    /// for a maps file.
+    pub fn parts(&self) -> (&[Wide], &[LeafQuad], &Wide, f32) {
+        (&self.wide, &self.quads, &self.root, self.extent)
+    }
+
+    /// A hierarchy from the arrays [`parts`](Self::parts) gave for a tree of `photons` slots,
+    /// after checking what a traversal relies on: slot ranges inside the tree, leaf records
+    /// and inner nodes inside their arrays, children after their parents (so a traversal
+    /// ends), the depth the fixed stack holds, and the empty sentinel last. `Err` names what
+    /// is inconsistent.
+    pub fn from_parts(
+        wide: Vec<Wide>,
+        quads: Vec<LeafQuad>,
+        root: Wide,
+        extent: f32,
+        photons: usize,
+    ) -> Result<Bbh, String> {
+        let n = photons as u64;
+        let bad = |what: String| Err(format!("the photon-disc hierarchy: {what}"));
+        if !extent.is_finite() || extent < 0.0 {
+            return bad(format!("extent {extent}"));
+        }
+        if root.valid > 1 || (n > 0 && (root.valid != 1 || root.len[0] as u64 != n)) {
+            return bad("its root does not span the photons".into());
+        }
+        match wide.last() {
+            None if n == 0 => {}
+            Some(s) if n > 0 && s.valid == 0 && s.own.count == 0 => {}
+            _ => return bad("no traversal sentinel where one belongs".into()),
+        }
+        let mut depth = vec![0u32; wide.len()];
+        for (i, w) in wide.iter().enumerate() {
+            if w.valid > 0xf || w.leaves & !w.valid != 0 || w.own.count > 3 {
+                return bad(format!("wide node {i} has invalid lanes"));
+            }
+            if w.own.slots[..w.own.count as usize]
+                .iter()
+                .any(|&s| s as u64 >= n)
+            {
+                return bad(format!("wide node {i} holds a photon past the tree"));
+            }
+            for j in (0..4).filter(|j| w.valid >> j & 1 == 1) {
+                let (first, len, inner) = (w.first[j] as u64, w.len[j] as u64, w.inner[j] as usize);
+                if first + len > n {
+                    return bad(format!("wide node {i} spans slots past the tree"));
+                }
+                let fits = if w.leaves >> j & 1 == 1 {
+                    len <= LEAF_SCAN as u64
+                        && (inner as u64) + 1 + len.div_ceil(4) <= quads.len() as u64
+                } else {
+                    inner > i && inner + 1 < wide.len()
+                };
+                if !fits {
+                    return bad(format!("wide node {i} points past its arrays"));
+                }
+                if w.leaves >> j & 1 == 0 {
+                    depth[inner] = depth[i] + 1;
+                    if 8 * (depth[inner] as usize + 1) + 4 > STACK {
+                        return bad("deeper than a traversal's stack holds".into());
+                    }
+                }
+            }
+        }
+        Ok(Bbh {
+            wide,
+            quads,
+            root: Box::new(root),
+            extent,
+        })
     }
 
     /// Every box of the hierarchy with the slots of the kD-tree subtree it bounds.

@@ -65,8 +65,11 @@ struct StackEntry {
     off: [f32; 4],
 }
 
-#[derive(Clone, Copy, Debug, Default)]
-struct Node {
+/// A tree node as stored (and as a maps file holds it): public only so that the file's
+/// reader can allocate and fill an array of them ([`KdTree::from_parts`] checks them).
+#[derive(Clone, Copy, Debug, Default, bytemuck::Pod, bytemuck::Zeroable)]
+#[repr(C)]
+pub struct Node {
     /// x, y, z, then the bits of `meta`: 16 bytes, and `c[axis]` needs no bounds check.
     c: [f32; 4],
 }
@@ -144,6 +147,60 @@ impl KdTree {
             nodes,
             points: try_collect(items.iter().map(|&(p, _)| p), "the kD-tree's points")?,
             order: try_collect(items.iter().map(|&(_, i)| i), "the kD-tree's order")?,
+        })
+    }
+
+    /// The tree's arrays (nodes, points, order), for a maps file.
+    pub fn parts(&self) -> (&[Node], &[Vec3], &[u32]) {
+        (&self.nodes, &self.points, &self.order)
+    }
+
+    /// A tree from the arrays [`parts`](Self::parts) gave, after checking that they are one
+    /// tree's: equal lengths, the root spanning every slot, and every node's subtree inside the
+    /// slots after it with its children's lengths adding up (so no query can index out of
+    /// bounds). `Err` names what is inconsistent.
+    pub fn from_parts(
+        nodes: Vec<Node>,
+        points: Vec<Vec3>,
+        order: Vec<u32>,
+    ) -> Result<KdTree, String> {
+        let n = nodes.len();
+        if points.len() != n || order.len() != n || n > MAX_POINTS {
+            return Err(format!(
+                "a kD-tree of {n} nodes with {} points and {} order entries",
+                points.len(),
+                order.len()
+            ));
+        }
+        if n > 0 && nodes[0].len() as usize != n {
+            return Err(format!(
+                "a kD-tree whose root spans {} of {n} slots",
+                nodes[0].len()
+            ));
+        }
+        for (i, node) in nodes.iter().enumerate() {
+            // The build's layout: pre-order, the left subtree (`len / 2` nodes) right after
+            // the node, the right one (the rest) after it.
+            let len = node.len() as usize;
+            let (left, right) = (len / 2, len.saturating_sub(1 + len / 2));
+            let child = |c: usize, want: usize| {
+                want == 0 || nodes.get(c).is_some_and(|c| c.len() as usize == want)
+            };
+            if len == 0
+                || i + len > n
+                || node.axis() > 2
+                || node.point().to_array().map(f32::to_bits)
+                    != points[i].to_array().map(f32::to_bits)
+                || !child(i + 1, left)
+                || !child(i + 1 + left, right)
+            {
+                return Err(format!("kD-tree node {i} is inconsistent"));
+            }
+        }
+        Ok(KdTree {
+            nodes,
+            points,
+            order,
         })
     }
 
