@@ -531,9 +531,11 @@ fn a_panic_prints_nothing_in_the_host_and_comes_back_as_internal_with_its_locati
 
 #[test]
 fn tiles_from_four_host_processes_assemble_into_the_full_render() {
-    // Each process loads the scene, traces its own photon maps and renders one tile; a fifth
-    // renders the whole image. Uneven tiles, so no row or column split is special.
+    // A first process prepares the scene and writes its maps file; four load the scene and
+    // the maps file and render one tile each, a fifth traces its own maps and renders the
+    // whole image. Uneven tiles, so no row or column split is special.
     let dir = scratch("tiles");
+    let maps = dir.join("maps.bpm");
     let scene = format!("{MANIFEST}/scenes/smoky-box.toml");
     let overrides = [
         "render.width",
@@ -560,12 +562,24 @@ fn tiles_from_four_host_processes_assemble_into_the_full_render() {
                 .map(|t| format!("{},{},{},{}", t.0, t.1, t.2, t.3)),
         )
         .collect();
+    let o = linked(capi_host())
+        .env("CAPI_HOST_MAPS", &maps)
+        .arg("prepare")
+        .arg(&scene)
+        .args(overrides)
+        .output()
+        .unwrap();
+    assert_eq!(host_line(&o), "prepare 0", "{}", host_line(&o));
     let children: Vec<_> = windows
         .iter()
         .enumerate()
         .map(|(i, window)| {
             let out = dir.join(format!("{i}.pfm"));
-            let child = linked(capi_host())
+            let mut host = linked(capi_host());
+            if i > 0 {
+                host.env("CAPI_HOST_MAPS", &maps);
+            }
+            let child = host
                 .arg("render")
                 .arg(&out)
                 .arg(window)

@@ -8,6 +8,9 @@
  *                                           renders the window ("full" or "x0,y0,x1,y1") of
  *                                           the prepared scene to the image file OUT
  *
+ * With CAPI_HOST_MAPS=FILE in the environment, prepare also writes the maps file FILE
+ * (beamrad_prepared_write_maps) and render prepares from it (beamrad_prepared_new_from_maps).
+ *
  * Prints "<mode> <error code> <last error message>" (and the log lines), and exits 0
  * whatever the library returned: a non-zero exit or a signal means the host itself did not
  * survive. */
@@ -24,7 +27,8 @@ static int report(const char* mode, beamrad_error e) {
 
 /* Loads argv[first] with the overrides that follow it (KEY VALUE pairs) and prepares it;
  * reports and returns NULL on failure. */
-static beamrad_prepared* load_and_prepare(int argc, char** argv, int first) {
+static beamrad_prepared* load_and_prepare(int argc, char** argv, int first,
+                                          const char* maps_from) {
   const size_t overrides = (size_t)(argc - first - 1) / 2;
   const char** keys = malloc((overrides + 1) * sizeof *keys);
   const char** values = malloc((overrides + 1) * sizeof *values);
@@ -44,7 +48,8 @@ static beamrad_prepared* load_and_prepare(int argc, char** argv, int first) {
     report("load", e);
     return NULL;
   }
-  e = beamrad_prepared_new(scene, 0, NULL, NULL, &prepared);
+  e = maps_from ? beamrad_prepared_new_from_maps(scene, maps_from, 0, NULL, NULL, &prepared)
+                : beamrad_prepared_new(scene, 0, NULL, NULL, &prepared);
   /* Before the release, which records its own (successful) outcome as the last error. */
   if (e != BEAMRAD_OK) report("prepare", e);
   beamrad_scene_release(scene);
@@ -52,9 +57,10 @@ static beamrad_prepared* load_and_prepare(int argc, char** argv, int first) {
 }
 
 static int prepare(int argc, char** argv) {
-  beamrad_prepared* prepared = load_and_prepare(argc, argv, 2);
+  beamrad_prepared* prepared = load_and_prepare(argc, argv, 2, NULL);
+  const char* maps = getenv("CAPI_HOST_MAPS");
   if (prepared) {
-    report("prepare", BEAMRAD_OK);
+    report("prepare", maps ? beamrad_prepared_write_maps(prepared, maps) : BEAMRAD_OK);
     beamrad_prepared_release(prepared);
   }
   return 0;
@@ -70,7 +76,7 @@ static int render(int argc, char** argv) {
   size_t count;
   beamrad_error e;
   if (!full && sscanf(argv[3], "%u,%u,%u,%u", &x0, &y0, &x1, &y1) != 4) return 2;
-  prepared = load_and_prepare(argc, argv, 4);
+  prepared = load_and_prepare(argc, argv, 4, getenv("CAPI_HOST_MAPS"));
   if (!prepared) return 0;
   if (full) {
     uint32_t w, h;

@@ -476,6 +476,23 @@ beamrad_error beamrad_scene_get_image_size(const beamrad_scene* scene, uint32_t*
 beamrad_error beamrad_prepared_new(beamrad_scene* scene, uint32_t threads,
                                    beamrad_progress_fn progress, void* user,
                                    beamrad_prepared** out);
+
+/* beamrad_prepared_new with the photon maps, radii, disc hierarchy and irradiance cache read
+ * from the maps file at `maps_path` (written by beamrad_prepared_write_maps or
+ * `beamrad prepare`) instead of built: renders from it are bit-identical to those of
+ * beamrad_prepared_new, so tiles on many machines share one photon pass.
+ * BEAMRAD_ERROR_INVALID_ARGUMENT, naming why, when the file is missing, made for another scene
+ * or other settings (the samples per pixel may differ), of another format version or build,
+ * truncated or damaged. */
+beamrad_error beamrad_prepared_new_from_maps(beamrad_scene* scene, const char* maps_path,
+                                             uint32_t threads, beamrad_progress_fn progress,
+                                             void* user, beamrad_prepared** out);
+
+/* Writes what renders of the prepared scene reuse across pixels (photon maps, radii, disc
+ * hierarchy, irradiance cache records) to the maps file `path`, whole or not at all
+ * (BEAMRAD_ERROR_IO naming the file). */
+beamrad_error beamrad_prepared_write_maps(const beamrad_prepared* prepared, const char* path);
+
 beamrad_error beamrad_prepared_retain(beamrad_prepared* prepared);
 beamrad_error beamrad_prepared_release(beamrad_prepared* prepared);
 

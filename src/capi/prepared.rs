@@ -128,6 +128,66 @@ pub unsafe extern "C" fn beamrad_prepared_new(
     })
 }
 
+/// `beamrad_prepared_new_from_maps`: [`beamrad_prepared_new`] with the photon maps, radii,
+/// disc hierarchy and irradiance cache read from the maps file at `maps_path` (written by
+/// `beamrad_prepared_write_maps` or `beamrad prepare`) instead of built: renders from it are
+/// bit-identical. `BEAMRAD_ERROR_INVALID_ARGUMENT` naming why when the file is missing,
+/// made for another scene or other settings, of another format version or build, truncated
+/// or damaged.
+///
+/// # Safety
+/// `scene` is NULL or live; `maps_path` a C string; `progress` NULL or a function; `out`
+/// writable.
+#[no_mangle]
+pub unsafe extern "C" fn beamrad_prepared_new_from_maps(
+    scene: *mut SceneHandle,
+    maps_path: *const c_char,
+    threads: u32,
+    progress: ProgressFnC,
+    user: *mut c_void,
+    out: *mut *mut PreparedHandle,
+) -> ErrorCode {
+    guard(|| {
+        // SAFETY: the header's contract for `scene`.
+        let scene = unsafe { borrow(scene.cast_const(), "scene") }?.committed()?;
+        // SAFETY: the header's contract for `maps_path`.
+        let maps = std::path::Path::new(unsafe { super::c_str(maps_path, "maps_path") }?);
+        super::check_ptr(out.cast_const(), "out")?;
+        let progress = Progress::new(progress, user);
+        let report = |stage: &str, done: u64, total: u64| progress.report(stage, done, total);
+        let options = RenderOptions {
+            threads: (threads > 0).then_some(threads as usize),
+            progress: Some(&report),
+            cancel: Some(&progress.cancel),
+        };
+        let prepared = Prepared::with_maps_file((*scene).clone(), maps, &options)?;
+        // SAFETY: `out` checked above.
+        unsafe { write_out(out, new_handle(PreparedHandle { prepared }), "out") }
+    })
+}
+
+/// `beamrad_prepared_write_maps`: writes what renders of the prepared scene reuse across
+/// pixels to a maps file at `path` (atomically: the file appears whole or not at all), for
+/// `beamrad_prepared_new_from_maps` and `beamrad render --maps` in other processes.
+///
+/// # Safety
+/// `prepared` is NULL or live; `path` a C string.
+#[no_mangle]
+pub unsafe extern "C" fn beamrad_prepared_write_maps(
+    prepared: *const PreparedHandle,
+    path: *const c_char,
+) -> ErrorCode {
+    guard(|| {
+        let h = get_handle(prepared)?;
+        // SAFETY: the header's contract for `path`.
+        let path = std::path::Path::new(unsafe { super::c_str(path, "path") }?);
+        h.prepared
+            .write_maps(path)
+            .map_err(|e| ApiError::new(ErrorCode::Io, format!("{}: {e}", path.display())))?;
+        Ok(())
+    })
+}
+
 /// `beamrad_prepared_retain`.
 ///
 /// # Safety
