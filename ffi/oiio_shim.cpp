@@ -55,11 +55,15 @@ template <typename F> int guarded(char* err, size_t err_len, F body) {
     return BEAMRAD_OIIO_ERROR;
 }
 
-int write_rgb(const char* path, uint32_t width, uint32_t height, const void* pixels,
-              TypeDesc memory_type, TypeDesc file_type, char* err, size_t err_len) {
-    if (path == nullptr || pixels == nullptr || width == 0 || height == 0 ||
-        width > uint32_t(std::numeric_limits<int>::max()) ||
-        height > uint32_t(std::numeric_limits<int>::max())) {
+bool fits_int(uint32_t v) { return v <= uint32_t(std::numeric_limits<int>::max()); }
+
+int write_rgb(const char* path, const BeamradImageWindow& window, const void* pixels,
+              TypeDesc memory_type, TypeDesc file_type, const char* const* names,
+              const char* const* values, size_t attribute_count, char* err, size_t err_len) {
+    if (path == nullptr || pixels == nullptr || window.width == 0 || window.height == 0 ||
+        !fits_int(window.width) || !fits_int(window.height) || !fits_int(window.full_width) ||
+        !fits_int(window.full_height) ||
+        (attribute_count > 0 && (names == nullptr || values == nullptr))) {
         copy_message(err, err_len, "invalid arguments (null pointer or bad image size)");
         return BEAMRAD_OIIO_BAD_ARGUMENT;
     }
@@ -68,7 +72,20 @@ int write_rgb(const char* path, uint32_t width, uint32_t height, const void* pix
         copy_message(err, err_len, oiio_error(""));
         return BEAMRAD_OIIO_ERROR;
     }
-    ImageSpec spec(int(width), int(height), 3, file_type);
+    ImageSpec spec(int(window.width), int(window.height), 3, file_type);
+    spec.x = window.x;
+    spec.y = window.y;
+    spec.full_x = window.full_x;
+    spec.full_y = window.full_y;
+    spec.full_width = int(window.full_width);
+    spec.full_height = int(window.full_height);
+    for (size_t i = 0; i < attribute_count; ++i) {
+        if (names[i] == nullptr || values[i] == nullptr) {
+            copy_message(err, err_len, "invalid arguments (null attribute name or value)");
+            return BEAMRAD_OIIO_BAD_ARGUMENT;
+        }
+        spec.attribute(names[i], values[i]);
+    }
     if (!out->open(path, spec)) {
         copy_message(err, err_len, oiio_error(out->geterror()));
         return BEAMRAD_OIIO_ERROR;
@@ -90,10 +107,15 @@ int write_rgb(const char* path, uint32_t width, uint32_t height, const void* pix
 
 }  // namespace
 
-extern "C" int beamrad_oiio_write_rgb_f32(const char* path, uint32_t width, uint32_t height,
-                                          const float* rgb, int pixel_type, char* err,
-                                          size_t err_len) {
+extern "C" int beamrad_oiio_write_rgb_f32(const char* path, const BeamradImageWindow* window,
+                                          const float* rgb, int pixel_type,
+                                          const char* const* names, const char* const* values,
+                                          size_t attribute_count, char* err, size_t err_len) {
     return guarded(err, err_len, [&]() -> int {
+        if (window == nullptr) {
+            copy_message(err, err_len, "invalid arguments (null window)");
+            return BEAMRAD_OIIO_BAD_ARGUMENT;
+        }
         TypeDesc file_type;
         switch (pixel_type) {
         case BEAMRAD_OIIO_PIXEL_FLOAT: file_type = TypeDesc::FLOAT; break;
@@ -102,15 +124,17 @@ extern "C" int beamrad_oiio_write_rgb_f32(const char* path, uint32_t width, uint
             copy_message(err, err_len, "unknown pixel type " + std::to_string(pixel_type));
             return BEAMRAD_OIIO_BAD_ARGUMENT;
         }
-        return write_rgb(path, width, height, rgb, TypeDesc::FLOAT, file_type, err, err_len);
+        return write_rgb(path, *window, rgb, TypeDesc::FLOAT, file_type, names, values,
+                         attribute_count, err, err_len);
     });
 }
 
 extern "C" int beamrad_oiio_write_rgb_u8(const char* path, uint32_t width, uint32_t height,
                                          const uint8_t* rgb, char* err, size_t err_len) {
     return guarded(err, err_len, [&]() -> int {
-        return write_rgb(path, width, height, rgb, TypeDesc::UINT8, TypeDesc::UINT8, err,
-                         err_len);
+        BeamradImageWindow whole{0, 0, width, height, 0, 0, width, height};
+        return write_rgb(path, whole, rgb, TypeDesc::UINT8, TypeDesc::UINT8, nullptr, nullptr, 0,
+                         err, err_len);
     });
 }
 
@@ -180,6 +204,60 @@ extern "C" int beamrad_oiio_read_rgb(BeamradImageInput* handle, float* rgb, size
                 dst[0] = dst[1] = dst[2] = src[0];
             }
         }
+        return BEAMRAD_OIIO_OK;
+    });
+}
+
+extern "C" int beamrad_oiio_window(BeamradImageInput* handle, BeamradImageWindow* window,
+                                   char* err, size_t err_len) {
+    return guarded(err, err_len, [&]() -> int {
+        if (handle == nullptr || window == nullptr) {
+            copy_message(err, err_len, "invalid arguments (null pointer)");
+            return BEAMRAD_OIIO_BAD_ARGUMENT;
+        }
+        const ImageSpec& spec = handle->input->spec();
+        // beamrad_oiio_open refused empty images; a negative display size is as corrupt.
+        if (spec.full_width < 0 || spec.full_height < 0) {
+            copy_message(err, err_len, "the display window has a negative size");
+            return BEAMRAD_OIIO_ERROR;
+        }
+        window->x = spec.x;
+        window->y = spec.y;
+        window->width = uint32_t(spec.width);
+        window->height = uint32_t(spec.height);
+        window->full_x = spec.full_x;
+        window->full_y = spec.full_y;
+        window->full_width = uint32_t(spec.full_width);
+        window->full_height = uint32_t(spec.full_height);
+        return BEAMRAD_OIIO_OK;
+    });
+}
+
+extern "C" int beamrad_oiio_string_attribute(BeamradImageInput* handle, const char* name,
+                                             char* value, size_t value_len, int* found,
+                                             char* err, size_t err_len) {
+    return guarded(err, err_len, [&]() -> int {
+        if (handle == nullptr || name == nullptr || value == nullptr || value_len == 0 ||
+            found == nullptr) {
+            copy_message(err, err_len, "invalid arguments (null pointer or empty buffer)");
+            return BEAMRAD_OIIO_BAD_ARGUMENT;
+        }
+        *found = 0;
+        value[0] = '\0';
+        const OIIO::ParamValue* p =
+            handle->input->spec().find_attribute(name, TypeDesc::STRING);
+        if (p == nullptr) {
+            return BEAMRAD_OIIO_OK;
+        }
+        std::string text = p->get_string();
+        if (text.size() >= value_len) {
+            copy_message(err, err_len, std::string("attribute ") + name + " is longer than " +
+                                           std::to_string(value_len - 1) + " bytes");
+            return BEAMRAD_OIIO_BAD_ARGUMENT;
+        }
+        std::memcpy(value, text.data(), text.size());
+        value[text.size()] = '\0';
+        *found = 1;
         return BEAMRAD_OIIO_OK;
     });
 }

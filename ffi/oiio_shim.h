@@ -29,9 +29,27 @@ extern "C" {
 #define BEAMRAD_OIIO_PIXEL_FLOAT 0 /* 32-bit float (EXR, PFM, HDR) */
 #define BEAMRAD_OIIO_PIXEL_HALF 1  /* 16-bit float (EXR) */
 
-/* Writes `width * height` RGB float pixels. `pixel_type` is BEAMRAD_OIIO_PIXEL_*. */
-int beamrad_oiio_write_rgb_f32(const char* path, uint32_t width, uint32_t height,
-                               const float* rgb, int pixel_type, char* err, size_t err_len);
+/* Where an image's pixels lie in the full image they belong to: OpenEXR's data window
+ * (x, y, width, height) inside its display window (full_*). A whole image has x = y = full_x =
+ * full_y = 0 and the same sizes. Formats without windows read back as a whole image. */
+typedef struct BeamradImageWindow {
+    int32_t x;
+    int32_t y;
+    uint32_t width;
+    uint32_t height;
+    int32_t full_x;
+    int32_t full_y;
+    uint32_t full_width;
+    uint32_t full_height;
+} BeamradImageWindow;
+
+/* Writes `window->width * window->height` RGB float pixels with that window and
+ * `attribute_count` string attributes (`names[i]` = `values[i]`, both NUL-terminated), for the
+ * formats that hold them (EXR; others drop them). `pixel_type` is BEAMRAD_OIIO_PIXEL_*. */
+int beamrad_oiio_write_rgb_f32(const char* path, const BeamradImageWindow* window,
+                               const float* rgb, int pixel_type, const char* const* names,
+                               const char* const* values, size_t attribute_count, char* err,
+                               size_t err_len);
 
 /* Writes `width * height` RGB 8-bit pixels (PNG, JPEG). The caller has already applied the
  * display transfer function (sRGB) and quantised: bytes are stored as given. */
@@ -52,6 +70,16 @@ int beamrad_oiio_open(const char* path, BeamradImageInput** out, uint32_t* width
  * Integer formats come back as [0, 1] with no transfer function undone. */
 int beamrad_oiio_read_rgb(BeamradImageInput* input, float* rgb, size_t capacity, char* err,
                           size_t err_len);
+
+/* The opened image's data and display windows. */
+int beamrad_oiio_window(BeamradImageInput* input, BeamradImageWindow* window, char* err,
+                        size_t err_len);
+
+/* The opened image's string attribute `name` into `value` (NUL-terminated, `value_len` bytes
+ * including the NUL); `*found` is 0 when the image has no string attribute of that name. A value
+ * that does not fit is BEAMRAD_OIIO_BAD_ARGUMENT. */
+int beamrad_oiio_string_attribute(BeamradImageInput* input, const char* name, char* value,
+                                  size_t value_len, int* found, char* err, size_t err_len);
 
 /* Closes an image from beamrad_oiio_open. NULL is allowed. */
 void beamrad_oiio_close(BeamradImageInput* input);

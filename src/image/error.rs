@@ -52,6 +52,20 @@ pub enum ImageError {
         /// Actual number of pixels.
         pixels: usize,
     },
+    /// `Image::write_with_header` was given a header whose data window is not the image's size.
+    #[error("{}: the header's window is {window_width}x{window_height} but the image is {width}x{height}", path.display())]
+    WindowMismatch {
+        /// The file.
+        path: PathBuf,
+        /// Width of the header's data window.
+        window_width: u32,
+        /// Height of the header's data window.
+        window_height: u32,
+        /// Width of the image.
+        width: u32,
+        /// Height of the image.
+        height: u32,
+    },
     /// The path cannot be passed to C (it contains a NUL byte or is not valid Unicode on
     /// platforms that need it).
     #[error("{}: path cannot be passed to OpenImageIO", path.display())]

@@ -46,6 +46,12 @@ impl ImageFormat {
         matches!(self, ImageFormat::Png | ImageFormat::Jpeg)
     }
 
+    /// Whether the format stores an [`super::ImageHeader`]'s windows and attributes (OpenEXR
+    /// only); the others hold the pixels alone.
+    pub fn holds_header(self) -> bool {
+        matches!(self, ImageFormat::Exr | ImageFormat::ExrHalf)
+    }
+
     /// Whether a file whose extension selects `by_extension` can hold this format.
     pub(super) fn fits_extension_of(self, by_extension: ImageFormat) -> bool {
         self == by_extension || (self == ImageFormat::ExrHalf && by_extension == ImageFormat::Exr)

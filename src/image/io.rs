@@ -11,7 +11,8 @@ use crate::memory::{try_collect, try_filled, try_with_capacity};
 
 use super::error::ImageError;
 use super::format::ImageFormat;
-use super::oiio::{self, FloatPixel};
+use super::header::ImageHeader;
+use super::oiio::{self, FloatPixel, Window};
 use super::pfm::write_pfm;
 use super::srgb::{srgb_decode, srgb_quantize};
 use super::Image;
@@ -124,6 +125,31 @@ impl Image {
     /// existing `path` is left untouched. Non-finite pixels are refused before anything is
     /// written.
     pub fn write_as(&self, path: &Path, format: ImageFormat) -> Result<(), ImageError> {
+        self.write_as_with(path, format, None)
+    }
+
+    /// [`write`](Self::write), storing `header`'s windows and attributes too where the format
+    /// holds them ([`ImageFormat::holds_header`]: OpenEXR); other formats get the pixels alone.
+    /// The header's data window must be the image's size.
+    pub fn write_with_header(&self, path: &Path, header: &ImageHeader) -> Result<(), ImageError> {
+        if (header.width, header.height) != (self.width, self.height) {
+            return Err(ImageError::WindowMismatch {
+                path: path.to_path_buf(),
+                window_width: header.width,
+                window_height: header.height,
+                width: self.width,
+                height: self.height,
+            });
+        }
+        self.write_as_with(path, ImageFormat::from_path(path)?, Some(header))
+    }
+
+    fn write_as_with(
+        &self,
+        path: &Path,
+        format: ImageFormat,
+        header: Option<&ImageHeader>,
+    ) -> Result<(), ImageError> {
         let by_extension = ImageFormat::from_path(path)?;
         if !format.fits_extension_of(by_extension) {
             return Err(ImageError::FormatMismatch {
@@ -184,7 +210,23 @@ impl Image {
                 } else {
                     FloatPixel::Float
                 };
-                oiio::write_f32(&temp_c, self.width, self.height, &floats, pixel)
+                let (window, attributes) = match header.filter(|_| format.holds_header()) {
+                    Some(h) => (
+                        Window {
+                            x: h.x,
+                            y: h.y,
+                            width: self.width,
+                            height: self.height,
+                            full_x: h.full_x,
+                            full_y: h.full_y,
+                            full_width: h.full_width,
+                            full_height: h.full_height,
+                        },
+                        h.attributes.as_slice(),
+                    ),
+                    None => (Window::whole(self.width, self.height), &[][..]),
+                };
+                oiio::write_f32(&temp_c, &window, &floats, pixel, attributes)
                     .map_err(oiio_error)?;
             }
             ImageFormat::Pfm => {
@@ -229,24 +271,11 @@ impl Image {
     /// float formats are returned as stored.
     pub fn read(path: &Path) -> Result<Image, ImageError> {
         let format = ImageFormat::from_path(path)?;
-        if let Err(source) = fs::metadata(path) {
-            return Err(if source.kind() == io::ErrorKind::NotFound {
-                ImageError::NotFound {
-                    path: path.to_path_buf(),
-                }
-            } else {
-                ImageError::Io {
-                    path: path.to_path_buf(),
-                    operation: "reading file metadata",
-                    source,
-                }
-            });
-        }
         let oiio_error = |reason| ImageError::Oiio {
             path: path.to_path_buf(),
             reason,
         };
-        let mut input = oiio::ImageInput::open(&c_path(path)?).map_err(oiio_error)?;
+        let mut input = open_input(path)?;
         let (width, height) = (input.width, input.height);
         let count = (width as usize)
             .checked_mul(height as usize)
@@ -286,10 +315,63 @@ impl Image {
     }
 }
 
+/// Opens `path` for reading, naming a missing file as such (OpenImageIO's message for it is
+/// vaguer).
+fn open_input(path: &Path) -> Result<oiio::ImageInput, ImageError> {
+    if let Err(source) = fs::metadata(path) {
+        return Err(if source.kind() == io::ErrorKind::NotFound {
+            ImageError::NotFound {
+                path: path.to_path_buf(),
+            }
+        } else {
+            ImageError::Io {
+                path: path.to_path_buf(),
+                operation: "reading file metadata",
+                source,
+            }
+        });
+    }
+    oiio::ImageInput::open(&c_path(path)?).map_err(|reason| ImageError::Oiio {
+        path: path.to_path_buf(),
+        reason,
+    })
+}
+
+impl ImageHeader {
+    /// Reads the windows of the image at `path` and those of the string attributes `names` it
+    /// has, without its pixels. Formats without windows read as a whole image at the origin.
+    pub fn read(path: &Path, names: &[&str]) -> Result<ImageHeader, ImageError> {
+        ImageFormat::from_path(path)?;
+        let oiio_error = |reason| ImageError::Oiio {
+            path: path.to_path_buf(),
+            reason,
+        };
+        let mut input = open_input(path)?;
+        let w = input.window().map_err(oiio_error)?;
+        let mut attributes = Vec::new();
+        for &name in names {
+            if let Some(value) = input.string_attribute(name).map_err(oiio_error)? {
+                attributes.push((name.to_string(), value));
+            }
+        }
+        Ok(ImageHeader {
+            x: w.x,
+            y: w.y,
+            width: w.width,
+            height: w.height,
+            full_x: w.full_x,
+            full_y: w.full_y,
+            full_width: w.full_width,
+            full_height: w.full_height,
+            attributes,
+        })
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::image::srgb_encode;
+    use crate::image::{srgb_encode, Crop};
     use crate::math::sin;
 
     /// A fresh directory under the system temp dir, removed with its contents on drop.
@@ -363,6 +445,50 @@ mod tests {
         image.write(&path).unwrap();
         assert_eq!(Image::read(&path).unwrap(), image);
         assert_eq!(dir.entries(), ["out.exr"]);
+    }
+
+    #[test]
+    fn exr_keeps_the_window_and_attributes_and_the_same_pixels() {
+        let dir = TestDir::new("exrwindow");
+        let image = test_image(3.0);
+        let crop = Crop {
+            x0: 2,
+            y0: 9,
+            x1: 9,
+            y1: 14,
+        };
+        let mut header = ImageHeader::of_window(crop, 11, 20);
+        header.attributes = vec![
+            ("beamrad:render_id".into(), "0123456789abcdef".into()),
+            ("beamrad:version".into(), "9.9.9".into()),
+        ];
+        let path = dir.file("tile.exr");
+        image.write_with_header(&path, &header).unwrap();
+        assert_eq!(Image::read(&path).unwrap(), image);
+        let names = ["beamrad:render_id", "beamrad:version", "beamrad:absent"];
+        let back = ImageHeader::read(&path, &names).unwrap();
+        assert_eq!(back, header);
+        assert_eq!(back.crop(), Some(crop));
+
+        // A whole image reads back as its own full window, in every format.
+        for name in ["whole.exr", "whole.pfm", "whole.png"] {
+            let p = dir.file(name);
+            image.write(&p).unwrap();
+            let h = ImageHeader::read(&p, &names).unwrap();
+            assert_eq!(h, ImageHeader::of_window(Crop::full(7, 5), 7, 5), "{name}");
+        }
+        // Formats without windows drop the header; a header of another size is refused.
+        let p = dir.file("tile.pfm");
+        image.write_with_header(&p, &header).unwrap();
+        assert_eq!(
+            ImageHeader::read(&p, &names).unwrap().crop(),
+            Some(Crop::full(7, 5))
+        );
+        let wrong = ImageHeader::of_window(Crop::full(3, 3), 3, 3);
+        assert!(matches!(
+            image.write_with_header(&dir.file("w.exr"), &wrong),
+            Err(ImageError::WindowMismatch { .. })
+        ));
     }
 
     #[test]

@@ -2,6 +2,7 @@
 
 mod error;
 mod format;
+mod header;
 mod io;
 mod oiio;
 mod pfm;
@@ -12,6 +13,7 @@ use crate::memory::{try_filled, AllocError};
 
 pub use error::ImageError;
 pub use format::ImageFormat;
+pub use header::ImageHeader;
 pub use oiio::oiio_version;
 pub use srgb::{srgb_decode, srgb_encode};
 

@@ -2,13 +2,40 @@
 //!
 //! Errors come back as the shim's message text; `super::io` attaches the path.
 
-use std::ffi::{c_char, c_int, CStr};
+use std::ffi::{c_char, c_int, CStr, CString};
 use std::ptr;
 
 /// Opaque `BeamradImageInput` from the shim.
 #[repr(C)]
 struct RawInput {
     _private: [u8; 0],
+}
+
+/// `BeamradImageWindow` from the shim: a data window inside a display window.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub(super) struct Window {
+    pub(super) x: i32,
+    pub(super) y: i32,
+    pub(super) width: u32,
+    pub(super) height: u32,
+    pub(super) full_x: i32,
+    pub(super) full_y: i32,
+    pub(super) full_width: u32,
+    pub(super) full_height: u32,
+}
+
+impl Window {
+    /// A whole `width` x `height` image at the origin.
+    pub(super) fn whole(width: u32, height: u32) -> Window {
+        Window {
+            width,
+            height,
+            full_width: width,
+            full_height: height,
+            ..Window::default()
+        }
+    }
 }
 
 const OK: c_int = 0;
@@ -20,10 +47,12 @@ const ERR_LEN: usize = 1024;
 extern "C" {
     fn beamrad_oiio_write_rgb_f32(
         path: *const c_char,
-        width: u32,
-        height: u32,
+        window: *const Window,
         rgb: *const f32,
         pixel_type: c_int,
+        names: *const *const c_char,
+        values: *const *const c_char,
+        attribute_count: usize,
         err: *mut c_char,
         err_len: usize,
     ) -> c_int;
@@ -48,6 +77,21 @@ extern "C" {
         input: *mut RawInput,
         rgb: *mut f32,
         capacity: usize,
+        err: *mut c_char,
+        err_len: usize,
+    ) -> c_int;
+    fn beamrad_oiio_window(
+        input: *mut RawInput,
+        window: *mut Window,
+        err: *mut c_char,
+        err_len: usize,
+    ) -> c_int;
+    fn beamrad_oiio_string_attribute(
+        input: *mut RawInput,
+        name: *const c_char,
+        value: *mut c_char,
+        value_len: usize,
+        found: *mut c_int,
         err: *mut c_char,
         err_len: usize,
     ) -> c_int;
@@ -88,34 +132,52 @@ pub(super) enum FloatPixel {
     Half,
 }
 
-/// Writes `width * height` interleaved RGB floats; the format follows the path's extension.
+/// Writes the `window.width * window.height` interleaved RGB floats of `window`, with string
+/// `attributes` (name, value) where the format holds them (EXR); the format follows the path's
+/// extension.
 pub(super) fn write_f32(
     path: &CStr,
-    width: u32,
-    height: u32,
+    window: &Window,
     rgb: &[f32],
     pixel: FloatPixel,
+    attributes: &[(String, String)],
 ) -> Result<(), String> {
-    if rgb.len() as u64 != 3 * u64::from(width) * u64::from(height) {
+    if rgb.len() as u64 != 3 * u64::from(window.width) * u64::from(window.height) {
         return Err(String::from(
             "pixel buffer size does not match the image size",
         ));
     }
+    let c_text =
+        |s: &str| CString::new(s).map_err(|_| format!("attribute text {s:?} holds a NUL byte"));
+    let names = attributes
+        .iter()
+        .map(|(n, _)| c_text(n))
+        .collect::<Result<Vec<_>, _>>()?;
+    let values = attributes
+        .iter()
+        .map(|(_, v)| c_text(v))
+        .collect::<Result<Vec<_>, _>>()?;
+    let name_ptrs: Vec<*const c_char> = names.iter().map(|n| n.as_ptr()).collect();
+    let value_ptrs: Vec<*const c_char> = values.iter().map(|v| v.as_ptr()).collect();
     let pixel_type = match pixel {
         FloatPixel::Float => PIXEL_FLOAT,
         FloatPixel::Half => PIXEL_HALF,
     };
     let mut err = ErrorBuffer::new();
-    // SAFETY: `path` is NUL-terminated; `rgb` holds exactly 3 * width * height floats (checked
-    // above) and outlives the call; `err` is a writable ERR_LEN-byte buffer. The shim catches
-    // every C++ exception.
+    // SAFETY: `path` is NUL-terminated; `window` is a valid struct of the shim's layout
+    // (`repr(C)`); `rgb` holds exactly 3 * width * height floats of the window (checked above)
+    // and outlives the call; `name_ptrs` and `value_ptrs` each hold `attributes.len()` pointers
+    // to NUL-terminated strings owned by `names` and `values`, alive until the call returns;
+    // `err` is a writable ERR_LEN-byte buffer. The shim catches every C++ exception.
     let status = unsafe {
         beamrad_oiio_write_rgb_f32(
             path.as_ptr(),
-            width,
-            height,
+            window,
             rgb.as_ptr(),
             pixel_type,
+            name_ptrs.as_ptr(),
+            value_ptrs.as_ptr(),
+            attributes.len(),
             err.ptr(),
             ERR_LEN,
         )
@@ -206,6 +268,52 @@ impl ImageInput {
         } else {
             Err(err.message(status))
         }
+    }
+}
+
+impl ImageInput {
+    /// The image's data window and display window.
+    pub(super) fn window(&mut self) -> Result<Window, String> {
+        let mut window = Window::default();
+        let mut err = ErrorBuffer::new();
+        // SAFETY: `self.raw` is the live handle from `open`; `window` is a writable local of
+        // the shim's layout; `err` is a writable ERR_LEN-byte buffer.
+        let status = unsafe { beamrad_oiio_window(self.raw, &mut window, err.ptr(), ERR_LEN) };
+        if status == OK {
+            Ok(window)
+        } else {
+            Err(err.message(status))
+        }
+    }
+
+    /// The image's string attribute `name`, if it has one.
+    pub(super) fn string_attribute(&mut self, name: &str) -> Result<Option<String>, String> {
+        let c_name =
+            CString::new(name).map_err(|_| format!("attribute name {name:?} holds a NUL byte"))?;
+        let mut value = ErrorBuffer::new();
+        let mut found: c_int = 0;
+        let mut err = ErrorBuffer::new();
+        // SAFETY: `self.raw` is the live handle from `open`; `c_name` is NUL-terminated;
+        // `value` and `err` are writable ERR_LEN-byte buffers; `found` is a writable local.
+        let status = unsafe {
+            beamrad_oiio_string_attribute(
+                self.raw,
+                c_name.as_ptr(),
+                value.ptr(),
+                ERR_LEN,
+                &mut found,
+                err.ptr(),
+                ERR_LEN,
+            )
+        };
+        if status != OK {
+            return Err(err.message(status));
+        }
+        Ok((found != 0).then(|| {
+            CStr::from_bytes_until_nul(&value.0)
+                .map(|s| s.to_string_lossy().into_owned())
+                .unwrap_or_default()
+        }))
     }
 }
 
