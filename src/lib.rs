@@ -14,6 +14,7 @@ pub mod capi;
 pub mod compare;
 pub mod embree;
 pub mod estimate;
+pub mod farm;
 pub mod fingerprint;
 pub mod geometry;
 pub mod image;
