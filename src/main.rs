@@ -11,6 +11,7 @@ use clap::{Parser, Subcommand};
 
 use beamrad::atomic_file::write_atomically;
 use beamrad::compare::{compare, Crop};
+use beamrad::farm::tiles::{self, Band, TileError, TileInfo};
 use beamrad::image::{Image, ImageError, ImageFormat};
 use beamrad::plan::Plan;
 use beamrad::render::{render_region, Prepared, RenderError, RenderOptions};
@@ -40,7 +41,7 @@ struct Cli {
 enum Command {
     /// Render a scene to an image.
     #[command(
-        after_help = "Examples:\n  beamrad render scenes/smoky-box.toml -o box.exr\n  beamrad render scenes/smoky-box.toml --estimator path --spp 16 -o ref.exr --stats s.json\n  beamrad render scene.toml --set integrator.volume_photons=200000 --set medium.0.g=0.8 -o out.png\n  beamrad render scenes/smoky-box.toml --crop 256,0,512,256 -o tile-1-0.exr\n  beamrad render scenes/smoky-box-mitsuba.xml -D spp=16 -o box.exr"
+        after_help = "Examples:\n  beamrad render scenes/smoky-box.toml -o box.exr\n  beamrad render scenes/smoky-box.toml --estimator path --spp 16 -o ref.exr --stats s.json\n  beamrad render scene.toml --set integrator.volume_photons=200000 --set medium.0.g=0.8 -o out.png\n  beamrad render scenes/smoky-box.toml --crop 256,0,512,256 -o tile-1-0.exr\n  beamrad render scenes/smoky-box.toml --tile 2/8 -o band-2.exr   (rows 2H/8 to 3H/8)\n  beamrad render scenes/smoky-box-mitsuba.xml -D spp=16 -o box.exr"
     )]
     Render {
         /// The scene file: beamrad TOML or Mitsuba XML (by extension, or --format).
@@ -83,6 +84,10 @@ enum Command {
         /// them: the image is bit-identical.
         #[arg(long, value_name = "MAPS.bpm")]
         maps: Option<PathBuf>,
+        /// Render only the I-th (from 0) of N horizontal bands of the image: the rows
+        /// [floor(I*H/N), floor((I+1)*H/N)) across the full width, as a --crop.
+        #[arg(long, value_name = "I/N", conflicts_with = "crop")]
+        tile: Option<String>,
     },
     /// Trace a scene's photon maps once and write them, with everything else a render reuses
     /// across pixels, to a maps file for `render --maps` (tiles on a render farm).
@@ -113,6 +118,22 @@ enum Command {
         /// Write the photon stages' statistics as JSON.
         #[arg(long)]
         stats: Option<PathBuf>,
+        /// Print nothing but errors.
+        #[arg(long, short = 'q')]
+        quiet: bool,
+    },
+    /// Put tiles of one render (from render --crop or --tile) together into the full image.
+    #[command(
+        after_help = "Each tile says where it belongs: an EXR in its data and display windows and its beamrad:render_id attribute, any other format in the sidecar OUT.tile.json that render writes beside it. The tiles must be of one render (the same scene, settings, samples, seed and beamrad version) and hold every pixel exactly once; the output's pixels are then bit for bit those of the full render.\n\nExamples:\n  beamrad assemble band-*.exr -o full.exr\n  beamrad assemble tile-0.pfm tile-1.pfm tile-2.pfm -o full.pfm -o full.png"
+    )]
+    Assemble {
+        /// The tiles (EXR, or PFM, HDR, PNG, JPEG with their .tile.json sidecars).
+        #[arg(required = true)]
+        tiles: Vec<PathBuf>,
+        /// Output image; the extension picks the format (.exr, .pfm, .hdr, .png, .jpg).
+        /// Repeat to write several formats.
+        #[arg(short = 'o', long = "output", required = true)]
+        output: Vec<PathBuf>,
         /// Print nothing but errors.
         #[arg(long, short = 'q')]
         quiet: bool,
@@ -296,9 +317,18 @@ fn main() -> ExitCode {
             quiet,
             crop,
             maps,
+            tile,
         } => source.defines().and_then(|mut o| {
             o.extend(render_overrides(&set, estimator, spp, seed)?);
-            let crop = crop.as_deref().map(parse_crop).transpose()?;
+            let region = match (crop, tile) {
+                (Some(c), _) => Region::Crop(parse_crop(&c)?),
+                (None, Some(t)) => Region::Band(
+                    t.parse()
+                        .map_err(|e: TileError| usage(format!("--tile {t}: {e}")))?,
+                    t,
+                ),
+                (None, None) => Region::Full,
+            };
             cmd_render(
                 &scene,
                 source.format(),
@@ -307,7 +337,7 @@ fn main() -> ExitCode {
                 threads,
                 stats,
                 quiet,
-                crop,
+                region,
                 maps.as_deref(),
             )
         }),
@@ -325,6 +355,11 @@ fn main() -> ExitCode {
             o.extend(render_overrides(&set, estimator, None, seed)?);
             cmd_prepare(&scene, source.format(), &o, &output, threads, stats, quiet)
         }),
+        Command::Assemble {
+            tiles,
+            output,
+            quiet,
+        } => cmd_assemble(&tiles, &output, quiet),
         Command::Info { scene, source, set } => source.defines().and_then(|mut o| {
             o.extend(parse_overrides(&set)?);
             cmd_info(&scene, source.format(), &o)
@@ -511,6 +546,19 @@ fn interrupted() -> Failure {
     }
 }
 
+/// Which pixels `render` renders: all, `--crop`, or `--tile` (with its text for messages).
+enum Region {
+    Full,
+    Crop(Crop),
+    Band(Band, String),
+}
+
+/// Refuses an output that cannot be written, before the work that would fill it.
+fn check_output(p: &Path) -> Result<(), Failure> {
+    check_folder(p)?;
+    Image::check_writable(p).map_err(|e| usage(e.to_string()))
+}
+
 /// An output's folder must exist: refused before the work, not after it.
 fn check_folder(p: &Path) -> Result<(), Failure> {
     let dir = p
@@ -526,6 +574,14 @@ fn check_folder(p: &Path) -> Result<(), Failure> {
             dir.display()
         )))
     }
+}
+
+/// Writes an image with its window, as `render` and `assemble` do.
+fn write_image(image: &Image, path: &Path, info: &TileInfo) -> Result<(), Failure> {
+    tiles::write_tile(image, path, info).map_err(|e| match e {
+        TileError::Image(ImageError::OutOfMemory { .. }) => usage(e.to_string()),
+        _ => internal(e.to_string()),
+    })
 }
 
 /// A render's or prepare's failure as the CLI reports it: bad input (the scene, a maps file,
@@ -616,12 +672,18 @@ fn cmd_render(
     threads: Option<usize>,
     stats_path: Option<PathBuf>,
     quiet: bool,
-    crop: Option<Crop>,
+    region: Region,
     maps: Option<&Path>,
 ) -> Result<(), Failure> {
     let loaded = load_scene(scene_path, format, overrides)?;
     let (width, height) = (loaded.scene.render.width, loaded.scene.render.height);
-    let crop = crop.unwrap_or(Crop::full(width, height));
+    let crop = match region {
+        Region::Full => Crop::full(width, height),
+        Region::Crop(c) => c,
+        Region::Band(b, text) => b
+            .crop(width, height)
+            .map_err(|e| usage(format!("--tile {text}: {e}")))?,
+    };
     if !crop.fits(width, height) {
         return Err(usage(format!(
             "--crop {crop}: the window [{}, {}) x [{}, {}) is empty or not inside the \
@@ -645,9 +707,7 @@ fn cmd_render(
         ImageFormat::from_path(o).map_err(|e| usage(e.to_string()))?;
     }
     for p in outputs.iter().chain(stats_path.as_ref()) {
-        check_folder(p)?;
-        // Refuse an unwritable output now rather than after a long render.
-        Image::check_writable(p).map_err(|e| usage(e.to_string()))?;
+        check_output(p)?;
     }
     if threads == Some(0) {
         return Err(usage("--threads must be at least 1"));
@@ -663,6 +723,7 @@ fn cmd_render(
         progress: Some(&report),
         cancel: Some(&cancel),
     };
+    let info = TileInfo::of_render(&scene, crop);
     let out = match maps {
         Some(m) => Prepared::with_maps_file(scene, m, &options)
             .and_then(|p| p.render_region(&options, crop)),
@@ -675,10 +736,7 @@ fn cmd_render(
     }
     progress.finish();
     for o in &outputs {
-        out.image.write(o).map_err(|e| match e {
-            ImageError::OutOfMemory { .. } => usage(e.to_string()),
-            _ => internal(e.to_string()),
-        })?;
+        write_image(&out.image, o, &info)?;
     }
     if let Some(p) = &stats_path {
         write_atomically(p, out.stats.to_json().as_bytes())
@@ -696,6 +754,33 @@ fn cmd_render(
             out.image.height,
             out.stats.estimator,
             out.stats.seconds.get("total").copied().unwrap_or(0.0)
+        );
+    }
+    Ok(())
+}
+
+fn cmd_assemble(tile_paths: &[PathBuf], outputs: &[PathBuf], quiet: bool) -> Result<(), Failure> {
+    for o in outputs {
+        ImageFormat::from_path(o).map_err(|e| usage(e.to_string()))?;
+        check_output(o)?;
+    }
+    // Every failure here is of the tiles given (as `compare` treats its inputs).
+    let (image, info) = tiles::assemble(tile_paths).map_err(|e| usage(e.to_string()))?;
+    for o in outputs {
+        write_image(&image, o, &info)?;
+    }
+    if !quiet {
+        eprintln!(
+            "wrote {} ({}x{}, from {} tiles of render {})",
+            outputs
+                .iter()
+                .map(|o| o.display().to_string())
+                .collect::<Vec<_>>()
+                .join(", "),
+            image.width,
+            image.height,
+            tile_paths.len(),
+            info.render_id
         );
     }
     Ok(())
