@@ -709,6 +709,300 @@ fn crop_tiles_rendered_by_four_processes_assemble_into_the_full_render() {
     }
 }
 
+/// `--tile` bands and uneven `--crop` tiles, in EXR (windows in the header) and PFM (a
+/// `.tile.json` sidecar), assemble into the full render bit for bit; tiles that overlap, leave
+/// a gap, belong to other renders or say nothing of their window are refused with exit code 2,
+/// one line naming the files, and no output.
+#[test]
+fn tiles_and_bands_assemble_bit_for_bit_and_bad_sets_of_tiles_are_refused() {
+    use beamrad::image::{Image, ImageHeader};
+    let dir = tempfile::tempdir().unwrap();
+    let path = |name: &str| dir.path().join(name);
+    let scene = scenes().join("smoky-box.toml");
+    let scene = scene.to_str().unwrap();
+    let render_args = |extra: &[&str]| -> Vec<String> {
+        let mut a: Vec<String> = [
+            "render",
+            scene,
+            "--set",
+            "render.width=32",
+            "--set",
+            "render.height=24",
+            // By --set, so that a job's --spp wins.
+            "--set",
+            "render.spp=1",
+            "--set",
+            "integrator.volume_photons=4000",
+            "--set",
+            "integrator.surface_photons=1000",
+            "--threads",
+            "1",
+            "--quiet",
+        ]
+        .map(String::from)
+        .to_vec();
+        a.extend(extra.iter().map(|s| s.to_string()));
+        a
+    };
+    let crops = ["0,0,13,5", "13,0,32,11", "0,5,13,24", "13,11,32,24"];
+    let mut jobs: Vec<Vec<String>> = vec![render_args(&["-o", "full.exr", "-o", "full.pfm"])];
+    for i in 0..3 {
+        let (exr, pfm) = (format!("band{i}.exr"), format!("band{i}.pfm"));
+        jobs.push(render_args(&[
+            "--tile",
+            &format!("{i}/3"),
+            "-o",
+            &exr,
+            "-o",
+            &pfm,
+        ]));
+    }
+    for (i, c) in crops.iter().enumerate() {
+        jobs.push(render_args(&["--crop", c, "-o", &format!("crop{i}.pfm")]));
+    }
+    // The same band of two other renders: another seed, other samples per pixel.
+    jobs.push(render_args(&[
+        "--tile", "1/3", "--seed", "99", "-o", "seed.exr",
+    ]));
+    jobs.push(render_args(&[
+        "--tile", "2/3", "--spp", "2", "-o", "spp.pfm",
+    ]));
+    let children: Vec<_> = jobs
+        .iter()
+        .map(|a| {
+            Command::new(env!("CARGO_BIN_EXE_beamrad"))
+                .args(a)
+                .current_dir(dir.path())
+                .stderr(std::process::Stdio::piped())
+                .spawn()
+                .unwrap()
+        })
+        .collect();
+    for (c, a) in children.into_iter().zip(&jobs) {
+        let o = c.wait_with_output().unwrap();
+        assert!(o.status.success(), "{a:?}: {}", stderr(&o));
+    }
+
+    // Where each tile belongs: the EXR's windows and attributes, the PFM's sidecar; a full
+    // render in PFM needs no sidecar.
+    let header = ImageHeader::read(
+        &path("band1.exr"),
+        &["beamrad:render_id", "beamrad:version"],
+    )
+    .unwrap();
+    assert_eq!(
+        (header.x, header.y, header.width, header.height),
+        (0, 8, 32, 8)
+    );
+    assert_eq!(
+        (
+            header.full_x,
+            header.full_y,
+            header.full_width,
+            header.full_height
+        ),
+        (0, 0, 32, 24)
+    );
+    assert_eq!(
+        header.attribute("beamrad:version"),
+        Some(env!("CARGO_PKG_VERSION"))
+    );
+    let id = header.attribute("beamrad:render_id").unwrap().to_string();
+    assert_eq!(id.len(), 16);
+    let sidecar: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(path("crop1.pfm.tile.json")).unwrap()).unwrap();
+    assert_eq!(
+        sidecar,
+        serde_json::json!({"format": "beamrad-tile", "version": 1, "x0": 13, "y0": 0,
+            "x1": 32, "y1": 11, "full_width": 32, "full_height": 24, "render_id": id})
+    );
+    assert!(path("band2.pfm.tile.json").exists());
+    assert!(!path("full.pfm.tile.json").exists());
+
+    let assemble = |args: &[&str]| {
+        let mut a = vec!["assemble", "--quiet"];
+        a.extend(args);
+        beamrad(&a, dir.path())
+    };
+    for args in [
+        &[
+            "band0.exr",
+            "band1.exr",
+            "band2.exr",
+            "-o",
+            "bands.exr",
+            "-o",
+            "bands.pfm",
+        ][..],
+        &[
+            "crop3.pfm",
+            "crop1.pfm",
+            "crop0.pfm",
+            "crop2.pfm",
+            "-o",
+            "crops.exr",
+        ][..],
+        &["band2.pfm", "band0.exr", "band1.pfm", "-o", "mixed.pfm"][..],
+    ] {
+        let o = assemble(args);
+        assert!(o.status.success(), "{args:?}: {}", stderr(&o));
+    }
+    let bits = |name: &str| -> Vec<[u32; 3]> {
+        let image = Image::read(&path(name)).unwrap();
+        assert_eq!((image.width, image.height), (32, 24), "{name}");
+        image
+            .pixels
+            .iter()
+            .map(|p| p.to_array().map(f32::to_bits))
+            .collect()
+    };
+    let full = bits("full.exr");
+    assert_eq!(bits("full.pfm"), full);
+    assert!(full.iter().any(|p| p.iter().any(|&c| c != 0)));
+    for name in ["bands.exr", "bands.pfm", "crops.exr", "mixed.pfm"] {
+        assert_eq!(bits(name), full, "{name} differs from the full render");
+    }
+    // The assembled EXR is a whole image of the same render, and itself a valid "tile".
+    let h = ImageHeader::read(&path("bands.exr"), &["beamrad:render_id"]).unwrap();
+    assert_eq!((h.x, h.y, h.width, h.height), (0, 0, 32, 24));
+    assert_eq!(h.attribute("beamrad:render_id"), Some(id.as_str()));
+    assert!(!path("bands.pfm.tile.json").exists());
+
+    // Tiles without a window: a plain EXR and PFM written by another program (no attribute,
+    // no sidecar), and a PFM whose sidecar describes another size or another image size.
+    let plain = Image::new(32, 8);
+    plain.write(&path("plain.exr")).unwrap();
+    plain.write(&path("plain.pfm")).unwrap();
+    plain.write(&path("stale.pfm")).unwrap();
+    plain.write(&path("other-size.pfm")).unwrap();
+    let sidecar = |x0, y0, x1, y1, w, h| {
+        serde_json::json!({"format": "beamrad-tile", "version": 1, "x0": x0, "y0": y0,
+            "x1": x1, "y1": y1, "full_width": w, "full_height": h, "render_id": id})
+        .to_string()
+    };
+    std::fs::write(path("stale.pfm.tile.json"), sidecar(0, 8, 32, 17, 32, 24)).unwrap();
+    std::fs::write(
+        path("other-size.pfm.tile.json"),
+        sidecar(0, 8, 32, 16, 64, 24),
+    )
+    .unwrap();
+
+    let cases: &[(&[&str], &[&str])] = &[
+        (
+            &["band0.exr", "band1.exr", "band2.exr", "crop0.pfm"],
+            &["band0.exr", "crop0.pfm", "overlap in the window 0,0,13,5"],
+        ),
+        (
+            &["band0.exr", "band2.exr"],
+            &[
+                "rows 8 to 15 of the 32x24 image are in no tile",
+                "256 of 768",
+            ],
+        ),
+        (
+            &["crop0.pfm", "crop1.pfm", "crop2.pfm"],
+            &["pixel (13, 11) of the 32x24 image is in no tile"],
+        ),
+        (
+            &["band0.exr", "seed.exr", "band2.exr"],
+            &["band0.exr and seed.exr are tiles of different renders"],
+        ),
+        (
+            &["band0.pfm", "band1.pfm", "spp.pfm"],
+            &["band0.pfm and spp.pfm are tiles of different renders"],
+        ),
+        (
+            &["band0.exr", "band1.exr", "band1.exr", "band2.exr"],
+            &["band1.exr is given twice"],
+        ),
+        (
+            &["band0.exr", "plain.exr", "band2.exr"],
+            &["plain.exr: no tile window", "beamrad:render_id"],
+        ),
+        (
+            &["band0.pfm", "plain.pfm", "band2.pfm"],
+            &[
+                "plain.pfm: no tile window",
+                "plain.pfm.tile.json does not exist",
+            ],
+        ),
+        (
+            &["band0.pfm", "stale.pfm", "band2.pfm"],
+            &[
+                "stale.pfm.tile.json",
+                "32x9 window but",
+                "stale.pfm is 32x8",
+            ],
+        ),
+        (
+            &["band0.pfm", "other-size.pfm", "band2.pfm"],
+            &[
+                "band0.pfm is a tile of a 32x24 image but",
+                "other-size.pfm of a 64x24",
+            ],
+        ),
+    ];
+    for (tiles, wanted) in cases {
+        let mut args = tiles.to_vec();
+        args.extend(["-o", "bad.exr"]);
+        let o = assemble(&args);
+        let err = stderr(&o);
+        assert_eq!(o.status.code(), Some(2), "{tiles:?}: {err}");
+        assert_eq!(err.lines().count(), 1, "{err}");
+        assert!(err.starts_with("error: "), "{err}");
+        for w in *wanted {
+            assert!(err.contains(w), "{tiles:?}: wanted {w:?} in {err}");
+        }
+        assert!(!path("bad.exr").exists());
+    }
+    // The output is checked before any tile is read.
+    let o = assemble(&["plain.pfm", "-o", "no/such/folder/out.exr"]);
+    let err = stderr(&o);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains("the folder no/such/folder does not exist"),
+        "{err}"
+    );
+
+    // Bands that are malformed or do not fit: exit 2, one line naming --tile, no file.
+    for (tile, wanted) in [
+        ("3/3", "not below the number of bands 3"),
+        ("0/25", "25 bands do not fit in the 24 rows"),
+        ("0/0", "at least 1"),
+        ("1", "expected I/N"),
+        ("a/3", "expected I/N"),
+        ("-1/3", "expected I/N"),
+    ] {
+        let o = beamrad(
+            &render_args(&[&format!("--tile={tile}"), "-o", "bad.exr"])
+                .iter()
+                .map(String::as_str)
+                .collect::<Vec<_>>(),
+            dir.path(),
+        );
+        let err = stderr(&o);
+        assert_eq!(o.status.code(), Some(2), "{tile}: {err}");
+        assert_eq!(err.lines().count(), 1, "{err}");
+        assert!(err.starts_with(&format!("error: --tile {tile}: ")), "{err}");
+        assert!(err.contains(wanted), "{tile}: {err}");
+        assert!(!path("bad.exr").exists());
+    }
+    let o = beamrad(
+        &render_args(&["--tile", "0/3", "--crop", "0,0,4,4", "-o", "bad.exr"])
+            .iter()
+            .map(String::as_str)
+            .collect::<Vec<_>>(),
+        dir.path(),
+    );
+    let err = stderr(&o);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(
+        err.starts_with("error: ") && err.contains("--tile") && err.contains("--crop"),
+        "{err}"
+    );
+    assert!(!path("bad.exr").exists());
+}
+
 /// A grid medium whose file is missing or whose voxels are negative: exit code 2, one
 /// `error:` line naming the scene file, the key and the reason; `info` on the shipped plume
 /// prints its grid.
