@@ -1,3 +1,5 @@
-//! Rendering one image on many machines: the tiles a render is split into and their assembly.
+//! Rendering one image on many machines: the tiles a render is split into, their assembly,
+//! and a render as jobs of a scheduler (Slurm).
 
+pub mod slurm;
 pub mod tiles;
