@@ -238,6 +238,66 @@ enum Command {
         #[arg(long, short = 'q')]
         quiet: bool,
     },
+    /// Render a scene on a cluster's batch system, in tiles (docs/farm.md).
+    Farm {
+        #[command(subcommand)]
+        scheduler: FarmScheduler,
+    },
+}
+
+#[derive(Subcommand)]
+enum FarmScheduler {
+    /// Submit a render to Slurm: a job tracing the photon maps once, an array job rendering
+    /// one band of the image per task from them, and a job assembling the bands.
+    #[command(
+        after_help = "The scene (and every file it loads), the maps file, the work folder and this beamrad binary must be at the same path on every node: the job scripts hold absolute paths. A task that exits with code 1 (an internal failure) is run again, up to --retries times; code 2 (bad input) is not.\n\nExamples:\n  beamrad farm slurm scenes/smoky-box.toml --tiles 16 -o /shared/box.exr --partition batch --time 1:00:00 --wait\n  beamrad farm slurm scene.toml --tiles 64 -o /shared/out.exr --maps /shared/scene.bpm --mem 16G --cpus-per-task 8\n  beamrad farm slurm scene.xml -D spp=256 --tiles 8 -o /shared/out.exr --dry-run"
+    )]
+    Slurm {
+        /// The scene file: beamrad TOML or Mitsuba XML (by extension, or --format).
+        scene: PathBuf,
+        #[command(flatten)]
+        source: SourceArgs,
+        /// Override any scene key by its dotted path (repeatable); every job reads the same.
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        set: Vec<String>,
+        /// Horizontal bands of the image, one array task each (at most its height in pixels).
+        #[arg(long, value_parser = clap::value_parser!(u32).range(1..))]
+        tiles: u32,
+        /// The assembled image; the extension picks the format.
+        #[arg(short = 'o', long = "output")]
+        output: PathBuf,
+        /// The photon-maps file: used as it is if it exists (no prepare job), else the prepare
+        /// job writes it there. Default: maps.bpm in the work folder, traced anew.
+        #[arg(long)]
+        maps: Option<PathBuf>,
+        /// Where the job scripts, tiles/ and logs/ go. Default: OUT's folder/OUT's stem-farm.
+        #[arg(long, value_name = "DIR")]
+        work_dir: Option<PathBuf>,
+        /// Slurm partition of every job (sbatch -p).
+        #[arg(long)]
+        partition: Option<String>,
+        /// Time limit of every job (sbatch -t), e.g. 30, 2:00:00, 1-00:00:00.
+        #[arg(long)]
+        time: Option<String>,
+        /// Memory of every job (sbatch --mem), e.g. 4000M, 16G.
+        #[arg(long)]
+        mem: Option<String>,
+        /// CPUs of every job (sbatch -c); a render uses all it is given.
+        #[arg(long, value_parser = clap::value_parser!(u32).range(1..))]
+        cpus_per_task: Option<u32>,
+        /// Runs of a tile again after it exits with code 1.
+        #[arg(long, default_value_t = 2)]
+        retries: u32,
+        /// Wait for the assembled image; exit 1 naming each failed tile's job if there is none.
+        #[arg(long)]
+        wait: bool,
+        /// Write the scripts and print the sbatch commands without running them.
+        #[arg(long, conflicts_with = "wait")]
+        dry_run: bool,
+        /// Print nothing but errors.
+        #[arg(long, short = 'q')]
+        quiet: bool,
+    },
 }
 
 /// How to read the scene file: its format and a Mitsuba scene's parameters.
@@ -403,6 +463,48 @@ fn main() -> ExitCode {
             SweepMode::of(report_only, reference_only, rescore),
             quiet,
         ),
+        Command::Farm {
+            scheduler:
+                FarmScheduler::Slurm {
+                    scene,
+                    source,
+                    set,
+                    tiles,
+                    output,
+                    maps,
+                    work_dir,
+                    partition,
+                    time,
+                    mem,
+                    cpus_per_task,
+                    retries,
+                    wait,
+                    dry_run,
+                    quiet,
+                },
+        } => source.defines().and_then(|mut overrides| {
+            overrides.extend(parse_overrides(&set)?);
+            let beamrad = std::env::current_exe()
+                .map_err(|e| internal(format!("cannot find the running beamrad binary: {e}")))?;
+            let request = beamrad::farm::slurm::Request {
+                scene,
+                format: source.format(),
+                overrides,
+                tiles,
+                output,
+                maps,
+                work_dir,
+                resources: beamrad::farm::slurm::Resources {
+                    partition,
+                    time,
+                    mem,
+                    cpus_per_task,
+                },
+                retries,
+                beamrad,
+            };
+            cmd_farm_slurm(&request, wait, dry_run, quiet)
+        }),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
@@ -1139,4 +1241,60 @@ fn cmd_sweep(
         );
     }
     Ok(())
+}
+
+fn cmd_farm_slurm(
+    request: &beamrad::farm::slurm::Request,
+    wait: bool,
+    dry_run: bool,
+    quiet: bool,
+) -> Result<(), Failure> {
+    use beamrad::farm::slurm::{Farm, FarmError, Outcome, SlurmCommands};
+    let to_failure = |e: FarmError| {
+        if e.is_bad_input() {
+            usage(e.to_string())
+        } else {
+            internal(e.to_string())
+        }
+    };
+    let farm = Farm::plan(request).map_err(to_failure)?;
+    farm.write_scripts().map_err(to_failure)?;
+    if dry_run {
+        say!("# scripts in {}", farm.work_dir().display());
+        print!("{}", farm.dry_run());
+        return Ok(());
+    }
+    let slurm = SlurmCommands;
+    let submission = farm.submit(&slurm).map_err(to_failure)?;
+    if !quiet {
+        print!("{}", farm.describe(&submission));
+    }
+    if !wait {
+        return Ok(());
+    }
+    let chatty = !quiet && std::io::stderr().is_terminal();
+    let progress = |line: &str| {
+        if chatty {
+            eprintln!("{line}");
+        }
+    };
+    // Seconds apart: a farm runs for minutes at least, and Slurm asks clients not to poll
+    // its controller in a tight loop.
+    let poll = std::time::Duration::from_secs(3);
+    let outcome = farm
+        .wait(&submission, &slurm, poll, &progress)
+        .map_err(to_failure)?;
+    if outcome == Outcome::Assembled {
+        if !quiet {
+            say!("assembled {}", farm.output().display());
+        }
+        return Ok(());
+    }
+    for line in farm.describe_failure(&submission, &outcome) {
+        eprintln!("{line}");
+    }
+    Err(internal(format!(
+        "the farm did not assemble {}",
+        farm.output().display()
+    )))
 }

@@ -1442,4 +1442,123 @@ fn a_maps_file_for_something_else_or_damaged_is_refused_naming_why() {
         );
         assert!(!dir.path().join("bad.pfm").exists());
     }
+
+/// `farm slurm` without a cluster: the dry run prints the three sbatch commands chained by
+/// their ids; a fake `sbatch` and `scontrol` on PATH take the real submission and `--wait`;
+/// bad input, a missing sbatch and a refused job exit 2 with one error line.
+#[test]
+fn farm_slurm_dry_run_prints_the_job_chain_and_a_fake_sbatch_takes_the_jobs() {
+    let dir = tempfile::tempdir().unwrap();
+    let scene = scenes().join("smoky-box.toml");
+    let scene = scene.to_str().unwrap();
+    let out = dir.path().join("my box.exr");
+    let out = out.to_str().unwrap();
+    let farm = |extra: &[&str], path: &str| {
+        let mut args = vec!["farm", "slurm", scene, "--set", "render.height=48"];
+        args.extend(["--tiles", "4", "-o", out]);
+        args.extend(extra);
+        Command::new(env!("CARGO_BIN_EXE_beamrad"))
+            .args(&args)
+            .current_dir(dir.path())
+            .env("PATH", path)
+            .output()
+            .unwrap()
+    };
+    let path = std::env::var("PATH").unwrap_or_default();
+    let o = farm(&["--partition", "p1", "--dry-run"], &path);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let text = String::from_utf8_lossy(&o.stdout);
+    for part in [
+        "prepare=$(sbatch --parsable --job-name=beamrad-prepare-smoky-box",
+        "array=$(sbatch --parsable",
+        "--array=0-3 --dependency=afterok:$prepare --kill-on-invalid-dep=yes",
+        "--dependency=afterany:$array",
+        "render.sh')",
+        "assemble.sh' $array",
+        "-p p1",
+    ] {
+        assert!(text.contains(part), "{part}: {text}");
+    }
+    let work = dir.path().join("my box-farm");
+    for script in ["prepare.sh", "render.sh", "assemble.sh"] {
+        assert!(work.join(script).is_file(), "{script}");
+    }
+
+    let one_error = |o: &Output, what: &str| {
+        let err = stderr(o);
+        assert_eq!(o.status.code(), Some(2), "{what}: {err}");
+        assert_eq!(err.lines().count(), 1, "{what}: {err}");
+        assert!(err.starts_with("error: ") && err.contains(what), "{err}");
+    };
+    one_error(
+        &farm(&["--set", "render.height=3"], &path),
+        "--tiles 4: must be in 1..=3",
+    );
+    one_error(&farm(&["--time", "soon"], &path), "--time");
+    one_error(&farm(&["--set", "render.widht=3"], &path), "widht");
+    let empty = dir.path().join("empty");
+    std::fs::create_dir(&empty).unwrap();
+    one_error(&farm(&[], empty.to_str().unwrap()), "sbatch: not found");
+
+    // sbatch answers ids 101, 102, 103 (as a federation does, `ID;CLUSTER`) and logs its
+    // arguments; scontrol says every job completed.
+    let bin = dir.path().join("bin");
+    std::fs::create_dir(&bin).unwrap();
+    let log = dir.path().join("sbatch.log");
+    let fake = |name: &str, body: &str| {
+        use std::os::unix::fs::PermissionsExt;
+        let p = bin.join(name);
+        std::fs::write(&p, format!("#!/bin/sh\n{body}\n")).unwrap();
+        std::fs::set_permissions(&p, std::fs::Permissions::from_mode(0o755)).unwrap();
+    };
+    fake(
+        "sbatch",
+        &format!(
+            "[ -n \"$FAIL\" ] && {{ echo 'sbatch: error: Batch job submission failed: Invalid \
+             partition name specified' >&2; exit 1; }}\necho \"$*\" >> '{log}'\n\
+             echo \"$((100 + $(wc -l < '{log}')));cluster\"",
+            log = log.display()
+        ),
+    );
+    fake(
+        "scontrol",
+        "echo \"JobId=$4 JobName=x JobState=COMPLETED Reason=None ExitCode=0:0\"",
+    );
+    let path = format!("{}:{path}", bin.display());
+    let o = farm(&["--wait", "--retries", "1"], &path);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let text = String::from_utf8_lossy(&o.stdout);
+    for part in [
+        "prepare   job 101: log ",
+        "render    job 102: 4 tasks 102_0..102_3",
+        "assemble  job 103: log ",
+        "assembled ",
+    ] {
+        assert!(text.contains(part), "{part}: {text}");
+    }
+    let calls = std::fs::read_to_string(&log).unwrap();
+    let calls: Vec<&str> = calls.lines().collect();
+    assert_eq!(calls.len(), 3, "{calls:?}");
+    assert!(
+        calls[1].contains("--array=0-3 --dependency=afterok:101"),
+        "{}",
+        calls[1]
+    );
+    assert!(
+        calls[2].contains("--dependency=afterany:102"),
+        "{}",
+        calls[2]
+    );
+    assert!(calls[2].ends_with("assemble.sh 102"), "{}", calls[2]);
+    assert!(std::fs::read_to_string(work.join("render.sh"))
+        .unwrap()
+        .contains("retries=1\n"));
+
+    let o = Command::new(env!("CARGO_BIN_EXE_beamrad"))
+        .args(["farm", "slurm", scene, "--tiles", "2", "-o", out])
+        .env("PATH", &path)
+        .env("FAIL", "1")
+        .output()
+        .unwrap();
+    one_error(&o, "Invalid partition name specified");
 }
