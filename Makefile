@@ -6,10 +6,14 @@ CARGO ?= cargo
 SCENE ?= scenes/smoky-box.toml
 OUT ?= out
 
-.PHONY: deps build demo demo-smoke test lint bench clean install check-header
+.PHONY: deps deps-test build demo demo-smoke test lint bench clean install check-header
 
 deps:
 	@bash scripts/install-deps.sh
+
+# What the tests need besides: Slurm and munge for tests/slurm.sh (`make demo` does without).
+deps-test:
+	@bash scripts/install-deps.sh --test
 
 build: deps
 	$(CARGO) build --release --locked
@@ -30,11 +34,16 @@ demo-smoke: build
 # (where the CPU has them) AVX2 instead of the default AVX: the suite holds on any CPU, and the
 # bit-identity across kernels is checked where it is promised (README, Determinism).
 ISA_TESTS := --test cli --test photon_maps -- bench_json kernel thread_count bbh_and_embree
-test: deps
+# Last, `beamrad farm slurm` on a Slurm started on this machine (tests/slurm.sh), with the
+# beamrad binary the tests above ran (cargo names it; no second build).
+test: deps-test
 	$(CARGO) test --locked
 	BEAMRAD_EMBREE_CONFIG=isa=sse4.2 $(CARGO) test --locked $(ISA_TESTS)
 	if grep -qw avx2 /proc/cpuinfo; then \
 	  BEAMRAD_EMBREE_CONFIG=isa=avx2 $(CARGO) test --locked $(ISA_TESTS); fi
+	BEAMRAD=$$($(CARGO) test --locked --no-run --message-format=json 2>/dev/null \
+	  | grep -o '"executable":"[^"]*/beamrad"' | head -n 1 | cut -d'"' -f4) \
+	  bash tests/slurm.sh
 
 lint: deps
 	$(CARGO) fmt --check
