@@ -42,11 +42,12 @@ impl Farm {
         };
         match job {
             Job::Prepare => {
+                // The scene's name stays out of the comments: a newline in a file name would
+                // end the comment and run the rest.
                 let _ = writeln!(
                     s,
-                    "# beamrad farm slurm, job 1 of 3: trace the photon maps of {} once.\n\
-                     # The {n} render tasks then read them from the maps file.",
-                    self.name
+                    "# beamrad farm slurm, job 1 of 3: trace the photon maps once; the {n}\n\
+                     # render tasks then read them from the maps file."
                 );
                 s.push_str("exec ");
                 s.push_str(&command(&["-o", &q(&self.maps), "--quiet"]));
