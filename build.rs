@@ -18,7 +18,7 @@ fn main() {
 
     let out_dir = PathBuf::from(env::var_os("OUT_DIR").expect("cargo sets OUT_DIR"));
     embree_bindings(&out_dir);
-    oiio_shim();
+    oiio_shim(&out_dir);
     vdb_shim();
 }
 
@@ -82,9 +82,9 @@ fn embree_bindings(out_dir: &Path) {
         .expect("beamrad: could not write the Embree bindings into OUT_DIR");
 }
 
-/// Compiles `ffi/oiio_shim.cpp` against OpenImageIO and links shim, OIIO, OIIO_Util, libstdc++
-/// in that order (static archives must precede the shared libraries they use).
-fn oiio_shim() {
+/// Compiles `ffi/oiio_shim.cpp` against OpenImageIO into `$OUT_DIR/libbeamrad_oiio.so`, a
+/// shared library linked against OpenImageIO that beamrad embeds and loads when first needed.
+fn oiio_shim(out_dir: &Path) {
     let oiio = pkg_config::Config::new()
         .atleast_version("2.0")
         // We print the link lines ourselves to fix their order after the shim.
@@ -109,14 +109,29 @@ fn oiio_shim() {
     for (name, value) in &oiio.defines {
         build.define(name, value.as_deref());
     }
-    // cc prints `rustc-link-lib=static=oiio_shim` first, so the order below holds.
-    build.cpp_link_stdlib(None).compile("oiio_shim");
+    // A shared library of its own, embedded in beamrad and loaded at the first image that
+    // goes through OpenImageIO (src/image/oiio.rs): linking OpenImageIO into beamrad made
+    // every process relocate its ~260 libraries at start-up.
+    let objects = build.compile_intermediates();
+    let so = out_dir.join("libbeamrad_oiio.so");
+    let mut link = build.get_compiler().to_command();
+    link.arg("-shared")
+        .arg("-o")
+        .arg(&so)
+        .args(&objects)
+        .arg("-Wl,-soname,libbeamrad_oiio.so")
+        .arg("-Wl,--no-undefined");
     for dir in &oiio.link_paths {
-        println!("cargo:rustc-link-search=native={}", dir.display());
+        link.arg(format!("-L{}", dir.display()));
     }
-    println!("cargo:rustc-link-lib=dylib=OpenImageIO");
-    println!("cargo:rustc-link-lib=dylib=OpenImageIO_Util");
-    println!("cargo:rustc-link-lib=dylib=stdc++");
+    link.args(["-lOpenImageIO", "-lOpenImageIO_Util"]);
+    let status = link.status().unwrap_or_else(|e| {
+        panic!("beamrad: cannot run the C++ compiler to link the OpenImageIO shim: {e}")
+    });
+    assert!(
+        status.success(),
+        "beamrad: linking the OpenImageIO shim failed ({status}): is libopenimageio-dev complete?"
+    );
 }
 
 /// Compiles `ffi/vdb_shim.cpp` against OpenVDB and links shim, openvdb and what its headers

@@ -13,7 +13,7 @@ use super::error::ImageError;
 use super::format::ImageFormat;
 use super::header::ImageHeader;
 use super::oiio::{self, FloatPixel, Window};
-use super::pfm::write_pfm;
+use super::pfm::{read_pfm, write_pfm};
 use super::srgb::{srgb_decode, srgb_quantize};
 use super::Image;
 
@@ -275,6 +275,28 @@ impl Image {
             path: path.to_path_buf(),
             reason,
         };
+        if format == ImageFormat::Pfm {
+            // Read here, without OpenImageIO (see `super::pfm`).
+            if !path.exists() {
+                return Err(ImageError::NotFound {
+                    path: path.to_path_buf(),
+                });
+            }
+            let (width, height, floats) = read_pfm(path).map_err(oiio_error)?;
+            let pixels = try_collect(
+                floats.chunks_exact(3).map(|c| Rgb::new(c[0], c[1], c[2])),
+                "the image read",
+            )
+            .map_err(|source| ImageError::OutOfMemory {
+                path: path.to_path_buf(),
+                source,
+            })?;
+            return Ok(Image {
+                width,
+                height,
+                pixels,
+            });
+        }
         let mut input = open_input(path)?;
         let (width, height) = (input.width, input.height);
         let count = (width as usize)

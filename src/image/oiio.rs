@@ -44,59 +44,178 @@ const PIXEL_HALF: c_int = 1;
 /// Room for any OIIO message we care to show; longer ones are truncated by the shim.
 const ERR_LEN: usize = 1024;
 
-extern "C" {
-    fn beamrad_oiio_write_rgb_f32(
-        path: *const c_char,
-        window: *const Window,
-        rgb: *const f32,
-        pixel_type: c_int,
-        names: *const *const c_char,
-        values: *const *const c_char,
-        attribute_count: usize,
-        err: *mut c_char,
-        err_len: usize,
-    ) -> c_int;
-    fn beamrad_oiio_write_rgb_u8(
-        path: *const c_char,
-        width: u32,
-        height: u32,
-        rgb: *const u8,
-        err: *mut c_char,
-        err_len: usize,
-    ) -> c_int;
-    fn beamrad_oiio_open(
-        path: *const c_char,
-        out: *mut *mut RawInput,
-        width: *mut u32,
-        height: *mut u32,
-        channels: *mut u32,
-        err: *mut c_char,
-        err_len: usize,
-    ) -> c_int;
-    fn beamrad_oiio_read_rgb(
-        input: *mut RawInput,
-        rgb: *mut f32,
-        capacity: usize,
-        err: *mut c_char,
-        err_len: usize,
-    ) -> c_int;
-    fn beamrad_oiio_window(
-        input: *mut RawInput,
-        window: *mut Window,
-        err: *mut c_char,
-        err_len: usize,
-    ) -> c_int;
-    fn beamrad_oiio_string_attribute(
-        input: *mut RawInput,
-        name: *const c_char,
-        value: *mut c_char,
-        value_len: usize,
-        found: *mut c_int,
-        err: *mut c_char,
-        err_len: usize,
-    ) -> c_int;
-    fn beamrad_oiio_close(input: *mut RawInput);
-    fn beamrad_oiio_version(buf: *mut c_char, buf_len: usize) -> c_int;
+/// The shim's entry points, resolved once from the shim library (see [`shim`]).
+struct Shim {
+    write_rgb_f32: unsafe extern "C" fn(
+        *const c_char,
+        *const Window,
+        *const f32,
+        c_int,
+        *const *const c_char,
+        *const *const c_char,
+        usize,
+        *mut c_char,
+        usize,
+    ) -> c_int,
+    write_rgb_u8:
+        unsafe extern "C" fn(*const c_char, u32, u32, *const u8, *mut c_char, usize) -> c_int,
+    open: unsafe extern "C" fn(
+        *const c_char,
+        *mut *mut RawInput,
+        *mut u32,
+        *mut u32,
+        *mut u32,
+        *mut c_char,
+        usize,
+    ) -> c_int,
+    read_rgb: unsafe extern "C" fn(*mut RawInput, *mut f32, usize, *mut c_char, usize) -> c_int,
+    window: unsafe extern "C" fn(*mut RawInput, *mut Window, *mut c_char, usize) -> c_int,
+    string_attribute: unsafe extern "C" fn(
+        *mut RawInput,
+        *const c_char,
+        *mut c_char,
+        usize,
+        *mut c_int,
+        *mut c_char,
+        usize,
+    ) -> c_int,
+    close: unsafe extern "C" fn(*mut RawInput),
+    version: unsafe extern "C" fn(*mut c_char, usize) -> c_int,
+    /// Keeps the functions above mapped for the life of the process.
+    _library: libloading::Library,
+}
+
+/// The shim, built by `build.rs` as a shared library linked against OpenImageIO and embedded
+/// here, is loaded at the first image read or written through OpenImageIO rather than by the
+/// dynamic loader at start-up: OpenImageIO pulls in some 260 shared libraries, whose
+/// relocation was most of every process's start (0.25 s of CPU; a render farm's tile pays
+/// it per process, `beamrad info` and PFM-only renders need none of it).
+static SHIM_LIBRARY: &[u8] = include_bytes!(concat!(env!("OUT_DIR"), "/libbeamrad_oiio.so"));
+
+/// The loaded shim, or why it could not be loaded (the message of every later call).
+fn shim() -> Result<&'static Shim, String> {
+    static SHIM: std::sync::OnceLock<Result<Shim, String>> = std::sync::OnceLock::new();
+    SHIM.get_or_init(load_shim).as_ref().map_err(Clone::clone)
+}
+
+/// Loads the embedded shim from an anonymous in-memory file (`memfd_create`), or, where
+/// that is not allowed, from a temporary file removed once loaded.
+fn load_shim() -> Result<Shim, String> {
+    use std::io::Write as _;
+    use std::os::fd::{FromRawFd as _, OwnedFd};
+    let fail = |what: &str, e: &dyn std::fmt::Display| {
+        format!("cannot load OpenImageIO (the image shim): {what}: {e}")
+    };
+    // SAFETY: `memfd_create` with a NUL-terminated name and a valid flag; it returns a new
+    // descriptor or -1.
+    let fd = unsafe { libc::memfd_create(c"beamrad-oiio-shim".as_ptr(), libc::MFD_CLOEXEC) };
+    let (path, _file, temp) = if fd >= 0 {
+        // SAFETY: `fd` is a fresh descriptor that nothing else owns.
+        let mut file = std::fs::File::from(unsafe { OwnedFd::from_raw_fd(fd) });
+        file.write_all(SHIM_LIBRARY)
+            .map_err(|e| fail("writing it", &e))?;
+        (
+            std::path::PathBuf::from(format!("/proc/self/fd/{fd}")),
+            Some(file),
+            false,
+        )
+    } else {
+        let path = std::env::temp_dir().join(format!("beamrad-oiio-{}.so", std::process::id()));
+        std::fs::write(&path, SHIM_LIBRARY).map_err(|e| fail(&path.display().to_string(), &e))?;
+        (path, None, true)
+    };
+    // SAFETY: the library is our own shim; loading it runs the static initialisers of
+    // OpenImageIO and libstdc++, which have no preconditions.
+    let library = unsafe { libloading::Library::new(&path) };
+    if temp {
+        let _ = std::fs::remove_file(&path);
+    }
+    let library = library.map_err(|e| fail("dlopen", &e))?;
+    // SAFETY: the symbol is the shim's function of exactly this signature (ffi/oiio_shim.h).
+    let write_rgb_f32 = *unsafe {
+        library.get::<unsafe extern "C" fn(
+            *const c_char,
+            *const Window,
+            *const f32,
+            c_int,
+            *const *const c_char,
+            *const *const c_char,
+            usize,
+            *mut c_char,
+            usize,
+        ) -> c_int>(b"beamrad_oiio_write_rgb_f32\0")
+    }
+    .map_err(|e| fail("beamrad_oiio_write_rgb_f32", &e))?;
+    // SAFETY: the symbol is the shim's function of exactly this signature (ffi/oiio_shim.h).
+    let write_rgb_u8 =
+        *unsafe {
+            library.get::<unsafe extern "C" fn(
+                *const c_char,
+                u32,
+                u32,
+                *const u8,
+                *mut c_char,
+                usize,
+            ) -> c_int>(b"beamrad_oiio_write_rgb_u8\0")
+        }
+        .map_err(|e| fail("beamrad_oiio_write_rgb_u8", &e))?;
+    // SAFETY: the symbol is the shim's function of exactly this signature (ffi/oiio_shim.h).
+    let open = *unsafe {
+        library.get::<unsafe extern "C" fn(
+            *const c_char,
+            *mut *mut RawInput,
+            *mut u32,
+            *mut u32,
+            *mut u32,
+            *mut c_char,
+            usize,
+        ) -> c_int>(b"beamrad_oiio_open\0")
+    }
+    .map_err(|e| fail("beamrad_oiio_open", &e))?;
+    // SAFETY: the symbol is the shim's function of exactly this signature (ffi/oiio_shim.h).
+    let read_rgb = *unsafe { library.get::<unsafe extern "C" fn(*mut RawInput, *mut f32, usize, *mut c_char, usize) -> c_int>(b"beamrad_oiio_read_rgb\0") }
+        .map_err(|e| fail("beamrad_oiio_read_rgb", &e))?;
+    // SAFETY: the symbol is the shim's function of exactly this signature (ffi/oiio_shim.h).
+    let window = *unsafe {
+        library
+            .get::<unsafe extern "C" fn(*mut RawInput, *mut Window, *mut c_char, usize) -> c_int>(
+                b"beamrad_oiio_window\0",
+            )
+    }
+    .map_err(|e| fail("beamrad_oiio_window", &e))?;
+    // SAFETY: the symbol is the shim's function of exactly this signature (ffi/oiio_shim.h).
+    let string_attribute = *unsafe {
+        library.get::<unsafe extern "C" fn(
+            *mut RawInput,
+            *const c_char,
+            *mut c_char,
+            usize,
+            *mut c_int,
+            *mut c_char,
+            usize,
+        ) -> c_int>(b"beamrad_oiio_string_attribute\0")
+    }
+    .map_err(|e| fail("beamrad_oiio_string_attribute", &e))?;
+    // SAFETY: the symbol is the shim's function of exactly this signature (ffi/oiio_shim.h).
+    let close =
+        *unsafe { library.get::<unsafe extern "C" fn(*mut RawInput)>(b"beamrad_oiio_close\0") }
+            .map_err(|e| fail("beamrad_oiio_close", &e))?;
+    // SAFETY: the symbol is the shim's function of exactly this signature (ffi/oiio_shim.h).
+    let version = *unsafe {
+        library.get::<unsafe extern "C" fn(*mut c_char, usize) -> c_int>(b"beamrad_oiio_version\0")
+    }
+    .map_err(|e| fail("beamrad_oiio_version", &e))?;
+    Ok(Shim {
+        write_rgb_f32,
+        write_rgb_u8,
+        open,
+        read_rgb,
+        window,
+        string_attribute,
+        close,
+        version,
+        _library: library,
+    })
 }
 
 /// A zeroed error buffer and its conversion to text.
@@ -164,13 +283,14 @@ pub(super) fn write_f32(
         FloatPixel::Half => PIXEL_HALF,
     };
     let mut err = ErrorBuffer::new();
+    let shim = shim()?;
     // SAFETY: `path` is NUL-terminated; `window` is a valid struct of the shim's layout
     // (`repr(C)`); `rgb` holds exactly 3 * width * height floats of the window (checked above)
     // and outlives the call; `name_ptrs` and `value_ptrs` each hold `attributes.len()` pointers
     // to NUL-terminated strings owned by `names` and `values`, alive until the call returns;
     // `err` is a writable ERR_LEN-byte buffer. The shim catches every C++ exception.
     let status = unsafe {
-        beamrad_oiio_write_rgb_f32(
+        (shim.write_rgb_f32)(
             path.as_ptr(),
             window,
             rgb.as_ptr(),
@@ -197,9 +317,10 @@ pub(super) fn write_u8(path: &CStr, width: u32, height: u32, rgb: &[u8]) -> Resu
         ));
     }
     let mut err = ErrorBuffer::new();
+    let shim = shim()?;
     // SAFETY: as in `write_f32`, with `rgb` holding exactly 3 * width * height bytes.
     let status = unsafe {
-        beamrad_oiio_write_rgb_u8(
+        (shim.write_rgb_u8)(
             path.as_ptr(),
             width,
             height,
@@ -231,10 +352,11 @@ impl ImageInput {
         // The channel count is not needed: the shim always converts to RGB.
         let (mut width, mut height, mut channels) = (0u32, 0u32, 0u32);
         let mut err = ErrorBuffer::new();
+        let shim = shim()?;
         // SAFETY: `path` is NUL-terminated; the out-pointers are valid locals; `err` is a
         // writable ERR_LEN-byte buffer. On success the shim hands us ownership of `raw`.
         let status = unsafe {
-            beamrad_oiio_open(
+            (shim.open)(
                 path.as_ptr(),
                 &mut raw,
                 &mut width,
@@ -258,11 +380,11 @@ impl ImageInput {
             ));
         }
         let mut err = ErrorBuffer::new();
+        let shim = shim()?;
         // SAFETY: `self.raw` is the live handle from `open`; `rgb` is writable for its length,
         // which is passed as the capacity; `err` is a writable ERR_LEN-byte buffer.
-        let status = unsafe {
-            beamrad_oiio_read_rgb(self.raw, rgb.as_mut_ptr(), rgb.len(), err.ptr(), ERR_LEN)
-        };
+        let status =
+            unsafe { (shim.read_rgb)(self.raw, rgb.as_mut_ptr(), rgb.len(), err.ptr(), ERR_LEN) };
         if status == OK {
             Ok(())
         } else {
@@ -276,9 +398,10 @@ impl ImageInput {
     pub(super) fn window(&mut self) -> Result<Window, String> {
         let mut window = Window::default();
         let mut err = ErrorBuffer::new();
+        let shim = shim()?;
         // SAFETY: `self.raw` is the live handle from `open`; `window` is a writable local of
         // the shim's layout; `err` is a writable ERR_LEN-byte buffer.
-        let status = unsafe { beamrad_oiio_window(self.raw, &mut window, err.ptr(), ERR_LEN) };
+        let status = unsafe { (shim.window)(self.raw, &mut window, err.ptr(), ERR_LEN) };
         if status == OK {
             Ok(window)
         } else {
@@ -293,10 +416,11 @@ impl ImageInput {
         let mut value = ErrorBuffer::new();
         let mut found: c_int = 0;
         let mut err = ErrorBuffer::new();
+        let shim = shim()?;
         // SAFETY: `self.raw` is the live handle from `open`; `c_name` is NUL-terminated;
         // `value` and `err` are writable ERR_LEN-byte buffers; `found` is a writable local.
         let status = unsafe {
-            beamrad_oiio_string_attribute(
+            (shim.string_attribute)(
                 self.raw,
                 c_name.as_ptr(),
                 value.ptr(),
@@ -319,15 +443,22 @@ impl ImageInput {
 
 impl Drop for ImageInput {
     fn drop(&mut self) {
-        // SAFETY: `self.raw` came from `beamrad_oiio_open` and is closed exactly once, here.
-        unsafe { beamrad_oiio_close(self.raw) };
+        // An input exists only once the shim is loaded.
+        if let Ok(shim) = shim() {
+            // SAFETY: `self.raw` came from the shim's `open` and is closed exactly once, here.
+            unsafe { (shim.close)(self.raw) };
+        }
     }
 }
 
 /// The OpenImageIO version linked at run time, e.g. "2.4.7".
 pub fn oiio_version() -> String {
+    let shim = match shim() {
+        Ok(s) => s,
+        Err(e) => return e,
+    };
     let mut buf = ErrorBuffer::new();
     // SAFETY: `buf` is a writable ERR_LEN-byte buffer.
-    let status = unsafe { beamrad_oiio_version(buf.ptr(), ERR_LEN) };
+    let status = unsafe { (shim.version)(buf.ptr(), ERR_LEN) };
     buf.message(status)
 }
