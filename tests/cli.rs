@@ -1442,6 +1442,7 @@ fn a_maps_file_for_something_else_or_damaged_is_refused_naming_why() {
         );
         assert!(!dir.path().join("bad.pfm").exists());
     }
+}
 
 /// `farm slurm` without a cluster: the dry run prints the three sbatch commands chained by
 /// their ids; a fake `sbatch` and `scontrol` on PATH take the real submission and `--wait`;

@@ -147,9 +147,8 @@ fn load_shim() -> Result<Shim, String> {
     }
     .map_err(|e| fail("beamrad_oiio_write_rgb_f32", &e))?;
     // SAFETY: the symbol is the shim's function of exactly this signature (ffi/oiio_shim.h).
-    let write_rgb_u8 =
-        *unsafe {
-            library.get::<unsafe extern "C" fn(
+    let write_rgb_u8 = *unsafe {
+        library.get::<unsafe extern "C" fn(
                 *const c_char,
                 u32,
                 u32,
@@ -157,8 +156,8 @@ fn load_shim() -> Result<Shim, String> {
                 *mut c_char,
                 usize,
             ) -> c_int>(b"beamrad_oiio_write_rgb_u8\0")
-        }
-        .map_err(|e| fail("beamrad_oiio_write_rgb_u8", &e))?;
+    }
+    .map_err(|e| fail("beamrad_oiio_write_rgb_u8", &e))?;
     // SAFETY: the symbol is the shim's function of exactly this signature (ffi/oiio_shim.h).
     let open = *unsafe {
         library.get::<unsafe extern "C" fn(
