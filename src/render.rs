@@ -248,7 +248,8 @@ impl Prepared {
         let mut loaded_cache = None;
         let maps = if let Some(path) = maps_path {
             let t = Instant::now();
-            let loaded = maps_file::read(path, &scene, &device)?;
+            // On the render's threads: the file is read in parallel chunks.
+            let loaded = pool.install(|| maps_file::read(path, &scene, &device))?;
             stats.record_seconds("maps_load", t.elapsed().as_secs_f64());
             stats.record_maps(&plan, loaded.maps.as_ref());
             loaded_cache = loaded.cache;
