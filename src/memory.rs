@@ -8,9 +8,12 @@
 //! into exit code 2 and the C API into `BEAMRAD_ERROR_OUT_OF_MEMORY`. Small and per-thread
 //! allocations stay infallible: when those fail, nothing can report it.
 
-use crate::plan::gib;
-
 /// A large buffer that could not be allocated.
+/// Bytes as GiB, for messages.
+pub fn gib(bytes: u64) -> f64 {
+    bytes as f64 / (1u64 << 30) as f64
+}
+
 #[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
 #[error("cannot allocate {bytes} bytes ({:.2} GiB) for {what}", gib(*bytes))]
 pub struct AllocError {

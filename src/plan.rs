@@ -243,10 +243,7 @@ impl Plan {
     }
 }
 
-/// Bytes as GiB, for messages.
-pub fn gib(bytes: u64) -> f64 {
-    bytes as f64 / (1u64 << 30) as f64
-}
+pub use crate::memory::gib;
 
 /// Caps the memory a render may use, in bytes (e.g. `BEAMRAD_MEMORY_LIMIT=8589934592`), below
 /// what the machine reports: for shared hosts, and for tests of the refusal. `off` skips the

@@ -251,7 +251,7 @@ impl Prepared {
             // On the render's threads: the file is read in parallel chunks.
             let loaded = pool.install(|| maps_file::read(path, &scene, &device))?;
             stats.record_seconds("maps_load", t.elapsed().as_secs_f64());
-            stats.record_maps(&plan, loaded.maps.as_ref());
+            crate::estimate::maps::record_maps(&mut stats, &plan, loaded.maps.as_ref());
             loaded_cache = loaded.cache;
             loaded.maps
         } else if matches!(

@@ -5,9 +5,7 @@ use std::collections::BTreeMap;
 
 use serde::Serialize;
 
-use crate::estimate::maps::PhotonMaps;
 use crate::estimate::Counters;
-use crate::photon::map::PhotonMap;
 use crate::plan::Plan;
 use crate::scene::{EstimatorKind, Scene};
 
@@ -132,32 +130,6 @@ impl Stats {
         *self.seconds.entry(name.to_string()).or_insert(0.0) += seconds;
         if let Some(s) = self.stages.get_mut(name) {
             s.seconds += seconds;
-        }
-    }
-
-    /// The counts of photon map `name` ("volume" or "surface") where `plan` runs it.
-    pub fn record_map(&mut self, plan: &Plan, name: &str, map: &PhotonMap) {
-        let planned = match name {
-            "volume" => plan.volume_photons,
-            _ => plan.surface_photons,
-        };
-        if planned > 0 {
-            self.maps.insert(
-                name.to_string(),
-                MapStats {
-                    photons_stored: map.len() as u64,
-                    paths_emitted: map.paths_emitted,
-                    bytes: map.bytes(),
-                },
-            );
-        }
-    }
-
-    /// [`record_map`](Self::record_map) for both maps of a loaded render.
-    pub fn record_maps(&mut self, plan: &Plan, maps: Option<&PhotonMaps>) {
-        if let Some(m) = maps {
-            self.record_map(plan, "volume", &m.volume);
-            self.record_map(plan, "surface", &m.surface);
         }
     }
 

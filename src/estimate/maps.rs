@@ -15,7 +15,7 @@ use crate::photon::radius::adaptive_radii_cancellable;
 use crate::photon::trace::{trace_photons_cancellable, MapKind, TraceSettings};
 use crate::plan::Plan;
 use crate::scene::{Backend, EstimatorKind, RadiusRule, Scene};
-use crate::stats::Stats;
+use crate::stats::{MapStats, Stats};
 use crate::world::World;
 use wide::{f32x4, i32x4};
 
@@ -502,8 +502,8 @@ impl PhotonMaps {
         let surface = PhotonMap::try_build(&surface_trace.photons, surface_trace.paths_emitted)?;
         drop((volume_trace, surface_trace));
         stats.record_seconds("kdtree", t.elapsed().as_secs_f64());
-        stats.record_map(plan, "volume", &volume);
-        stats.record_map(plan, "surface", &surface);
+        record_map(stats, plan, "volume", &volume);
+        record_map(stats, plan, "surface", &surface);
 
         let discs = if plan.runs("hierarchy") && !volume.is_empty() {
             let settings = DiscSettings {
@@ -571,5 +571,32 @@ impl PhotonMaps {
             volume_bounds,
             occupancy,
         }
+    }
+}
+
+/// Records the counts of photon map `name` ("volume" or "surface") in `stats` where `plan`
+/// runs it.
+pub fn record_map(stats: &mut Stats, plan: &Plan, name: &str, map: &PhotonMap) {
+    let planned = match name {
+        "volume" => plan.volume_photons,
+        _ => plan.surface_photons,
+    };
+    if planned > 0 {
+        stats.maps.insert(
+            name.to_string(),
+            MapStats {
+                photons_stored: map.len() as u64,
+                paths_emitted: map.paths_emitted,
+                bytes: map.bytes(),
+            },
+        );
+    }
+}
+
+/// [`record_map`] for both maps of a loaded render.
+pub fn record_maps(stats: &mut Stats, plan: &Plan, maps: Option<&PhotonMaps>) {
+    if let Some(m) = maps {
+        record_map(stats, plan, "volume", &m.volume);
+        record_map(stats, plan, "surface", &m.surface);
     }
 }
