@@ -451,10 +451,11 @@ fn host_line(o: &std::process::Output) -> String {
 
 #[test]
 fn out_of_memory_under_an_address_space_limit_is_an_error_code_not_an_abort() {
-    // The issue-19 host: 20M volume photons (about 2.4 GiB planned) under `ulimit -v 1500000`
-    // (1.4 GiB, of which the libraries, Embree and the threads take about 0.9). It used to
-    // die of SIGABRT at the tracer's buffer. Refused by the estimate, and with the refusal
-    // switched off, by the first allocation that fails.
+    // The issue-19 host: 20M volume photons (about 2.4 GiB planned) under `ulimit -v 1100000`
+    // (1.05 GiB, of which the libraries, Embree and the threads take about 0.45: OpenImageIO
+    // is loaded only when an image goes through it). It used to die of SIGABRT at the
+    // tracer's buffer (0.75 GiB, more than is left). Refused by the estimate, and with the
+    // refusal switched off, by the first allocation that fails.
     let scene = format!("{MANIFEST}/scenes/smoky-box.toml");
     let args = [
         "prepare",
@@ -462,14 +463,14 @@ fn out_of_memory_under_an_address_space_limit_is_an_error_code_not_an_abort() {
         "integrator.volume_photons",
         "20000000",
     ];
-    let refused = host_line(&host_under_ulimit_v(1_500_000, &args, &[]));
+    let refused = host_line(&host_under_ulimit_v(1_100_000, &args, &[]));
     assert!(refused.starts_with("prepare 6 "), "{refused}");
     assert!(
         refused.contains("needs about 2.4 GiB") && refused.contains("RLIMIT_AS"),
         "{refused}"
     );
     let failed = host_line(&host_under_ulimit_v(
-        1_500_000,
+        1_100_000,
         &args,
         &[(beamrad::plan::MEMORY_LIMIT_VAR, "off")],
     ));
