@@ -32,7 +32,7 @@ demo-smoke: build
 
 # Then the tests whose values pass through Embree's hits again, under the SSE4.2 kernels and
 # (where the CPU has them) AVX2 instead of the default AVX: the suite holds on any CPU, and the
-# bit-identity across kernels is checked where it is promised (README, Determinism).
+# bit-identity across kernels is checked where it is promised (docs/determinism.md).
 ISA_TESTS := --test cli --test photon_maps -- bench_json kernel thread_count bbh_and_embree
 # Last, `beamrad farm slurm` on a Slurm started on this machine (tests/slurm.sh), with the
 # beamrad binary the tests above ran (cargo names it; no second build).

@@ -1,5 +1,5 @@
-//! How often Embree's kernels disagree on a surface hit once beamrad has done its part (README,
-//! Determinism): every kernel the CPU has against the pinned AVX, on the triangles of a
+//! How often Embree's kernels disagree on a surface hit once beamrad has done its part
+//! (docs/determinism.md): every kernel the CPU has against the pinned AVX, on the triangles of a
 //! scene, for random rays and for rays aimed exactly at an edge or a vertex (the only places
 //! where rounding can decide). Run: `cargo run --release --example kernel_agreement
 //! [SCENE.toml] [RAYS]`; prints one row per kernel (with `SHOW=1`, the first disagreements).

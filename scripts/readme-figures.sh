@@ -1,7 +1,9 @@
 #!/usr/bin/env bash
-# Regenerates the README's comparison of the default scene: a `path` reference, then the beam
-# and the conventional estimate on the same photon map (same seed and photon settings give the
-# same map), with their times and errors against the reference.
+# Regenerates a comparison of the default scene that the README once showed (docs/img/box-*.png;
+# docs/results.md's sweeps superseded its numbers, and it ran before the scene turned final
+# gathering on): a `path` reference, then the beam and the conventional estimate on the same
+# photon map (same seed and photon settings give the same map), with their times and errors
+# against the reference.
 # Usage: scripts/readme-figures.sh [SIZE] [PATH_SPP]   (defaults 256 and 1024)
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -24,7 +26,7 @@ done
 for est in beam conventional; do
   echo "$est vs path:"; "$bin" compare "$out/box-$est.exr" "$out/box-path.exr"
 done
-# The 250k-photon workload of the README's comparison with a C++ renderer, and the smoke just
+# The 250k-photon workload of that comparison, and the smoke just
 # below the light, where fireflies would show.
 "$bin" render scenes/smoky-box.toml --set integrator.volume_photons=250000 "${common[@]}" \
   -o "$out/box-beam-250k.exr" --stats "$out/box-beam-250k.json"

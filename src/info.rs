@@ -35,7 +35,7 @@ pub fn describe(scene: &Scene, plan: &Plan) -> String {
     );
     let _ = writeln!(
         s,
-        "embree     {}, {} kernels (README, Determinism)",
+        "embree     {}, {} kernels (docs/determinism.md)",
         crate::embree::embree_version(),
         crate::embree::environment_kernels()
     );

@@ -181,8 +181,9 @@ pub struct TriangleHit {
 /// from Embree): it only computes where. Every step is one correctly rounded IEEE-754
 /// operation (f32 differences are exact in f64, no fused multiply-add, no approximate
 /// reciprocal), so the result has the same bits on every CPU; Embree's own `t`, which its
-/// SSE, AVX2 and AVX-512 kernels round differently, never reaches the renderer (README,
-/// Determinism). `None` when the ray is parallel to the plane or the triangle is degenerate.
+/// SSE, AVX2 and AVX-512 kernels round differently, never reaches the renderer
+/// (docs/determinism.md). `None` when the ray is parallel to the plane or the triangle is
+/// degenerate.
 pub fn ray_triangle(ray: &Ray, p: [Vec3; 3]) -> Option<TriangleHit> {
     let [p0, p1, p2] = p.map(|v| v.as_dvec3());
     let (o, d) = (ray.origin.as_dvec3(), ray.dir.as_dvec3());

@@ -35,8 +35,8 @@ pub struct Plan {
 pub const BYTES_PER_PHOTON: u64 = 60;
 /// Bytes per traced photon alive while its map is built: the tracer's `Photon` (40), the
 /// positions copied out for the tree build (12) and the build's scratch (~16); freed once
-/// the map exists. Measured: peak RSS of 124 bytes per photon at 1e8 photons
-/// (docs/benchmarks.md), within `BYTES_PER_PHOTON` plus this.
+/// the map exists. Measured: peak RSS of 110 bytes per photon at 1e8 photons
+/// (docs/benchmarks.md, "Memory and 1e8 photons"), within `BYTES_PER_PHOTON` plus this.
 pub const BYTES_PER_TRACED_PHOTON: u64 = 68;
 /// Bytes per photon of the BBH at the peak of its build: one box per kD-tree node (24, freed
 /// once the wide nodes exist) and the wide nodes (~5 per photon measured: 240 bytes per wide

@@ -6,7 +6,7 @@
 //! are f64 (up to thousands of samples of widely varying magnitude). `p` is the pixel's index
 //! in the full image, so a crop window ([`Prepared::render_region`]) holds exactly the
 //! same values as those pixels of a full render: tiles rendered apart (in other processes,
-//! on other machines of the same build, see the README) assemble into the full image.
+//! on other machines of the same build, see docs/farm.md) assemble into the full image.
 
 use std::path::Path;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};

@@ -32,7 +32,7 @@ pub struct Stats {
     /// The instruction set of the Embree kernels that intersected the surfaces ("avx" unless
     /// `BEAMRAD_EMBREE_CONFIG` chose others): the SSE2, SSE4.2 and AVX kernels give the same
     /// image; AVX2's and AVX-512's differ where a ray passes within rounding of a silhouette
-    /// (README, Determinism).
+    /// (docs/determinism.md).
     pub embree_kernels: String,
     pub width: u32,
     pub height: u32,

@@ -1261,7 +1261,7 @@ fn output_into_a_closed_pipe_ends_quietly() {
     assert!(o.stderr.is_empty(), "{}", stderr(&o));
 }
 
-/// The reproducibility guarantee of README's Determinism: the same scene, seed and settings
+/// The reproducibility guarantee of docs/determinism.md: the same scene, seed and settings
 /// give the same image, bit for bit, whichever of Embree's kernels without fused multiply-adds
 /// run (SSE2 on CPUs without SSE4.2, SSE4.2, the pinned AVX), here through
 /// `BEAMRAD_EMBREE_CONFIG` as a user would, on the smoky box with everything that reaches

@@ -79,7 +79,7 @@
  *   Embree's kernels are pinned to AVX ("max_isa=avx" is added to the device's
  *   configuration unless the environment variable BEAMRAD_EMBREE_CONFIG names "isa" or
  *   "max_isa"; CPUs without AVX run the SSE kernels, which give the same hits), hit points, normals and elementary functions are computed by beamrad itself,
- *   and hits at edges are settled by beamrad's own rule (README, Determinism). With wider
+ *   and hits at edges are settled by beamrad's own rule (docs/determinism.md). With wider
  *   kernels (BEAMRAD_EMBREE_CONFIG="isa=avx2") images may differ where a ray grazes a
  *   silhouette within rounding: keep the default on a cluster of mixed CPUs. This is what
  *   lets a pipeline or a job array render tiles of one scene in separate processes
@@ -314,7 +314,7 @@ beamrad_error beamrad_scene_add_material(beamrad_scene* scene, const char* name,
                                          float ior);
 
 /* The three calls below are the scene file's "conductor", "roughdielectric" and "plastic"
- * (README, Glossy and layered surfaces), named and checked as beamrad_scene_add_material's.
+ * (docs/scenes.md, Glossy and layered surfaces), named and checked as beamrad_scene_add_material's.
  * Their roughness is the file's `roughness = [alpha_u, alpha_v]`: alpha (dimensionless, the
  * microfacets' RMS slope for Beckmann) along the surface's two tangents, each in [0, 4], equal
  * for an isotropic surface; alpha_u = alpha_v = 0 is a smooth surface (where one is allowed).
@@ -363,13 +363,13 @@ beamrad_error beamrad_scene_add_point_light(beamrad_scene* scene, const float po
 /* A light at infinity travelling along `direction` with `irradiance` (W/m^2 on a surface
  * facing it): a directional light for angle_deg = 0, a sun of that angular radius (degrees,
  * < 90; the real sun's is 0.2666) otherwise. It enters the scene through a disc about the
- * scene's bounds (README, Distant lights). A zero direction is refused (BEAMRAD_ERROR_SCENE,
+ * scene's bounds (docs/scenes.md, Distant lights). A zero direction is refused (BEAMRAD_ERROR_SCENE,
  * "light.N.direction"), a negative or NaN angle (BEAMRAD_ERROR_INVALID_ARGUMENT). */
 beamrad_error beamrad_scene_add_distant_light(beamrad_scene* scene, const float direction[3],
                                               const float irradiance[3], float angle_deg);
 
 /* A uniform environment: `radiance` (W/(m^2 sr), >= 0) arriving from every direction, seen
- * by rays that escape the scene and lighting it like the sky (README, Distant lights: it
+ * by rays that escape the scene and lighting it like the sky (docs/scenes.md, Distant lights: it
  * enters through discs about the scene). At most one environment per scene, constant or map
  * (a second: BEAMRAD_ERROR_INVALID_ARGUMENT). */
 beamrad_error beamrad_scene_add_constant_environment(beamrad_scene* scene,

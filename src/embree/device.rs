@@ -52,11 +52,11 @@ pub const CONFIG_VAR: &str = "BEAMRAD_EMBREE_CONFIG";
 
 /// The widest kernels every device runs unless its configuration names others (`isa=` or
 /// `max_isa=`): AVX, the widest without fused multiply-adds, so that an image has the same
-/// bits on every machine (README, Determinism). A CPU without AVX runs the SSE4.2 or SSE2
+/// bits on every machine (docs/determinism.md). A CPU without AVX runs the SSE4.2 or SSE2
 /// kernels, which gave the same hits as AVX on every ray measured (rays aimed at edges and
 /// vertices included); AVX2's and AVX-512's fused multiply-adds decide rays that pass
-/// within rounding of a silhouette or a vertex differently, and were not faster here (README,
-/// Determinism, has the measurements).
+/// within rounding of a silhouette or a vertex differently, and were not faster here
+/// (docs/determinism.md has the measurements).
 pub const PINNED_KERNELS: Kernels = Kernels::Avx;
 
 /// `config` as the device is created with: `max_isa=avx` ([`PINNED_KERNELS`]) added unless

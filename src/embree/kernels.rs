@@ -1,7 +1,7 @@
 //! Which of Embree's kernels a device runs: the instruction set its traversal and triangle
 //! tests use. beamrad caps them at AVX ([`super::device::PINNED_KERNELS`]); with wider ones
 //! (`BEAMRAD_EMBREE_CONFIG=isa=avx2`) images stay the same but where a ray passes within
-//! rounding distance of a silhouette or a vertex (README, Determinism). `--stats`, `bench`
+//! rounding distance of a silhouette or a vertex (docs/determinism.md). `--stats`, `bench`
 //! and `info` record the kernels.
 
 use std::fmt;

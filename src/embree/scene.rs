@@ -108,7 +108,7 @@ impl Drop for OwnedScene {
 /// decides which triangle a ray hits; where, with which barycentrics and normal is computed
 /// here from the triangle's vertices ([`ray_triangle`]), and near an edge the triangle is
 /// chosen again here, so a [`Hit`] does not depend on how Embree's kernels (SSE2 to
-/// AVX-512) or the CPU's approximate reciprocal round (README, Determinism).
+/// AVX-512) or the CPU's approximate reciprocal round (docs/determinism.md).
 pub struct SurfaceScene {
     /// Released before `meshes`, whose buffers it reads (fields drop in declaration order).
     scene: OwnedScene,

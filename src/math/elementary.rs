@@ -4,7 +4,7 @@
 //! glibc's picks an implementation when the program starts: FMA/AVX2 variants where the CPU
 //! has them, SSE2 code elsewhere, which round differently in rare cases (measured on glibc
 //! 2.36: 3631 of 5 million `exp` results, 3385 `pow`, 3372 `sin`, 132 `log` and 3 `cosf`
-//! differ between the two; see README, Determinism). One photon path that takes another turn
+//! differ between the two; see docs/determinism.md). One photon path that takes another turn
 //! changes its neighbours' adaptive radii, so such a difference is visible in the image.
 //! These functions are the pure-Rust `libm` crate's (a port of musl's), whose only run-time
 //! choice is between a hardware and a software fused multiply-add, both exact. They are

@@ -7,7 +7,7 @@
 //! passes (the mesh is closed and its triangles wound consistently, checked when the scene is
 //! read). Leaving by a triangle before entering one means the ray started inside. Crossings
 //! are found by a bounding-volume hierarchy over the triangles and computed by
-//! [`ray_triangle`] in f64, so they have the same bits on every CPU (README, Determinism).
+//! [`ray_triangle`] in f64, so they have the same bits on every CPU (docs/determinism.md).
 //! A sphere shape's surface (when it has a material) is its tessellation; its medium is the
 //! exact sphere: the two differ by the tessellation's chord error (5e-4 of the radius).
 

@@ -12,7 +12,7 @@
 //!
 //! A `directional` emitter (both versions) is beamrad's directional light: `irradiance`
 //! (default 1) in W/m^2 on a surface facing it, along `direction` or its `to_world`'s +z; it
-//! enters the scene through a disc about the scene's bounds (README, Distant lights). A
+//! enters the scene through a disc about the scene's bounds (docs/scenes.md, Distant lights). A
 //! `constant` emitter is beamrad's constant environment (`radiance`, default 1).
 
 use glam::DVec3;
