@@ -144,9 +144,11 @@ fn c_api_refuses_a_render_that_cannot_fit() {
     assert_eq!(unsafe { scene::beamrad_scene_release(s) }, ErrorCode::Ok);
 }
 
-/// The address-space limit of the issue-19 host (`ulimit -v 1500000`, KiB): about 1.4 GiB,
-/// of which libraries, Embree's device and the worker threads take about 0.9.
-const ULIMIT_V_KIB: u64 = 1_500_000;
+/// An address-space limit like the issue-19 host's (`ulimit -v 1500000` there; here 1200000
+/// KiB, about 1.14 GiB, of which libraries, Embree's device and the worker threads take about
+/// 0.55 since OpenImageIO is loaded only when an image goes through it): too little for the
+/// 20M-photon scene's 0.75 GiB tracer buffer.
+const ULIMIT_V_KIB: u64 = 1_200_000;
 
 /// `beamrad ARGS` run under `ulimit -v ULIMIT_V_KIB` (the limit applies to the child alone).
 fn run_under_ulimit_v<S: AsRef<std::ffi::OsStr>>(
