@@ -5,6 +5,10 @@ use thiserror::Error;
 
 use super::sys;
 
+/// Largest coordinate magnitude accepted for ray origins and directions, vertices and boxes.
+/// Embree's `FLT_LARGE` is 1.844e18; above it its asserting build aborts.
+pub const MAX_COORDINATE: f32 = 1e18;
+
 /// Embree's `RTCError` codes, without the raw type.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum ErrorCode {
@@ -106,7 +110,7 @@ pub enum EmbreeError {
     /// A vertex or box coordinate is NaN, infinite or beyond Embree's safe range.
     #[error(
         "{what}: coordinate {value} is not finite or exceeds {}",
-        super::ray::MAX_COORDINATE
+        MAX_COORDINATE
     )]
     BadCoordinate {
         /// Which vertex or box, e.g. "mesh 0 vertex 7" or "disc bounds 12".

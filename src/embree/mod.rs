@@ -16,10 +16,11 @@ mod sys;
 
 pub use device::{effective_config, environment_kernels, Device, CONFIG_VAR, PINNED_KERNELS};
 pub use discs::{DiscScene, VisitStats};
+pub use error::MAX_COORDINATE;
 pub use error::{EmbreeError, ErrorCode, RayError};
 pub use fpu::set_flush_denormals;
 pub use kernels::Kernels;
-pub use ray::{validate as validate_ray, MAX_COORDINATE};
+pub use ray::validate as validate_ray;
 pub use scene::{Hit, SurfaceScene, TriangleMesh};
 
 /// The Embree version the bindings were generated from, e.g. "3.13.5".

@@ -2,12 +2,8 @@
 
 use crate::math::Ray;
 
-use super::error::RayError;
+use super::error::{RayError, MAX_COORDINATE};
 use super::sys;
-
-/// Largest coordinate magnitude accepted for ray origins and directions, vertices and boxes.
-/// Embree's `FLT_LARGE` is 1.844e18; above it its asserting build aborts.
-pub const MAX_COORDINATE: f32 = 1e18;
 
 /// Whether a vertex or box coordinate is safe to hand to Embree: finite, magnitude at most
 /// [`MAX_COORDINATE`].
