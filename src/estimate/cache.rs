@@ -50,7 +50,7 @@ use crate::scene::Scene;
 use crate::world::World;
 
 use super::maps::PhotonMaps;
-use super::photon_path::{gather_radiance, SurfaceShading, VolumeEstimate};
+use super::photon_path::{gather_radiance, IrradianceLookup, SurfaceShading, VolumeEstimate};
 use super::Counters;
 
 /// Least reach of a record, `a R_i`, in pixel footprints at the record: with the last phase
@@ -99,6 +99,12 @@ pub struct IrradianceCache {
     a: f32,
     records: Vec<Record>,
     grid: Grid,
+}
+
+impl IrradianceLookup for IrradianceCache {
+    fn lookup(&self, p: Vec3, n: Vec3, events: u32) -> Option<Rgb> {
+        IrradianceCache::lookup(self, p, n, events)
+    }
 }
 
 /// The pre-pass stopped because the render was cancelled.

@@ -23,7 +23,7 @@
 //! With `N = 0` the first diffuse hit reads all the surface photons directly (the direct
 //! read): the same paths, each counted once, estimated by the photon density at `x1`.
 //!
-//! With an [`IrradianceCache`] (`integrator.irradiance_cache > 0`) the gather rays are not
+//! With an [`IrradianceCache`](super::cache::IrradianceCache) (`integrator.irradiance_cache > 0`) the gather rays are not
 //! traced per camera sample: `x1` takes `rho E(x1)` from the cache's records of the same
 //! camera depth, each the mean of `N` gather rays followed exactly as above, or, where no
 //! record reaches, the direct read (all the surface photons at `x1`).
@@ -34,7 +34,6 @@ use crate::sampler::Sampler;
 use crate::scene::IntegratorSettings;
 use crate::world::World;
 
-use super::cache::IrradianceCache;
 use super::gather::final_gather;
 use super::maps::PhotonMaps;
 use super::mis::power_heuristic;
@@ -50,8 +49,18 @@ pub struct SurfaceShading<'a> {
     /// map there directly (`integrator.final_gather`).
     pub final_gather: u32,
     /// Where the first diffuse hit takes its final gather from when `final_gather > 0`: the
-    /// cached gathers near it ([`IrradianceCache`]), or `None` for rays of its own.
-    pub cache: Option<&'a IrradianceCache>,
+    /// cached gathers near it ([`IrradianceCache`](super::cache::IrradianceCache)), or `None` for rays of its own.
+    pub cache: Option<&'a dyn IrradianceLookup>,
+}
+
+/// Irradiance cached at diffuse points: what [`follow`] reads where a camera path's first
+/// diffuse hit would gather. The irradiance cache implements it; a trait here because the
+/// cache gathers its records through this module, which then need not import it.
+pub trait IrradianceLookup: Sync + std::fmt::Debug {
+    /// `E(x)` at the diffuse point `p` with unit normal `n` (on the side it is seen from)
+    /// after `events` camera events, as the cache's records hold it (irradiance over pi, so
+    /// that `rho E(x)` is the reflected radiance); `None` where no record reaches.
+    fn lookup(&self, p: Vec3, n: Vec3, events: u32) -> Option<Rgb>;
 }
 
 impl SurfaceShading<'static> {
@@ -67,8 +76,11 @@ impl SurfaceShading<'static> {
 
 impl<'a> SurfaceShading<'a> {
     /// The same settings, gathering from `cache` where it has records.
-    pub fn with_cache(self, cache: Option<&'a IrradianceCache>) -> SurfaceShading<'a> {
-        SurfaceShading { cache, ..self }
+    pub fn with_cache<C: IrradianceLookup>(self, cache: Option<&'a C>) -> SurfaceShading<'a> {
+        SurfaceShading {
+            cache: cache.map(|c| c as &dyn IrradianceLookup),
+            ..self
+        }
     }
 }
 
@@ -125,7 +137,7 @@ pub fn photon_path_radiance(
 /// What a gather ray leaving after `events` camera events returns: the medium's in-scattered
 /// radiance along it by `volume`, with the transmittance, and the light leaving the surface
 /// it lands on, never emission (the module doc's split). Shared by the per-sample gather and
-/// the records of the [`IrradianceCache`].
+/// the records of the [`IrradianceCache`](super::cache::IrradianceCache).
 pub fn gather_radiance(
     world: &World,
     maps: &PhotonMaps,
