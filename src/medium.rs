@@ -17,6 +17,7 @@
 //! `0 * inf = NaN`), so transmittance is always in [0, 1].
 
 pub mod albedo;
+pub mod bricks;
 pub mod grid;
 pub mod region;
 pub mod vdb;

@@ -9,7 +9,7 @@ use std::ptr;
 
 use glam::{DMat4, IVec3};
 
-use super::grid::{DensityGrid, BRICK_VOXELS};
+use super::bricks::{DensityGrid, BRICK_VOXELS};
 
 /// Opaque `BeamradVdbGrid` from the shim.
 #[repr(C)]

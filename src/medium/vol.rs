@@ -14,7 +14,7 @@ use glam::DMat4;
 
 use crate::math::Vec3;
 
-use super::grid::{box_transform, DensityGrid};
+use super::bricks::{box_transform, DensityGrid};
 
 const HEADER: usize = 48;
 
