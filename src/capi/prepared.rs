@@ -108,24 +108,46 @@ pub unsafe extern "C" fn beamrad_prepared_new(
     guard(|| {
         // SAFETY: the header's contract for `scene`.
         let scene = unsafe { borrow(scene.cast_const(), "scene") }?.committed()?;
-        super::check_ptr(out.cast_const(), "out")?;
-        let progress = Progress::new(progress, user);
-        let report = |stage: &str, done: u64, total: u64| progress.report(stage, done, total);
-        let options = RenderOptions {
-            threads: (threads > 0).then_some(threads as usize),
-            progress: Some(&report),
-            cancel: Some(&progress.cancel),
-        };
-        let prepared = Prepared::new((*scene).clone(), &options)?;
-        if progress.cancelled() {
-            return Err(ApiError::new(
-                ErrorCode::Cancelled,
-                "cancelled by the progress callback",
-            ));
+        // SAFETY: the header's contract for `out`, `progress` and `user`, forwarded.
+        unsafe {
+            prepare_into(out, threads, progress, user, |o| {
+                Prepared::new((*scene).clone(), o)
+            })
         }
-        // SAFETY: `out` checked above.
-        unsafe { write_out(out, new_handle(PreparedHandle { prepared }), "out") }
     })
+}
+
+/// Runs `build` with the host's thread count and progress callback (turned into the cancel
+/// flag) and writes the new handle to `out`: the body of `beamrad_prepared_new` and
+/// `beamrad_prepared_new_from_maps`. `BEAMRAD_ERROR_CANCELLED` when the callback asked to
+/// stop, even if `build` finished.
+///
+/// # Safety
+/// `progress` NULL or a function taking `user`; `out` writable.
+unsafe fn prepare_into(
+    out: *mut *mut PreparedHandle,
+    threads: u32,
+    progress: ProgressFnC,
+    user: *mut c_void,
+    build: impl FnOnce(&RenderOptions) -> Result<Prepared, crate::render::RenderError>,
+) -> ApiResult<()> {
+    super::check_ptr(out.cast_const(), "out")?;
+    let progress = Progress::new(progress, user);
+    let report = |stage: &str, done: u64, total: u64| progress.report(stage, done, total);
+    let options = RenderOptions {
+        threads: (threads > 0).then_some(threads as usize),
+        progress: Some(&report),
+        cancel: Some(&progress.cancel),
+    };
+    let prepared = build(&options)?;
+    if progress.cancelled() {
+        return Err(ApiError::new(
+            ErrorCode::Cancelled,
+            "cancelled by the progress callback",
+        ));
+    }
+    // SAFETY: `out` checked above.
+    unsafe { write_out(out, new_handle(PreparedHandle { prepared }), "out") }
 }
 
 /// `beamrad_prepared_new_from_maps`: [`beamrad_prepared_new`] with the photon maps, radii,
@@ -152,17 +174,12 @@ pub unsafe extern "C" fn beamrad_prepared_new_from_maps(
         let scene = unsafe { borrow(scene.cast_const(), "scene") }?.committed()?;
         // SAFETY: the header's contract for `maps_path`.
         let maps = std::path::Path::new(unsafe { super::c_str(maps_path, "maps_path") }?);
-        super::check_ptr(out.cast_const(), "out")?;
-        let progress = Progress::new(progress, user);
-        let report = |stage: &str, done: u64, total: u64| progress.report(stage, done, total);
-        let options = RenderOptions {
-            threads: (threads > 0).then_some(threads as usize),
-            progress: Some(&report),
-            cancel: Some(&progress.cancel),
-        };
-        let prepared = Prepared::with_maps_file((*scene).clone(), maps, &options)?;
-        // SAFETY: `out` checked above.
-        unsafe { write_out(out, new_handle(PreparedHandle { prepared }), "out") }
+        // SAFETY: the header's contract for `out`, `progress` and `user`, forwarded.
+        unsafe {
+            prepare_into(out, threads, progress, user, |o| {
+                Prepared::with_maps_file((*scene).clone(), maps, o)
+            })
+        }
     })
 }
 
