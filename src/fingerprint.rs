@@ -63,9 +63,10 @@ pub fn settings_hash(scene: &Scene) -> u64 {
     xxhash_rust::xxh3::xxh3_64(settings_text(scene).as_bytes())
 }
 
-/// The keys whose values differ between two [`settings_text`]s, as `render.seed = 1 (other:
-/// 2)` lines, in the scene file's key names where they match (`render.*`, `integrator.*`).
-pub fn differences(ours: &str, other: &str) -> Vec<String> {
+/// The keys whose values differ between two [`settings_text`]s, as `render.seed = 1 (LABEL:
+/// 2)` lines with `other_label` naming the second, in the scene file's key names where they
+/// match (`render.*`, `integrator.*`).
+pub fn differences(ours: &str, other: &str, other_label: &str) -> Vec<String> {
     let fields = |text: &str| -> Vec<(String, String)> {
         text.lines()
             .flat_map(|line| {
@@ -86,8 +87,8 @@ pub fn differences(ours: &str, other: &str) -> Vec<String> {
         .iter()
         .filter_map(|(k, v)| match b.iter().find(|(k2, _)| k2 == k) {
             Some((_, w)) if w == v => None,
-            Some((_, w)) => Some(format!("{k} = {v} (other: {w})")),
-            None => Some(format!("{k} = {v} (other: not set)")),
+            Some((_, w)) => Some(format!("{k} = {v} ({other_label}: {w})")),
+            None => Some(format!("{k} = {v} ({other_label}: not set)")),
         })
         .collect();
     if out.is_empty() && ours != other {
@@ -197,7 +198,7 @@ mod tests {
         d.render.seed = 9;
         d.integrator.k = 3;
         assert_eq!(
-            differences(&settings_text(&d), &settings_text(&a)),
+            differences(&settings_text(&d), &settings_text(&a), "other"),
             [
                 format!("render.seed = 9 (other: {})", a.render.seed),
                 format!("integrator.k = 3 (other: {})", a.integrator.k)

@@ -483,10 +483,7 @@ fn open(path: &Path, scene: &Scene) -> Result<Opened, MapsFileError> {
     if header.settings_hash != settings_hash(scene) {
         return Err(MapsFileError::OtherSettings {
             path: path.to_path_buf(),
-            differences: differences(settings, &fingerprint::settings_text(scene))
-                .into_iter()
-                .map(|d| d.replace("(other:", "(this render:"))
-                .collect(),
+            differences: differences(settings, &fingerprint::settings_text(scene), "this render"),
         });
     }
     if entries.iter().any(|e| e.offset < table_end) {
