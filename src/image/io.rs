@@ -275,46 +275,31 @@ impl Image {
             path: path.to_path_buf(),
             reason,
         };
-        if format == ImageFormat::Pfm {
-            // Read here, without OpenImageIO (see `super::pfm`).
-            if !path.exists() {
-                return Err(ImageError::NotFound {
-                    path: path.to_path_buf(),
-                });
-            }
-            let (width, height, floats) = read_pfm(path).map_err(oiio_error)?;
-            let pixels = try_collect(
-                floats.chunks_exact(3).map(|c| Rgb::new(c[0], c[1], c[2])),
-                "the image read",
-            )
-            .map_err(|source| ImageError::OutOfMemory {
-                path: path.to_path_buf(),
-                source,
-            })?;
-            return Ok(Image {
-                width,
-                height,
-                pixels,
-            });
-        }
-        let mut input = open_input(path)?;
-        let (width, height) = (input.width, input.height);
-        let count = (width as usize)
-            .checked_mul(height as usize)
-            .and_then(|n| n.checked_mul(3))
-            .ok_or_else(|| ImageError::BadSize {
-                path: path.to_path_buf(),
-                width,
-                height,
-                pixels: 0,
-            })?;
         let out_of_memory = |source| ImageError::OutOfMemory {
             path: path.to_path_buf(),
             source,
         };
-        // The header's size decides these buffers: an absurd one is an error, not an abort.
-        let mut floats = try_filled(count, 0.0f32, "the pixels read").map_err(out_of_memory)?;
-        input.read_rgb(&mut floats).map_err(oiio_error)?;
+        let (width, height, floats) = if format == ImageFormat::Pfm {
+            // Read here, without OpenImageIO (see `super::pfm`).
+            check_exists(path)?;
+            read_pfm(path).map_err(oiio_error)?
+        } else {
+            let mut input = open_input(path)?;
+            let (width, height) = (input.width, input.height);
+            let count = (width as usize)
+                .checked_mul(height as usize)
+                .and_then(|n| n.checked_mul(3))
+                .ok_or_else(|| ImageError::BadSize {
+                    path: path.to_path_buf(),
+                    width,
+                    height,
+                    pixels: 0,
+                })?;
+            // The header's size decides these buffers: an absurd one is an error, not an abort.
+            let mut floats = try_filled(count, 0.0f32, "the pixels read").map_err(out_of_memory)?;
+            input.read_rgb(&mut floats).map_err(oiio_error)?;
+            (width, height, floats)
+        };
         let decode = |v: f32| {
             if format.is_display_encoded() {
                 srgb_decode(v)
@@ -337,9 +322,18 @@ impl Image {
     }
 }
 
-/// Opens `path` for reading, naming a missing file as such (OpenImageIO's message for it is
-/// vaguer).
+/// Opens `path` for reading through OpenImageIO, after [`check_exists`].
 fn open_input(path: &Path) -> Result<oiio::ImageInput, ImageError> {
+    check_exists(path)?;
+    oiio::ImageInput::open(&c_path(path)?).map_err(|reason| ImageError::Oiio {
+        path: path.to_path_buf(),
+        reason,
+    })
+}
+
+/// Names a missing file as such (OpenImageIO's message for it is vaguer, and the PFM reader's
+/// would be the system's).
+fn check_exists(path: &Path) -> Result<(), ImageError> {
     if let Err(source) = fs::metadata(path) {
         return Err(if source.kind() == io::ErrorKind::NotFound {
             ImageError::NotFound {
@@ -353,10 +347,7 @@ fn open_input(path: &Path) -> Result<oiio::ImageInput, ImageError> {
             }
         });
     }
-    oiio::ImageInput::open(&c_path(path)?).map_err(|reason| ImageError::Oiio {
-        path: path.to_path_buf(),
-        reason,
-    })
+    Ok(())
 }
 
 impl ImageHeader {
