@@ -54,6 +54,12 @@ pub struct PhotonDiscs {
     pub index: DiscIndex,
 }
 
+/// `r * r` in f32 per photon: the squared radii every disc test reads (the BBH squares its
+/// copies the same way, so both give the same bits).
+fn squared(radii: &[f32]) -> Result<Vec<f32>, AllocError> {
+    try_collect(radii.iter().map(|r| r * r), "the photon radii squared")
+}
+
 /// A segment's ray and bounds splat over four lanes, once per gather: the disc tests' inputs.
 #[derive(Clone, Copy, Debug)]
 struct SegmentLanes {
@@ -318,7 +324,7 @@ impl PhotonDiscs {
         backend: Backend,
         device: &Device,
     ) -> Result<PhotonDiscs, PhotonError> {
-        let radii2 = try_collect(radii.iter().map(|r| r * r), "the photon radii squared")?;
+        let radii2 = squared(&radii)?;
         let index = match backend {
             Backend::Bbh => DiscIndex::Bbh(Bbh::try_build(&map.tree, &radii)?),
             Backend::Embree => {
@@ -364,7 +370,7 @@ impl PhotonDiscs {
     ) -> Result<PhotonDiscs, PhotonError> {
         match (backend, bbh) {
             (Backend::Bbh, Some(b)) => Ok(PhotonDiscs {
-                radii2: try_collect(radii.iter().map(|r| r * r), "the photon radii squared")?,
+                radii2: squared(&radii)?,
                 radii,
                 index: DiscIndex::Bbh(b),
             }),
