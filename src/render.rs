@@ -252,6 +252,9 @@ impl Prepared {
             let loaded = pool.install(|| maps_file::read(path, &scene, &device))?;
             stats.record_seconds("maps_load", t.elapsed().as_secs_f64());
             crate::estimate::maps::record_maps(&mut stats, &plan, loaded.maps.as_ref());
+            if let Some(c) = &loaded.cache {
+                stats.set_cache(c.len(), &Counters::default());
+            }
             loaded_cache = loaded.cache;
             loaded.maps
         } else if matches!(
@@ -279,12 +282,8 @@ impl Prepared {
             check_march(&scene, &world, m, threads)?;
         }
         let cache = match &maps {
-            _ if maps_path.is_some() => {
-                if let Some(c) = &loaded_cache {
-                    stats.set_cache(c.len(), &Counters::default());
-                }
-                loaded_cache
-            }
+            // A maps file holds the cache its settings call for.
+            _ if maps_path.is_some() => loaded_cache,
             Some(m) if plan.runs("irradiance_cache") => {
                 let t = Instant::now();
                 let (cache, c) = pool

@@ -213,11 +213,7 @@ pub(crate) fn cmd_render(
     if !quiet {
         eprintln!(
             "wrote {} ({}x{}, {} estimator, {:.2} s)",
-            outputs
-                .iter()
-                .map(|o| o.display().to_string())
-                .collect::<Vec<_>>()
-                .join(", "),
+            joined(&outputs),
             out.image.width,
             out.image.height,
             out.stats.estimator,
@@ -244,11 +240,7 @@ pub(crate) fn cmd_assemble(
     if !quiet {
         eprintln!(
             "wrote {} ({}x{}, from {} tiles of render {})",
-            outputs
-                .iter()
-                .map(|o| o.display().to_string())
-                .collect::<Vec<_>>()
-                .join(", "),
+            joined(outputs),
             image.width,
             image.height,
             tile_paths.len(),
@@ -274,4 +266,13 @@ pub(crate) fn parse_crop(s: &str) -> Result<Crop, Failure> {
             "--crop {s}: expected four numbers X0,Y0,X1,Y1"
         ))),
     }
+}
+
+/// Output paths as `a.exr, a.png`, for the `wrote ...` line.
+fn joined(paths: &[PathBuf]) -> String {
+    paths
+        .iter()
+        .map(|p| p.display().to_string())
+        .collect::<Vec<_>>()
+        .join(", ")
 }
