@@ -55,6 +55,9 @@ pub fn settings_text(scene: &Scene) -> String {
     render.spp = 0;
     let mut integrator = scene.integrator.clone();
     integrator.path_spp = 0;
+    // How a progressive render shrinks radii between passes; one pass (a maps file) is the
+    // same without it.
+    integrator.alpha = 0.0;
     format!("{render:?}\n{integrator:?}")
 }
 

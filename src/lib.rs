@@ -29,6 +29,7 @@ pub mod phase;
 pub mod photon;
 pub mod pixel;
 pub mod plan;
+pub mod progressive;
 pub mod render;
 pub mod rng;
 pub mod sampler;

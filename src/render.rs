@@ -240,60 +240,33 @@ impl Prepared {
         // Again, now that the device, the worker threads and the surfaces map their share of
         // the address space: under `ulimit -v` that share decides what is left for photons.
         plan.check_memory().map_err(RenderError::TooLarge)?;
-        let progress = |name: &str, done: u64, total: u64| {
-            if let Some(p) = options.progress {
-                p(name, done, total);
-            }
-        };
-        let mut loaded_cache = None;
-        let maps = if let Some(path) = maps_path {
-            let t = Instant::now();
-            // On the render's threads: the file is read in parallel chunks.
-            let loaded = pool.install(|| maps_file::read(path, &scene, &device))?;
-            stats.record_seconds("maps_load", t.elapsed().as_secs_f64());
-            crate::estimate::maps::record_maps(&mut stats, &plan, loaded.maps.as_ref());
-            if let Some(c) = &loaded.cache {
-                stats.set_cache(c.len(), &Counters::default());
-            }
-            loaded_cache = loaded.cache;
-            loaded.maps
-        } else if matches!(
-            scene.integrator.estimator,
-            EstimatorKind::Path | EstimatorKind::Analytic
-        ) {
-            None
-        } else {
-            Some(
-                pool.install(|| {
-                    PhotonMaps::build(
-                        &scene,
-                        &world,
-                        &plan,
-                        &device,
-                        &mut stats,
-                        &progress,
-                        options.cancel,
-                    )
-                })
-                .map_err(|e| RenderError::from_photons(e, &plan))?,
-            )
-        };
-        if let Some(m) = &maps {
-            check_march(&scene, &world, m, threads)?;
-        }
-        let cache = match &maps {
-            // A maps file holds the cache its settings call for.
-            _ if maps_path.is_some() => loaded_cache,
-            Some(m) if plan.runs("irradiance_cache") => {
+        let (maps, cache) = match maps_path {
+            Some(path) => {
                 let t = Instant::now();
-                let (cache, c) = pool
-                    .install(|| build_cache(&scene, &world, m, options))
-                    .map_err(|_| RenderError::Cancelled)?;
-                stats.record_seconds("irradiance_cache", t.elapsed().as_secs_f64());
-                stats.set_cache(cache.len(), &c);
-                Some(cache)
+                // On the render's threads: the file is read in parallel chunks.
+                let loaded = pool.install(|| maps_file::read(path, &scene, &device))?;
+                stats.record_seconds("maps_load", t.elapsed().as_secs_f64());
+                crate::estimate::maps::record_maps(&mut stats, &plan, loaded.maps.as_ref());
+                if let Some(c) = &loaded.cache {
+                    stats.set_cache(c.len(), &Counters::default());
+                }
+                if let Some(m) = &loaded.maps {
+                    check_march(&scene, &world, m, threads)?;
+                }
+                // A maps file holds the cache its settings call for.
+                (loaded.maps, loaded.cache)
             }
-            _ => None,
+            None => {
+                let stages = Stages {
+                    scene: &scene,
+                    world: &world,
+                    plan: &plan,
+                    device: &device,
+                    pool: &pool,
+                    threads,
+                };
+                stages.run(&mut stats, options)?
+            }
         };
         Ok(Prepared {
             scene,
@@ -332,6 +305,34 @@ impl Prepared {
     /// Worker threads of its pool (`RenderOptions::threads`, or all cores).
     pub fn threads(&self) -> usize {
         self.threads
+    }
+
+    /// Makes this the render of another pass of a progressive render: `scene` is
+    /// [`crate::progressive::pass_scene`] of the same scene as this one's, so the world is
+    /// kept, and the photon maps and cache are traced again for it. The previous pass's are
+    /// dropped first, so memory stays that of one pass.
+    pub fn start_pass(&mut self, scene: Scene, options: &RenderOptions) -> Result<(), RenderError> {
+        debug_assert_eq!(
+            crate::fingerprint::scene_hash(&scene),
+            crate::fingerprint::scene_hash(&self.scene),
+            "a pass of another scene"
+        );
+        self.maps = None;
+        self.cache = None;
+        let mut stats = Stats::new(&scene, &self.plan, self.threads);
+        stats.embree_kernels = self.stats.embree_kernels.clone();
+        let stages = Stages {
+            scene: &scene,
+            world: &self.world,
+            plan: &self.plan,
+            device: &self._device,
+            pool: &self.pool,
+            threads: self.threads,
+        };
+        (self.maps, self.cache) = stages.run(&mut stats, options)?;
+        self.scene = scene;
+        self.stats = stats;
+        Ok(())
     }
 
     /// One radiance sample of the scene's estimator along `ray` (unit direction), drawing from
@@ -432,6 +433,68 @@ impl Prepared {
             .seconds
             .insert("total".into(), build + start.elapsed().as_secs_f64());
         Ok(RenderOutput { image, stats })
+    }
+}
+
+/// What the photon stages of a render read: they trace its maps and gather its irradiance
+/// cache (a first pass's, or every pass's of a progressive render).
+struct Stages<'a> {
+    scene: &'a Scene,
+    world: &'a World,
+    plan: &'a Plan,
+    device: &'a Device,
+    pool: &'a rayon::ThreadPool,
+    threads: usize,
+}
+
+impl Stages<'_> {
+    /// The planned photon stages (none for `path` and `analytic`) and the irradiance cache,
+    /// their times and counts recorded in `stats`.
+    fn run(
+        &self,
+        stats: &mut Stats,
+        options: &RenderOptions,
+    ) -> Result<(Option<PhotonMaps>, Option<IrradianceCache>), RenderError> {
+        let (scene, plan) = (self.scene, self.plan);
+        if matches!(
+            scene.integrator.estimator,
+            EstimatorKind::Path | EstimatorKind::Analytic
+        ) {
+            return Ok((None, None));
+        }
+        let progress = |name: &str, done: u64, total: u64| {
+            if let Some(p) = options.progress {
+                p(name, done, total);
+            }
+        };
+        let maps = self
+            .pool
+            .install(|| {
+                PhotonMaps::build(
+                    scene,
+                    self.world,
+                    plan,
+                    self.device,
+                    stats,
+                    &progress,
+                    options.cancel,
+                )
+            })
+            .map_err(|e| RenderError::from_photons(e, plan))?;
+        check_march(scene, self.world, &maps, self.threads)?;
+        let cache = if plan.runs("irradiance_cache") {
+            let t = Instant::now();
+            let (cache, c) = self
+                .pool
+                .install(|| build_cache(scene, self.world, &maps, options))
+                .map_err(|_| RenderError::Cancelled)?;
+            stats.record_seconds("irradiance_cache", t.elapsed().as_secs_f64());
+            stats.set_cache(cache.len(), &c);
+            Some(cache)
+        } else {
+            None
+        };
+        Ok((Some(maps), cache))
     }
 }
 

@@ -66,6 +66,39 @@ pub struct Stats {
     /// The pre-pass's counters, added to the render's.
     #[serde(skip)]
     cache_counters: Counters,
+    /// A progressive render's passes (`render --passes/--time/--target-error`); the counts
+    /// and stage seconds above are then the passes' sums.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub progressive: Option<ProgressiveStats>,
+}
+
+/// A progressive render ([`crate::progressive`]): how it shrank radii, how many passes it
+/// ran and why it stopped, and each pass run in this session.
+#[derive(Clone, Debug, Serialize)]
+pub struct ProgressiveStats {
+    pub alpha: f32,
+    /// Passes in the image, a resumed checkpoint's included.
+    pub passes: u32,
+    /// `passes`, `time`, `target_error` or `cancelled`.
+    pub stop: String,
+    /// The estimated relMSE of the image's noise (none after one pass).
+    pub error_estimate: Option<f64>,
+    /// Wall seconds of the checkpoint's passes this render resumed from (0 if none).
+    pub seconds_before_resume: f64,
+    pub per_pass: Vec<PassStats>,
+}
+
+/// One pass of a progressive render.
+#[derive(Clone, Debug, Serialize)]
+pub struct PassStats {
+    /// 0-based.
+    pub pass: u32,
+    pub seconds: f64,
+    /// Every photon radius's factor in this pass.
+    pub radius_scale: f32,
+    pub volume_paths_emitted: u64,
+    /// The estimate once this pass was added.
+    pub error_estimate: Option<f64>,
 }
 
 impl Stats {
@@ -122,7 +155,47 @@ impl Stats {
             cache_rays: 0,
             cache_misses: 0,
             cache_counters: Counters::default(),
+            progressive: None,
         }
+    }
+
+    /// Adds another pass's work to these statistics: stage seconds (not `total`), rays,
+    /// discs, camera samples, gather rays and cache counts, photons per map.
+    pub fn add_pass(&mut self, other: &Stats) {
+        for (k, v) in &other.seconds {
+            if k != "total" {
+                self.record_seconds(k, *v);
+            }
+        }
+        for (k, m) in &other.maps {
+            let e = self.maps.entry(k.clone()).or_default();
+            e.photons_stored += m.photons_stored;
+            e.paths_emitted += m.paths_emitted;
+            e.bytes = e.bytes.max(m.bytes);
+        }
+        let segments = |s: &Stats| {
+            if s.discs_per_segment_mean > 0.0 {
+                s.photon_discs_gathered as f64 / s.discs_per_segment_mean
+            } else {
+                0.0
+            }
+        };
+        let (a, b) = (segments(self), segments(other));
+        let nodes =
+            self.nodes_visited_per_segment_mean * a + other.nodes_visited_per_segment_mean * b;
+        self.rays_traced += other.rays_traced;
+        self.photon_discs_gathered += other.photon_discs_gathered;
+        self.camera_samples += other.camera_samples;
+        if a + b > 0.0 {
+            self.discs_per_segment_mean = self.photon_discs_gathered as f64 / (a + b);
+            self.nodes_visited_per_segment_mean = nodes / (a + b);
+        }
+        self.discs_per_segment_max = self.discs_per_segment_max.max(other.discs_per_segment_max);
+        self.non_finite_samples += other.non_finite_samples;
+        self.gather_rays += other.gather_rays;
+        self.cache_records += other.cache_records;
+        self.cache_rays += other.cache_rays;
+        self.cache_misses += other.cache_misses;
     }
 
     /// Adds `seconds` to stage `name` (and its entry in `stages`, if planned).

@@ -386,6 +386,8 @@ pub unsafe extern "C" fn beamrad_scene_set_integrator(
             radius_rule: IntegratorSettings::default().radius_rule,
             sampler: IntegratorSettings::default().sampler,
             photon_sampler: IntegratorSettings::default().photon_sampler,
+            alpha: IntegratorSettings::default().alpha,
+            pass_scale: 1.0,
             // Their own calls (beamrad_scene_set_final_gather and
             // beamrad_scene_set_irradiance_cache), kept across this one.
             final_gather: IntegratorSettings::default().final_gather,

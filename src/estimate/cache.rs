@@ -126,19 +126,22 @@ impl IrradianceCache {
         let i = &scene.integrator;
         let (w, h) = (scene.render.width, scene.render.height);
         let camera = Camera::new(&scene.camera, w, h);
+        // A progressive pass tightens the interpolation with its radii, so that the cache's
+        // error vanishes with the photon estimate's bias.
+        let a = i.irradiance_cache * i.pass_scale;
         let job = Job {
             world,
             maps,
             volume,
             shading: SurfaceShading::of(i),
             rays: i.final_gather.max(1),
-            a: i.irradiance_cache,
+            a,
             max_depth: scene.render.max_depth,
             seed: scene.render.seed,
             glow: !maps.volume.is_empty(),
         };
         let mut cache = IrradianceCache {
-            a: i.irradiance_cache,
+            a,
             ..Default::default()
         };
         let mut total = Counters::default();

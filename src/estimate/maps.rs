@@ -241,6 +241,8 @@ pub struct DiscSettings {
     pub k: usize,
     pub extent: f32,
     pub backend: Backend,
+    /// Every radius's factor (`integrator.pass_scale`: a progressive pass's, else 1).
+    pub scale: f32,
 }
 
 /// Everything the photon-map estimators read.
@@ -274,6 +276,7 @@ impl PhotonDiscs {
             k,
             extent,
             backend,
+            scale: 1.0,
         };
         let discs = Self::build_cancellable(map, &settings, device, stats, &|_, _| {}, None)?;
         Ok(discs.expect("no cancel flag, so never cancelled"))
@@ -295,13 +298,20 @@ impl PhotonDiscs {
             k,
             extent,
             backend,
+            scale,
         } = *settings;
         let t = Instant::now();
         let radii = if radius > 0.0 {
-            try_filled(map.len(), radius, "the photon radii")?
+            try_filled(map.len(), radius * scale, "the photon radii")?
         } else {
             let (min, fallback) = (MIN_RADIUS_RELATIVE * extent, 0.1 * extent);
             match adaptive_radii_cancellable(&map.tree, rule, k, min, fallback, progress, cancel)? {
+                // Scaled after the rule (its floor too): a pass's discs are the first pass's
+                // discs shrunk about their photons, whatever the rule.
+                Some(mut r) if scale != 1.0 => {
+                    r.iter_mut().for_each(|x| *x *= scale);
+                    r
+                }
                 Some(r) => r,
                 None => return Ok(None),
             }
@@ -518,6 +528,7 @@ impl PhotonMaps {
                 k: scene.integrator.k,
                 extent,
                 backend: scene.integrator.backend,
+                scale: scene.integrator.pass_scale,
             };
             let d = PhotonDiscs::build_cancellable(
                 &volume,

@@ -187,6 +187,15 @@ pub struct IntegratorSettings {
     pub sampler: SampleSequence,
     /// Photon paths.
     pub photon_sampler: SampleSequence,
+    /// The radius reduction of a progressive render's passes, in (0, 1): pass `i + 1`'s
+    /// kernel area is pass `i`'s times `(i + alpha) / (i + 1)` (Knaus and Zwicker 2011,
+    /// eq. 15); see [`crate::progressive`]. Not a map setting (a single render ignores it).
+    pub alpha: f32,
+    /// Not a scene key: the radius factor of one progressive pass (1 for a single render),
+    /// set by [`crate::progressive::pass_scene`]. Scales every volume photon's radius, the
+    /// surface estimate's area (through its neighbour count) and the irradiance cache's
+    /// error bound, so that bias and variance both vanish as passes accumulate.
+    pub pass_scale: f32,
 }
 
 impl Default for IntegratorSettings {
@@ -206,6 +215,8 @@ impl Default for IntegratorSettings {
             radius_rule: RadiusRule::Knn,
             sampler: SampleSequence::QuasiRandom,
             photon_sampler: SampleSequence::QuasiRandom,
+            alpha: crate::progressive::DEFAULT_ALPHA,
+            pass_scale: 1.0,
         }
     }
 }

@@ -352,6 +352,7 @@ fn parse_integrator(t: &Tbl<'_>) -> Result<IntegratorSettings> {
         "photon_sampler",
         "final_gather",
         "irradiance_cache",
+        "alpha",
     ])?;
     let d = IntegratorSettings::default();
     let settings = IntegratorSettings {
@@ -434,6 +435,10 @@ fn parse_integrator(t: &Tbl<'_>) -> Result<IntegratorSettings> {
                 ],
             )
         })?,
+        alpha: t.opt("alpha", d.alpha, |f| {
+            f.f32_where(|a| a > 0.0 && a < 1.0, "must be in (0, 1)")
+        })?,
+        pass_scale: d.pass_scale,
     };
     // `irradiance_cache` with `final_gather = 0` is no error: it caches gathers, and there
     // are none (the plan says so), so `--set integrator.final_gather=0` alone turns a scene's

@@ -42,7 +42,7 @@ struct Cli {
 enum Command {
     /// Render a scene to an image.
     #[command(
-        after_help = "Examples:\n  beamrad render scenes/smoky-box.toml -o box.exr\n  beamrad render scenes/smoky-box.toml --estimator path --spp 16 -o ref.exr --stats s.json\n  beamrad render scene.toml --set integrator.volume_photons=200000 --set medium.0.g=0.8 -o out.png\n  beamrad render scenes/smoky-box.toml --crop 256,0,512,256 -o tile-1-0.exr\n  beamrad render scenes/smoky-box.toml --tile 2/8 -o band-2.exr   (rows 2H/8 to 3H/8)\n  beamrad render scenes/smoky-box-mitsuba.xml -D spp=16 -o box.exr"
+        after_help = "Examples:\n  beamrad render scenes/smoky-box.toml -o box.exr\n  beamrad render scenes/smoky-box.toml --estimator path --spp 16 -o ref.exr --stats s.json\n  beamrad render scene.toml --set integrator.volume_photons=200000 --set medium.0.g=0.8 -o out.png\n  beamrad render scenes/smoky-box.toml --crop 256,0,512,256 -o tile-1-0.exr\n  beamrad render scenes/smoky-box.toml --tile 2/8 -o band-2.exr   (rows 2H/8 to 3H/8)\n  beamrad render scenes/smoky-box-mitsuba.xml -D spp=16 -o box.exr\n  beamrad render scenes/lighthouse.toml --time 5m -o lighthouse.exr   (progressive passes)\n  beamrad render scenes/smoky-box.toml --target-error 1e-4 --checkpoint box.ckpt -o box.exr\n  beamrad render scenes/smoky-box.toml --target-error 1e-4 --checkpoint box.ckpt --resume -o box.exr\n\nProgressive passes (--passes, --time, --target-error; beam and path estimators): each pass traces fresh photons with radii shrunk by integrator.alpha and renders the scene's spp; the image is their mean and converges to the exact answer. Ctrl-C stops at the current pass and writes the image of the passes completed (exit 130); with --checkpoint the render can be resumed."
     )]
     Render {
         /// The scene file: beamrad TOML or Mitsuba XML (by extension, or --format).
@@ -89,6 +89,8 @@ enum Command {
         /// [floor(I*H/N), floor((I+1)*H/N)) across the full width, as a --crop.
         #[arg(long, value_name = "I/N", conflicts_with = "crop")]
         tile: Option<String>,
+        #[command(flatten)]
+        progressive: render::ProgressiveArgs,
     },
     /// Trace a scene's photon maps once and write them, with everything else a render reuses
     /// across pixels, to a maps file for `render --maps` (tiles on a render farm).
@@ -379,6 +381,7 @@ fn main() -> ExitCode {
             crop,
             maps,
             tile,
+            progressive,
         } => source.defines().and_then(|mut o| {
             o.extend(render_overrides(&set, estimator, spp, seed)?);
             let region = match (crop, tile) {
@@ -400,6 +403,7 @@ fn main() -> ExitCode {
                 quiet,
                 region,
                 maps.as_deref(),
+                &progressive,
             )
         }),
         Command::Prepare {

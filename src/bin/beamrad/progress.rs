@@ -51,6 +51,14 @@ impl Progress {
         }
     }
 
+    /// A line above the bar (a finished pass); nothing without a bar (not a terminal, or
+    /// `--quiet`).
+    pub(crate) fn println(&self, line: &str) {
+        if let Some(b) = &self.bar {
+            b.println(line);
+        }
+    }
+
     pub(crate) fn finish(&self) {
         if let Some(b) = &self.bar {
             b.finish_and_clear();

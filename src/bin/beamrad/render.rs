@@ -8,12 +8,72 @@ use beamrad::atomic_file::write_atomically;
 use beamrad::compare::Crop;
 use beamrad::farm::tiles::{self, Band, TileError, TileInfo};
 use beamrad::image::{Image, ImageError, ImageFormat};
+use beamrad::progressive::{self, Budget, PassReport, State, Stop};
 use beamrad::render::{render_region, Prepared, RenderError, RenderOptions};
-use beamrad::scene::{Format, Override};
+use beamrad::scene::{Format, Override, Scene};
 
 use crate::{internal, load_scene, usage, Failure};
 
 use crate::progress::{cancel_on_signal, interrupted, Progress};
+
+/// `render`'s progressive budgets and checkpoint (any budget makes the render progressive).
+#[derive(clap::Args, Default)]
+pub(crate) struct ProgressiveArgs {
+    /// Progressive: render N passes (each with fresh photons and shrunk radii) and average.
+    #[arg(long, value_name = "N", value_parser = clap::value_parser!(u32).range(1..))]
+    passes: Option<u32>,
+    /// Progressive: start no pass that would end after this much wall time (at least one
+    /// pass runs): 90, 90s, 5m, 1.5h.
+    #[arg(long, value_name = "DURATION", value_parser = parse_duration)]
+    time: Option<f64>,
+    /// Progressive: stop once the estimated relMSE of the image's noise (the spread of the
+    /// passes about their mean, as `compare` measures relMSE) is at most E.
+    #[arg(long, value_name = "E", value_parser = parse_target_error)]
+    target_error: Option<f64>,
+    /// Progressive: save the passes' state to FILE (after a pass at most every 30 s, and when
+    /// the render stops or is interrupted), so that --resume can continue it.
+    #[arg(long, value_name = "FILE")]
+    checkpoint: Option<PathBuf>,
+    /// Continue the progressive render saved in --checkpoint (same scene, settings and
+    /// pixels); the budgets count its passes and time.
+    #[arg(long, requires = "checkpoint")]
+    resume: bool,
+}
+
+impl ProgressiveArgs {
+    fn budget(&self) -> Option<Budget> {
+        let b = Budget {
+            passes: self.passes,
+            seconds: self.time,
+            target_error: self.target_error,
+        };
+        (b != Budget::default()).then_some(b)
+    }
+}
+
+/// `--time`: seconds, or a number with `s`, `m` or `h`.
+fn parse_duration(s: &str) -> Result<f64, String> {
+    let t = s.trim();
+    let (number, unit) = match t.char_indices().last() {
+        Some((i, 's')) => (&t[..i], 1.0),
+        Some((i, 'm')) => (&t[..i], 60.0),
+        Some((i, 'h')) => (&t[..i], 3600.0),
+        _ => (t, 1.0),
+    };
+    match number.trim().parse::<f64>() {
+        Ok(x) if x.is_finite() && x > 0.0 => Ok(x * unit),
+        _ => Err(format!(
+            "`{s}`: expected a positive duration such as 90, 90s, 5m or 1.5h"
+        )),
+    }
+}
+
+fn parse_target_error(s: &str) -> Result<f64, String> {
+    match s.trim().parse::<f64>() {
+        Ok(x) if x.is_finite() && x > 0.0 => Ok(x),
+        _ => Err(format!("`{s}`: expected a positive relMSE such as 1e-4")),
+    }
+}
 /// Which pixels `render` renders: all, `--crop`, or `--tile` (with its text for messages).
 pub(crate) enum Region {
     Full,
@@ -142,7 +202,20 @@ pub(crate) fn cmd_render(
     quiet: bool,
     region: Region,
     maps: Option<&Path>,
+    progressive: &ProgressiveArgs,
 ) -> Result<(), Failure> {
+    let budget = progressive.budget();
+    if budget.is_none() && progressive.checkpoint.is_some() {
+        return Err(usage(
+            "--checkpoint saves a progressive render: give --passes, --time or --target-error",
+        ));
+    }
+    if budget.is_some() && maps.is_some() {
+        return Err(usage(
+            "--maps: a progressive render traces every pass's photons afresh; drop --maps or \
+             the budget (--passes, --time, --target-error)",
+        ));
+    }
     let loaded = load_scene(scene_path, format, overrides)?;
     let (width, height) = (loaded.scene.render.width, loaded.scene.render.height);
     let crop = match region {
@@ -183,6 +256,20 @@ pub(crate) fn cmd_render(
     if let Some(m) = maps.filter(|m| !m.is_file()) {
         return Err(usage(format!("--maps {}: no such file", m.display())));
     }
+    if let Some(budget) = budget {
+        let job = ProgressiveJob {
+            scene_path,
+            scene,
+            crop,
+            budget,
+            args: progressive,
+            outputs: &outputs,
+            stats_path: stats_path.as_deref(),
+            threads,
+            quiet,
+        };
+        return job.run();
+    }
     let progress = Progress::new(quiet);
     let report = |name: &str, done: u64, total: u64| progress.report(name, done, total);
     let (cancel, writing) = cancel_on_signal();
@@ -221,6 +308,155 @@ pub(crate) fn cmd_render(
         );
     }
     Ok(())
+}
+
+/// A progressive `render`: its checks done, the passes to run and where they go.
+struct ProgressiveJob<'a> {
+    scene_path: &'a Path,
+    scene: Scene,
+    crop: Crop,
+    budget: Budget,
+    args: &'a ProgressiveArgs,
+    outputs: &'a [PathBuf],
+    stats_path: Option<&'a Path>,
+    threads: Option<usize>,
+    quiet: bool,
+}
+
+/// The shortest time between two checkpoint saves during a render (each writes 48 bytes per
+/// pixel); the last state is always saved when the render stops.
+const CHECKPOINT_INTERVAL_S: f64 = 30.0;
+
+impl ProgressiveJob<'_> {
+    fn run(self) -> Result<(), Failure> {
+        let (scene, crop) = (&self.scene, self.crop);
+        if let Some(why) = progressive::unsupported(scene) {
+            return Err(usage(format!(
+                "{}: --passes/--time/--target-error with the {} estimator: {why}",
+                self.scene_path.display(),
+                scene.integrator.estimator.name()
+            )));
+        }
+        let resume = match &self.args.checkpoint {
+            Some(c) => {
+                check_folder(c)?;
+                if c.is_dir() {
+                    return Err(usage(format!("--checkpoint {}: is a folder", c.display())));
+                }
+                match (self.args.resume, c.exists()) {
+                    (true, true) => {
+                        Some(State::read(c, scene, crop).map_err(|e| usage(e.to_string()))?)
+                    }
+                    (true, false) => {
+                        return Err(usage(format!(
+                            "--resume: {}: no such checkpoint",
+                            c.display()
+                        )))
+                    }
+                    (false, true) => {
+                        return Err(usage(format!(
+                            "--checkpoint {}: exists; add --resume to continue its render, \
+                             or remove it to start afresh",
+                            c.display()
+                        )))
+                    }
+                    (false, false) => None,
+                }
+            }
+            None => None,
+        };
+        let progress = Progress::new(self.quiet);
+        let pass_now = std::sync::atomic::AtomicU32::new(resume.as_ref().map_or(0, State::passes));
+        let report = |name: &str, done: u64, total: u64| {
+            let pass = pass_now.load(Ordering::Relaxed);
+            progress.report(&format!("pass {pass} {name}"), done, total)
+        };
+        let (cancel, writing) = cancel_on_signal();
+        let options = RenderOptions {
+            threads: self.threads,
+            progress: Some(&report),
+            cancel: Some(&cancel),
+        };
+        let mut saved_at = std::time::Instant::now();
+        let mut save_failed = None;
+        let mut on_pass = |r: &PassReport| {
+            // From now on an interrupt writes the passes done instead of ending the process.
+            writing.store(true, Ordering::SeqCst);
+            pass_now.store(r.state.passes(), Ordering::Relaxed);
+            progress.println(&format!(
+                "pass {}: {:.2} s, {:.1} s in all, radius x{:.3}{}",
+                r.pass.pass,
+                r.pass.seconds,
+                r.state.seconds,
+                r.pass.radius_scale,
+                r.pass
+                    .error_estimate
+                    .map_or(String::new(), |e| format!(", error estimate {e:.2e}"))
+            ));
+            if let Some(c) = &self.args.checkpoint {
+                if saved_at.elapsed().as_secs_f64() >= CHECKPOINT_INTERVAL_S {
+                    if let Err(e) = r.state.write(c, scene) {
+                        save_failed.get_or_insert(format!("{}: {e}", c.display()));
+                    }
+                    saved_at = std::time::Instant::now();
+                }
+            }
+        };
+        let out = progressive::render(scene, crop, &self.budget, resume, &options, &mut on_pass)
+            .map_err(|e| render_failure(self.scene_path, e))?;
+        writing.store(true, Ordering::SeqCst);
+        progress.finish();
+        if let Some(e) = save_failed {
+            return Err(internal(e));
+        }
+        let info = TileInfo::of_render(scene, crop);
+        for o in self.outputs {
+            write_image(&out.image, o, &info)?;
+        }
+        if let Some(c) = &self.args.checkpoint {
+            out.state
+                .write(c, scene)
+                .map_err(|e| internal(format!("{}: {e}", c.display())))?;
+        }
+        if let Some(p) = self.stats_path {
+            write_atomically(p, out.stats.to_json().as_bytes())
+                .map_err(|e| internal(format!("{}: {e}", p.display())))?;
+        }
+        let passes = out.state.passes();
+        let estimate = out
+            .state
+            .accumulator
+            .error_estimate()
+            .map_or(String::new(), |e| format!(", error estimate {e:.2e}"));
+        if out.stop == Stop::Cancelled {
+            return Err(Failure {
+                code: 130,
+                message: format!(
+                    "interrupted: wrote {} with the {passes} pass(es) completed{estimate}{}",
+                    joined(self.outputs),
+                    self.args
+                        .checkpoint
+                        .as_ref()
+                        .map_or(String::new(), |c| format!(
+                            "; continue with --checkpoint {} --resume",
+                            c.display()
+                        ))
+                ),
+            });
+        }
+        if !self.quiet {
+            eprintln!(
+                "wrote {} ({}x{}, {} estimator, {passes} passes (stopped by {}){estimate}, {:.2} s)",
+                joined(self.outputs),
+                out.image.width,
+                out.image.height,
+                out.stats.estimator,
+                out.stop.name(),
+                out.state.seconds
+            );
+        }
+        Ok(())
+    }
 }
 
 pub(crate) fn cmd_assemble(
