@@ -1563,3 +1563,315 @@ fn farm_slurm_dry_run_prints_the_job_chain_and_a_fake_sbatch_takes_the_jobs() {
         .unwrap();
     one_error(&o, "Invalid partition name specified");
 }
+
+/// Progressive passes: `--passes`, `--time` and `--target-error` stop where they say (in the
+/// stats), a one-pass render is the plain render, the image after N passes does not depend on
+/// the thread count or a crop, a checkpointed render resumed to N passes is the render of N
+/// passes bit for bit, and every misuse exits 2 with one line and no output.
+#[test]
+fn progressive_budgets_stop_where_they_say_and_a_resumed_render_is_the_uninterrupted_one() {
+    use beamrad::image::Image;
+    let dir = tempfile::tempdir().unwrap();
+    let scene = scenes().join("smoky-box.toml");
+    let scene = scene.to_str().unwrap();
+    let run = |extra: &[&str]| -> Output {
+        let mut a = vec![
+            "render",
+            scene,
+            "--set",
+            "render.width=24",
+            "--set",
+            "render.height=20",
+            "--spp",
+            "2",
+            "--set",
+            "integrator.volume_photons=8000",
+            "--set",
+            "integrator.surface_photons=3000",
+            "--set",
+            "integrator.final_gather=8",
+            "--quiet",
+        ];
+        a.extend_from_slice(extra);
+        beamrad(&a, dir.path())
+    };
+    let ok = |extra: &[&str]| {
+        let o = run(extra);
+        assert!(o.status.success(), "{extra:?}: {}", stderr(&o));
+    };
+    let read = |name: &str| Image::read(&dir.path().join(name)).unwrap();
+    let bits = |i: &Image| -> Vec<[u32; 3]> {
+        i.pixels
+            .iter()
+            .map(|p| p.to_array().map(f32::to_bits))
+            .collect()
+    };
+    let stats = |name: &str| -> serde_json::Value {
+        serde_json::from_str(&std::fs::read_to_string(dir.path().join(name)).unwrap()).unwrap()
+    };
+
+    ok(&["-o", "plain.pfm"]);
+    ok(&["--passes", "1", "-o", "one.pfm"]);
+    assert_eq!(bits(&read("one.pfm")), bits(&read("plain.pfm")));
+
+    ok(&[
+        "--passes",
+        "3",
+        "--threads",
+        "2",
+        "-o",
+        "three.pfm",
+        "--stats",
+        "three.json",
+    ]);
+    let s = stats("three.json");
+    let p = &s["progressive"];
+    assert_eq!(p["passes"], 3);
+    assert_eq!(p["stop"], "passes");
+    let per_pass = p["per_pass"].as_array().unwrap();
+    assert_eq!(per_pass.len(), 3);
+    let scales: Vec<f64> = per_pass
+        .iter()
+        .map(|x| x["radius_scale"].as_f64().unwrap())
+        .collect();
+    // r^2 by (1 + 2/3) / 2, then by (2 + 2/3) / 3.
+    let expect = [
+        1.0,
+        (5.0f64 / 6.0).sqrt(),
+        (5.0f64 / 6.0 * 8.0 / 9.0).sqrt(),
+    ];
+    for (s, e) in scales.iter().zip(expect) {
+        assert!((s - e).abs() < 1e-6, "{scales:?}");
+    }
+    assert!(p["error_estimate"].as_f64().unwrap() > 0.0);
+    // Every pass traced its own photons: three maps' worth of paths.
+    assert!(s["maps"]["volume"]["paths_emitted"].as_u64().unwrap() >= 3 * 8000 / 8);
+
+    let three = read("three.pfm");
+    assert_ne!(bits(&three), bits(&read("one.pfm")));
+    ok(&["--passes", "3", "--threads", "1", "-o", "three-1t.pfm"]);
+    assert_eq!(bits(&read("three-1t.pfm")), bits(&three));
+    ok(&[
+        "--passes",
+        "3",
+        "--crop",
+        "5,4,17,15",
+        "-o",
+        "three-crop.pfm",
+    ]);
+    let crop = read("three-crop.pfm");
+    for j in 0..11 {
+        for i in 0..12 {
+            let full = three.pixels[(j + 4) * 24 + i + 5];
+            let c = crop.pixels[j * 12 + i];
+            assert_eq!(
+                c.to_array().map(f32::to_bits),
+                full.to_array().map(f32::to_bits)
+            );
+        }
+    }
+
+    // A time budget shorter than a pass: one pass. An error target any image meets: the first
+    // pass with an estimate (two passes).
+    ok(&["--time", "1ms", "-o", "t.pfm", "--stats", "t.json"]);
+    assert_eq!(stats("t.json")["progressive"]["passes"], 1);
+    assert_eq!(stats("t.json")["progressive"]["stop"], "time");
+    ok(&["--target-error", "1e9", "-o", "e.pfm", "--stats", "e.json"]);
+    assert_eq!(stats("e.json")["progressive"]["passes"], 2);
+    assert_eq!(stats("e.json")["progressive"]["stop"], "target_error");
+
+    // Two passes saved, resumed to three: the three-pass render bit for bit.
+    ok(&["--passes", "2", "--checkpoint", "run.ckpt", "-o", "two.pfm"]);
+    ok(&[
+        "--passes",
+        "3",
+        "--checkpoint",
+        "run.ckpt",
+        "--resume",
+        "-o",
+        "resumed.pfm",
+        "--stats",
+        "r.json",
+    ]);
+    assert_eq!(bits(&read("resumed.pfm")), bits(&three));
+    let r = stats("r.json");
+    assert_eq!(r["progressive"]["per_pass"].as_array().unwrap().len(), 1);
+    assert!(r["progressive"]["seconds_before_resume"].as_f64().unwrap() > 0.0);
+    // Resumed past its budget: the checkpoint's image, no pass rendered.
+    ok(&[
+        "--passes",
+        "3",
+        "--checkpoint",
+        "run.ckpt",
+        "--resume",
+        "-o",
+        "again.pfm",
+    ]);
+    assert_eq!(bits(&read("again.pfm")), bits(&three));
+
+    let refused = |extra: &[&str], needle: &str| {
+        let o = run(extra);
+        let err = stderr(&o);
+        assert_eq!(o.status.code(), Some(2), "{extra:?}: {err}");
+        assert_eq!(err.lines().count(), 1, "{extra:?}: {err}");
+        assert!(err.contains(needle), "{extra:?}: {err}");
+        assert!(!dir.path().join("bad.pfm").exists(), "{extra:?}");
+    };
+    refused(
+        &["--passes", "4", "--checkpoint", "run.ckpt", "-o", "bad.pfm"],
+        "add --resume",
+    );
+    refused(
+        &[
+            "--passes",
+            "4",
+            "--checkpoint",
+            "run.ckpt",
+            "--resume",
+            "--set",
+            "integrator.k=7",
+            "-o",
+            "bad.pfm",
+        ],
+        "integrator.k = 7 (checkpoint: 32)",
+    );
+    refused(
+        &[
+            "--passes",
+            "4",
+            "--checkpoint",
+            "run.ckpt",
+            "--resume",
+            "--crop",
+            "0,0,4,4",
+            "-o",
+            "bad.pfm",
+        ],
+        "holds the pixels",
+    );
+    refused(
+        &[
+            "--passes",
+            "4",
+            "--checkpoint",
+            "none.ckpt",
+            "--resume",
+            "-o",
+            "bad.pfm",
+        ],
+        "no such checkpoint",
+    );
+    std::fs::write(
+        dir.path().join("junk.ckpt"),
+        b"BEAMRADS and then nothing useful",
+    )
+    .unwrap();
+    refused(
+        &[
+            "--passes",
+            "4",
+            "--checkpoint",
+            "junk.ckpt",
+            "--resume",
+            "-o",
+            "bad.pfm",
+        ],
+        "damaged",
+    );
+    refused(
+        &["--checkpoint", "x.ckpt", "-o", "bad.pfm"],
+        "--checkpoint saves a progressive",
+    );
+    // Refused by the flags' parser (its message, then a line pointing to --help).
+    for (extra, needle) in [
+        (&["--resume", "--passes", "2"][..], "--checkpoint"),
+        (&["--passes", "0"][..], "--passes"),
+        (&["--time=-3s"][..], "expected a positive duration"),
+        (&["--time", "soon"][..], "expected a positive duration"),
+        (&["--target-error", "nan"][..], "expected a positive relMSE"),
+    ] {
+        let o = run(&[extra, &["-o", "bad.pfm"][..]].concat());
+        let err = stderr(&o);
+        assert_eq!(o.status.code(), Some(2), "{extra:?}: {err}");
+        assert!(
+            err.starts_with("error: ") && err.contains(needle),
+            "{extra:?}: {err}"
+        );
+        assert!(!dir.path().join("bad.pfm").exists(), "{extra:?}");
+    }
+    refused(
+        &[
+            "--passes",
+            "2",
+            "--estimator",
+            "conventional",
+            "-o",
+            "bad.pfm",
+        ],
+        "conventional",
+    );
+    refused(
+        &["--passes", "2", "--maps", "run.ckpt", "-o", "bad.pfm"],
+        "--maps",
+    );
+}
+
+/// Ctrl-C during a progressive render writes the image of the passes completed (exit 130),
+/// and the checkpoint it saves resumes.
+#[test]
+fn an_interrupted_progressive_render_writes_the_passes_completed_and_resumes() {
+    let dir = tempfile::tempdir().unwrap();
+    let scene = scenes().join("single-scatter.toml");
+    let args = [
+        "render",
+        scene.to_str().unwrap(),
+        "--set",
+        "integrator.volume_photons=20000",
+        "--set",
+        "render.width=16",
+        "--set",
+        "render.height=16",
+        "--quiet",
+        "--passes",
+        "100000",
+        "--checkpoint",
+        "run.ckpt",
+        "-o",
+        "out.pfm",
+    ];
+    let mut child = Command::new(env!("CARGO_BIN_EXE_beamrad"))
+        .args(args)
+        .current_dir(dir.path())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    // Passes of this size take a few hundredths of a second: several are done by then.
+    std::thread::sleep(std::time::Duration::from_millis(2500));
+    interrupt(child.id()).unwrap();
+    let o = child.wait_with_output().unwrap();
+    let err = stderr(&o);
+    assert_eq!(o.status.code(), Some(130), "{err}");
+    assert!(err.contains("pass(es) completed"), "{err}");
+    assert!(err.contains("--resume"), "{err}");
+    let image = beamrad::image::Image::read(&dir.path().join("out.pfm")).unwrap();
+    assert!(image.pixels.iter().all(|p| p.is_finite()));
+    assert!(image.pixels.iter().any(|p| p.max_element() > 0.0));
+    let mut more: Vec<&str> = args.to_vec();
+    let n = more.iter().position(|a| *a == "100000").unwrap();
+    more[n] = "1";
+    more.push("--resume");
+    more.extend(["--stats", "s.json"]);
+    let o = beamrad(&more, dir.path());
+    assert!(o.status.success(), "{}", stderr(&o));
+    let s: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.path().join("s.json")).unwrap()).unwrap();
+    assert!(s["progressive"]["passes"].as_u64().unwrap() >= 1, "{s}");
+    assert_eq!(s["progressive"]["per_pass"].as_array().unwrap().len(), 0);
+}
+
+/// SIGINT to `pid` through `kill(1)` (the test crate has no signal API of its own).
+fn interrupt(pid: u32) -> std::io::Result<std::process::ExitStatus> {
+    Command::new("kill")
+        .args(["-INT", &pid.to_string()])
+        .status()
+}

@@ -51,10 +51,11 @@ impl ProgressiveArgs {
     }
 }
 
-/// `--time`: seconds, or a number with `s`, `m` or `h`.
+/// `--time`: seconds, or a number with `ms`, `s`, `m` or `h`.
 fn parse_duration(s: &str) -> Result<f64, String> {
     let t = s.trim();
     let (number, unit) = match t.char_indices().last() {
+        _ if t.ends_with("ms") => (&t[..t.len() - 2], 1e-3),
         Some((i, 's')) => (&t[..i], 1.0),
         Some((i, 'm')) => (&t[..i], 60.0),
         Some((i, 'h')) => (&t[..i], 3600.0),
