@@ -412,3 +412,101 @@ fn environment_map_lights_a_medium_alike_in_path_and_beam() {
         "beam {beam} vs path {reference}"
     );
 }
+
+/// Progressive passes converge: on the analytic scene (the light just above the image) with
+/// discs wide enough to leave a clear bias (a fixed radius of 0.3), the bias over six seeds
+/// of the rows nearest the light shrinks with passes, and the relMSE against the exact pixel
+/// integrals falls, as the shrinking radii promise (`integrator.alpha` = 2/3: the mean of 16
+/// passes' kernel areas is 0.58 of the first's).
+///
+/// Measured: +10.5% at 1 pass, +9.7% at 4, +6.9% at 16 (0.66x: at this radius the bias
+/// grows less than quadratically with it); relMSE 1.18e-3, 7.9e-4, 3.7e-4.
+#[test]
+fn progressive_passes_shrink_the_bias_over_seeds_and_the_error() {
+    use beamrad::image::Crop;
+    use beamrad::progressive::{self, Budget};
+    let scene = |est: &str, seed: &str| {
+        load(
+            "single-scatter.toml",
+            &[
+                ("render.width", "16"),
+                ("render.height", "16"),
+                ("render.spp", "2"),
+                ("render.seed", seed),
+                ("integrator.k", "200"),
+                ("integrator.estimator", est),
+                ("integrator.volume_photons", "20000"),
+                // Out of view, above the image: a bias that is the radii's, not the heavy
+                // tail of the pixels next to the light's image.
+                ("light.0.position", "[0.3, 1.8, 0.5]"),
+                ("integrator.radius", "0.3"),
+            ],
+        )
+    };
+    let exact = render(&scene("analytic", "1"), &RenderOptions::default())
+        .unwrap()
+        .image;
+    let checkpoints = [1u32, 4, 16];
+    let seeds = ["1", "2", "3", "4", "5", "6"];
+    let mut mean_images: Vec<Vec<f64>> = vec![vec![0.0; 256]; checkpoints.len()];
+    let mut relmse = vec![0.0; checkpoints.len()];
+    for seed in seeds {
+        let s = scene("beam", seed);
+        let budget = Budget {
+            passes: Some(16),
+            ..Budget::default()
+        };
+        let mut at = Vec::new();
+        progressive::render(
+            &s,
+            Crop::full(16, 16),
+            &budget,
+            None,
+            &RenderOptions::default(),
+            &mut |r| {
+                if checkpoints.contains(&r.state.passes()) {
+                    at.push(r.state.accumulator.image());
+                }
+            },
+        )
+        .unwrap();
+        assert_eq!(at.len(), checkpoints.len());
+        for (c, im) in at.iter().enumerate() {
+            for (m, p) in mean_images[c].iter_mut().zip(&im.pixels) {
+                *m += p.x as f64 / seeds.len() as f64;
+            }
+            relmse[c] += compare(im, &exact, None).unwrap().relmse / seeds.len() as f64;
+        }
+    }
+    // The two rows nearest the light, where the discs are widest against the radiance's
+    // curvature: there the bias stands far above what the photon maps of six seeds leave
+    // (a map's photons fluctuate together, about 1% image-wide at 20k photons).
+    let top = 0..32;
+    let exact_sum: f64 = exact.pixels[top.clone()].iter().map(|p| p.x as f64).sum();
+    let bias: Vec<f64> = mean_images
+        .iter()
+        .map(|m| m[top.clone()].iter().sum::<f64>() / exact_sum - 1.0)
+        .collect();
+    for (c, n) in checkpoints.iter().enumerate() {
+        eprintln!(
+            "{n:>2} passes: bias of the top rows {:+.3}%, relMSE {:.3e}",
+            100.0 * bias[c],
+            relmse[c]
+        );
+    }
+    assert!(
+        bias[0].abs() > 0.05,
+        "the test needs a clear bias at one pass: {bias:?}"
+    );
+    for c in 1..checkpoints.len() {
+        assert!(
+            bias[c].abs() < bias[c - 1].abs(),
+            "bias does not shrink: {bias:?}"
+        );
+        assert!(
+            relmse[c] < 0.8 * relmse[c - 1],
+            "relMSE does not fall: {relmse:?}"
+        );
+    }
+    assert!(bias[2].abs() < 0.8 * bias[0].abs(), "{bias:?}");
+}
