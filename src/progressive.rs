@@ -33,6 +33,7 @@ use glam::DVec3;
 use rayon::prelude::*;
 
 use crate::image::{Crop, Image};
+use crate::memory::{try_filled, AllocError};
 use crate::render::{Prepared, RenderError, RenderOptions};
 use crate::scene::{EstimatorKind, Scene};
 use crate::stats::{PassStats, ProgressiveStats, Stats};
@@ -140,15 +141,20 @@ pub struct Accumulator {
 }
 
 impl Accumulator {
-    pub fn new(width: u32, height: u32) -> Accumulator {
+    /// An empty accumulator (48 bytes per pixel), or the allocation that failed.
+    pub fn new(width: u32, height: u32) -> Result<Accumulator, AllocError> {
         let n = width as usize * height as usize;
-        Accumulator {
+        Ok(Accumulator {
             width,
             height,
             passes: 0,
-            mean: vec![DVec3::ZERO; n],
-            m2: vec![DVec3::ZERO; n],
-        }
+            mean: try_filled(n, DVec3::ZERO, "the progressive render's running mean")?,
+            m2: try_filled(
+                n,
+                DVec3::ZERO,
+                "the progressive render's squared deviations",
+            )?,
+        })
     }
 
     /// Adds one pass's image (Welford's update, pixel by pixel).
@@ -211,12 +217,12 @@ pub struct State {
 }
 
 impl State {
-    pub fn new(crop: Crop) -> State {
-        State {
-            accumulator: Accumulator::new(crop.width(), crop.height()),
+    pub fn new(crop: Crop) -> Result<State, AllocError> {
+        Ok(State {
+            accumulator: Accumulator::new(crop.width(), crop.height())?,
             crop,
             seconds: 0.0,
-        }
+        })
     }
 
     pub fn passes(&self) -> u32 {
@@ -231,14 +237,25 @@ impl State {
     /// Reads the checkpoint at `path`, refused (with the reason) when it is damaged, of
     /// another build, or of another scene, settings or crop than `scene` and `crop`.
     pub fn read(path: &Path, scene: &Scene, crop: Crop) -> Result<State, CheckpointError> {
-        let bytes = std::fs::read(path).map_err(|e| CheckpointError {
-            path: path.to_path_buf(),
-            reason: e.to_string(),
-        })?;
-        checkpoint::decode(&bytes, scene, crop).map_err(|reason| CheckpointError {
+        let fail = |reason: String| CheckpointError {
             path: path.to_path_buf(),
             reason,
-        })
+        };
+        let len = std::fs::metadata(path)
+            .map_err(|e| fail(e.to_string()))?
+            .len();
+        // The pixels and at most a few kilobytes of header and settings: a file much larger
+        // is not this render's and is not read into memory to find that out.
+        let pixels = crop.width() as u64 * crop.height() as u64 * 48;
+        if len > pixels + (1 << 20) {
+            return Err(fail(format!(
+                "{len} bytes, more than a checkpoint of these {}x{} pixels holds",
+                crop.width(),
+                crop.height()
+            )));
+        }
+        let bytes = std::fs::read(path).map_err(|e| fail(e.to_string()))?;
+        checkpoint::decode(&bytes, scene, crop).map_err(fail)
     }
 }
 
@@ -286,7 +303,11 @@ pub fn render(
         )));
     }
     let start = Instant::now();
-    let mut state = resume.unwrap_or_else(|| State::new(crop));
+    let mut state = match resume {
+        Some(s) => s,
+        None => State::new(crop)
+            .map_err(|e| RenderError::out_of_memory(e, &crate::plan::Plan::new(scene)))?,
+    };
     let seconds_before = state.seconds;
     let cancelled = || {
         options
@@ -625,7 +646,7 @@ mod tests {
 
     #[test]
     fn the_accumulator_is_the_mean_and_estimates_its_variance() {
-        let mut acc = Accumulator::new(2, 1);
+        let mut acc = Accumulator::new(2, 1).unwrap();
         let values = [1.0f32, 3.0, 2.0, 6.0];
         for v in values {
             let mut im = Image::new(2, 1);
@@ -651,7 +672,7 @@ mod tests {
         )
         .expect("scene");
         let crop = Crop::full(3, 2);
-        let mut state = State::new(crop);
+        let mut state = State::new(crop).unwrap();
         let mut im = Image::new(3, 2);
         im.pixels[4] = glam::Vec3::new(0.5, 0.25, 2.0);
         state.accumulator.add(&im);
