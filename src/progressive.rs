@@ -348,7 +348,7 @@ pub fn render(
         let t = Instant::now();
         let pass_scene = pass_scene(scene, done);
         let outcome = match prepared.as_mut() {
-            Some(p) => p.start_pass(pass_scene, options).map(|()| ()),
+            Some(p) => p.start_pass(pass_scene, options),
             None => Prepared::new(pass_scene, options).map(|p| prepared = Some(p)),
         }
         .and_then(|()| {
@@ -388,7 +388,8 @@ pub fn render(
             return Err(RenderError::Cancelled);
         }
         // Resumed with nothing left to do: the checkpoint's image, no pass rendered now.
-        let mut stats = Stats::new(scene, &crate::plan::Plan::new(scene), 0);
+        let threads = crate::render::thread_count(options.threads);
+        let mut stats = Stats::new(scene, &crate::plan::Plan::new(scene), threads);
         stats.seed = scene.render.seed;
         return Ok(finish(
             stats,
@@ -617,7 +618,7 @@ mod tests {
         // prod (i + a) / (i + 1) = Gamma(n + 1 + a) / (Gamma(1 + a) Gamma(n + 2)) ~ n^(a - 1)
         // / Gamma(1 + a): Gamma(5/3) = 0.902745.
         let n = 4000u32;
-        let predicted = (n as f64).powf(a - 1.0) / 0.902_745_292_95;
+        let predicted = crate::math::powf(n as f64, a - 1.0) / 0.902_745_292_95;
         assert!((area_factor(n, alpha) / predicted - 1.0).abs() < 2e-3);
     }
 

@@ -1839,7 +1839,7 @@ fn an_interrupted_progressive_render_writes_the_passes_completed_and_resumes() {
         "-o",
         "out.pfm",
     ];
-    let mut child = Command::new(env!("CARGO_BIN_EXE_beamrad"))
+    let child = Command::new(env!("CARGO_BIN_EXE_beamrad"))
         .args(args)
         .current_dir(dir.path())
         .stderr(std::process::Stdio::piped())
