@@ -2,8 +2,9 @@
 # Error against passes and time of one progressive render (issue 32): renders passes
 # 1, 2, 4, ... up to MAX_PASSES of SCENE by resuming one checkpoint (so every image is the
 # uninterrupted render of that many passes), compares each with REFERENCE, and prints
-# `passes seconds rmse relmse relative_bias` rows, then the log-log slope of relMSE against
-# passes over the last three octaves.
+# `passes seconds rmse relmse relative_bias cpu_seconds` rows (seconds: the passes' wall time;
+# cpu_seconds: their CPU time, which a shared machine disturbs far less), then the log-log
+# slope of relMSE against passes over the last three octaves.
 #
 #   scripts/convergence.sh SCENE REFERENCE MAX_PASSES [render flags...]
 #   scripts/convergence.sh scenes/single-scatter.toml exact.pfm 64 --set integrator.volume_photons=100000
@@ -13,16 +14,17 @@ shift 3
 beamrad=${BEAMRAD:-target/release/beamrad}
 work=$(mktemp -d)
 trap 'rm -rf "$work"' EXIT
-echo "# passes seconds rmse relmse relative_bias"
+echo "# passes seconds rmse relmse relative_bias cpu_seconds"
+cpu=0
 n=1
 while [ "$n" -le "$max" ]; do
     resume=()
     [ -f "$work/state" ] && resume=(--resume)
     "$beamrad" render "$scene" "$@" --passes "$n" --checkpoint "$work/state" "${resume[@]}" \
         -o "$work/image.pfm" --stats "$work/stats.json" --quiet
-    seconds=$(python3 -c "import json,sys; p=json.load(open(sys.argv[1]))['progressive']; print(p['seconds_before_resume'] + sum(x['seconds'] for x in p['per_pass']))" "$work/stats.json")
+    read -r seconds cpu < <(python3 -c "import json,sys; p=json.load(open(sys.argv[1]))['progressive']; print(p['seconds_before_resume'] + sum(x['seconds'] for x in p['per_pass']), float(sys.argv[2]) + sum(x['cpu_seconds'] for x in p['per_pass']))" "$work/stats.json" "$cpu")
     "$beamrad" compare "$work/image.pfm" "$reference" --json |
-        python3 -c "import json,sys; e=json.load(sys.stdin); print($n, '%.3f' % $seconds, '%.4e' % e['rmse'], '%.4e' % e['relmse'], '%+.4e' % e['relative_bias'])"
+        python3 -c "import json,sys; e=json.load(sys.stdin); print($n, '%.3f' % $seconds, '%.4e' % e['rmse'], '%.4e' % e['relmse'], '%+.4e' % e['relative_bias'], '%.2f' % $cpu)"
     n=$((n * 2))
 done | tee "$work/rows"
 python3 - "$work/rows" <<'PY'

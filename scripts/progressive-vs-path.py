@@ -8,7 +8,8 @@ REF_A and REF_B are two independent `path` renders of the scene at that size (th
 the reference, (a - b)^2 / 4 its noise, subtracted from every error). The fixed beam default
 is the scene's own beam render at seeds 0, 1, 2 (mean relMSE); the progressive beam and the
 path passes (PATH_SPP samples per pass) run with scripts/convergence.sh at seed 0, so their
-times are the passes' wall seconds. Prints one row per target with the time each reaches it
+times are the passes' CPU seconds (user and system, both threads: a shared machine moves them
+far less than wall time). Prints one row per target with the time each reaches it
 (log-log interpolation between checkpoints; '>' when not reached).
 """
 import json
@@ -56,8 +57,8 @@ def convergence(scene, ref, passes, flags):
     rows = []
     for line in out.splitlines():
         if not line.startswith("#"):
-            p, s, _, e, _ = line.split()
-            rows.append((int(p), float(s), float(e)))
+            p, _, _, e, _, cpu = line.split()
+            rows.append((int(p), float(cpu), float(e)))
     return rows
 
 
@@ -94,13 +95,13 @@ def main():
                                    f"integrator.path_spp={path_spp}"])
     print(f"# {scene} {w}x{h}: reference noise {noise:.3e}; fixed beam default relMSE vs "
           f"truth {e0:.3e} (seeds 0-2: {', '.join(f'{e:.3e}' for e in fixed)})")
-    print("# progressive beam: passes seconds relMSE-vs-truth")
+    print("# progressive beam: passes CPU-seconds relMSE-vs-truth")
     for p, s, e in beam:
         print(f"#   {p} {s:.2f} {e - noise:.3e}")
-    print(f"# path ({path_spp} spp per pass): passes seconds relMSE-vs-truth")
+    print(f"# path ({path_spp} spp per pass): passes CPU-seconds relMSE-vs-truth")
     for p, s, e in path:
         print(f"#   {p} {s:.2f} {e - noise:.3e}")
-    print("| target | relMSE | progressive beam s | path s |")
+    print("| target | relMSE | progressive beam CPU s | path CPU s |")
     print("|---|---:|---:|---:|")
     for f in (2.0, 1.0, 0.5):
         t = f * e0

@@ -36,7 +36,7 @@ use crate::image::{Crop, Image};
 use crate::memory::{try_filled, AllocError};
 use crate::render::{Prepared, RenderError, RenderOptions};
 use crate::scene::{EstimatorKind, Scene};
-use crate::stats::{PassStats, ProgressiveStats, Stats};
+use crate::stats::{process_cpu_seconds, PassStats, ProgressiveStats, Stats};
 
 /// `integrator.alpha`'s default: the asymptotically best ratio for a 2D kernel (see the
 /// module's text) and the best measured on docs/results.md's scenes.
@@ -345,7 +345,7 @@ pub fn render(
         if cancelled() {
             break Stop::Cancelled;
         }
-        let t = Instant::now();
+        let (t, cpu) = (Instant::now(), process_cpu_seconds());
         let pass_scene = pass_scene(scene, done);
         let outcome = match prepared.as_mut() {
             Some(p) => p.start_pass(pass_scene, options),
@@ -366,6 +366,7 @@ pub fn render(
         let pass = PassStats {
             pass: done,
             seconds: last_pass_seconds,
+            cpu_seconds: process_cpu_seconds() - cpu,
             radius_scale: radius_scale(done, scene.integrator.alpha),
             volume_paths_emitted: out.stats.maps.get("volume").map_or(0, |m| m.paths_emitted),
             error_estimate: state.accumulator.error_estimate(),

@@ -94,6 +94,9 @@ pub struct PassStats {
     /// 0-based.
     pub pass: u32,
     pub seconds: f64,
+    /// CPU seconds of the process over the pass, user and system, all threads
+    /// ([`process_cpu_seconds`]): on a shared machine it moves far less than wall time.
+    pub cpu_seconds: f64,
     /// Every photon radius's factor in this pass.
     pub radius_scale: f32,
     pub volume_paths_emitted: u64,
@@ -232,5 +235,28 @@ impl Stats {
 
     pub fn to_json(&self) -> String {
         serde_json::to_string_pretty(self).unwrap_or_else(|_| "{}".into())
+    }
+}
+
+/// CPU seconds this process has used so far, user and system, all threads: fields 14 and 15
+/// of `/proc/self/stat`, in the kernel's `USER_HZ` ticks (100 per second in Linux's user ABI
+/// on every architecture it runs on); NaN where there is no such file.
+pub fn process_cpu_seconds() -> f64 {
+    const USER_HZ: f64 = 100.0;
+    let Ok(stat) = std::fs::read_to_string("/proc/self/stat") else {
+        return f64::NAN;
+    };
+    // The command name (field 2) is in parentheses and may hold spaces: count after it.
+    let Some(rest) = stat.rfind(')').map(|i| &stat[i + 1..]) else {
+        return f64::NAN;
+    };
+    let fields: Vec<&str> = rest.split_whitespace().collect();
+    // `rest` starts at field 3 (state): utime and stime are fields 14 and 15.
+    match (fields.get(11), fields.get(12)) {
+        (Some(u), Some(s)) => match (u.parse::<u64>(), s.parse::<u64>()) {
+            (Ok(u), Ok(s)) => (u + s) as f64 / USER_HZ,
+            _ => f64::NAN,
+        },
+        _ => f64::NAN,
     }
 }
