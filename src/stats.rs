@@ -240,7 +240,9 @@ impl Stats {
 
 /// CPU seconds this process has used so far, user and system, all threads: fields 14 and 15
 /// of `/proc/self/stat`, in the kernel's `USER_HZ` ticks (100 per second in Linux's user ABI
-/// on every architecture it runs on); NaN where there is no such file.
+/// on every architecture it runs on); NaN where there is no such file. On a shared machine
+/// wall time counts the time other processes hold the cores and CPU time does not, so the
+/// sweep, the benchmarks and progressive passes report it beside wall time.
 pub fn process_cpu_seconds() -> f64 {
     const USER_HZ: f64 = 100.0;
     let Ok(stat) = std::fs::read_to_string("/proc/self/stat") else {

@@ -50,6 +50,7 @@ use crate::photon::radius::adaptive_radii_cancellable;
 use crate::photon::trace::{trace_photons_cancellable, MapKind, TraceSettings};
 use crate::plan;
 use crate::scene::{Backend, Scene};
+use crate::stats::process_cpu_seconds;
 use crate::world::World;
 
 /// The workload's scene: the default smoky box.
@@ -298,26 +299,6 @@ fn constant_grid_scene(scene: &Scene) -> Result<Scene, BenchError> {
     medium.bounds = Some(grid.world_bounds);
     medium.density = Some(std::sync::Arc::new(grid));
     Ok(scene)
-}
-
-/// CPU seconds used by this process so far (all threads; user + system), from
-/// `/proc/self/stat` (10 ms ticks). On a shared machine wall time counts the time other
-/// processes hold the cores; CPU time does not, so A/B comparisons use it.
-fn process_cpu_seconds() -> f64 {
-    let Ok(stat) = std::fs::read_to_string("/proc/self/stat") else {
-        return f64::NAN;
-    };
-    // The command name (field 2) may hold spaces; fields after its ')' are plain.
-    let Some(rest) = stat.rsplit_once(')').map(|(_, r)| r) else {
-        return f64::NAN;
-    };
-    let fields: Vec<&str> = rest.split_whitespace().collect();
-    // utime and stime are fields 14 and 15 of the whole line, 12 and 13 after the name.
-    let ticks = |i: usize| fields.get(i).and_then(|f| f.parse::<f64>().ok());
-    match (ticks(11), ticks(12)) {
-        (Some(u), Some(s)) => (u + s) / 100.0,
-        _ => f64::NAN,
-    }
 }
 
 /// Seconds per pass of one timing: the fastest pass's wall clock, and CPU time (all threads)
