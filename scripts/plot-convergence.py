@@ -18,7 +18,8 @@ def rows(path, noise):
     for line in open(path):
         if line.startswith("#") or not line.strip():
             continue
-        passes, _, _, relmse, _ = line.split()
+        fields = line.split()
+        passes, relmse = fields[0], fields[3]
         out.append((float(passes), max(float(relmse) - noise, 1e-12)))
     return out
 
