@@ -38,9 +38,7 @@ use crate::render::{Prepared, RenderError, RenderOptions};
 use crate::scene::{EstimatorKind, Scene};
 use crate::stats::{process_cpu_seconds, PassStats, ProgressiveStats, Stats};
 
-/// `integrator.alpha`'s default: the asymptotically best ratio for a 2D kernel (see the
-/// module's text) and the best measured on docs/results.md's scenes.
-pub const DEFAULT_ALPHA: f32 = 2.0 / 3.0;
+pub use crate::scene::DEFAULT_ALPHA;
 
 /// The kernel-area factor of pass `pass` (0-based): `prod_{i=1}^{pass} (i + alpha) / (i + 1)`
 /// (KZ11 eq. 15 applied `pass` times), in f64 (thousands of factors just below 1).
@@ -72,17 +70,6 @@ pub fn pass_scene(base: &Scene, pass: u32) -> Scene {
     s.render.seed = pass_seed(base.render.seed, pass);
     s.integrator.pass_scale = radius_scale(pass, base.integrator.alpha);
     s
-}
-
-/// The surface radiance estimate's neighbour count for `integrator`: `k` scaled by the
-/// pass's area factor (`pass_scale^2`), since with the same photon count the k-th nearest
-/// neighbour's disc area is proportional to `k`; at least 2 (one photon inside the disc).
-pub fn surface_k(i: &crate::scene::IntegratorSettings) -> usize {
-    if i.pass_scale == 1.0 {
-        return i.k;
-    }
-    let s2 = i.pass_scale as f64 * i.pass_scale as f64;
-    ((i.k as f64 * s2).round() as usize).clamp(i.k.min(2), i.k)
 }
 
 /// Why a progressive render cannot run for this scene, if it cannot.
@@ -637,13 +624,13 @@ mod tests {
             k: 50,
             ..Default::default()
         };
-        assert_eq!(surface_k(&i), 50);
+        assert_eq!(i.surface_k(), 50);
         i.pass_scale = 0.5f32.sqrt();
-        assert_eq!(surface_k(&i), 25);
+        assert_eq!(i.surface_k(), 25);
         i.pass_scale = 0.01;
-        assert_eq!(surface_k(&i), 2);
+        assert_eq!(i.surface_k(), 2);
         i.k = 1;
-        assert_eq!(surface_k(&i), 1);
+        assert_eq!(i.surface_k(), 1);
     }
 
     #[test]

@@ -67,7 +67,7 @@ impl SurfaceShading<'static> {
     /// The scene's settings, gathering without a cache.
     pub fn of(i: &IntegratorSettings) -> SurfaceShading<'static> {
         SurfaceShading {
-            k: crate::progressive::surface_k(i),
+            k: i.surface_k(),
             final_gather: i.final_gather,
             cache: None,
         }

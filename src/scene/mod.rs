@@ -156,6 +156,11 @@ pub enum SampleSequence {
     Independent,
 }
 
+/// `integrator.alpha`'s default: the asymptotically best ratio for the beam estimate's 2D
+/// kernel (relMSE as `N^-2/3`, see [`crate::progressive`]), and the best of those measured on
+/// docs/results.md's scenes.
+pub const DEFAULT_ALPHA: f32 = 2.0 / 3.0;
+
 /// `[integrator]`.
 #[derive(Clone, Debug, PartialEq)]
 pub struct IntegratorSettings {
@@ -198,6 +203,19 @@ pub struct IntegratorSettings {
     pub pass_scale: f32,
 }
 
+impl IntegratorSettings {
+    /// The surface radiance estimate's neighbour count: `k` scaled by a progressive pass's
+    /// area factor (`pass_scale^2`), since with the same photon count the k-th nearest
+    /// neighbour's disc area is proportional to `k`; at least 2 (one photon inside the disc).
+    pub fn surface_k(&self) -> usize {
+        if self.pass_scale == 1.0 {
+            return self.k;
+        }
+        let s2 = self.pass_scale as f64 * self.pass_scale as f64;
+        ((self.k as f64 * s2).round() as usize).clamp(self.k.min(2), self.k)
+    }
+}
+
 impl Default for IntegratorSettings {
     fn default() -> Self {
         IntegratorSettings {
@@ -215,7 +233,7 @@ impl Default for IntegratorSettings {
             radius_rule: RadiusRule::Knn,
             sampler: SampleSequence::QuasiRandom,
             photon_sampler: SampleSequence::QuasiRandom,
-            alpha: crate::progressive::DEFAULT_ALPHA,
+            alpha: DEFAULT_ALPHA,
             pass_scale: 1.0,
         }
     }
