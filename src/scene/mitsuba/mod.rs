@@ -13,6 +13,7 @@
 
 mod bsdf;
 mod camera;
+mod colour;
 mod document;
 mod emitter;
 mod integrator;

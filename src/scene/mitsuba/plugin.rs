@@ -11,9 +11,8 @@ use std::collections::HashMap;
 
 use glam::DVec3;
 
+use super::colour::TextureSpec;
 use super::document::{Dialect, Document, Element};
-use super::texture::{self, Colour, TextureSpec};
-use super::transform::{parse_transform, Transform};
 use crate::math::powf;
 use crate::scene::{Note, SceneError};
 
@@ -58,8 +57,8 @@ pub(super) struct Reader<'d> {
     pub doc: &'d Document,
     ids: HashMap<&'d str, &'d Element>,
     notes: RefCell<Vec<Note>>,
-    /// The textures read so far, with the element each came from.
-    textures: RefCell<Vec<(TextureSpec, &'d Element)>>,
+    /// The textures read so far, with the element each came from (see `texture.rs`).
+    pub(super) textures: RefCell<Vec<(TextureSpec, &'d Element)>>,
 }
 
 impl<'d> Reader<'d> {
@@ -114,27 +113,6 @@ impl<'d> Reader<'d> {
             }
         }
         Ok(r)
-    }
-
-    /// The texture of `el`, read once: its index in [`Reader::textures`].
-    fn texture(&self, el: &'d Element) -> Result<usize> {
-        if let Some(i) = self
-            .textures
-            .borrow()
-            .iter()
-            .position(|(_, e)| std::ptr::eq(*e, el))
-        {
-            return Ok(i);
-        }
-        let spec = texture::texture(self, el)?;
-        let mut all = self.textures.borrow_mut();
-        all.push((spec, el));
-        Ok(all.len() - 1)
-    }
-
-    /// The textures read, in the order their indices give, with their elements.
-    pub fn textures(&self) -> Vec<(TextureSpec, &'d Element)> {
-        self.textures.borrow().clone()
     }
 
     /// The element `id` names.
@@ -230,7 +208,7 @@ pub(super) struct Plugin<'r, 'd> {
     /// The `type` attribute, lowercased (Mitsuba matches plugin names case-insensitively).
     pub ty: String,
     /// Which children were read.
-    used: RefCell<Vec<bool>>,
+    pub(super) used: RefCell<Vec<bool>>,
 }
 
 impl<'r, 'd> Plugin<'r, 'd> {
@@ -325,7 +303,7 @@ impl<'r, 'd> Plugin<'r, 'd> {
             .ok_or_else(|| self.r.error(p, "no `value` attribute"))
     }
 
-    fn expect(&self, p: &Element, tags: &[&str]) -> Result<()> {
+    pub fn expect(&self, p: &Element, tags: &[&str]) -> Result<()> {
         if tags.contains(&p.name.as_str()) {
             return Ok(());
         }
@@ -428,23 +406,6 @@ impl<'r, 'd> Plugin<'r, 'd> {
         Ok(Some((v, p)))
     }
 
-    /// A colour or a texture: a `<texture>` (or a `<ref>` to one) named `name`, else
-    /// [`spectrum`](Self::spectrum).
-    pub fn colour(&self, name: &str) -> Result<Option<(Colour, &'d Element)>> {
-        let named = self
-            .children()?
-            .into_iter()
-            .find(|(_, c)| c.name.is_some_and(|n| canonical(c.written, n) == name));
-        if let Some((i, c)) = named {
-            if c.el.name == "texture" {
-                self.used.borrow_mut()[i] = true;
-                let index = self.r.texture(c.el)?;
-                return Ok(Some((Colour::Texture(index), c.written)));
-            }
-        }
-        Ok(self.spectrum(name)?.map(|(c, el)| (Colour::Rgb(c), el)))
-    }
-
     /// A colour: `<rgb>` (linear; one or three numbers, or `#rrggbb` over 255), `<srgb>`
     /// (decoded with the sRGB curve), `<spectrum value="v">` (grey) or `<float>` (grey).
     /// Spectral data, black bodies and textures are refused: beamrad renders RGB.
@@ -511,24 +472,6 @@ impl<'r, 'd> Plugin<'r, 'd> {
             }
         };
         Ok(Some((v, p)))
-    }
-
-    /// A `<transform>` (an `<animation>` is refused: beamrad renders one instant).
-    pub fn transform(&self, name: &str) -> Result<Option<(Transform, &'d Element)>> {
-        let Some(p) = self.prop(name) else {
-            return Ok(None);
-        };
-        if p.name == "animation" {
-            return Err(self.r.error(
-                p,
-                "animated transforms (motion blur) are not supported: beamrad renders one instant",
-            ));
-        }
-        self.expect(p, &["transform"])?;
-        if let Some((a, _)) = p.attrs.iter().find(|(a, _)| a != "name") {
-            return Err(self.r.error(p, format!("unknown attribute `{a}`")));
-        }
-        Ok(Some((parse_transform(self.r, p)?, p)))
     }
 
     /// Passes over the properties `names` if given, with a note saying `why`.
@@ -653,7 +596,7 @@ impl<'r, 'd> Plugin<'r, 'd> {
 }
 
 /// The name of property `el`, `written` as in its file, in Mitsuba 3's spelling.
-fn canonical(el: &Element, written: &str) -> String {
+pub(super) fn canonical(el: &Element, written: &str) -> String {
     match el.dialect {
         // A 0.6 name with `_` is not a 0.6 name: keep it unmatched (and hint at the spelling).
         Dialect::V06 if written.contains('_') => format!("\u{0}{written}"),

@@ -10,32 +10,9 @@
 
 use glam::DVec3;
 
+pub(super) use super::colour::{Colour, TextureSpec};
 use super::document::Element;
-use super::plugin::{Plugin, Reader, Result};
-
-/// What a `<texture>` becomes.
-#[derive(Clone, Debug, PartialEq)]
-pub(super) enum TextureSpec {
-    Bitmap {
-        file: String,
-        filter: &'static str,
-        wrap: &'static str,
-        raw: bool,
-        to_uv: [f64; 6],
-    },
-    Checkerboard {
-        color0: DVec3,
-        color1: DVec3,
-        to_uv: [f64; 6],
-    },
-}
-
-/// A material's colour: a constant, or the texture of that index in the reader's list.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub(super) enum Colour {
-    Rgb(DVec3),
-    Texture(usize),
-}
+use super::plugin::{canonical, Plugin, Reader, Result};
 
 const IDENTITY: [f64; 6] = [1.0, 0.0, 0.0, 0.0, 1.0, 0.0];
 
@@ -151,4 +128,47 @@ pub(super) fn texture<'d>(r: &Reader<'d>, el: &'d Element) -> Result<TextureSpec
     };
     p.finish()?;
     Ok(spec)
+}
+
+/// The reader's textures: each `<texture>` element read once, by its index.
+impl<'d> Reader<'d> {
+    /// The texture of `el`, read once: its index in [`Reader::textures`].
+    pub(super) fn texture(&self, el: &'d Element) -> Result<usize> {
+        if let Some(i) = self
+            .textures
+            .borrow()
+            .iter()
+            .position(|(_, e)| std::ptr::eq(*e, el))
+        {
+            return Ok(i);
+        }
+        let spec = texture(self, el)?;
+        let mut all = self.textures.borrow_mut();
+        all.push((spec, el));
+        Ok(all.len() - 1)
+    }
+
+    /// The textures read, in the order their indices give, with their elements.
+    pub fn textures(&self) -> Vec<(TextureSpec, &'d Element)> {
+        self.textures.borrow().clone()
+    }
+}
+
+impl<'d> Plugin<'_, 'd> {
+    /// A colour or a texture: a `<texture>` (or a `<ref>` to one) named `name`, else
+    /// [`spectrum`](Self::spectrum).
+    pub fn colour(&self, name: &str) -> Result<Option<(Colour, &'d Element)>> {
+        let named = self
+            .children()?
+            .into_iter()
+            .find(|(_, c)| c.name.is_some_and(|n| canonical(c.written, n) == name));
+        if let Some((i, c)) = named {
+            if c.el.name == "texture" {
+                self.used.borrow_mut()[i] = true;
+                let index = self.r.texture(c.el)?;
+                return Ok(Some((Colour::Texture(index), c.written)));
+            }
+        }
+        Ok(self.spectrum(name)?.map(|(c, el)| (Colour::Rgb(c), el)))
+    }
 }

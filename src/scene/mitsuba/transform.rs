@@ -8,7 +8,7 @@
 use glam::{DMat4, DVec3};
 
 use super::document::Element;
-use super::plugin::{numbers, Reader, Result};
+use super::plugin::{numbers, Plugin, Reader, Result};
 use crate::math::rotation_degrees as rotation;
 
 /// A parsed `<transform>`.
@@ -197,6 +197,26 @@ pub(super) fn parse_transform(r: &Reader<'_>, el: &Element) -> Result<Transform>
         matrix: m,
         lookat: lookat.filter(|_| single_lookat),
     })
+}
+
+impl<'d> Plugin<'_, 'd> {
+    /// A `<transform>` (an `<animation>` is refused: beamrad renders one instant).
+    pub fn transform(&self, name: &str) -> Result<Option<(Transform, &'d Element)>> {
+        let Some(p) = self.prop(name) else {
+            return Ok(None);
+        };
+        if p.name == "animation" {
+            return Err(self.r.error(
+                p,
+                "animated transforms (motion blur) are not supported: beamrad renders one instant",
+            ));
+        }
+        self.expect(p, &["transform"])?;
+        if let Some((a, _)) = p.attrs.iter().find(|(a, _)| a != "name") {
+            return Err(self.r.error(p, format!("unknown attribute `{a}`")));
+        }
+        Ok(Some((parse_transform(self.r, p)?, p)))
+    }
 }
 
 #[cfg(test)]
