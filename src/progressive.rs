@@ -371,45 +371,16 @@ pub fn render(
         });
         per_pass.push(pass);
     };
-    let Some(mut stats) = merged else {
-        if state.passes() == 0 {
-            return Err(RenderError::Cancelled);
-        }
+    let mut stats = match merged {
+        Some(stats) => stats,
+        None if state.passes() == 0 => return Err(RenderError::Cancelled),
         // Resumed with nothing left to do: the checkpoint's image, no pass rendered now.
-        let threads = crate::render::thread_count(options.threads);
-        let mut stats = Stats::new(scene, &crate::plan::Plan::new(scene), threads);
-        stats.seed = scene.render.seed;
-        return Ok(finish(
-            stats,
-            state,
-            per_pass,
-            seconds_before,
-            start,
-            stop,
-            scene,
-        ));
+        None => {
+            let threads = crate::render::thread_count(options.threads);
+            Stats::new(scene, &crate::plan::Plan::new(scene), threads)
+        }
     };
     stats.seed = scene.render.seed;
-    Ok(finish(
-        stats,
-        state,
-        per_pass,
-        seconds_before,
-        start,
-        stop,
-        scene,
-    ))
-}
-
-fn finish(
-    mut stats: Stats,
-    state: State,
-    per_pass: Vec<PassStats>,
-    seconds_before: f64,
-    start: Instant,
-    stop: Stop,
-    scene: &Scene,
-) -> ProgressiveOutput {
     stats
         .seconds
         .insert("total".into(), start.elapsed().as_secs_f64());
@@ -421,12 +392,12 @@ fn finish(
         seconds_before_resume: seconds_before,
         per_pass,
     });
-    ProgressiveOutput {
+    Ok(ProgressiveOutput {
         image: state.accumulator.image(),
         stats,
         state,
         stop,
-    }
+    })
 }
 
 /// The checkpoint file: `BEAMRADS`, format version, the build, the crop, passes and seconds,
