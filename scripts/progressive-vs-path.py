@@ -2,7 +2,7 @@
 """Time to reach 2x, 1x and 0.5x of the fixed beam default's error: the progressive beam
 estimate against `path` passes (issue 32), on one scene at one size.
 
-  scripts/progressive-vs-path.py SCENE WIDTH HEIGHT REF_A.pfm REF_B.pfm BEAM_PASSES PATH_SPP PATH_PASSES
+  scripts/progressive-vs-path.py SCENE WIDTH HEIGHT REF_A.pfm REF_B.pfm BEAM_PASSES PATH_SPP PATH_PASSES [OUT_PREFIX]
 
 REF_A and REF_B are two independent `path` renders of the scene at that size (their mean is
 the reference, (a - b)^2 / 4 its noise, subtracted from every error). The fixed beam default
@@ -10,7 +10,9 @@ is the scene's own beam render at seeds 0, 1, 2 (mean relMSE); the progressive b
 path passes (PATH_SPP samples per pass) run with scripts/convergence.sh at seed 0, so their
 times are the passes' CPU seconds (user and system, both threads: a shared machine moves them
 far less than wall time). Prints one row per target with the time each reaches it
-(log-log interpolation between checkpoints; '>' when not reached).
+(log-log interpolation between checkpoints; '>' when not reached). With OUT_PREFIX, also
+writes OUT_PREFIX-beam.txt and OUT_PREFIX-path.txt (rows `passes - - relMSE-vs-truth -
+cpu_seconds`) for scripts/plot-convergence.py --time.
 """
 import json
 import math
@@ -101,6 +103,11 @@ def main():
     print(f"# path ({path_spp} spp per pass): passes CPU-seconds relMSE-vs-truth")
     for p, s, e in path:
         print(f"#   {p} {s:.2f} {e - noise:.3e}")
+    if len(sys.argv) > 9:
+        for name, rows in (("beam", beam), ("path", path)):
+            with open(f"{sys.argv[9]}-{name}.txt", "w") as f:
+                for p, s, e in rows:
+                    f.write(f"{p} - - {e - noise:.4e} - {s:.2f}\n")
     print("| target | relMSE | progressive beam CPU s | path CPU s |")
     print("|---|---:|---:|---:|")
     for f in (2.0, 1.0, 0.5):
