@@ -11,7 +11,7 @@ import math
 import sys
 
 W, H, L, R, T, B = 640, 420, 70, 170, 20, 50
-COLOURS = ["#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#ff7f0e"]
+COLOURS = ["#1f77b4", "#aec7e8", "#d62728", "#ff9896", "#2ca02c", "#98df8a"]
 
 
 def rows(path, noise, time):
