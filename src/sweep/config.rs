@@ -65,16 +65,16 @@ impl Config {
     }
 
     /// The configuration without its seed: renders of one group differ only in their noise,
-    /// so their spread is the estimator's variance.
+    /// so their spread is the estimator's variance (see [`group_key`]).
     pub fn group(&self) -> String {
-        format!(
-            "{} {} N={} k={} r={} step={}",
+        group_key(
             self.estimator.name(),
             self.backend_label(),
             self.volume_photons,
             self.k,
             self.radius,
-            self.step_label()
+            &self.step_label(),
+            0,
         )
     }
 
@@ -88,12 +88,33 @@ impl Config {
             self.radius,
             &self.step_label(),
             self.seed,
+            0,
         )
     }
 }
 
+/// A row's group (its configuration without the seed) from what it reports:
+/// `<estimator> <backend> N=<N> k=<k> r=<radius> step=<step>`, and ` passes=<passes>` for a
+/// progressive render's checkpoint (`passes > 0`).
+pub fn group_key(
+    estimator: &str,
+    backend: &str,
+    volume_photons: usize,
+    k: usize,
+    radius: f32,
+    step: &str,
+    passes: u32,
+) -> String {
+    let mut key = format!("{estimator} {backend} N={volume_photons} k={k} r={radius} step={step}");
+    if passes > 0 {
+        key.push_str(&format!(" passes={passes}"));
+    }
+    key
+}
+
 /// The file stem of a sweep's kept render (`DIR/renders/<stem>.exr`) from what its row
-/// reports: `<estimator>-<backend>-n<N>-k<k>-r<radius>-s<step>-seed<seed>`, file-name safe.
+/// reports: `<estimator>-<backend>-n<N>-k<k>-r<radius>-s<step>-seed<seed>`, and
+/// `-p<passes>` for a progressive render's checkpoint (`passes > 0`), file-name safe.
 pub fn render_stem(
     estimator: &str,
     backend: &str,
@@ -102,9 +123,14 @@ pub fn render_stem(
     radius: f32,
     step: &str,
     seed: u64,
+    passes: u32,
 ) -> String {
-    format!("{estimator}-{backend}-n{volume_photons}-k{k}-r{radius}-s{step}-seed{seed}")
-        .chars()
+    let mut stem =
+        format!("{estimator}-{backend}-n{volume_photons}-k{k}-r{radius}-s{step}-seed{seed}");
+    if passes > 0 {
+        stem.push_str(&format!("-p{passes}"));
+    }
+    stem.chars()
         .map(|c| {
             if c.is_ascii_alphanumeric() || c == '-' || c == '.' {
                 c

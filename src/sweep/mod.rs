@@ -15,6 +15,7 @@ pub mod plot;
 pub mod reference;
 pub mod report;
 
+use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
@@ -388,7 +389,14 @@ pub fn rescore(
     let old = report::read_csv(&csv)?;
     let size = (reference.image.width, reference.image.height);
     let mut rows: Vec<Row> = Vec::with_capacity(old.len());
-    let mut images: Vec<Image> = Vec::new();
+    // A group's rows are next to each other, but for a progressive render's checkpoints,
+    // whose seeds take turns: each group is split at its last row.
+    let last_of_group: HashMap<String, usize> = old
+        .iter()
+        .enumerate()
+        .map(|(i, r)| (r.group(), i))
+        .collect();
+    let mut images: HashMap<String, Vec<Image>> = HashMap::new();
     for (i, mut row) in old.iter().cloned().enumerate() {
         if row.ok() {
             if (row.width, row.height) != size {
@@ -406,14 +414,11 @@ pub fn rescore(
             score(&mut row, &image, &reference.image)
                 .map_err(|e| SweepError::Reference(format!("{}: {e}", path.display())))?;
             row.ref_relmse_noise = reference.noise.map_or(f64::NAN, |n| n.relmse);
-            images.push(image);
+            images.entry(row.group()).or_default().push(image);
         }
-        if old
-            .get(i + 1)
-            .map_or(true, |next| next.group() != row.group())
-        {
-            split_error(&mut row, &rows, &images, reference);
-            images.clear();
+        if last_of_group[&row.group()] == i {
+            let group = images.remove(&row.group()).unwrap_or_default();
+            split_error(&mut row, &rows, &group, reference);
         }
         rows.push(row);
     }
@@ -558,6 +563,7 @@ pub fn run(
             rel_bias2: f64::NAN,
             ref_relmse_noise: noise,
             status: String::new(),
+            passes: 0,
         };
         match result {
             Ok((image, [build, render, cpu_build, cpu_render])) => {

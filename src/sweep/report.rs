@@ -35,7 +35,12 @@ pub const COLUMNS: &[&str] = &[
     "ref_relmse_noise",
     "status",
     "cpu_seconds",
+    "passes",
 ];
+
+/// The columns a sweep of an older beamrad wrote: without `passes`, and before that without
+/// `cpu_seconds` too. [`read_csv`] reads them all.
+const OLDER_COLUMNS: [usize; 2] = [COLUMNS.len() - 1, COLUMNS.len() - 2];
 
 /// One render of a sweep, as written to `sweep.csv`.
 ///
@@ -46,6 +51,10 @@ pub const COLUMNS: &[&str] = &[
 /// one render), `bias2 = mean MSE - variance - reference variance` (the measured MSE holds the
 /// reference's own noise too); the `rel_` ones are the same in relMSE's
 /// weighting `1 / (r^2 + 1e-2)`.
+///
+/// A progressive render's row (estimator `progressive`, `passes` > 0) is its running mean
+/// after `passes` passes: its times are those of the whole progressive render up to that
+/// pass (no split into build and render: NaN), and its group is that checkpoint over seeds.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Row {
     pub estimator: String,
@@ -79,6 +88,8 @@ pub struct Row {
     pub ref_relmse_noise: f64,
     /// `ok`, or why the render failed.
     pub status: String,
+    /// 0 for a single render; a progressive render's pass count at this row.
+    pub passes: u32,
 }
 
 impl Row {
@@ -87,11 +98,16 @@ impl Row {
         self.status == "ok"
     }
 
-    /// The configuration without its seed.
+    /// The configuration without its seed (see [`super::config::group_key`]).
     pub fn group(&self) -> String {
-        format!(
-            "{} {} N={} k={} r={} step={}",
-            self.estimator, self.backend, self.volume_photons, self.k, self.radius, self.step
+        super::config::group_key(
+            &self.estimator,
+            &self.backend,
+            self.volume_photons,
+            self.k,
+            self.radius,
+            &self.step,
+            self.passes,
         )
     }
 
@@ -105,6 +121,7 @@ impl Row {
             self.radius,
             &self.step,
             self.seed,
+            self.passes,
         )
     }
 
@@ -157,12 +174,14 @@ impl Row {
             f(self.ref_relmse_noise),
             self.status.clone(),
             s(self.cpu_seconds),
+            self.passes.to_string(),
         ]
     }
 
-    /// A row from its fields: all of [`COLUMNS`], or all but `cpu_seconds` (older sweeps).
+    /// A row from its fields: all of [`COLUMNS`], or those of an older sweep
+    /// ([`OLDER_COLUMNS`]: `passes` 0, `cpu_seconds` NaN when missing).
     fn from_fields(v: &[String]) -> Option<Row> {
-        if v.len() != COLUMNS.len() && v.len() != COLUMNS.len() - 1 {
+        if v.len() != COLUMNS.len() && !OLDER_COLUMNS.contains(&v.len()) {
             return None;
         }
         let f = |i: usize| -> Option<f64> {
@@ -197,6 +216,7 @@ impl Row {
             ref_relmse_noise: f(21)?,
             status: v[22].clone(),
             cpu_seconds: if v.len() > 23 { f(23)? } else { f64::NAN },
+            passes: if v.len() > 24 { v[24].parse().ok()? } else { 0 },
         })
     }
 }
@@ -282,7 +302,7 @@ pub fn read_csv(path: &Path) -> Result<Vec<Row>, SweepError> {
     let mut lines = text.lines();
     let header = lines.next().unwrap_or_default();
     let header = split_line(header);
-    if header != COLUMNS && header != COLUMNS[..COLUMNS.len() - 1] {
+    if header != COLUMNS && !OLDER_COLUMNS.iter().any(|&n| header == COLUMNS[..n]) {
         return Err(SweepError::Csv(format!(
             "{}: the header is not that of a beamrad sweep",
             path.display()
@@ -946,6 +966,7 @@ mod tests {
             rel_bias2: f64::NAN,
             ref_relmse_noise: 1e-6,
             status: status.into(),
+            passes: 0,
         }
     }
 
@@ -972,6 +993,43 @@ mod tests {
         assert_eq!(back[1].status, rows[1].status);
         assert_eq!(back[0].relmse, 0.01);
         assert!(back[0].variance.is_nan());
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn csv_of_an_older_sweep_reads_as_single_renders() {
+        let dir = std::env::temp_dir().join(format!("beamrad-csv-old-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("sweep.csv");
+        let mut progressive = row("progressive", 2.0, 0.01, "ok");
+        progressive.passes = 8;
+        let text = csv_text(&[row("beam", 1.0, 0.02, "ok"), progressive]);
+        assert!(
+            text.starts_with("estimator,") && text.lines().next().unwrap().ends_with(",passes")
+        );
+        std::fs::write(&path, &text).unwrap();
+        let back = read_csv(&path).unwrap();
+        assert_eq!(back[1].passes, 8);
+        assert_eq!(
+            back[1].group(),
+            "progressive - N=10 k=4 r=0 step=0.1 passes=8"
+        );
+        assert!(!back[0].group().contains("passes"));
+        // Without the `passes` column, and without `cpu_seconds` too.
+        for drop in [1, 2] {
+            let old: Vec<String> = text
+                .lines()
+                .take(2)
+                .map(|l| {
+                    let v = split_line(l);
+                    v[..v.len() - drop].join(",")
+                })
+                .collect();
+            std::fs::write(&path, old.join("\n") + "\n").unwrap();
+            let back = read_csv(&path).unwrap();
+            assert_eq!((back[0].passes, back[0].relmse), (0, 0.02));
+            assert!(back[0].cpu_seconds.is_nan());
+        }
         std::fs::remove_dir_all(&dir).unwrap();
     }
 
