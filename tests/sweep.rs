@@ -24,6 +24,7 @@ fn tiny_configs() -> Vec<Config> {
         radius: 0.0,
         step: 0.05,
         seed: 0,
+        passes: 0,
     };
     vec![
         beam.clone(),
@@ -243,4 +244,105 @@ fn analytic_scenes_get_the_quadrature_as_their_reference_and_others_path() {
     // Surfaces and multiple scattering: only `path` renders them.
     assert_eq!(est("smoky-box.toml"), "path");
     assert_eq!(est("smoke-cube.toml"), "path");
+}
+
+/// A progressive configuration of 4 passes gives, per seed, a row at passes 1, 2 and 4: the
+/// running mean's error at the time the render had taken by then. Its pass 1 is the single
+/// beam render of the same settings and seed, bit for bit; by pass 4 the error is lower. The
+/// checkpoints aggregate over seeds like any group (the split on the last seed's rows), and
+/// `rescore` finds their kept renders.
+#[test]
+fn a_progressive_configuration_reports_the_running_mean_at_each_checkpoint() {
+    let source = SceneSource::load(&scene_path("single-scatter.toml")).unwrap();
+    let dir = out_dir("progressive");
+    let beam = tiny_configs()[0].clone();
+    let progressive = Config {
+        passes: 4,
+        ..beam.clone()
+    };
+    assert_eq!(sweep::checkpoints(4), [1, 2, 4]);
+    let configs = vec![
+        beam.clone(),
+        progressive.clone(),
+        Config {
+            seed: 1,
+            ..progressive.clone()
+        },
+    ];
+    let options = tiny_options(&dir, 16, true);
+    let outcome = sweep::run(&source, &configs, &options).unwrap();
+    let rows = &outcome.rows;
+    assert_eq!(
+        rows.len(),
+        1 + 2 * 3,
+        "the single render and 3 checkpoints per seed"
+    );
+    assert!(rows.iter().all(|r| r.ok()), "{rows:?}");
+    let single = &rows[0];
+    assert_eq!((single.estimator.as_str(), single.passes), ("beam", 0));
+    let seed0: Vec<_> = rows[1..4].iter().collect();
+    assert_eq!(
+        seed0.iter().map(|r| r.passes).collect::<Vec<_>>(),
+        [1, 2, 4]
+    );
+    for r in &rows[1..] {
+        assert_eq!(
+            (r.estimator.as_str(), r.backend.as_str()),
+            ("progressive", "bbh")
+        );
+        assert!(r.seconds_build.is_nan() && r.seconds_render.is_nan());
+        assert!(r.cpu_seconds.is_finite() && r.cpu_seconds >= 0.0);
+    }
+    assert!(
+        seed0
+            .windows(2)
+            .all(|w| w[1].seconds_total > w[0].seconds_total),
+        "{seed0:?}"
+    );
+    assert!(seed0[0].seconds_total > 0.0);
+    // Pass 1 is the single render: the same image, so the same errors.
+    assert_eq!(
+        (seed0[0].rmse, seed0[0].relmse, seed0[0].mae, seed0[0].bias),
+        (single.rmse, single.relmse, single.mae, single.bias)
+    );
+    assert!(
+        seed0[2].relmse < seed0[0].relmse,
+        "4 passes {} against 1 pass {}",
+        seed0[2].relmse,
+        seed0[0].relmse
+    );
+    // Each checkpoint is a group over the two seeds, split on the second seed's row.
+    let split: Vec<u32> = rows
+        .iter()
+        .filter(|r| !r.variance.is_nan())
+        .map(|r| r.passes)
+        .collect();
+    assert_eq!(split, [1, 2, 4]);
+    assert!(rows[4..].iter().all(|r| r.seed == 1 && r.variance >= 0.0));
+
+    let csv = report::read_csv(&outcome.csv).unwrap();
+    assert_eq!(
+        csv.iter().map(|r| r.passes).collect::<Vec<_>>(),
+        [0, 1, 2, 4, 1, 2, 4]
+    );
+
+    // Measured again against the same reference, every row is as it was: the checkpoints'
+    // renders were kept under their own names, and their groups split as before.
+    let cx = report::ReportContext {
+        scene: "single-scatter".into(),
+        preset: "custom".into(),
+        reference: outcome.reference.describe(),
+        threads: 2,
+        volume_photons: 2_000,
+        k: 16,
+        step: 0.05,
+    };
+    let again = sweep::rescore(&dir, &outcome.reference, &cx).unwrap();
+    for (a, b) in again.iter().zip(rows) {
+        assert_eq!((a.group(), a.seed), (b.group(), b.seed));
+        assert_eq!((a.relmse, a.rmse), (b.relmse, b.rmse));
+        // The same images: the same split, or none (NaN) on the same rows.
+        assert_eq!(a.rel_variance.to_bits(), b.rel_variance.to_bits());
+    }
+    std::fs::remove_dir_all(&dir).unwrap();
 }

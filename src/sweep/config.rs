@@ -1,4 +1,7 @@
 //! One point of a sweep ([`Config`]) and the presets that generate a list of them.
+//!
+//! A point is a single render, or (`passes > 0`) a progressive render of that many passes
+//! ([`crate::progressive`]), which gives one row at each of its [`checkpoints`].
 
 use std::fmt;
 
@@ -25,6 +28,9 @@ pub struct Config {
     pub step: f32,
     /// `render.seed`: photon tracing and camera samples.
     pub seed: u64,
+    /// 0: one render. Otherwise a progressive render of this many passes (beam only), one
+    /// row at each of its [`checkpoints`].
+    pub passes: u32,
 }
 
 impl Config {
@@ -48,6 +54,16 @@ impl Config {
         ]
     }
 
+    /// The estimator as reported: `progressive` for a progressive render (of the beam
+    /// estimate), else the estimator's name.
+    pub fn estimator_label(&self) -> &'static str {
+        if self.passes > 0 {
+            "progressive"
+        } else {
+            self.estimator.name()
+        }
+    }
+
     /// The backend as reported: `-` for the conventional estimator, which gathers no discs.
     pub fn backend_label(&self) -> &'static str {
         match self.estimator {
@@ -65,32 +81,46 @@ impl Config {
     }
 
     /// The configuration without its seed: renders of one group differ only in their noise,
-    /// so their spread is the estimator's variance (see [`group_key`]).
+    /// so their spread is the estimator's variance. A progressive render's is that of its
+    /// last checkpoint (see [`group_key`]).
     pub fn group(&self) -> String {
         group_key(
-            self.estimator.name(),
+            self.estimator_label(),
             self.backend_label(),
             self.volume_photons,
             self.k,
             self.radius,
             &self.step_label(),
-            0,
+            self.passes,
         )
     }
 
-    /// A file-name-safe label, unique within a sweep (see [`render_stem`]).
+    /// A file-name-safe label, unique within a sweep (see [`render_stem`]); a progressive
+    /// render's is that of its last checkpoint.
     pub fn file_stem(&self) -> String {
         render_stem(
-            self.estimator.name(),
+            self.estimator_label(),
             self.backend_label(),
             self.volume_photons,
             self.k,
             self.radius,
             &self.step_label(),
             self.seed,
-            0,
+            self.passes,
         )
     }
+}
+
+/// The pass counts at which a progressive render of `passes` passes gives a row: 1, 2, 4,
+/// 8, ... up to `passes`, and `passes` itself when it is not a power of two. None for 0.
+pub fn checkpoints(passes: u32) -> Vec<u32> {
+    let mut v: Vec<u32> = std::iter::successors(Some(1u32), |p| p.checked_mul(2))
+        .take_while(|&p| p <= passes)
+        .collect();
+    if passes > 0 && !passes.is_power_of_two() {
+        v.push(passes);
+    }
+    v
 }
 
 /// A row's group (its configuration without the seed) from what it reports:
@@ -180,6 +210,16 @@ impl Preset {
         }
     }
 
+    /// Passes of the preset's progressive render (0: none). The paper preset has none: its
+    /// hours go to the paper's comparison.
+    pub fn progressive_passes(self) -> u32 {
+        match self {
+            Preset::Quick => 16,
+            Preset::Full => 64,
+            Preset::Paper => 0,
+        }
+    }
+
     /// Seeds per configuration when `--seeds` is not given.
     pub fn default_seeds(self) -> u32 {
         match self {
@@ -213,7 +253,9 @@ impl Preset {
     ///
     /// The beam and conventional points at equal `N` and seed use bit-identical photon maps
     /// (tracing depends on neither the estimator nor `k`), which is the paper's
-    /// equal-photon-map comparison.
+    /// equal-photon-map comparison. Last comes the progressive render of
+    /// [`progressive_passes`](Self::progressive_passes) passes at the scene's `N` and `k`
+    /// (bbh, adaptive radii): its first pass is the beam point of the same settings and seed.
     pub fn configs(self, scene: &Scene, seeds: u32, typical_radius: f32) -> Vec<Config> {
         let i = &scene.integrator;
         let n = i.volume_photons.max(4);
@@ -226,6 +268,7 @@ impl Preset {
             radius: 0.0,
             step,
             seed: 0,
+            passes: 0,
         };
         let beam = |backend, volume_photons, k, radius| Config {
             backend,
@@ -241,7 +284,7 @@ impl Preset {
             step,
             ..base.clone()
         };
-        let points = match self {
+        let mut points = match self {
             Preset::Quick => vec![
                 beam(Backend::Bbh, n / 4, k, 0.0),
                 beam(Backend::Bbh, n, k, 0.0),
@@ -284,6 +327,12 @@ impl Preset {
                 conv(n, k, step * 4.0),
             ],
         };
+        if self.progressive_passes() > 0 {
+            points.push(Config {
+                passes: self.progressive_passes(),
+                ..base.clone()
+            });
+        }
         // A typical radius of 0 (no photons to measure) makes a fixed-radius point a copy of
         // the adaptive one; small scenes can make `n / 4 == n`.
         let mut unique: Vec<Config> = Vec::new();
@@ -317,5 +366,58 @@ impl std::str::FromStr for Preset {
                 "unknown preset `{s}` (expected quick, full or paper)"
             )),
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn checkpoints_double_up_to_the_pass_count() {
+        assert!(checkpoints(0).is_empty());
+        assert_eq!(checkpoints(1), [1]);
+        assert_eq!(checkpoints(16), [1, 2, 4, 8, 16]);
+        assert_eq!(checkpoints(6), [1, 2, 4, 6]);
+    }
+
+    #[test]
+    fn presets_end_with_a_progressive_render_per_seed_whose_first_pass_is_a_beam_point() {
+        let scene = crate::scene::parse_str(
+            "[render]\nwidth = 4\nheight = 2\nseed = 5\n[camera]\nfrom = [0, 0, 5]\n\
+             to = [0, 0, 0]\nfov = 40\n[integrator]\nvolume_photons = 1000\nk = 8\n\
+             [[light]]\ntype = \"point\"\nposition = [0, 2, 0]\nintensity = [1, 1, 1]\n",
+            std::path::Path::new("t.toml"),
+            &[],
+        )
+        .expect("scene");
+        for (preset, passes) in [(Preset::Quick, 16), (Preset::Full, 64)] {
+            let configs = preset.configs(&scene, 2, 0.1);
+            let progressive: Vec<Config> =
+                configs.iter().filter(|c| c.passes > 0).cloned().collect();
+            assert_eq!(progressive.len(), 2, "{preset:?}: one per seed");
+            assert_eq!(
+                &configs[configs.len() - 2..],
+                progressive,
+                "{preset:?}: last"
+            );
+            for (c, seed) in progressive.iter().zip([5, 6]) {
+                assert_eq!((c.passes, c.seed), (passes, seed));
+                assert_eq!(
+                    c.group(),
+                    format!("progressive bbh N=1000 k=8 r=0 step=- passes={passes}")
+                );
+                let single = Config {
+                    passes: 0,
+                    ..c.clone()
+                };
+                assert!(configs.contains(&single), "{preset:?}: {single}");
+                assert_eq!(single.overrides(), c.overrides());
+            }
+        }
+        assert!(Preset::Paper
+            .configs(&scene, 2, 0.1)
+            .iter()
+            .all(|c| c.passes == 0));
     }
 }

@@ -6,7 +6,11 @@
 //! one fails alone, with its reason in its CSV row. Configurations that share photon maps
 //! (same photon count, seed, and for the beam estimate the same radii and backend) share one
 //! [`Prepared`] scene: the maps are built once and each row counts their build time whole, as
-//! its own render would. Rows are appended and flushed to `sweep.csv` as they finish;
+//! its own render would. A progressive configuration (`passes > 0`) is one progressive render
+//! ([`crate::progressive`], its photon maps its own) that gives a row at each of its
+//! [`checkpoints`](config::checkpoints): the running mean's error after that many passes, at
+//! the time the render had taken by then. Rows are appended and flushed to `sweep.csv` as they
+//! finish;
 //! `sweep.md` and `sweep.png` are rewritten after every configuration's last seed and at the
 //! end, from the rows alone ([`regenerate`] does the same from a CSV on disk).
 
@@ -15,19 +19,20 @@ pub mod plot;
 pub mod reference;
 pub mod report;
 
-use std::collections::HashMap;
+use std::collections::{BTreeMap, HashMap};
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-pub use config::{Config, Preset};
+pub use config::{checkpoints, Config, Preset};
 pub use reference::{Reference, ReferenceNoise};
 pub use report::{ReportContext, Row};
 
 use crate::compare::{compare, CompareError};
 use crate::estimate::conventional::Conventional;
 use crate::estimate::photon_path::{photon_path_radiance, SurfaceShading};
-use crate::image::{Image, ImageError};
+use crate::image::{Crop, Image, ImageError};
 use crate::plan::Plan;
+use crate::progressive::{self, Budget};
 use crate::render::{
     build_cache, check_march, render_pixels, Prepared, RenderError, RenderOptions,
 };
@@ -103,7 +108,8 @@ impl SceneSource {
     }
 }
 
-/// Called with each finished row and its position `(i, n)` in the sweep.
+/// Called with each finished row and its configuration's position `(i, n)` in the sweep (a
+/// progressive configuration's rows share theirs).
 pub type RowFn<'a> = dyn Fn(&Row, usize, usize) + Sync + 'a;
 
 /// How to run a sweep.
@@ -124,7 +130,7 @@ pub struct SweepOptions<'a> {
     /// Write every render (and the reference) to `out_dir/renders/` as EXR and PNG, for
     /// side-by-side images.
     pub keep_renders: bool,
-    /// Called with each finished row and its position `(i, n)`.
+    /// Called with each finished row and its configuration's position `(i, n)`.
     pub on_row: Option<&'a RowFn<'a>>,
     /// Called with progress lines (the reference's halves, warnings).
     pub log: Option<&'a (dyn Fn(&str) + Sync)>,
@@ -304,6 +310,60 @@ fn render_config(
             process_cpu_seconds() - cpu,
         ],
     ))
+}
+
+/// One checkpoint of a progressive render: the running mean after `passes` passes, and the
+/// wall and CPU seconds the render had taken by then.
+struct Checkpoint {
+    passes: u32,
+    image: Image,
+    seconds: f64,
+    cpu_seconds: f64,
+}
+
+/// Renders the progressive configuration `config` (its `passes` passes, from pass 0),
+/// pushing the running mean at each of its [`checkpoints`] onto `reached` as the passes
+/// finish, so that a failure (the status returned) keeps those before it.
+fn render_progressive(
+    source: &SceneSource,
+    config: &Config,
+    options: &RenderOptions,
+    reached: &mut Vec<Checkpoint>,
+) -> Result<(), String> {
+    let scene = source
+        .scene(&config.overrides())
+        .map_err(|e| format!("invalid: {e}"))?;
+    let marks = checkpoints(config.passes);
+    let budget = Budget {
+        passes: Some(config.passes),
+        ..Default::default()
+    };
+    let crop = Crop::full(scene.render.width, scene.render.height);
+    let cpu_start = process_cpu_seconds();
+    // The render's clock runs on while the image is copied here: the later checkpoints'
+    // times leave out what the earlier ones took.
+    let (mut aside, mut cpu_aside) = (0.0f64, 0.0f64);
+    let mut on_pass = |report: &progressive::PassReport| {
+        let passes = report.state.passes();
+        if !marks.contains(&passes) {
+            return;
+        }
+        let (t, cpu) = (Instant::now(), process_cpu_seconds());
+        reached.push(Checkpoint {
+            passes,
+            image: report.state.accumulator.image(),
+            seconds: report.state.seconds - aside,
+            cpu_seconds: cpu - cpu_start - cpu_aside,
+        });
+        aside += t.elapsed().as_secs_f64();
+        cpu_aside += process_cpu_seconds() - cpu;
+    };
+    progressive::render(&scene, crop, &budget, None, options, &mut on_pass)
+        .map(|_| ())
+        .map_err(|e| match e {
+            RenderError::Settings(_) => format!("refused: {e}"),
+            _ => format!("error: {e}"),
+        })
 }
 
 /// The panic payload as text (a configuration that panics fails alone).
@@ -529,77 +589,127 @@ pub fn run(
     let mut rows: Vec<Row> = Vec::new();
     let mut cache: Option<Cached> = None;
     let mut group_images: Vec<Image> = Vec::new();
-    for (pos, &i) in order.iter().enumerate() {
-        let config = &configs[i];
-        let result = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
-            render_config(&source, config, &render_options, &mut cache)
-        }))
-        .unwrap_or_else(|p| {
-            cache = None;
-            Err(format!("panic: {}", panic_message(p)))
-        });
-        let mut row = Row {
-            estimator: config.estimator.name().into(),
-            backend: config.backend_label().into(),
-            volume_photons: config.volume_photons,
-            k: config.k,
-            radius: config.radius,
-            step: config.step_label(),
-            seed: config.seed,
-            width,
-            height,
-            spp: defaults.render.spp,
-            seconds_build: f64::NAN,
-            seconds_render: f64::NAN,
-            seconds_total: f64::NAN,
-            cpu_seconds: f64::NAN,
-            rmse: f64::NAN,
-            relmse: f64::NAN,
-            mae: f64::NAN,
-            bias: f64::NAN,
-            variance: f64::NAN,
-            bias2: f64::NAN,
-            rel_variance: f64::NAN,
-            rel_bias2: f64::NAN,
-            ref_relmse_noise: noise,
-            status: String::new(),
-            passes: 0,
-        };
-        match result {
-            Ok((image, [build, render, cpu_build, cpu_render])) => {
-                match score(&mut row, &image, &reference.image) {
-                    Ok(()) => {
-                        row.seconds_build = build;
-                        row.seconds_render = render;
-                        row.seconds_total = build + render;
-                        row.cpu_seconds = cpu_build + cpu_render;
-                        if opts.keep_renders {
-                            for ext in ["exr", "png"] {
-                                let p = renders.join(format!("{}.{ext}", config.file_stem()));
-                                if let Err(e) = image.write(&p) {
-                                    log(&format!("warning: {e}"));
-                                }
-                            }
-                        }
-                        group_images.push(image);
-                    }
-                    Err(status) => row.status = status,
+    // A progressive configuration's renders over its seeds, by checkpoint.
+    let mut checkpoint_images: BTreeMap<u32, Vec<Image>> = BTreeMap::new();
+    let blank_row = |config: &Config| Row {
+        estimator: config.estimator_label().into(),
+        backend: config.backend_label().into(),
+        volume_photons: config.volume_photons,
+        k: config.k,
+        radius: config.radius,
+        step: config.step_label(),
+        seed: config.seed,
+        width,
+        height,
+        spp: defaults.render.spp,
+        seconds_build: f64::NAN,
+        seconds_render: f64::NAN,
+        seconds_total: f64::NAN,
+        cpu_seconds: f64::NAN,
+        rmse: f64::NAN,
+        relmse: f64::NAN,
+        mae: f64::NAN,
+        bias: f64::NAN,
+        variance: f64::NAN,
+        bias2: f64::NAN,
+        rel_variance: f64::NAN,
+        rel_bias2: f64::NAN,
+        ref_relmse_noise: noise,
+        status: String::new(),
+        passes: 0,
+    };
+    let keep = |image: &Image, stem: &str| {
+        if opts.keep_renders {
+            for ext in ["exr", "png"] {
+                if let Err(e) = image.write(&renders.join(format!("{stem}.{ext}"))) {
+                    log(&format!("warning: {e}"));
                 }
             }
-            Err(status) => row.status = status,
         }
+    };
+    for (pos, &i) in order.iter().enumerate() {
+        let config = &configs[i];
         let last_of_group = order
             .get(pos + 1)
             .map_or(true, |&j| configs[j].group() != config.group());
-        if last_of_group {
-            split_error(&mut row, &rows, &group_images, &reference);
-            group_images.clear();
+        let mut finished: Vec<Row> = Vec::new();
+        if config.passes > 0 {
+            // It builds its own photon maps pass by pass: the cached ones would only hold
+            // memory meanwhile.
+            cache = None;
+            let mut reached = Vec::new();
+            let outcome = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+                render_progressive(&source, config, &render_options, &mut reached)
+            }))
+            .unwrap_or_else(|p| Err(format!("panic: {}", panic_message(p))));
+            for c in reached {
+                let mut row = Row {
+                    passes: c.passes,
+                    ..blank_row(config)
+                };
+                match score(&mut row, &c.image, &reference.image) {
+                    Ok(()) => {
+                        row.seconds_total = c.seconds;
+                        row.cpu_seconds = c.cpu_seconds;
+                        keep(&c.image, &row.file_stem());
+                        checkpoint_images.entry(c.passes).or_default().push(c.image);
+                    }
+                    Err(status) => row.status = status,
+                }
+                finished.push(row);
+            }
+            if let Err(status) = outcome {
+                finished.push(Row {
+                    passes: config.passes,
+                    status,
+                    ..blank_row(config)
+                });
+            }
+            if last_of_group {
+                for row in &mut finished {
+                    let images = checkpoint_images.get(&row.passes);
+                    split_error(row, &rows, images.map_or(&[], Vec::as_slice), &reference);
+                }
+                checkpoint_images.clear();
+            }
+        } else {
+            let result = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+                render_config(&source, config, &render_options, &mut cache)
+            }))
+            .unwrap_or_else(|p| {
+                cache = None;
+                Err(format!("panic: {}", panic_message(p)))
+            });
+            let mut row = blank_row(config);
+            match result {
+                Ok((image, [build, render, cpu_build, cpu_render])) => {
+                    match score(&mut row, &image, &reference.image) {
+                        Ok(()) => {
+                            row.seconds_build = build;
+                            row.seconds_render = render;
+                            row.seconds_total = build + render;
+                            row.cpu_seconds = cpu_build + cpu_render;
+                            keep(&image, &config.file_stem());
+                            group_images.push(image);
+                        }
+                        Err(status) => row.status = status,
+                    }
+                }
+                Err(status) => row.status = status,
+            }
+            if last_of_group {
+                split_error(&mut row, &rows, &group_images, &reference);
+                group_images.clear();
+            }
+            finished.push(row);
         }
-        csv.append(&row)?;
-        if let Some(f) = opts.on_row {
-            f(&row, pos + 1, order.len());
+        for row in finished {
+            csv.append(&row)?;
+            if let Some(f) = opts.on_row {
+                f(&row, pos + 1, order.len());
+            }
+            rows.push(row);
         }
-        rows.push(row);
         if last_of_group && pos + 1 < order.len() {
             // Interim reports; a failure here must not stop the sweep (the final one reports).
             if let Err(e) = write_reports(dir, &cx, &rows) {

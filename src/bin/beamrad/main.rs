@@ -204,8 +204,9 @@ enum Command {
         /// Reference image (EXR/PFM/HDR) to compare with; its size sets the renders' size.
         #[arg(long)]
         reference: Option<PathBuf>,
-        /// quick: 160 pixels wide, 2 seeds; full: 320 wide, 3 seeds, more settings; paper:
-        /// 1024 wide, 3 seeds, beam and ray marching on identical photon maps (hours).
+        /// quick: 160 pixels wide, 2 seeds, a progressive render of 16 passes; full: 320
+        /// wide, 3 seeds, more settings, 64 passes; paper: 1024 wide, 3 seeds, beam and ray
+        /// marching on identical photon maps (hours), no progressive render.
         #[arg(long, default_value = "quick", value_parser = ["quick", "full", "paper"])]
         preset: String,
         /// Output folder (created). Default: sweep-<scene name>.
