@@ -249,8 +249,8 @@ fn analytic_scenes_get_the_quadrature_as_their_reference_and_others_path() {
 /// A progressive configuration of 4 passes gives, per seed, a row at passes 1, 2 and 4: the
 /// running mean's error at the time the render had taken by then. Its pass 1 is the single
 /// beam render of the same settings and seed, bit for bit; by pass 4 the error is lower. The
-/// checkpoints aggregate over seeds like any group (the split on the last seed's rows), and
-/// `rescore` finds their kept renders.
+/// checkpoints aggregate over seeds like any group (the split on the last seed's rows), the
+/// report tables them apart, and `rescore` finds their kept renders.
 #[test]
 fn a_progressive_configuration_reports_the_running_mean_at_each_checkpoint() {
     let source = SceneSource::load(&scene_path("single-scatter.toml")).unwrap();
@@ -324,6 +324,13 @@ fn a_progressive_configuration_reports_the_running_mean_at_each_checkpoint() {
     assert_eq!(
         csv.iter().map(|r| r.passes).collect::<Vec<_>>(),
         [0, 1, 2, 4, 1, 2, 4]
+    );
+    let md = std::fs::read_to_string(&outcome.markdown).unwrap();
+    assert!(md.contains("## Progressive"), "{md}");
+    assert!(md.contains("| bbh | 2000 | 16 | 0 | 4 | 2 |"), "{md}");
+    assert!(
+        !md.contains("| progressive |"),
+        "not in the single renders' table"
     );
 
     // Measured again against the same reference, every row is as it was: the checkpoints'

@@ -1,6 +1,8 @@
 //! `sweep.png`: relMSE against total seconds, log-log, one colour per estimator and backend.
 //! Every configuration (mean over its seeds) is a point; the line joins the curve's
-//! error-time front (the points no other point of the curve beats on both). The grey band is
+//! error-time front (the points no other point of the curve beats on both), except for a
+//! progressive render's curve, whose line joins its checkpoints in pass order: the error
+//! against time of one progressive render, however the reference's noise makes it wander. The grey band is
 //! where errors say nothing (below twice the reference's noise); the headline's equal-error
 //! (diamond, dashed horizontal) and equal-time (cross, dashed vertical) points are marked.
 //! Axis labels are on 1, 2 and 5 times powers of ten (and 3 and 7 on a narrow range) only, so
@@ -111,6 +113,34 @@ fn error_label(y: f64) -> String {
     format!("{y:.0e}")
 }
 
+/// The lines a curve's `members` draw: the error-time front of its single renders, and one
+/// line per progressive render configuration through its checkpoints in pass order.
+fn lines<'a>(members: &[&'a Group]) -> Vec<Vec<&'a Group>> {
+    let (progressive, single): (Vec<&Group>, Vec<&Group>) =
+        members.iter().copied().partition(|g| g.first.passes > 0);
+    let mut out = Vec::new();
+    if !single.is_empty() {
+        out.push(pareto_front(&single));
+    }
+    // A progressive configuration: its checkpoints' group without the pass count.
+    let family = |g: &Group| {
+        let r = &g.first;
+        (r.volume_photons, r.k, r.radius.to_bits(), r.step.clone())
+    };
+    let mut families: Vec<Vec<&Group>> = Vec::new();
+    for g in progressive {
+        match families.iter_mut().find(|f| family(f[0]) == family(g)) {
+            Some(f) => f.push(g),
+            None => families.push(vec![g]),
+        }
+    }
+    for mut f in families {
+        f.sort_by_key(|g| g.first.passes);
+        out.push(f);
+    }
+    out
+}
+
 /// Draws the plot of `rows` into `path` (PNG).
 pub fn plot(path: &Path, title: &str, rows: &[Row]) -> Result<(), SweepError> {
     let gs = groups(rows);
@@ -184,17 +214,18 @@ pub fn plot(path: &Path, title: &str, rows: &[Row]) -> Result<(), SweepError> {
         for (ci, curve) in curves.iter().enumerate() {
             let colour = COLOURS[ci % COLOURS.len()];
             let members: Vec<&Group> = ok.iter().copied().filter(|g| &g.curve == curve).collect();
-            let front = pareto_front(&members);
-            let line = chart
-                .draw_series(LineSeries::new(
-                    front.iter().map(|g| (g.cost(), g.relmse)),
-                    ShapeStyle::from(&colour).stroke_width(2),
-                ))
-                .map_err(|e| err(&e))?;
-            if text {
-                line.label(curve.as_str()).legend(move |(x, y)| {
-                    PathElement::new([(x, y), (x + 20, y)], colour.stroke_width(2))
-                });
+            for (li, line) in lines(&members).iter().enumerate() {
+                let line = chart
+                    .draw_series(LineSeries::new(
+                        line.iter().map(|g| (g.cost(), g.relmse)),
+                        ShapeStyle::from(&colour).stroke_width(2),
+                    ))
+                    .map_err(|e| err(&e))?;
+                if text && li == 0 {
+                    line.label(curve.as_str()).legend(move |(x, y)| {
+                        PathElement::new([(x, y), (x + 20, y)], colour.stroke_width(2))
+                    });
+                }
             }
             chart
                 .draw_series(
@@ -281,4 +312,59 @@ pub fn plot(path: &Path, title: &str, rows: &[Row]) -> Result<(), SweepError> {
     }
     // `Image::write` is atomic: a reader never sees half a plot.
     Ok(image.write(path)?)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::sweep::report::tests::row;
+
+    #[test]
+    fn a_progressive_render_is_a_line_through_its_checkpoints_in_pass_order() {
+        let mut rows = Vec::new();
+        // Single renders: the front leaves out the dominated one (k = 1).
+        for (k, t, e) in [(0, 1.0, 1e-2), (1, 2.0, 2e-2), (2, 3.0, 5e-3)] {
+            let mut r = row("beam", t, e, "ok");
+            r.k = k;
+            rows.push(r);
+        }
+        // Two progressive configurations; pass 4 of the first is worse than pass 2 (the
+        // reference's noise), and stays on its line.
+        for (n, passes, t, e) in [
+            (10, 1, 1.0, 1e-2),
+            (10, 2, 2.0, 4e-3),
+            (10, 4, 4.0, 5e-3),
+            (20, 2, 3.0, 3e-3),
+            (20, 1, 1.5, 8e-3),
+        ] {
+            let mut r = row("progressive", t, e, "ok");
+            (r.backend, r.step, r.volume_photons, r.passes) = ("bbh".into(), "-".into(), n, passes);
+            rows.push(r);
+        }
+        let gs = groups(&rows);
+        let refs: Vec<&Group> = gs.iter().collect();
+        let (single, progressive): (Vec<&Group>, Vec<&Group>) =
+            refs.iter().partition(|g| g.curve == "beam (bbh)");
+        let shape = |ls: Vec<Vec<&Group>>| -> Vec<Vec<(usize, u32)>> {
+            ls.iter()
+                .map(|l| {
+                    l.iter()
+                        .map(|g| (g.first.volume_photons, g.first.passes))
+                        .collect()
+                })
+                .collect()
+        };
+        assert_eq!(lines(&single).len(), 1);
+        assert_eq!(
+            lines(&single)[0]
+                .iter()
+                .map(|g| g.first.k)
+                .collect::<Vec<_>>(),
+            [0, 2]
+        );
+        assert_eq!(
+            shape(lines(&progressive)),
+            [vec![(10, 1), (10, 2), (10, 4)], vec![(20, 1), (20, 2)]]
+        );
+    }
 }

@@ -489,9 +489,9 @@ fn sci(x: f64) -> String {
     }
 }
 
-/// The Markdown report of `rows`: the table of configurations (means over seeds), the
-/// failures, and the equal-photon-map, equal-time and equal-error comparisons of the beam
-/// estimate (bbh) against ray marching.
+/// The Markdown report of `rows`: the table of configurations (means over seeds), that of
+/// the progressive renders' checkpoints, the failures, and the equal-photon-map, equal-time
+/// and equal-error comparisons of the beam estimate (bbh) against ray marching.
 pub fn markdown(cx: &ReportContext, rows: &[Row]) -> String {
     let noise = rows
         .iter()
@@ -546,7 +546,7 @@ pub fn markdown(cx: &ReportContext, rows: &[Row]) -> String {
              unresolved.\n"
         );
     }
-    let mut sorted: Vec<&Group> = gs.iter().collect();
+    let mut sorted: Vec<&Group> = gs.iter().filter(|g| g.first.passes == 0).collect();
     sorted.sort_by(|a, b| {
         (a.first.estimator.as_str(), a.first.backend.as_str())
             .cmp(&(b.first.estimator.as_str(), b.first.backend.as_str()))
@@ -580,9 +580,7 @@ pub fn markdown(cx: &ReportContext, rows: &[Row]) -> String {
         if !g.failures.is_empty() {
             note.push(format!("{} failed", g.failures.len()));
         }
-        let ok = g.seeds > 0;
-        let num = |x: f64| if ok { sci(x) } else { "-".into() };
-        let sec = |x: f64| if ok { format!("{x:.2}") } else { "-".into() };
+        let (num, sec) = (group_number(g), group_seconds(g));
         let _ = writeln!(
             s,
             "| {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |",
@@ -605,6 +603,7 @@ pub fn markdown(cx: &ReportContext, rows: &[Row]) -> String {
             note.join(", ")
         );
     }
+    s.push_str(&progressive_table(&gs, noise));
     let failures: Vec<&Row> = rows.iter().filter(|r| !r.ok()).collect();
     if !failures.is_empty() {
         let _ = writeln!(s, "\n## Failed renders\n");
@@ -619,6 +618,88 @@ pub fn markdown(cx: &ReportContext, rows: &[Row]) -> String {
         }
     }
     s.push_str(&comparisons(cx, &gs, noise));
+    s
+}
+
+/// A group's error as the tables show it: `-` when no seed finished.
+fn group_number(g: &Group) -> impl Fn(f64) -> String {
+    let ok = g.seeds > 0;
+    move |x| if ok { sci(x) } else { "-".into() }
+}
+
+/// A group's seconds as the tables show them: `-` when no seed finished or the time was not
+/// split so (a progressive row's build and render).
+fn group_seconds(g: &Group) -> impl Fn(f64) -> String {
+    let ok = g.seeds > 0;
+    move |x| {
+        if ok && x.is_finite() {
+            format!("{x:.2}")
+        } else {
+            "-".into()
+        }
+    }
+}
+
+/// The progressive renders' checkpoints (means over seeds), by configuration and pass count:
+/// error against time along one progressive render.
+fn progressive_table(gs: &[Group], noise: f64) -> String {
+    let mut s = String::new();
+    let mut checkpoints: Vec<&Group> = gs.iter().filter(|g| g.first.passes > 0).collect();
+    if checkpoints.is_empty() {
+        return s;
+    }
+    checkpoints.sort_by(|a, b| {
+        let (a, b) = (&a.first, &b.first);
+        (a.backend.as_str(), a.volume_photons, a.k)
+            .cmp(&(b.backend.as_str(), b.volume_photons, b.k))
+            .then(a.radius.total_cmp(&b.radius))
+            .then(a.passes.cmp(&b.passes))
+    });
+    let _ = writeln!(
+        s,
+        "\n## Progressive\n\nOne progressive render of the beam estimate per seed: every pass \
+         traces fresh photons and shrinks the radii (`integrator.alpha`); a row is the running \
+         mean after that many passes, its times those of the whole render up to that pass \
+         (photon tracing, radii, hierarchy and render of every pass; its pass 1 is the single \
+         beam render of the same settings and seed). Means over seeds, as above.\n"
+    );
+    let _ = writeln!(
+        s,
+        "| backend | photons per pass | k | radius | passes | seeds | total s | CPU s | RMSE | relMSE | relMSE vs truth | rel bias² | rel variance | note |"
+    );
+    let _ = writeln!(
+        s,
+        "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|"
+    );
+    for g in checkpoints {
+        let r = &g.first;
+        let mut note = Vec::new();
+        if g.unresolved(noise) {
+            note.push("unresolved".to_string());
+        }
+        if !g.failures.is_empty() {
+            note.push(format!("{} failed", g.failures.len()));
+        }
+        let (num, sec) = (group_number(g), group_seconds(g));
+        let _ = writeln!(
+            s,
+            "| {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |",
+            r.backend,
+            r.volume_photons,
+            r.k,
+            r.radius,
+            r.passes,
+            g.seeds,
+            sec(g.seconds_total),
+            sec(g.cpu_seconds),
+            num(g.rmse),
+            num(g.relmse),
+            num(g.relmse_vs_truth(noise)),
+            sci(g.rel_bias2),
+            sci(g.rel_variance),
+            note.join(", ")
+        );
+    }
     s
 }
 
@@ -937,10 +1018,11 @@ pub fn write_atomically(path: &Path, bytes: &[u8]) -> Result<(), SweepError> {
 }
 
 #[cfg(test)]
-mod tests {
+pub(super) mod tests {
     use super::*;
 
-    fn row(est: &str, t: f64, e: f64, status: &str) -> Row {
+    /// A row of the tests here and in `plot`.
+    pub(in crate::sweep) fn row(est: &str, t: f64, e: f64, status: &str) -> Row {
         Row {
             estimator: est.into(),
             backend: if est == "beam" { "bbh" } else { "-" }.into(),
