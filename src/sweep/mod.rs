@@ -181,30 +181,9 @@ pub fn typical_radius(source: &SceneSource, threads: Option<usize>) -> Result<f3
     Ok(*median)
 }
 
-/// CPU seconds this process has used so far, user and system, all threads: fields 14 and 15
-/// of `/proc/self/stat`, in the kernel's `USER_HZ` ticks (100 per second in Linux's user ABI
-/// on every architecture it runs on); NaN where there is no such file. On a shared machine
-/// the CPU time of a render moves far less than its wall time, so the sweep compares
-/// estimators by it (both run on the same threads).
-pub fn process_cpu_seconds() -> f64 {
-    const USER_HZ: f64 = 100.0;
-    let Ok(stat) = std::fs::read_to_string("/proc/self/stat") else {
-        return f64::NAN;
-    };
-    // The command name (field 2) is in parentheses and may hold spaces: count after it.
-    let Some(rest) = stat.rfind(')').map(|i| &stat[i + 1..]) else {
-        return f64::NAN;
-    };
-    let fields: Vec<&str> = rest.split_whitespace().collect();
-    // `rest` starts at field 3 (state): utime and stime are fields 14 and 15.
-    match (fields.get(11), fields.get(12)) {
-        (Some(u), Some(s)) => match (u.parse::<u64>(), s.parse::<u64>()) {
-            (Ok(u), Ok(s)) => (u + s) as f64 / USER_HZ,
-            _ => f64::NAN,
-        },
-        _ => f64::NAN,
-    }
-}
+/// The sweep compares estimators by CPU seconds (both run on the same threads; on a shared
+/// machine wall time moves far more).
+pub use crate::stats::process_cpu_seconds;
 
 /// Photon maps shared by the configurations that agree on everything the build reads.
 fn map_key(c: &Config) -> String {
