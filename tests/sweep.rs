@@ -250,7 +250,8 @@ fn analytic_scenes_get_the_quadrature_as_their_reference_and_others_path() {
 /// running mean's error at the time the render had taken by then. Its pass 1 is the single
 /// beam render of the same settings and seed, bit for bit; by pass 4 the error is lower. The
 /// checkpoints aggregate over seeds like any group (the split on the last seed's rows), the
-/// report tables them apart, and `rescore` finds their kept renders.
+/// report tables them apart, `rescore` finds their kept renders, and a progressive
+/// configuration that cannot run is one row with its status.
 #[test]
 fn a_progressive_configuration_reports_the_running_mean_at_each_checkpoint() {
     let source = SceneSource::load(&scene_path("single-scatter.toml")).unwrap();
@@ -268,14 +269,25 @@ fn a_progressive_configuration_reports_the_running_mean_at_each_checkpoint() {
             seed: 1,
             ..progressive.clone()
         },
+        // Refused: the conventional estimate's radii are its k nearest photons'.
+        Config {
+            estimator: EstimatorKind::Conventional,
+            ..progressive.clone()
+        },
     ];
     let options = tiny_options(&dir, 16, true);
     let outcome = sweep::run(&source, &configs, &options).unwrap();
-    let rows = &outcome.rows;
     assert_eq!(
-        rows.len(),
-        1 + 2 * 3,
-        "the single render and 3 checkpoints per seed"
+        outcome.rows.len(),
+        1 + 2 * 3 + 1,
+        "the single render, 3 checkpoints per seed, the refused one"
+    );
+    let (rows, refused) = outcome.rows.split_at(7);
+    assert_eq!(refused[0].passes, 4);
+    assert!(
+        refused[0].status.starts_with("refused: ") && refused[0].status.contains("conventional"),
+        "{}",
+        refused[0].status
     );
     assert!(rows.iter().all(|r| r.ok()), "{rows:?}");
     let single = &rows[0];
@@ -323,7 +335,7 @@ fn a_progressive_configuration_reports_the_running_mean_at_each_checkpoint() {
     let csv = report::read_csv(&outcome.csv).unwrap();
     assert_eq!(
         csv.iter().map(|r| r.passes).collect::<Vec<_>>(),
-        [0, 1, 2, 4, 1, 2, 4]
+        [0, 1, 2, 4, 1, 2, 4, 4]
     );
     let md = std::fs::read_to_string(&outcome.markdown).unwrap();
     assert!(md.contains("## Progressive"), "{md}");
