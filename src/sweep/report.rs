@@ -573,13 +573,6 @@ pub fn markdown(cx: &ReportContext, rows: &[Row]) -> String {
     );
     for g in &sorted {
         let r = &g.first;
-        let mut note = Vec::new();
-        if g.unresolved(noise) {
-            note.push("unresolved".to_string());
-        }
-        if !g.failures.is_empty() {
-            note.push(format!("{} failed", g.failures.len()));
-        }
         let (num, sec) = (group_number(g), group_seconds(g));
         let _ = writeln!(
             s,
@@ -600,7 +593,7 @@ pub fn markdown(cx: &ReportContext, rows: &[Row]) -> String {
             num(g.relmse_vs_truth(noise)),
             sci(g.rel_bias2),
             sci(g.rel_variance),
-            note.join(", ")
+            group_note(g, noise)
         );
     }
     s.push_str(&progressive_table(&gs, noise));
@@ -622,6 +615,18 @@ pub fn markdown(cx: &ReportContext, rows: &[Row]) -> String {
 }
 
 /// A group's error as the tables show it: `-` when no seed finished.
+/// A table row's note: unresolved against the reference's noise, failed seeds.
+fn group_note(g: &Group, noise: f64) -> String {
+    let mut note = Vec::new();
+    if g.unresolved(noise) {
+        note.push("unresolved".to_string());
+    }
+    if !g.failures.is_empty() {
+        note.push(format!("{} failed", g.failures.len()));
+    }
+    note.join(", ")
+}
+
 fn group_number(g: &Group) -> impl Fn(f64) -> String {
     let ok = g.seeds > 0;
     move |x| if ok { sci(x) } else { "-".into() }
@@ -673,13 +678,6 @@ fn progressive_table(gs: &[Group], noise: f64) -> String {
     );
     for g in checkpoints {
         let r = &g.first;
-        let mut note = Vec::new();
-        if g.unresolved(noise) {
-            note.push("unresolved".to_string());
-        }
-        if !g.failures.is_empty() {
-            note.push(format!("{} failed", g.failures.len()));
-        }
         let (num, sec) = (group_number(g), group_seconds(g));
         let _ = writeln!(
             s,
@@ -697,7 +695,7 @@ fn progressive_table(gs: &[Group], noise: f64) -> String {
             num(g.relmse_vs_truth(noise)),
             sci(g.rel_bias2),
             sci(g.rel_variance),
-            note.join(", ")
+            group_note(g, noise)
         );
     }
     s
