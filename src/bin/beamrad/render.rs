@@ -11,6 +11,7 @@ use beamrad::image::{Image, ImageError, ImageFormat};
 use beamrad::progressive::{self, Budget, PassReport, State, Stop};
 use beamrad::render::{render_region, Prepared, RenderError, RenderOptions};
 use beamrad::scene::{Format, Override, Scene};
+use beamrad::stats::Stats;
 
 use crate::{internal, load_scene, usage, Failure};
 
@@ -113,6 +114,15 @@ pub(crate) fn write_image(image: &Image, path: &Path, info: &TileInfo) -> Result
     })
 }
 
+/// Writes `--stats` JSON, if asked for, whole.
+fn write_stats(path: Option<&Path>, stats: &Stats) -> Result<(), Failure> {
+    match path {
+        Some(p) => write_atomically(p, stats.to_json().as_bytes())
+            .map_err(|e| internal(format!("{}: {e}", p.display()))),
+        None => Ok(()),
+    }
+}
+
 /// A render's or prepare's failure as the CLI reports it: bad input (the scene, a maps file,
 /// too large for memory) exits 2, an interrupt 130, the rest 1.
 pub(crate) fn render_failure(scene_path: &Path, e: RenderError) -> Failure {
@@ -174,10 +184,7 @@ pub(crate) fn cmd_prepare(
     stats
         .seconds
         .insert("total".into(), start.elapsed().as_secs_f64());
-    if let Some(p) = &stats_path {
-        write_atomically(p, stats.to_json().as_bytes())
-            .map_err(|e| internal(format!("{}: {e}", p.display())))?;
-    }
+    write_stats(stats_path.as_deref(), &stats)?;
     if !quiet {
         let photons = |name: &str| stats.maps.get(name).map_or(0, |m| m.photons_stored);
         eprintln!(
@@ -294,10 +301,7 @@ pub(crate) fn cmd_render(
     for o in &outputs {
         write_image(&out.image, o, &info)?;
     }
-    if let Some(p) = &stats_path {
-        write_atomically(p, out.stats.to_json().as_bytes())
-            .map_err(|e| internal(format!("{}: {e}", p.display())))?;
-    }
+    write_stats(stats_path.as_deref(), &out.stats)?;
     if !quiet {
         eprintln!(
             "wrote {} ({}x{}, {} estimator, {:.2} s)",
@@ -419,15 +423,13 @@ impl ProgressiveJob<'_> {
                 .write(c, scene)
                 .map_err(|e| internal(format!("{}: {e}", c.display())))?;
         }
-        if let Some(p) = self.stats_path {
-            write_atomically(p, out.stats.to_json().as_bytes())
-                .map_err(|e| internal(format!("{}: {e}", p.display())))?;
-        }
+        write_stats(self.stats_path, &out.stats)?;
         let passes = out.state.passes();
         let estimate = out
-            .state
-            .accumulator
-            .error_estimate()
+            .stats
+            .progressive
+            .as_ref()
+            .and_then(|p| p.error_estimate)
             .map_or(String::new(), |e| format!(", error estimate {e:.2e}"));
         if out.stop == Stop::Cancelled {
             return Err(Failure {
