@@ -305,10 +305,10 @@ pub fn render(
     let mut merged: Option<Stats> = None;
     let mut per_pass = Vec::new();
     let mut last_pass_seconds = 0.0f64;
+    let mut error = state.accumulator.error_estimate();
     let stop = loop {
         let done = state.passes();
         let elapsed = seconds_before + start.elapsed().as_secs_f64();
-        let error = state.accumulator.error_estimate();
         if done >= 1 {
             if budget.passes.is_some_and(|n| done >= n) {
                 break Stop::Passes;
@@ -348,6 +348,7 @@ pub fn render(
             Err(e) => return Err(e),
         };
         state.accumulator.add(&out.image);
+        error = state.accumulator.error_estimate();
         last_pass_seconds = t.elapsed().as_secs_f64();
         state.seconds = seconds_before + start.elapsed().as_secs_f64();
         let pass = PassStats {
@@ -356,7 +357,7 @@ pub fn render(
             cpu_seconds: process_cpu_seconds() - cpu,
             radius_scale: radius_scale(done, scene.integrator.alpha),
             volume_paths_emitted: out.stats.maps.get("volume").map_or(0, |m| m.paths_emitted),
-            error_estimate: state.accumulator.error_estimate(),
+            error_estimate: error,
         };
         merged = Some(match merged {
             None => out.stats,
@@ -388,7 +389,7 @@ pub fn render(
         alpha: scene.integrator.alpha,
         passes: state.passes(),
         stop: stop.name().to_string(),
-        error_estimate: state.accumulator.error_estimate(),
+        error_estimate: error,
         seconds_before_resume: seconds_before,
         per_pass,
     });
