@@ -19,6 +19,19 @@ fn stderr(o: &Output) -> String {
     String::from_utf8_lossy(&o.stderr).into_owned()
 }
 
+/// An image's pixels as bits, for bit-for-bit comparisons.
+fn bits(i: &beamrad::image::Image) -> Vec<[u32; 3]> {
+    i.pixels
+        .iter()
+        .map(|p| p.to_array().map(f32::to_bits))
+        .collect()
+}
+
+/// A `--stats` file.
+fn read_json(path: &Path) -> serde_json::Value {
+    serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap()
+}
+
 /// A valid small scene to break one key at a time.
 const GOOD: &str = r#"
 [render]
@@ -262,9 +275,7 @@ fn render_writes_image_and_stats_and_compare_reports_zero_for_identical_images()
             "--quiet must print nothing: {}",
             stderr(&o)
         );
-        let stats: serde_json::Value =
-            serde_json::from_str(&std::fs::read_to_string(dir.path().join("s.json")).unwrap())
-                .unwrap();
+        let stats = read_json(&dir.path().join("s.json"));
         for key in [
             "photon_trace",
             "kdtree",
@@ -684,12 +695,6 @@ fn crop_tiles_rendered_by_four_processes_assemble_into_the_full_render() {
             assembled.pixels[start..start + row.len()].copy_from_slice(row);
         }
     }
-    let bits = |i: &beamrad::image::Image| -> Vec<[u32; 3]> {
-        i.pixels
-            .iter()
-            .map(|p| p.to_array().map(f32::to_bits))
-            .collect()
-    };
     assert_eq!(bits(&assembled), bits(&full));
     assert!(full.pixels.iter().any(|p| p.max_element() > 0.0));
 
@@ -847,20 +852,16 @@ fn tiles_and_bands_assemble_bit_for_bit_and_bad_sets_of_tiles_are_refused() {
         let o = assemble(args);
         assert!(o.status.success(), "{args:?}: {}", stderr(&o));
     }
-    let bits = |name: &str| -> Vec<[u32; 3]> {
+    let read_bits = |name: &str| -> Vec<[u32; 3]> {
         let image = Image::read(&path(name)).unwrap();
         assert_eq!((image.width, image.height), (32, 24), "{name}");
-        image
-            .pixels
-            .iter()
-            .map(|p| p.to_array().map(f32::to_bits))
-            .collect()
+        bits(&image)
     };
-    let full = bits("full.exr");
-    assert_eq!(bits("full.pfm"), full);
+    let full = read_bits("full.exr");
+    assert_eq!(read_bits("full.pfm"), full);
     assert!(full.iter().any(|p| p.iter().any(|&c| c != 0)));
     for name in ["bands.exr", "bands.pfm", "crops.exr", "mixed.pfm"] {
-        assert_eq!(bits(name), full, "{name} differs from the full render");
+        assert_eq!(read_bits(name), full, "{name} differs from the full render");
     }
     // The assembled EXR is a whole image of the same render, and itself a valid "tile".
     let h = ImageHeader::read(&path("bands.exr"), &["beamrad:render_id"]).unwrap();
@@ -1600,15 +1601,7 @@ fn progressive_budgets_stop_where_they_say_and_a_resumed_render_is_the_uninterru
         assert!(o.status.success(), "{extra:?}: {}", stderr(&o));
     };
     let read = |name: &str| Image::read(&dir.path().join(name)).unwrap();
-    let bits = |i: &Image| -> Vec<[u32; 3]> {
-        i.pixels
-            .iter()
-            .map(|p| p.to_array().map(f32::to_bits))
-            .collect()
-    };
-    let stats = |name: &str| -> serde_json::Value {
-        serde_json::from_str(&std::fs::read_to_string(dir.path().join(name)).unwrap()).unwrap()
-    };
+    let stats = |name: &str| read_json(&dir.path().join(name));
 
     ok(&["-o", "plain.pfm"]);
     ok(&["--passes", "1", "-o", "one.pfm"]);
@@ -1863,8 +1856,7 @@ fn an_interrupted_progressive_render_writes_the_passes_completed_and_resumes() {
     more.extend(["--stats", "s.json"]);
     let o = beamrad(&more, dir.path());
     assert!(o.status.success(), "{}", stderr(&o));
-    let s: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(dir.path().join("s.json")).unwrap()).unwrap();
+    let s = read_json(&dir.path().join("s.json"));
     assert!(s["progressive"]["passes"].as_u64().unwrap() >= 1, "{s}");
     assert_eq!(s["progressive"]["per_pass"].as_array().unwrap().len(), 0);
 }
