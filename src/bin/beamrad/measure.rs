@@ -249,10 +249,9 @@ pub(crate) fn cmd_sweep(
         threads,
         ..Default::default()
     };
-    if mode == SweepMode::ReferenceOnly {
-        std::fs::create_dir_all(&out)
-            .map_err(|e| usage(format!("--out {}: cannot create it: {e}", out.display())))?;
-        let r = sweep::reference::cached_reference(
+    // The reference cached in the output folder (rendered, or completed, if it is not there).
+    let cached_reference = || {
+        sweep::reference::cached_reference(
             &source,
             &out,
             width,
@@ -261,7 +260,11 @@ pub(crate) fn cmd_sweep(
             &options,
             &log,
         )
-        .map_err(to_failure)?;
+    };
+    if mode == SweepMode::ReferenceOnly {
+        std::fs::create_dir_all(&out)
+            .map_err(|e| usage(format!("--out {}: cannot create it: {e}", out.display())))?;
+        let r = cached_reference().map_err(to_failure)?;
         if let (Some(n), false) = (r.noise, quiet) {
             say!(
                 "reference: {} ({}x{}, {} samples per pixel in two halves), its own relMSE {:.3e}",
@@ -283,15 +286,7 @@ pub(crate) fn cmd_sweep(
         }
         let r = match &reference {
             Some(path) => sweep::Reference::given(path),
-            None => sweep::reference::cached_reference(
-                &source,
-                &out,
-                width,
-                height,
-                reference_spp,
-                &options,
-                &log,
-            ),
+            None => cached_reference(),
         }
         .map_err(to_failure)?;
         let cx =
